@@ -1,0 +1,71 @@
+"""CartPole-v1 dynamics, bit for bit as gymnasium's ``classic_control/cartpole.py``.
+
+The state (x, x_dot, theta, theta_dot) is float64; the policy sees its float32
+copy. Gravity and pole length vary per episode: ``pole_length`` is the full
+length (gymnasium's ``length`` is half of it) and ``polemass_length`` follows.
+Every expression below keeps gymnasium's order of operations, and the kernel is
+compiled with fastmath off, so rounding is identical.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+GRAVITY = 9.8
+MASSCART = 1.0
+MASSPOLE = 0.1
+TOTAL_MASS = MASSPOLE + MASSCART
+POLE_LENGTH = 1.0  # full length; gymnasium's ``length`` = 0.5
+FORCE_MAG = 10.0
+TAU = 0.02
+THETA_THRESHOLD = 12 * 2 * math.pi / 360
+X_THRESHOLD = 2.4
+MAX_STEPS = 500  # CartPole-v1's TimeLimit
+INIT_LOW, INIT_HIGH = -0.05, 0.05
+
+
+@numba.njit(inline="always", fastmath=False, cache=True)
+def step(state, action, gravity, length, polemass_length):
+    """Advance ``state`` (4,) float64 in place by one Euler step; True if out of bounds.
+
+    ``length`` is half the pole length, ``polemass_length = MASSPOLE * length``.
+    """
+    x, x_dot, theta, theta_dot = state[0], state[1], state[2], state[3]
+    force = FORCE_MAG if action == 1 else -FORCE_MAG
+    costheta = math.cos(theta)
+    sintheta = math.sin(theta)
+    temp = (force + polemass_length * (theta_dot * theta_dot) * sintheta) / TOTAL_MASS
+    thetaacc = (gravity * sintheta - costheta * temp) / (
+        length * (4.0 / 3.0 - MASSPOLE * (costheta * costheta) / TOTAL_MASS))
+    xacc = temp - polemass_length * thetaacc * costheta / TOTAL_MASS
+    x = x + TAU * x_dot
+    x_dot = x_dot + TAU * xacc
+    theta = theta + TAU * theta_dot
+    theta_dot = theta_dot + TAU * thetaacc
+    state[0], state[1], state[2], state[3] = x, x_dot, theta, theta_dot
+    return (x < -X_THRESHOLD or x > X_THRESHOLD
+            or theta < -THETA_THRESHOLD or theta > THETA_THRESHOLD)
+
+
+def episode_seeds(seed: int, shape: tuple[int, ...]) -> np.ndarray:
+    """One gymnasium reset seed per episode, (shape) uint64, from the run's ``seed``."""
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    n = int(np.prod(shape, dtype=np.int64))
+    return np.random.SeedSequence(int(seed)).generate_state(n, dtype=np.uint64).reshape(shape)
+
+
+def initial_state(seed: int) -> np.ndarray:
+    """The state (4,) float64 that gymnasium's ``env.reset(seed=seed)`` produces."""
+    rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(seed))))
+    return rng.uniform(INIT_LOW, INIT_HIGH, 4)
+
+
+def initial_states(seeds: np.ndarray) -> np.ndarray:
+    """``initial_state`` of every seed: (...) -> (..., 4) float64."""
+    seeds = np.asarray(seeds)
+    flat = [initial_state(int(s)) for s in seeds.ravel()]
+    return np.array(flat, dtype=np.float64).reshape(*seeds.shape, 4)

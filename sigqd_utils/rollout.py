@@ -1,0 +1,181 @@
+"""Batched rollouts: P agents x E physics cells x R episodes in one numba call.
+
+Every episode is gymnasium's CartPole-v1 (see ``cartpole.py``) driven by an
+agent of ``policy.MLP``. Episodes run in parallel on all cores; an episode that
+terminates early costs nothing more.
+
+``episode="terminate"`` stops at termination or after 500 steps, as
+CartPole-v1. ``episode="fixed_horizon"`` always steps 500 times, with the
+rewards gymnasium gives when ``terminated`` is ignored: 1 for each step whose
+state is in bounds and for the first out-of-bounds step, 0 for later ones.
+
+Episode (e, r) starts from ``cartpole.initial_state(seeds[e, r])`` with
+``seeds = cartpole.episode_seeds(seed, (E, R))``, the state gymnasium's
+``reset(seed=seeds[e, r])`` gives; all agents share them, so an agent's
+returns do not depend on which population it is evaluated with.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from . import cartpole
+from .policy import MLP, forward_into
+
+EPISODES = ("terminate", "fixed_horizon")
+
+
+@dataclass(frozen=True)
+class Physics:
+    """E environment cells: gravity (E,) in m/s^2 and full pole length (E,) in m."""
+
+    gravity: np.ndarray
+    pole_length: np.ndarray
+
+    def __post_init__(self):
+        g = np.atleast_1d(np.asarray(self.gravity, dtype=np.float64))
+        length = np.atleast_1d(np.asarray(self.pole_length, dtype=np.float64))
+        if g.ndim != 1 or length.shape != g.shape or g.size == 0:
+            raise ValueError(
+                f"gravity and pole_length must be 1-D arrays of one equal, non-zero size, "
+                f"got shapes {g.shape} and {length.shape}")
+        if not (np.isfinite(g).all() and (g >= 0).all()):
+            raise ValueError("gravity must be finite and >= 0")
+        if not (np.isfinite(length).all() and (length > 0).all()):
+            raise ValueError("pole_length must be finite and > 0 (it is the full pole length)")
+        object.__setattr__(self, "gravity", g)
+        object.__setattr__(self, "pole_length", length)
+
+    @classmethod
+    def default(cls) -> "Physics":
+        """gymnasium's CartPole-v1: g = 9.8, pole length 1.0 (one cell)."""
+        return cls(gravity=[cartpole.GRAVITY], pole_length=[cartpole.POLE_LENGTH])
+
+    def __len__(self) -> int:
+        return self.gravity.size
+
+
+@dataclass(frozen=True)
+class Rollouts:
+    """Results of ``rollout``: returns, lengths (P, E, R); paths (P, E, R, 501, 4)."""
+
+    returns: np.ndarray
+    lengths: np.ndarray
+    paths: np.ndarray | None
+    seeds: np.ndarray | None  # (E, R) gymnasium reset seeds, None if states were given
+    initial_states: np.ndarray  # (1 or P, E, R, 4)
+
+
+@numba.njit(parallel=True, fastmath=False, cache=True)
+def _rollout_kernel(params, sizes, relu, gravity, pole_length, init, fixed_horizon,
+                    max_steps, keep_paths, returns, lengths, paths):
+    n_agents, n_cells, n_rollouts = returns.shape
+    shared_init = init.shape[0] == 1
+    width = sizes.max()
+    n_out = sizes[-1]
+    per_agent = n_cells * n_rollouts
+    for k in numba.prange(n_agents * per_agent):
+        p = k // per_agent
+        e = (k % per_agent) // n_rollouts
+        r = k % n_rollouts
+        ip = 0 if shared_init else p
+        state = np.empty(4)
+        obs = np.empty(4)
+        buf_a = np.empty(width)
+        buf_b = np.empty(width)
+        for i in range(4):
+            state[i] = init[ip, e, r, i]
+        length = 0.5 * pole_length[e]
+        polemass_length = cartpole.MASSPOLE * length
+        g = gravity[e]
+        agent = params[p]
+        if keep_paths:
+            for i in range(4):
+                paths[p, e, r, 0, i] = state[i]
+        total = 0.0
+        fallen = False
+        t = 0
+        while t < max_steps:
+            for i in range(4):
+                obs[i] = np.float64(np.float32(state[i]))
+            y = forward_into(agent, sizes, relu, obs, buf_a, buf_b)
+            action = 0  # np.argmax: first maximum, a NaN counts as the maximum
+            for j in range(1, n_out):
+                if y[j] > y[action] or (np.isnan(y[j]) and not np.isnan(y[action])):
+                    action = j
+            out_of_bounds = cartpole.step(state, action, g, length, polemass_length)
+            t += 1
+            if keep_paths:
+                for i in range(4):
+                    paths[p, e, r, t, i] = state[i]
+            if not out_of_bounds:
+                total += 1.0
+            elif not fallen:
+                fallen = True
+                total += 1.0
+            if out_of_bounds and not fixed_horizon:
+                break
+        returns[p, e, r] = total
+        lengths[p, e, r] = t
+        if keep_paths:
+            for s in range(t + 1, max_steps + 1):
+                for i in range(4):
+                    paths[p, e, r, s, i] = state[i]
+
+
+def check_episode(episode: str) -> str:
+    if episode not in EPISODES:
+        raise ValueError(f"episode must be one of {EPISODES}, got {episode!r}")
+    return episode
+
+
+def rollout(mlp: MLP, params, physics: Physics | None = None, rollouts: int = 10, seed: int = 0,
+            keep_paths: bool = False, episode: str = "terminate",
+            initial_states=None) -> Rollouts:
+    """Roll out every agent on every physics cell ``rollouts`` times.
+
+    params (P, n_params); physics with E cells (default: CartPole-v1);
+    initial_states, if given, (P, E, R, 4) or (E, R, 4) float64 replaces the
+    seeded ones. Returns ``Rollouts`` with returns and lengths (P, E, R) and,
+    with ``keep_paths``, the float64 states s_0..s_T padded with s_T to
+    (P, E, R, 501, 4).
+    """
+    if not isinstance(mlp, MLP):
+        raise ValueError(f"mlp must be a sigqd_utils.policy.MLP, got {type(mlp).__name__}")
+    params = mlp.check_params(params)
+    physics = Physics.default() if physics is None else physics
+    if not isinstance(physics, Physics):
+        raise ValueError(f"physics must be a Physics, got {type(physics).__name__}")
+    check_episode(episode)
+    if isinstance(rollouts, bool) or not isinstance(rollouts, (int, np.integer)) or rollouts < 1:
+        raise ValueError(f"rollouts must be an integer >= 1, got {rollouts!r}")
+    n_agents, n_cells = params.shape[0], len(physics)
+    seeds = None
+    if initial_states is None:
+        seeds = cartpole.episode_seeds(seed, (n_cells, rollouts))
+        init = cartpole.initial_states(seeds)[None]
+    else:
+        init = np.asarray(initial_states, dtype=np.float64)
+        if init.ndim == 3:
+            init = init[None]
+        if init.ndim != 4 or init.shape[0] not in (1, n_agents) or init.shape[1:] != (
+                n_cells, rollouts, 4):
+            raise ValueError(
+                f"initial_states must have shape (P={n_agents}, E={n_cells}, R={rollouts}, 4) "
+                f"or (E, R, 4), got {np.shape(initial_states)}")
+        if not np.isfinite(init).all():
+            raise ValueError("initial_states contain NaN or infinite values")
+    init = np.ascontiguousarray(init)
+    shape = (n_agents, n_cells, rollouts)
+    returns = np.empty(shape)
+    lengths = np.empty(shape, dtype=np.int64)
+    steps = cartpole.MAX_STEPS
+    paths = np.empty(shape + (steps + 1, 4)) if keep_paths else np.empty((1, 1, 1, 1, 4))
+    _rollout_kernel(params, np.array(mlp.sizes, dtype=np.int64), mlp.activation == "relu",
+                    physics.gravity, physics.pole_length, init, episode == "fixed_horizon",
+                    steps, keep_paths, returns, lengths, paths)
+    return Rollouts(returns=returns, lengths=lengths, paths=paths if keep_paths else None,
+                    seeds=seeds, initial_states=init)

@@ -1,0 +1,151 @@
+"""The engine against gymnasium's CartPole-v1: identical returns, bit-identical paths."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from oracle import gym_episode, numpy_mlp_actions
+
+from sigqd_utils import cartpole
+from sigqd_utils.policy import MLP
+from sigqd_utils.rollout import Physics, rollout
+
+MLP_TANH = MLP()
+MLP_RELU = MLP(activation="relu")
+
+
+def balancer(mlp=MLP_TANH, gain=(0.05, 0.3, 3.0, 0.8)):
+    """An MLP that balances the default pole: action 1 iff gain . obs > 0."""
+    layers = mlp.unflatten(np.zeros((1, mlp.n_params)))
+    (w1, _), (w2, _), (w3, _) = layers
+    w1[0, :, 0] = gain
+    w2[0, 0, 0] = 1.0
+    w3[0, 0, 1], w3[0, 0, 0] = 1.0, -1.0
+    return mlp.flatten(layers)
+
+
+def agents(mlp, n_random, seed=0):
+    rng = np.random.default_rng(seed)
+    return np.concatenate([balancer(mlp), rng.normal(0, 1, (n_random, mlp.n_params)),
+                           rng.normal(0, 0.3, (n_random, mlp.n_params))])
+
+
+PHYSICS = Physics(gravity=[9.8, 0.5, 100.0, 100.0, 0.5, 30.0],
+                  pole_length=[1.0, 0.1, 10.0, 0.1, 10.0, 2.5])
+
+
+def assert_matches_gymnasium(mlp, params, physics, episode, rollouts=2, seed=7):
+    out = rollout(mlp, params, physics, rollouts=rollouts, seed=seed, keep_paths=True,
+                  episode=episode)
+    long_episodes = 0
+    for p in range(params.shape[0]):
+        for e in range(len(physics)):
+            for r in range(rollouts):
+                ret, states = gym_episode(mlp, params[p], physics.gravity[e],
+                                          physics.pole_length[e], out.seeds[e, r], episode)
+                t = len(states) - 1
+                assert out.returns[p, e, r] == ret, (p, e, r)
+                assert out.lengths[p, e, r] == t, (p, e, r)
+                path = out.paths[p, e, r]
+                assert np.array_equal(path[:t + 1], states), (p, e, r)  # bit for bit
+                assert (path[t + 1:] == states[-1]).all()  # padded with s_T
+                long_episodes += t >= 100
+    assert long_episodes > 0  # the comparison covered long, balancing episodes
+
+
+@pytest.mark.parametrize("episode", ["terminate", "fixed_horizon"])
+def test_tanh_agents_match_gymnasium(episode):
+    assert_matches_gymnasium(MLP_TANH, agents(MLP_TANH, 3), PHYSICS, episode)
+
+
+@pytest.mark.parametrize("episode", ["terminate", "fixed_horizon"])
+def test_relu_agents_match_gymnasium(episode):
+    assert_matches_gymnasium(MLP_RELU, agents(MLP_RELU, 2, seed=1), PHYSICS, episode)
+
+
+def test_balancer_solves_default_cartpole():
+    out = rollout(MLP_TANH, balancer(), rollouts=20, seed=0)
+    assert (out.returns == 500).all() and (out.lengths == 500).all()
+
+
+def test_fixed_horizon_rewards():
+    """A falling agent: fixed_horizon steps 500 times, and gets 0 after the first fall."""
+    params = np.zeros((1, MLP_TANH.n_params))  # always action 0
+    term = rollout(MLP_TANH, params, rollouts=5, seed=0)
+    fixed = rollout(MLP_TANH, params, rollouts=5, seed=0, episode="fixed_horizon",
+                    keep_paths=True)
+    assert (fixed.lengths == 500).all()
+    assert (term.lengths < 500).all()
+    assert (fixed.returns >= term.returns).all() and (fixed.returns < 500).all()
+
+
+def test_initial_state_recipe_equals_gymnasium_reset():
+    env = gym.make("CartPole-v1")
+    for seed in [0, 1, 42, 2**32 + 5, 2**63 - 1]:
+        obs, _ = env.reset(seed=seed)
+        state = cartpole.initial_state(seed)
+        assert np.array_equal(env.unwrapped.state, state)
+        assert np.array_equal(obs, state.astype(np.float32))
+
+
+def test_same_seed_same_rollouts():
+    params = agents(MLP_TANH, 4)
+    a = rollout(MLP_TANH, params, PHYSICS, rollouts=3, seed=11, keep_paths=True)
+    b = rollout(MLP_TANH, params, PHYSICS, rollouts=3, seed=11, keep_paths=True)
+    c = rollout(MLP_TANH, params, PHYSICS, rollouts=3, seed=12, keep_paths=True)
+    assert np.array_equal(a.paths, b.paths) and np.array_equal(a.returns, b.returns)
+    assert not np.array_equal(a.paths[:, :, :, 0], c.paths[:, :, :, 0])
+
+
+def test_results_do_not_depend_on_batch_composition():
+    params = agents(MLP_TANH, 4)
+    whole = rollout(MLP_TANH, params, PHYSICS, rollouts=3, seed=5)
+    alone = rollout(MLP_TANH, params[2:3], PHYSICS, rollouts=3, seed=5)
+    assert np.array_equal(whole.returns[2:3], alone.returns)
+
+
+def test_given_initial_states():
+    params = agents(MLP_TANH, 1)
+    init = np.random.default_rng(0).uniform(-0.05, 0.05, (params.shape[0], 1, 2, 4))
+    out = rollout(MLP_TANH, params, rollouts=2, initial_states=init, keep_paths=True)
+    assert np.array_equal(out.paths[:, :, :, 0], init)
+    assert out.seeds is None
+
+
+def test_fast_tanh_leaves_actions_unchanged():
+    rng = np.random.default_rng(3)
+    params = rng.normal(0, 1.0, (20, MLP_TANH.n_params))
+    obs = rng.normal(0, 1.0, (20, 5000, 4)).astype(np.float32)
+    engine = MLP_TANH.act(params, obs)
+    for p in range(20):
+        assert np.array_equal(engine[p], numpy_mlp_actions(MLP_TANH, params[p], obs[p]))
+    h = obs[0].astype(np.float64)
+    for i, (w, b) in enumerate(MLP_TANH.unflatten(params[:1])):
+        h = h @ w[0] + b[0]
+        h = np.tanh(h) if i < 2 else h
+    assert np.allclose(MLP_TANH.forward(params[:1], obs[:1])[0], h, rtol=0, atol=1e-12)
+
+
+def test_flatten_roundtrip_and_size():
+    assert MLP_TANH.n_params == 386
+    params = np.random.default_rng(0).normal(size=(3, 386))
+    assert np.array_equal(MLP_TANH.flatten(MLP_TANH.unflatten(params)), params)
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: rollout(MLP_TANH, np.zeros(386)), "params"),
+    (lambda: rollout(MLP_TANH, np.zeros((2, 385))), "params"),
+    (lambda: rollout(MLP_TANH, np.full((1, 386), np.nan)), "NaN"),
+    (lambda: rollout(MLP_TANH, np.zeros((1, 386)), episode="forever"), "episode"),
+    (lambda: rollout(MLP_TANH, np.zeros((1, 386)), rollouts=0), "rollouts"),
+    (lambda: rollout(MLP_TANH, np.zeros((1, 386)), seed=-1), "seed"),
+    (lambda: rollout(MLP_TANH, np.zeros((1, 386)), initial_states=np.zeros((1, 1, 3, 4))),
+     "initial_states"),
+    (lambda: Physics(gravity=[9.8], pole_length=[0.0]), "pole_length"),
+    (lambda: Physics(gravity=[-1.0], pole_length=[1.0]), "gravity"),
+    (lambda: Physics(gravity=[9.8, 1.0], pole_length=[1.0]), "gravity and pole_length"),
+    (lambda: MLP(activation="sigmoid"), "activation"),
+    (lambda: MLP(hidden=(16, 0)), "hidden"),
+])
+def test_bad_input_raises_one_clear_error(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()
