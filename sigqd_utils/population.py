@@ -1,0 +1,91 @@
+"""Population: agents' parameters with their objective, descriptors and provenance.
+
+Saved as two files side by side, ``<path>.npz`` (arrays, written with
+allow_pickle=False) and ``<path>.json`` (metadata), both atomically.
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .policy import MLP, check_activation
+from .provenance import atomic_write, write_json
+
+
+@dataclass
+class Population:
+    """P agents: params (P, n_params), activation/labels (P,) str, objective (P,),
+    descriptors (P, k) (k = 0 when there are none), meta (seed, parameters, ...)."""
+
+    params: np.ndarray
+    activation: np.ndarray
+    labels: np.ndarray
+    objective: np.ndarray
+    descriptors: np.ndarray
+    meta: dict = field(default_factory=dict)
+    hidden: tuple[int, ...] = (16, 16)
+
+    def __post_init__(self):
+        self.params = np.asarray(self.params, dtype=np.float64)
+        n = self.params.shape[0] if self.params.ndim == 2 else -1
+        self.activation = np.asarray(self.activation, dtype=str).reshape(-1)
+        self.labels = np.asarray(self.labels, dtype=str).reshape(-1)
+        self.objective = np.asarray(self.objective, dtype=np.float64).reshape(-1)
+        self.descriptors = np.asarray(self.descriptors, dtype=np.float64)
+        if self.descriptors.size == 0:
+            self.descriptors = self.descriptors.reshape(max(n, 0), 0)
+        self.hidden = tuple(int(h) for h in self.hidden)
+        for a in set(self.activation.tolist()):
+            check_activation(a)
+        MLP(hidden=self.hidden).check_params(self.params) if n > 0 else None
+        for name in ("activation", "labels", "objective"):
+            if getattr(self, name).shape != (n,):
+                raise ValueError(f"Population.{name} must have shape ({n},), "
+                                 f"got {getattr(self, name).shape}")
+        if self.descriptors.ndim != 2 or self.descriptors.shape[0] != n:
+            raise ValueError(f"Population.descriptors must have shape ({n}, k), "
+                             f"got {self.descriptors.shape}")
+
+    def __len__(self) -> int:
+        return self.params.shape[0]
+
+    def groups(self):
+        """Yield (MLP, indices) per activation, to evaluate a mixed population."""
+        for act in sorted(set(self.activation.tolist())):
+            yield MLP(hidden=self.hidden, activation=act), np.flatnonzero(self.activation == act)
+
+    def save(self, path) -> None:
+        path = Path(path)
+        arrays = dict(params=self.params, activation=self.activation, labels=self.labels,
+                      objective=self.objective, descriptors=self.descriptors,
+                      hidden=np.array(self.hidden, dtype=np.int64))
+
+        def write(tmp):
+            with open(tmp, "wb") as f:
+                np.savez(f, allow_pickle=False, **arrays)
+        atomic_write(path.with_suffix(".npz"), write)
+        write_json(path.with_suffix(".json"), self.meta)
+
+    @classmethod
+    def load(cls, path) -> "Population":
+        path = Path(path)
+        npz, meta = path.with_suffix(".npz"), path.with_suffix(".json")
+        for f in (npz, meta):
+            if not f.exists():
+                raise ValueError(f"population file {f} is missing: run the step that makes it")
+        try:
+            with np.load(npz, allow_pickle=False) as z:
+                arrays = {k: z[k] for k in z.files}
+            with open(meta) as f:
+                info = json.load(f)
+            hidden = tuple(arrays.pop("hidden").tolist())
+            return cls(**arrays, meta=info, hidden=hidden)
+        except (OSError, KeyError, TypeError, ValueError, zipfile.BadZipFile,
+                json.JSONDecodeError) as err:
+            raise ValueError(f"population {path} is corrupt ({err}); rerun the step that "
+                             f"makes it (with --force)") from None

@@ -1,0 +1,240 @@
+"""ME-Last and CVT-Sig: MAP-Elites on pyribs with annealing (paper, section 5).
+
+One loop serves both populations: a pyribs archive with ``learning_rate`` and
+``threshold_min`` (CMA-MAE style annealing), a plain elitist result archive
+beside it, one ``GaussianEmitter`` from x0 = 0, and the ``Scheduler``. Every
+offspring is rolled out ``evaluations`` times on default CartPole; objective =
+mean (or sum) of the returns; descriptor = mean final (x, theta) (ME-Last) or
+mean depth-3 signature (CVT-Sig).
+
+Generation g evaluates with the rollout seed ``generation_seed(seed, g)``; the
+scheduler (with the emitter's and archives' generators) is pickled every
+``checkpoint_every`` generations, so a killed run resumes where it stopped and
+ends with the same archive as an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import pickle
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from ribs.archives import CVTArchive, GridArchive, k_means_centroids
+from ribs.emitters import GaussianEmitter
+from ribs.schedulers import Scheduler
+from tqdm.auto import tqdm
+
+from .policy import MLP
+from .population import Population
+from .provenance import atomic_write, git_revision, versions, write_pickle
+from .rollout import check_episode, rollout
+from .signature import check_depth, sig_dim, signature
+
+KINDS = {"me_last": "ME-Last", "cvt_sig": "CVT-Sig"}
+OBJECTIVES = ("mean", "sum")
+HISTORY_COLUMNS = ("generation", "coverage", "num_elites", "qd_score", "objective_max",
+                   "objective_mean", "seconds")
+
+
+@dataclass(frozen=True)
+class QDConfig:
+    """Settings of one run; the defaults are the paper's."""
+
+    kind: str = "me_last"
+    generations: int = 3000
+    batch_size: int = 30
+    sigma: float = 0.1
+    evaluations: int = 3
+    learning_rate: float = 0.5
+    threshold_min: float = 0.0
+    episode: str = "terminate"
+    objective: str = "mean"
+    grid_dims: tuple[int, int] = (25, 25)
+    grid_ranges: tuple = ((-4.8, 4.8), (-0.42, 0.42))
+    centroids: int = 625
+    cvt_samples: int = 100_000
+    cvt_range: tuple[float, float] = (-1.0, 1.0)
+    depth: int = 3
+    hidden: tuple[int, ...] = (16, 16)
+    checkpoint_every: int = 250
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.kind not in KINDS:
+            raise ValueError(f"archive kind must be one of {tuple(KINDS)}, got {self.kind!r}")
+        if self.objective not in OBJECTIVES:
+            raise ValueError(f"objective must be one of {OBJECTIVES}, got {self.objective!r}")
+        check_episode(self.episode)
+        check_depth(self.depth)
+        for name in ("generations", "batch_size", "evaluations", "checkpoint_every",
+                     "centroids", "cvt_samples"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        if not self.sigma > 0:
+            raise ValueError(f"sigma must be > 0, got {self.sigma!r}")
+        if not 0 < self.learning_rate <= 1:
+            raise ValueError(f"learning_rate must lie in (0, 1], got {self.learning_rate!r}")
+
+    @property
+    def label(self) -> str:
+        return KINDS[self.kind]
+
+    @property
+    def measure_dim(self) -> int:
+        return 2 if self.kind == "me_last" else sig_dim(5, self.depth)
+
+
+def generation_seed(seed: int, generation: int) -> int:
+    """The rollout seed of one generation, derived from the run's seed."""
+    return int(np.random.SeedSequence([seed, generation]).generate_state(1, np.uint64)[0])
+
+
+def cvt_centroids(config: QDConfig, path=None, progress: bool = True) -> np.ndarray:
+    """(centroids, measure_dim) k-means centroids, loaded from ``path`` or built and saved."""
+    shape = (config.centroids, config.measure_dim)
+    if path is not None and Path(path).exists():
+        try:
+            c = np.load(path, allow_pickle=False)
+        except (OSError, ValueError) as err:
+            raise ValueError(f"centroid file {path} is unreadable ({err}); delete it to rebuild")
+        if c.shape != shape:
+            raise ValueError(f"centroid file {path} has shape {c.shape}, expected {shape} "
+                             f"for {config.centroids} centroids of depth-{config.depth} "
+                             f"signatures; delete it to rebuild")
+        return c
+    if progress:
+        tqdm.write(f"k-means: {config.centroids} centroids from {config.cvt_samples} uniform "
+                   f"samples in [-1, 1]^{config.measure_dim} (once per profile)...")
+    c, _ = k_means_centroids(centroids=config.centroids, ranges=[config.cvt_range] * shape[1],
+                             samples=config.cvt_samples, seed=config.seed)
+    if path is not None:
+        atomic_write(path, lambda tmp: np.save(open(tmp, "wb"), c))
+    return c
+
+
+def make_scheduler(config: QDConfig, centroids=None) -> Scheduler:
+    mlp = MLP(hidden=config.hidden)
+    rng = np.random.SeedSequence(config.seed).generate_state(3)
+    common = dict(solution_dim=mlp.n_params)
+    if config.kind == "me_last":
+        def archive(**kw):
+            return GridArchive(dims=config.grid_dims, ranges=config.grid_ranges, **common, **kw)
+    else:
+        if centroids is None:
+            raise ValueError("a CVT-Sig run needs centroids (see cvt_centroids)")
+        centroids = np.asarray(centroids)
+        if centroids.shape != (config.centroids, config.measure_dim):
+            raise ValueError(f"centroids must have shape {(config.centroids, config.measure_dim)}"
+                             f", got {centroids.shape}")
+
+        def archive(**kw):
+            return CVTArchive(centroids=centroids, ranges=[config.cvt_range] * config.measure_dim,
+                              **common, **kw)
+    main = archive(learning_rate=config.learning_rate, threshold_min=config.threshold_min,
+                   seed=int(rng[0]))
+    result = archive(seed=int(rng[1]))
+    emitter = GaussianEmitter(main, sigma=config.sigma, x0=np.zeros(mlp.n_params),
+                              batch_size=config.batch_size, seed=int(rng[2]))
+    return Scheduler(main, [emitter], result_archive=result)
+
+
+def evaluate(config: QDConfig, solutions: np.ndarray, seed: int):
+    """solutions (B, n_params) -> objective (B,), measures (B, measure_dim)."""
+    out = rollout(MLP(hidden=config.hidden), solutions, rollouts=config.evaluations,
+                  seed=seed, keep_paths=True, episode=config.episode)
+    returns = out.returns[:, 0]  # (B, R)
+    objective = returns.mean(1) if config.objective == "mean" else returns.sum(1)
+    if config.kind == "me_last":  # paths are padded with s_T: the last point is s_T
+        measures = out.paths[:, 0, :, -1][..., [0, 2]].mean(axis=1)
+    else:
+        measures = signature(out.paths[:, 0], out.lengths[:, 0], config.depth).mean(axis=1)
+    return objective, measures
+
+
+@dataclass
+class RunState:
+    scheduler: Scheduler
+    generation: int = 0
+    history: list = field(default_factory=list)
+    seconds: float = 0.0
+
+
+def run(config: QDConfig, out_dir, name: str | None = None, centroids=None,
+        progress: bool = True, stop_after: int | None = None) -> Population:
+    """Evolve one population; checkpoints, history and result go to ``out_dir``.
+
+    Files: ``<name>.npz/.json`` (the elitist result archive as a Population),
+    ``<name>_history.csv``, ``<name>_checkpoint.pkl`` (removed at the end).
+    ``stop_after`` ends early after that many generations (to test resuming).
+    """
+    out_dir = Path(out_dir)
+    name = name or config.kind
+    ckpt = out_dir / f"{name}_checkpoint.pkl"
+    state = None
+    if ckpt.exists():
+        try:
+            with open(ckpt, "rb") as f:
+                saved_config, state = pickle.load(f)
+        except (OSError, pickle.UnpicklingError, EOFError, AttributeError) as err:
+            raise ValueError(f"checkpoint {ckpt} is corrupt ({err}); delete it to start over")
+        if saved_config != config:
+            state = None  # other settings: start afresh
+    if state is None:
+        state = RunState(make_scheduler(config, centroids))
+    bar = tqdm(total=config.generations, initial=state.generation, desc=config.label,
+               disable=not progress, mininterval=1.0)
+    t0 = time.perf_counter() - state.seconds
+    while state.generation < config.generations:
+        sols = state.scheduler.ask()
+        objective, measures = evaluate(config, sols, generation_seed(config.seed,
+                                                                     state.generation))
+        state.scheduler.tell(objective, measures)
+        state.generation += 1
+        stats = state.scheduler.result_archive.stats
+        state.seconds = time.perf_counter() - t0
+        state.history.append((state.generation, stats.coverage, stats.num_elites,
+                              stats.qd_score, stats.obj_max, stats.obj_mean, state.seconds))
+        bar.update(1)
+        bar.set_postfix(coverage=f"{stats.coverage:.3f}", qd=f"{stats.qd_score:.0f}",
+                        best=f"{stats.obj_max:.0f}", refresh=False)
+        if state.generation % config.checkpoint_every == 0 or state.generation == config.generations:
+            write_pickle(ckpt, (config, state))
+        if stop_after is not None and state.generation >= stop_after:
+            bar.close()
+            return None
+    bar.close()
+    pop = result_population(config, state)
+    pop.save(out_dir / name)
+    write_history(out_dir / f"{name}_history.csv", state.history)
+    ckpt.unlink(missing_ok=True)
+    return pop
+
+
+def result_population(config: QDConfig, state: RunState) -> Population:
+    data = state.scheduler.result_archive.data()
+    n = len(data["objective"])
+    return Population(
+        params=data["solution"], activation=np.full(n, "tanh"),
+        labels=np.full(n, config.label), objective=data["objective"],
+        descriptors=data["measures"],
+        meta=dict(kind=config.kind, seed=config.seed, parameters=asdict(config),
+                  versions=versions(), git_revision=git_revision(),
+                  wall_seconds=state.seconds, generations=state.generation,
+                  qd_score=float(state.scheduler.result_archive.stats.qd_score),
+                  coverage=float(state.scheduler.result_archive.stats.coverage)),
+        hidden=config.hidden)
+
+
+def write_history(path, history) -> None:
+    def write(tmp):
+        np.savetxt(tmp, np.array(history, dtype=np.float64), delimiter=",",
+                   header=",".join(HISTORY_COLUMNS), comments="", fmt="%.10g")
+    atomic_write(path, write)
+
+
+def load_history(path) -> dict:
+    arr = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return {c: arr[:, i] for i, c in enumerate(HISTORY_COLUMNS)}

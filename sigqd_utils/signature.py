@@ -1,0 +1,83 @@
+"""The signature transform of rollouts (paper, section 3), via iisignature.
+
+A rollout s_0..s_T becomes the time-augmented, basepointed path
+X_k = (k / T, s_k - s_0), k = 0..T, in R^5; its truncated signature holds the
+levels 1..depth concatenated (no leading 1), sig_dim(5, depth) coefficients in
+iisignature's order (level by level, words in lexicographic order). Paths
+padded with their last point, as ``rollout`` returns them, have the same
+signature: a constant segment contributes nothing.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import iisignature
+import numpy as np
+
+CHANNELS = ("t", "x", "ẋ", "θ", "θ̇")
+
+
+def sig_dim(channels: int, depth: int) -> int:
+    """Number of coefficients of levels 1..depth: sum of channels**k."""
+    check_depth(depth)
+    return int(iisignature.siglength(int(channels), int(depth)))
+
+
+def check_depth(depth) -> int:
+    if isinstance(depth, bool) or not isinstance(depth, (int, np.integer)) or depth < 1:
+        raise ValueError(f"signature depth must be an integer >= 1, got {depth!r}")
+    return int(depth)
+
+
+def augment(paths, lengths) -> np.ndarray:
+    """(..., N, 4) states, (...) steps T -> (..., N, 5) path (min(k/T, 1), s_k - s_0)."""
+    paths = np.asarray(paths, dtype=np.float64)
+    lengths = np.asarray(lengths)
+    if paths.ndim < 2 or paths.shape[-1] != len(CHANNELS) - 1:
+        raise ValueError(f"paths must have shape (..., n_points, 4), got {paths.shape}")
+    if lengths.shape != paths.shape[:-2]:
+        raise ValueError(f"lengths must have shape {paths.shape[:-2]} (one per path), "
+                         f"got {lengths.shape}")
+    if lengths.size and (lengths.min() < 1 or lengths.max() > paths.shape[-2] - 1):
+        raise ValueError(f"lengths must lie in [1, {paths.shape[-2] - 1}] for paths of "
+                         f"{paths.shape[-2]} points, got [{lengths.min()}, {lengths.max()}]")
+    k = np.arange(paths.shape[-2], dtype=np.float64)
+    t = np.minimum(k / lengths[..., None].astype(np.float64), 1.0)
+    return np.concatenate([t[..., None], paths - paths[..., :1, :]], axis=-1)
+
+
+def signature(paths, lengths, depth: int = 3) -> np.ndarray:
+    """Signatures of rollouts: (..., N, 4), (...) -> (..., sig_dim(5, depth)).
+
+    Points past the longest episode are dropped first (they are padding), so
+    a batch of short episodes costs less.
+    """
+    depth = check_depth(depth)
+    x = augment(paths, lengths)
+    lengths = np.asarray(lengths)
+    if lengths.size:
+        x = x[..., :int(lengths.max()) + 1, :]
+    return iisignature.sig(np.ascontiguousarray(x), depth)
+
+
+def expected_signature(paths, lengths, depth: int = 3, axis: int = -1) -> np.ndarray:
+    """Mean signature over the rollouts axis of ``lengths`` (default: the last)."""
+    return signature(paths, lengths, depth).mean(axis=axis if axis >= 0 else axis - 1)
+
+
+def labels(depth: int, channels=CHANNELS) -> list[str]:
+    """Words of the coefficients in signature order, e.g. '(ẋ, θ, θ)'."""
+    check_depth(depth)
+    return ["(" + ", ".join(w) + ")" for n in range(1, depth + 1)
+            for w in itertools.product(channels, repeat=n)]
+
+
+def level_slices(depth: int, channels: int = len(CHANNELS)) -> list[slice]:
+    """slice of each level 1..depth in the flat signature."""
+    check_depth(depth)
+    out, start = [], 0
+    for n in range(1, depth + 1):
+        out.append(slice(start, start + channels ** n))
+        start += channels ** n
+    return out
