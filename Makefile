@@ -24,6 +24,7 @@ $(STAMP): environment.txt
 	grep -vE '^(iisignature)==' environment.txt > $(VENV)/requirements-main.txt
 	$(PIP) install -q -r $(VENV)/requirements-main.txt
 	$(PIP) install -q --no-build-isolation $$(grep -E '^iisignature==' environment.txt)
+	echo "$(CURDIR)" > $$($(PY) -c "import sysconfig; print(sysconfig.get_paths()['purelib'])")/sigqd.pth
 	$(PY) -m ipykernel install --sys-prefix --name sigqd --display-name "Python (sigqd)" >/dev/null
 	touch $(STAMP)
 

@@ -238,3 +238,48 @@ def write_history(path, history) -> None:
 def load_history(path) -> dict:
     arr = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
     return {c: arr[:, i] for i, c in enumerate(HISTORY_COLUMNS)}
+
+
+def train_one(generations: int, snapshots=(), seed: int = 0, sigma: float = 0.1,
+              batch_size: int = 30, evaluations: int = 3, progress: bool = True) -> dict:
+    """Improve one agent by the same Gaussian search: a one-cell pyribs archive.
+
+    Returns {generation: params (n_params,)} of the elite at each of
+    ``snapshots`` (generation 0 is x0 = 0, the untrained agent).
+    """
+    if isinstance(generations, bool) or not isinstance(generations, (int, np.integer)) \
+            or generations < 1:
+        raise ValueError(f"generations must be an integer >= 1, got {generations!r}")
+    mlp = MLP()
+    rng = np.random.SeedSequence(seed).generate_state(2)
+    archive = GridArchive(solution_dim=mlp.n_params, dims=(1,), ranges=[(0.0, 1.0)],
+                          seed=int(rng[0]))
+    emitter = GaussianEmitter(archive, sigma=sigma, x0=np.zeros(mlp.n_params),
+                              batch_size=batch_size, seed=int(rng[1]))
+    scheduler = Scheduler(archive, [emitter])
+    kept = {0: np.zeros(mlp.n_params)} if 0 in snapshots else {}
+    for g in tqdm(range(1, generations + 1), desc="training one agent", disable=not progress):
+        sols = scheduler.ask()
+        out = rollout(mlp, sols, rollouts=evaluations, seed=generation_seed(seed, g))
+        scheduler.tell(out.returns[:, 0].mean(1), np.zeros((len(sols), 1)))
+        if g in snapshots:
+            kept[g] = archive.data("solution")[0].copy()
+    return kept
+
+
+PAPER = {"me_last": {"solutions": 612, "qd_score": 312486},
+         "cvt_sig": {"solutions": 127, "qd_score": 122101}}
+
+
+def paper_comparison(pop: Population, kind: str) -> str:
+    """A small text table of this population's numbers next to the paper's Table 1."""
+    paper = PAPER[kind]
+    n, qd_score = len(pop), pop.meta["qd_score"]
+    rows = [("number of solutions (elites)", paper["solutions"], n),
+            ("elites with objective 500", "n/a", int(np.sum(pop.objective >= 500))),
+            ("QD score", paper["qd_score"], round(qd_score)),
+            ("QD score / elite (a mean return is at most 500)",
+             round(paper["qd_score"] / paper["solutions"], 1), round(qd_score / max(n, 1), 1))]
+    lines = [f"{'':50s} {'paper':>10s} {'ours':>10s}"]
+    lines += [f"{name:50s} {p!s:>10s} {o!s:>10s}" for name, p, o in rows]
+    return "\n".join(lines)

@@ -1,0 +1,196 @@
+"""Run the paper's notebooks in order with papermill.
+
+    python -m sigqd_utils.pipeline --profile quick [--only 02_me_last] [--force]
+
+Each step is a notebook of ``notebooks/``, executed on the project's Jupyter
+kernel with the parameters of ``params/<profile>.yaml``; the executed copy goes
+to ``data/<profile>/executed/``. A step is skipped when its inputs (notebook,
+parameters, ``sigqd_utils`` source, the outputs of the steps it reads) hash
+to what its stamp in ``data/<profile>/stamps/`` recorded and its outputs are
+still there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+from tqdm.auto import tqdm
+
+from .provenance import ROOT, file_hash, write_json
+
+NOTEBOOKS = ROOT / "notebooks"
+PARAMS = ROOT / "params"
+KERNEL = "sigqd"
+
+
+@dataclass(frozen=True)
+class Step:
+    name: str
+    outputs: tuple[str, ...]  # relative to data_dir, or "figures/<name>" for figures_dir
+    reads: tuple[str, ...] = ()  # earlier steps whose outputs this one reads
+
+
+STEPS = (
+    Step("01_signature_demo", ("fig1_signatures.npz", "figures/fig1_signatures.png",
+                               "figures/fig1_signatures.pdf")),
+    Step("02_me_last", ("me_last.npz", "me_last.json", "me_last_history.csv")),
+    Step("03_cvt_sig", ("cvt_sig.npz", "cvt_sig.json", "cvt_sig_history.csv",
+                        "cvt_centroids.npy")),
+    Step("04_rl_baselines", ("rl_all.npz", "rl_all.json")),
+    Step("05_robustness", ("profiles.npz", "figures/fig2_robustness_me_last.png",
+                           "figures/fig2_robustness_cvt_sig.png",
+                           "figures/fig2_robustness_rl_all.png"),
+         reads=("02_me_last", "03_cvt_sig", "04_rl_baselines")),
+    Step("06_table1", ("table1.csv", "table1.md"),
+         reads=("02_me_last", "03_cvt_sig", "05_robustness")),
+)
+STEP_NAMES = tuple(s.name for s in STEPS)
+
+
+class PipelineError(Exception):
+    """A message for the user; printed without a traceback."""
+
+
+def profiles() -> list[str]:
+    return sorted(p.stem for p in PARAMS.glob("*.yaml"))
+
+
+def load_profile(profile: str) -> dict:
+    path = PARAMS / f"{profile}.yaml"
+    if not path.exists():
+        raise PipelineError(f"unknown profile {profile!r}; valid profiles: "
+                            f"{', '.join(profiles())} (files in params/)")
+    with open(path) as f:
+        cfg = yaml.safe_load(f) or {}
+    unknown = set(cfg.get("notebooks", {})) - set(STEP_NAMES)
+    if unknown:
+        raise PipelineError(f"{path}: unknown notebooks {sorted(unknown)}; "
+                            f"valid: {', '.join(STEP_NAMES)}")
+    return cfg
+
+
+def step_parameters(cfg: dict, step: str, profile: str, data_dir: Path,
+                    figures_dir: Path) -> dict:
+    """What papermill injects: common settings, then the notebook's own, then paths."""
+    params = dict(cfg.get("common", {}))
+    params.update((cfg.get("notebooks", {}) or {}).get(step, {}) or {})
+    params.update(profile=profile, data_dir=str(data_dir), figures_dir=str(figures_dir))
+    return params
+
+
+def output_path(out: str, data_dir: Path, figures_dir: Path) -> Path:
+    return figures_dir / out[len("figures/"):] if out.startswith("figures/") else data_dir / out
+
+
+def dirs_for(profile: str, cfg: dict) -> tuple[Path, Path]:
+    data_dir = ROOT / "data" / profile
+    figures_dir = ROOT / cfg.get("figures_dir", f"data/{profile}/figures")
+    return data_dir, figures_dir
+
+
+def input_hash(step: Step, params: dict, stamps_dir: Path) -> str:
+    h = hashlib.sha256()
+    h.update(file_hash(NOTEBOOKS / f"{step.name}.ipynb", ROOT / "sigqd_utils").encode())
+    h.update(json.dumps(params, sort_keys=True, default=str).encode())
+    for upstream in step.reads:
+        stamp = read_stamp(stamps_dir / f"{upstream}.json")
+        if stamp is None:
+            raise PipelineError(f"step {step.name} reads the outputs of {upstream}, which has "
+                                f"not run for this profile: run it first (drop --only)")
+        h.update(stamp["output_hash"].encode())
+    return h.hexdigest()
+
+
+def read_stamp(path: Path) -> dict | None:
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
+def execute(step: Step, params: dict, executed: Path, cwd: Path) -> None:
+    import papermill as pm
+    from jupyter_client.kernelspec import KernelSpecManager, NoSuchKernel
+    try:
+        KernelSpecManager().get_kernel_spec(KERNEL)
+    except NoSuchKernel:
+        raise PipelineError(f"Jupyter kernel {KERNEL!r} is not installed: run `make venv` "
+                            f"(it registers the kernel of .venv)") from None
+    try:
+        pm.execute_notebook(str(NOTEBOOKS / f"{step.name}.ipynb"), str(executed),
+                            parameters=params, kernel_name=KERNEL, cwd=str(cwd),
+                            progress_bar=False, log_output=False)
+    except pm.PapermillExecutionError as err:
+        raise PipelineError(
+            f"step {step.name} failed: notebooks/{step.name}.ipynb, cell {err.exec_count} "
+            f"raised {err.ename}: {err.evalue}\n  the executed copy with the traceback: "
+            f"{executed}\n  outputs of earlier steps are untouched") from None
+
+
+def run(profile: str, only: str | None = None, force: bool = False) -> list[dict]:
+    cfg = load_profile(profile)
+    os.environ.setdefault("NUMBA_CACHE_DIR", str(ROOT / ".numba_cache"))  # kernels inherit it
+    if only is not None and only not in STEP_NAMES:
+        raise PipelineError(f"unknown step {only!r}; valid steps: {', '.join(STEP_NAMES)}")
+    data_dir, figures_dir = dirs_for(profile, cfg)
+    stamps_dir, executed_dir = data_dir / "stamps", data_dir / "executed"
+    for d in (data_dir, figures_dir, stamps_dir, executed_dir):
+        d.mkdir(parents=True, exist_ok=True)
+    steps = [s for s in STEPS if only in (None, s.name)]
+    report = []
+    bar = tqdm(steps, desc=f"sigqd {profile}", unit="step")
+    for step in bar:
+        bar.set_postfix_str(step.name)
+        params = step_parameters(cfg, step.name, profile, data_dir, figures_dir)
+        digest = input_hash(step, params, stamps_dir)
+        outputs = [output_path(o, data_dir, figures_dir) for o in step.outputs]
+        stamp = read_stamp(stamps_dir / f"{step.name}.json")
+        if (not force and stamp and stamp.get("input_hash") == digest
+                and all(p.exists() for p in outputs)
+                and file_hash(*outputs) == stamp.get("output_hash")):
+            tqdm.write(f"  {step.name:20s} unchanged, skipped (ran in {stamp['seconds']:.1f} s)")
+            report.append(dict(step=step.name, skipped=True, seconds=stamp["seconds"]))
+            continue
+        t0 = time.perf_counter()
+        execute(step, params, executed_dir / f"{step.name}.ipynb", NOTEBOOKS)
+        seconds = time.perf_counter() - t0
+        missing = [str(p) for p in outputs if not p.exists()]
+        if missing:
+            raise PipelineError(f"step {step.name} ran but did not write {missing}")
+        write_json(stamps_dir / f"{step.name}.json",
+                   dict(step=step.name, input_hash=digest, output_hash=file_hash(*outputs),
+                        seconds=seconds, finished=time.strftime("%Y-%m-%d %H:%M:%S"),
+                        parameters=params))
+        tqdm.write(f"  {step.name:20s} done in {seconds:.1f} s")
+        report.append(dict(step=step.name, skipped=False, seconds=seconds))
+    return report
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m sigqd_utils.pipeline",
+                                 description="Run the sigqd notebooks in order with papermill.")
+    ap.add_argument("--profile", default="quick", help=f"one of {', '.join(profiles())}")
+    ap.add_argument("--only", help=f"run one step: {', '.join(STEP_NAMES)}")
+    ap.add_argument("--force", action="store_true", help="rerun even if inputs are unchanged")
+    args = ap.parse_args(argv)
+    try:
+        t0 = time.perf_counter()
+        run(args.profile, args.only, args.force)
+        print(f"profile {args.profile}: finished in {time.perf_counter() - t0:.1f} s")
+    except PipelineError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,115 @@
+"""Figures: signatures (Figure 1), robustness heat maps (Figure 2), archives, QD curves.
+
+Every ``save`` writes a PDF and a PNG of the same figure, atomically.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from .provenance import atomic_write
+from .signature import CHANNELS, level_slices
+
+
+def save(fig, path) -> list[Path]:
+    """Write ``path``.pdf and ``path``.png (path without suffix)."""
+    path = Path(path)
+    out = []
+    for ext in ("pdf", "png"):
+        target = path.with_suffix(f".{ext}")
+        atomic_write(target, lambda tmp, ext=ext: fig.savefig(tmp, format=ext, dpi=150,
+                                                               bbox_inches="tight"))
+        out.append(target)
+    return out
+
+
+def augmented_path(ax, x: np.ndarray):
+    """x (N, 5) time-augmented path: each channel against time."""
+    for c in range(1, x.shape[1]):
+        ax.plot(x[:, 0], x[:, c], label=f"{CHANNELS[c]} − {CHANNELS[c]}₀")
+    ax.set_xlabel("t = k / T")
+    ax.set_ylabel("s_k − s_0")
+    ax.legend(fontsize=8, ncol=2)
+    return ax
+
+
+def signatures(sigs: dict, depth: int, title: str | None = None):
+    """Figure 1: one row per agent ({name: (sig_dim,)}), coefficients by level, symlog."""
+    fig, axes = plt.subplots(len(sigs), 1, figsize=(11, 2.3 * len(sigs)), sharex=True,
+                             sharey=True, squeeze=False)
+    slices = level_slices(depth)
+    colors = plt.cm.viridis(np.linspace(0, 0.85, depth))
+    for ax, (name, sig) in zip(axes[:, 0], sigs.items()):
+        for n, sl in enumerate(slices):
+            idx = np.arange(sl.start, sl.stop)
+            ax.vlines(idx, 0, sig[sl], color=colors[n], lw=0.6,
+                      label=f"level {n + 1}" if ax is axes[0, 0] else None)
+        ax.axhline(0, color="k", lw=0.4)
+        ax.set_yscale("symlog", linthresh=1e-3)
+        ax.set_ylabel(name)
+        ax.set_xlim(-10, slices[-1].stop + 10)
+    axes[0, 0].legend(loc="upper left", ncol=depth, fontsize=8)
+    axes[-1, 0].set_xlabel(f"signature coefficient (levels 1..{depth}, {slices[-1].stop} in all)")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def qd_curves(histories: dict, paper: dict | None = None):
+    """Coverage, QD score and best objective per generation ({name: history dict})."""
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.4))
+    for name, h in histories.items():
+        for ax, key in zip(axes, ("num_elites", "qd_score", "objective_max")):
+            ax.plot(h["generation"], h[key], label=name)
+    for ax, title in zip(axes, ("elites in the result archive", "QD score", "best objective")):
+        ax.set_title(title)
+        ax.set_xlabel("generation")
+    if paper:
+        for ax, key in zip(axes[:2], ("num_elites", "qd_score")):
+            if key in paper:
+                ax.axhline(paper[key], color="gray", ls="--", lw=1, label="paper")
+    axes[0].legend()
+    fig.tight_layout()
+    return fig
+
+
+def descriptor_projection(descriptors: np.ndarray, objective: np.ndarray, title: str):
+    """PCA of high-dimensional descriptors (P, k) onto 2 axes, coloured by objective."""
+    centred = descriptors - descriptors.mean(axis=0)
+    _, s, vt = np.linalg.svd(centred, full_matrices=False)
+    xy = centred @ vt[:2].T
+    explained = s[:2] ** 2 / max((s ** 2).sum(), 1e-300)
+    fig, ax = plt.subplots(figsize=(6, 4.8))
+    sc = ax.scatter(xy[:, 0], xy[:, 1], c=objective, cmap="magma", s=14, vmin=0)
+    fig.colorbar(sc, ax=ax, label="objective")
+    ax.set_xlabel(f"PC 1 ({explained[0]:.0%} of variance)")
+    ax.set_ylabel(f"PC 2 ({explained[1]:.0%} of variance)")
+    ax.set_title(title)
+    fig.tight_layout()
+    return fig
+
+
+def robustness_heatmap(profile: np.ndarray, grid, title: str, ax=None, default=(9.8, 1.0)):
+    """Figure 2: a (n_g, n_l) profile, gravity down, pole length across, colour 0..500."""
+    import seaborn as sns
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(6.4, 5.2))
+    else:
+        fig = ax.figure
+    g, length = grid.gravity_centres, grid.pole_length_centres
+    sns.heatmap(profile, ax=ax, vmin=0, vmax=500, cmap="viridis", square=False,
+                xticklabels=[f"{v:.2g}" for v in length], yticklabels=[f"{v:.3g}" for v in g],
+                cbar_kws={"label": "mean return"})
+    dg = (grid.gravity[1] - grid.gravity[0]) / grid.shape[0]
+    dl = (grid.pole_length[1] - grid.pole_length[0]) / grid.shape[1]
+    ax.plot((default[1] - grid.pole_length[0]) / dl, (default[0] - grid.gravity[0]) / dg,
+            marker="*", color="red", ms=14, mec="white", label="CartPole-v1 (g 9.8, l 1)")
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_xlabel("pole length l (m)")
+    ax.set_ylabel("gravity g (m/s²)")
+    ax.set_title(title)
+    return fig
