@@ -1,6 +1,5 @@
 # paper_fixed_horizon: the paper's settings with every episode stepped 500 times
-# (rewards as gymnasium gives them when `terminated` is ignored). RL-All is taken from
-# the paper profile: RL training does not depend on the protocol.
+# (rewards as gymnasium gives them when `terminated` is ignored).
 common:
   seed: 0
   episode: fixed_horizon
@@ -9,6 +8,3 @@ notebooks:
   01_signature_demo: {generations: 200, rollouts: 10}
   02_me_last: {generations: 3000, checkpoint_every: 250}
   03_cvt_sig: {generations: 3000, checkpoint_every: 250, cvt_samples: 100000}
-  04_rl_baselines: {agents_per_method: 12, timestep_cap: 500000, chunk_timesteps: 10000, solve_episodes: 100, reuse_profile: paper}
-  05_robustness: {rollouts: 10, grid_shape: [20, 20]}
-  06_table1: {}

@@ -7,6 +7,3 @@ notebooks:
   01_signature_demo: {generations: 4, rollouts: 2}
   02_me_last: {generations: 12, checkpoint_every: 5}
   03_cvt_sig: {generations: 12, checkpoint_every: 5, cvt_samples: 2000}
-  04_rl_baselines: {agents_per_method: 1, timestep_cap: 2000, chunk_timesteps: 1000, solve_episodes: 10}
-  05_robustness: {rollouts: 2, grid_shape: [4, 4]}
-  06_table1: {}

@@ -29,6 +29,7 @@ from .provenance import ROOT, file_hash, write_json
 NOTEBOOKS = ROOT / "notebooks"
 PARAMS = ROOT / "params"
 KERNEL = "sigqd"
+SOURCE = ROOT / "sigqd_utils"
 
 
 @dataclass(frozen=True)
@@ -44,13 +45,7 @@ STEPS = (
     Step("02_me_last", ("me_last.npz", "me_last.json", "me_last_history.csv")),
     Step("03_cvt_sig", ("cvt_sig.npz", "cvt_sig.json", "cvt_sig_history.csv",
                         "cvt_centroids.npy")),
-    Step("04_rl_baselines", ("rl_all.npz", "rl_all.json")),
-    Step("05_robustness", ("profiles.npz", "figures/fig2_robustness_me_last.png",
-                           "figures/fig2_robustness_cvt_sig.png",
-                           "figures/fig2_robustness_rl_all.png"),
-         reads=("02_me_last", "03_cvt_sig", "04_rl_baselines")),
-    Step("06_table1", ("table1.csv", "table1.md"),
-         reads=("02_me_last", "03_cvt_sig", "05_robustness")),
+    # 04_rl_baselines, 05_robustness and 06_table1 plug in here (issues 5 and 6).
 )
 STEP_NAMES = tuple(s.name for s in STEPS)
 
@@ -98,7 +93,7 @@ def dirs_for(profile: str, cfg: dict) -> tuple[Path, Path]:
 
 def input_hash(step: Step, params: dict, stamps_dir: Path) -> str:
     h = hashlib.sha256()
-    h.update(file_hash(NOTEBOOKS / f"{step.name}.ipynb", ROOT / "sigqd_utils").encode())
+    h.update(file_hash(NOTEBOOKS / f"{step.name}.ipynb", SOURCE).encode())
     h.update(json.dumps(params, sort_keys=True, default=str).encode())
     for upstream in step.reads:
         stamp = read_stamp(stamps_dir / f"{upstream}.json")

@@ -1,0 +1,62 @@
+"""Each notebook through papermill on the smoke profile, into a temporary folder."""
+
+import json
+
+import numpy as np
+import papermill as pm
+import pytest
+import yaml
+
+from sigqd_utils import pipeline
+from sigqd_utils.population import Population
+from sigqd_utils.qd import load_history
+
+SMOKE = yaml.safe_load(open(pipeline.PARAMS / "smoke.yaml"))
+
+
+@pytest.fixture(scope="module")
+def out(tmp_path_factory):
+    return tmp_path_factory.mktemp("smoke")
+
+
+def execute(step, out):
+    params = pipeline.step_parameters(SMOKE, step, "smoke", out, out / "figures")
+    pm.execute_notebook(str(pipeline.NOTEBOOKS / f"{step}.ipynb"), str(out / f"{step}.ipynb"),
+                        parameters=params, kernel_name=pipeline.KERNEL,
+                        cwd=str(pipeline.NOTEBOOKS), progress_bar=False)
+    return params
+
+
+def test_01_signature_demo(out):
+    execute("01_signature_demo", out)
+    for ext in ("pdf", "png"):
+        assert (out / "figures" / f"fig1_signatures.{ext}").stat().st_size > 10_000
+    with np.load(out / "fig1_signatures.npz") as z:
+        sig = z["expected_signature"]
+        assert sig.shape == (3, 3905) and z["params"].shape == (3, 386)
+        assert np.allclose(sig[:, 0], 1) and np.allclose(sig[:, 5], 0.5)
+        assert ((z["returns"] >= 1) & (z["returns"] <= 500)).all()
+
+
+def test_02_me_last(out):
+    params = execute("02_me_last", out)
+    pop = Population.load(out / "me_last")
+    assert pop.descriptors.shape == (len(pop), 2) and len(pop) > 0
+    assert pop.meta["generations"] == params["generations"]
+    assert len(load_history(out / "me_last_history.csv")["generation"]) == params["generations"]
+    assert (out / "figures" / "me_last_archive.png").exists()
+
+
+def test_03_cvt_sig(out):
+    execute("03_cvt_sig", out)
+    pop = Population.load(out / "cvt_sig")
+    assert pop.descriptors.shape == (len(pop), 155)
+    assert np.load(out / "cvt_centroids.npy").shape == (625, 155)
+    assert (out / "figures" / "cvt_sig_descriptors.png").exists()
+
+
+def test_notebooks_are_committed_without_outputs():
+    for nb in pipeline.NOTEBOOKS.glob("*.ipynb"):
+        cells = json.loads(nb.read_text())["cells"]
+        assert all(not c.get("outputs") for c in cells if c["cell_type"] == "code"), nb.name
+        assert any("parameters" in c.get("metadata", {}).get("tags", []) for c in cells), nb.name

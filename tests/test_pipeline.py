@@ -1,0 +1,61 @@
+"""The papermill runner: clear errors, stamps, skipping unchanged steps."""
+
+import pytest
+
+from sigqd_utils import pipeline
+
+
+def test_unknown_profile_lists_valid_ones(capsys):
+    assert pipeline.main(["--profile", "nope"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown profile 'nope'" in err and "smoke" in err and "Traceback" not in err
+
+
+def test_unknown_step_lists_valid_ones(capsys):
+    assert pipeline.main(["--profile", "smoke", "--only", "07_x"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown step '07_x'" in err and "01_signature_demo" in err
+
+
+def test_profiles_exist():
+    assert {"smoke", "quick", "paper", "paper_fixed_horizon"} <= set(pipeline.profiles())
+
+
+@pytest.fixture
+def sandbox(tmp_path, monkeypatch):
+    """A pipeline over a copy of one notebook, writing under tmp_path."""
+    nb = tmp_path / "notebooks"
+    nb.mkdir()
+    (nb / "01_signature_demo.ipynb").write_bytes(
+        (pipeline.NOTEBOOKS / "01_signature_demo.ipynb").read_bytes())
+    params = tmp_path / "params"
+    params.mkdir()
+    (params / "t.yaml").write_text(
+        "common: {seed: 0}\nnotebooks:\n  01_signature_demo: {generations: 2, rollouts: 2}\n")
+    monkeypatch.setattr(pipeline, "NOTEBOOKS", nb)
+    monkeypatch.setattr(pipeline, "PARAMS", params)
+    monkeypatch.setattr(pipeline, "ROOT", tmp_path)
+    monkeypatch.setattr(pipeline, "STEPS", pipeline.STEPS[:1])
+    monkeypatch.setattr(pipeline, "STEP_NAMES", pipeline.STEP_NAMES[:1])
+    return tmp_path
+
+
+def test_second_run_skips_and_force_reruns(sandbox):
+    first = pipeline.run("t")
+    assert not first[0]["skipped"]
+    assert (sandbox / "data/t/stamps/01_signature_demo.json").exists()
+    assert (sandbox / "data/t/executed/01_signature_demo.ipynb").exists()
+    assert pipeline.run("t")[0]["skipped"]
+    assert not pipeline.run("t", force=True)[0]["skipped"]
+    (sandbox / "params/t.yaml").write_text(
+        "common: {seed: 1}\nnotebooks:\n  01_signature_demo: {generations: 2, rollouts: 2}\n")
+    assert not pipeline.run("t")[0]["skipped"]  # parameters changed
+
+
+def test_failing_notebook_names_cell_and_error(sandbox, capsys):
+    (sandbox / "params/t.yaml").write_text(
+        "common: {seed: 0}\nnotebooks:\n  01_signature_demo: {generations: 0}\n")
+    assert pipeline.main(["--profile", "t"]) == 2
+    err = capsys.readouterr().err
+    assert "01_signature_demo" in err and "cell" in err and "ValueError" in err
+    assert "generations" in err

@@ -1,0 +1,109 @@
+"""ME-Last and CVT-Sig on smoke settings: shapes, bounds, resume, determinism, bad input."""
+
+import numpy as np
+import pytest
+
+from sigqd_utils import qd
+from sigqd_utils.population import Population
+
+ME = qd.QDConfig(kind="me_last", generations=8, checkpoint_every=3, seed=3)
+CVT = qd.QDConfig(kind="cvt_sig", generations=6, checkpoint_every=2, seed=3, cvt_samples=2000)
+
+
+@pytest.fixture(scope="module")
+def centroids(tmp_path_factory):
+    path = tmp_path_factory.mktemp("cvt") / "cvt_centroids.npy"
+    c = qd.cvt_centroids(CVT, path, progress=False)
+    assert path.exists() and np.array_equal(np.load(path), c)  # built once, then reused
+    assert np.array_equal(qd.cvt_centroids(CVT, path), c)
+    return c
+
+
+def same_population(a: Population, b: Population):
+    order_a, order_b = np.lexsort(a.descriptors.T), np.lexsort(b.descriptors.T)
+    assert np.array_equal(a.params[order_a], b.params[order_b])
+    assert np.array_equal(a.objective[order_a], b.objective[order_b])
+
+
+def test_me_last_population(tmp_path):
+    pop = qd.run(ME, tmp_path, progress=False)
+    assert 0 < len(pop) <= 625 and pop.params.shape == (len(pop), 386)
+    assert pop.descriptors.shape == (len(pop), 2)
+    assert (np.abs(pop.descriptors[:, 0]) <= 2.4 + 0.1).all()  # terminate: ends near bounds
+    assert (np.abs(pop.descriptors[:, 1]) <= 0.21 + 0.05).all()
+    assert ((pop.objective >= 1) & (pop.objective <= 500)).all()
+    assert set(pop.labels) == {"ME-Last"} and pop.meta["seed"] == 3
+    loaded = Population.load(tmp_path / "me_last")
+    same_population(pop, loaded)
+    hist = qd.load_history(tmp_path / "me_last_history.csv")
+    assert len(hist["generation"]) == 8 and hist["num_elites"][-1] == len(pop)
+    assert not (tmp_path / "me_last_checkpoint.pkl").exists()
+
+
+def test_cvt_sig_population(tmp_path, centroids):
+    pop = qd.run(CVT, tmp_path, centroids=centroids, progress=False)
+    assert pop.descriptors.shape == (len(pop), 155)
+    assert np.allclose(pop.descriptors[:, 0], 1) and np.allclose(pop.descriptors[:, 5], 0.5)
+    assert np.allclose(pop.descriptors[:, 30], 1 / 6)
+    assert pop.meta["qd_score"] == pytest.approx(pop.objective.sum())
+
+
+@pytest.mark.parametrize("config", [ME, CVT], ids=["me_last", "cvt_sig"])
+def test_resume_after_kill_equals_uninterrupted(tmp_path, centroids, config):
+    whole = qd.run(config, tmp_path / "whole", centroids=centroids, progress=False)
+    killed = tmp_path / "killed"
+    stop = config.checkpoint_every + 1  # killed after a checkpoint, with work lost
+    qd.run(config, killed, centroids=centroids, progress=False, stop_after=stop)
+    assert (killed / f"{config.kind}_checkpoint.pkl").exists()
+    resumed = qd.run(config, killed, centroids=centroids, progress=False)
+    same_population(whole, resumed)
+
+
+def test_same_seed_same_archive(tmp_path):
+    a = qd.run(ME, tmp_path / "a", progress=False)
+    b = qd.run(ME, tmp_path / "b", progress=False)
+    same_population(a, b)
+    c = qd.run(qd.QDConfig(kind="me_last", generations=8, seed=4), tmp_path / "c", progress=False)
+    assert not np.array_equal(np.sort(a.objective), np.sort(c.objective)) or \
+        not np.array_equal(np.sort(a.descriptors, 0), np.sort(c.descriptors, 0))
+
+
+def test_fixed_horizon_and_sum_objective(tmp_path):
+    config = qd.QDConfig(kind="me_last", generations=4, episode="fixed_horizon", objective="sum")
+    pop = qd.run(config, tmp_path, progress=False)
+    assert (pop.objective <= 1500).all() and pop.meta["parameters"]["episode"] == "fixed_horizon"
+
+
+def test_train_one_improves():
+    kept = qd.train_one(6, snapshots=(0, 6), seed=0, progress=False)
+    assert set(kept) == {0, 6} and not np.array_equal(kept[0], kept[6])
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(kind="grid"), "archive kind"),
+    (dict(generations=0), "generations"),
+    (dict(objective="median"), "objective"),
+    (dict(episode="forever"), "episode"),
+    (dict(sigma=0), "sigma"),
+])
+def test_bad_config(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        qd.QDConfig(**kwargs)
+
+
+def test_bad_centroid_file(tmp_path):
+    path = tmp_path / "cvt_centroids.npy"
+    np.save(path, np.zeros((10, 3)))
+    with pytest.raises(ValueError, match="shape"):
+        qd.cvt_centroids(CVT, path)
+    with pytest.raises(ValueError, match="centroids"):
+        qd.make_scheduler(CVT, np.zeros((10, 3)))
+
+
+def test_corrupt_population(tmp_path):
+    (tmp_path / "x.npz").write_bytes(b"not a zip")
+    (tmp_path / "x.json").write_text("{}")
+    with pytest.raises(ValueError, match="corrupt"):
+        Population.load(tmp_path / "x")
+    with pytest.raises(ValueError, match="missing"):
+        Population.load(tmp_path / "y")

@@ -1,0 +1,89 @@
+"""Signatures against an independent reference: Chen's identity in numpy."""
+
+import math
+
+import numpy as np
+import pytest
+
+from sigqd_utils.policy import MLP
+from sigqd_utils.rollout import rollout
+from sigqd_utils.signature import expected_signature, labels, sig_dim, signature
+
+
+def tensor_product(a, b, depth, d):
+    """Truncated tensor-algebra product of two group-likes given as level lists (level 0 = 1)."""
+    out = [np.zeros((d,) * n) for n in range(depth + 1)]
+    out[0] = np.array(1.0)
+    for n in range(1, depth + 1):
+        for k in range(n + 1):
+            out[n] = out[n] + np.multiply.outer(a[k], b[n - k])
+    return out
+
+
+def reference_signature(x, depth):
+    """Signature of a piecewise linear path x (N, d): Chen's product of segment exponentials,
+    each segment's level n being delta^(x n) / n!."""
+    d = x.shape[1]
+    sig = [np.array(1.0)] + [np.zeros((d,) * n) for n in range(1, depth + 1)]
+    for delta in np.diff(x, axis=0):
+        seg = [np.array(1.0)] + [_power(delta, n) / math.factorial(n) for n in range(1, depth + 1)]
+        sig = tensor_product(sig, seg, depth, d)
+    return np.concatenate([s.ravel() for s in sig[1:]])
+
+
+def _power(v, n):
+    out = v
+    for _ in range(n - 1):
+        out = np.multiply.outer(out, v)
+    return out
+
+
+@pytest.fixture(scope="module")
+def rollouts():
+    rng = np.random.default_rng(0)
+    params = rng.normal(0, 0.4, (3, MLP().n_params))
+    return rollout(MLP(), params, rollouts=2, seed=1, keep_paths=True)
+
+
+@pytest.mark.parametrize("depth", [3, 5])
+def test_matches_chen_reference(rollouts, depth):
+    paths, lengths = rollouts.paths[:, 0], rollouts.lengths[:, 0]
+    sig = signature(paths, lengths, depth)
+    assert sig.shape == (3, 2, sig_dim(5, depth))
+    for p in range(3):
+        for r in range(2):
+            T = lengths[p, r]
+            s = paths[p, r, :T + 1]
+            x = np.column_stack([np.arange(T + 1) / T, s - s[0]])  # (k/T, s_k - s_0)
+            assert np.allclose(sig[p, r], reference_signature(x, depth), rtol=1e-9, atol=1e-12)
+
+
+def test_padding_leaves_signature_unchanged(rollouts):
+    paths, lengths = rollouts.paths[:, 0], rollouts.lengths[:, 0]
+    full = signature(paths, lengths, 3)
+    for p in range(3):
+        T = lengths[p, 0]
+        trimmed = signature(paths[p, :1, :T + 1], lengths[p, :1], 3)
+        assert np.allclose(full[p, 0], trimmed[0], rtol=1e-12, atol=1e-14)
+
+
+def test_time_words_and_sizes(rollouts):
+    sig = signature(rollouts.paths[:, 0], rollouts.lengths[:, 0], 3)
+    assert np.allclose(sig[..., 0], 1) and np.allclose(sig[..., 5], 0.5)
+    assert np.allclose(sig[..., 30], 1 / 6)
+    assert sig_dim(5, 3) == 155 and sig_dim(5, 5) == 3905
+    words = labels(3)
+    assert len(words) == 155 and words[0] == "(t)" and words[-1] == "(θ̇, θ̇, θ̇)"
+    exp = expected_signature(rollouts.paths[:, 0], rollouts.lengths[:, 0], 3)
+    assert np.allclose(exp, sig.mean(axis=1))
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda p, n: signature(p, n, 0), "depth"),
+    (lambda p, n: signature(p, n + 600, 3), "lengths"),
+    (lambda p, n: signature(p[..., :3], n, 3), "paths"),
+    (lambda p, n: signature(p, n[:, :1], 3), "lengths"),
+])
+def test_bad_input(rollouts, call, match):
+    with pytest.raises(ValueError, match=match):
+        call(rollouts.paths[:, 0], rollouts.lengths[:, 0])
