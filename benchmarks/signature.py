@@ -1,0 +1,87 @@
+"""Signature cost per CVT-Sig generation, and the split of a QD generation.
+
+    python benchmarks/signature.py [--generations 200]
+
+(1) iisignature's own batch throughput on 501-point depth-3 paths vs
+sigqd_utils.signature on a real training batch (30 agents x 3 rollouts, trimmed
+to the longest episode); (2) for ME-Last and CVT-Sig, the time per generation in
+rollouts, signatures and pyribs (ask + tell), measured on a short run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import iisignature
+import numpy as np
+
+from sigqd_utils import qd
+from sigqd_utils.rollout import rollout
+from sigqd_utils.policy import MLP
+from sigqd_utils.signature import augment, signature
+
+
+def per_call(fn, repeat=20):
+    fn()
+    t0 = time.perf_counter()
+    for _ in range(repeat):
+        fn()
+    return (time.perf_counter() - t0) / repeat
+
+
+def generation_split(kind, generations):
+    config = qd.QDConfig(kind=kind, generations=generations, cvt_samples=20000)
+    centroids = qd.cvt_centroids(config, progress=False) if kind == "cvt_sig" else None
+    sched = qd.make_scheduler(config, centroids)
+    mlp = MLP()
+    t = dict(rollouts=0.0, signatures=0.0, pyribs=0.0)
+    for g in range(generations):
+        t0 = time.perf_counter()
+        sols = sched.ask()
+        t1 = time.perf_counter()
+        out = rollout(mlp, sols, rollouts=3, seed=qd.generation_seed(0, g), keep_paths=True)
+        t2 = time.perf_counter()
+        if kind == "cvt_sig":
+            meas = signature(out.paths[:, 0], out.lengths[:, 0], 3).mean(1)
+        else:
+            meas = out.paths[:, 0, :, -1][..., [0, 2]].mean(1)
+        t3 = time.perf_counter()
+        sched.tell(out.returns[:, 0].mean(1), meas)
+        t4 = time.perf_counter()
+        if g >= 5:  # skip compilation
+            t["pyribs"] += (t1 - t0) + (t4 - t3)
+            t["rollouts"] += t2 - t1
+            t["signatures"] += t3 - t2
+    n = generations - 5
+    return {k: v / n * 1e3 for k, v in t.items()}, out.lengths.mean()
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--generations", type=int, default=200)
+    args = ap.parse_args()
+    rng = np.random.default_rng(0)
+    x = np.cumsum(rng.normal(0, 0.01, (90, 501, 5)), axis=1)
+    base = per_call(lambda: iisignature.sig(x, 3)) / 90
+    mlp = MLP()
+    params = rng.normal(0, 0.3, (30, mlp.n_params))
+    out = rollout(mlp, params, rollouts=3, keep_paths=True)
+    ours = per_call(lambda: signature(out.paths[:, 0], out.lengths[:, 0], 3)) / 90
+    full = per_call(lambda: iisignature.sig(augment(out.paths[:, 0], out.lengths[:, 0]), 3)) / 90
+    print(f"{'signature, depth 3, per path':60s} {'us':>8s}")
+    print(f"{'iisignature.sig on 501-point paths (batch of 90)':60s} {base * 1e6:8.1f}")
+    print(f"{'augment + iisignature on the padded 501 points':60s} {full * 1e6:8.1f}")
+    print(f"{'sigqd signature(), trimmed to the longest episode':60s} {ours * 1e6:8.1f}"
+          f"   (episodes of mean length {out.lengths.mean():.0f})")
+    print()
+    print(f"{'QD generation (30 offspring x 3 rollouts), ms':40s} {'rollouts':>9s} "
+          f"{'signatures':>10s} {'pyribs':>8s} {'total':>8s}")
+    for kind in ("me_last", "cvt_sig"):
+        t, mean_len = generation_split(kind, args.generations)
+        print(f"{kind + f' (first {args.generations} gens)':40s} {t['rollouts']:9.2f} "
+              f"{t['signatures']:10.2f} {t['pyribs']:8.2f} {sum(t.values()):8.2f}")
+
+
+if __name__ == "__main__":
+    main()
