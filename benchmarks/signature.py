@@ -42,10 +42,7 @@ def generation_split(kind, generations):
         t1 = time.perf_counter()
         out = rollout(mlp, sols, rollouts=3, seed=qd.generation_seed(0, g), keep_paths=True)
         t2 = time.perf_counter()
-        if kind == "cvt_sig":
-            meas = signature(out.paths[:, 0], out.lengths[:, 0], 3).mean(1)
-        else:
-            meas = out.paths[:, 0, :, -1][..., [0, 2]].mean(1)
+        meas = qd.descriptors(config, out)
         t3 = time.perf_counter()
         sched.tell(out.returns[:, 0].mean(1), meas)
         t4 = time.perf_counter()
@@ -54,7 +51,7 @@ def generation_split(kind, generations):
             t["rollouts"] += t2 - t1
             t["signatures"] += t3 - t2
     n = generations - 5
-    return {k: v / n * 1e3 for k, v in t.items()}, out.lengths.mean()
+    return {k: v / n * 1e3 for k, v in t.items()}
 
 
 def main():
@@ -78,7 +75,7 @@ def main():
     print(f"{'QD generation (30 offspring x 3 rollouts), ms':40s} {'rollouts':>9s} "
           f"{'signatures':>10s} {'pyribs':>8s} {'total':>8s}")
     for kind in ("me_last", "cvt_sig"):
-        t, mean_len = generation_split(kind, args.generations)
+        t = generation_split(kind, args.generations)
         print(f"{kind + f' (first {args.generations} gens)':40s} {t['rollouts']:9.2f} "
               f"{t['signatures']:10.2f} {t['pyribs']:8.2f} {sum(t.values()):8.2f}")
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .policy import MLP, check_activation
-from .provenance import atomic_write, write_json
+from .provenance import write_json, write_npz
 
 
 @dataclass
@@ -42,7 +42,8 @@ class Population:
         self.hidden = tuple(int(h) for h in self.hidden)
         for a in set(self.activation.tolist()):
             check_activation(a)
-        MLP(hidden=self.hidden).check_params(self.params) if n > 0 else None
+        if n > 0:
+            MLP(hidden=self.hidden).check_params(self.params)
         for name in ("activation", "labels", "objective"):
             if getattr(self, name).shape != (n,):
                 raise ValueError(f"Population.{name} must have shape ({n},), "
@@ -61,14 +62,9 @@ class Population:
 
     def save(self, path) -> None:
         path = Path(path)
-        arrays = dict(params=self.params, activation=self.activation, labels=self.labels,
-                      objective=self.objective, descriptors=self.descriptors,
-                      hidden=np.array(self.hidden, dtype=np.int64))
-
-        def write(tmp):
-            with open(tmp, "wb") as f:
-                np.savez(f, allow_pickle=False, **arrays)
-        atomic_write(path.with_suffix(".npz"), write)
+        write_npz(path.with_suffix(".npz"), params=self.params, activation=self.activation,
+                  labels=self.labels, objective=self.objective, descriptors=self.descriptors,
+                  hidden=np.array(self.hidden, dtype=np.int64))
         write_json(path.with_suffix(".json"), self.meta)
 
     @classmethod

@@ -11,6 +11,8 @@ import tempfile
 from importlib import metadata
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("numpy", "numba", "gymnasium", "ribs", "iisignature", "stable_baselines3",
             "sb3_contrib", "torch", "papermill")
@@ -37,6 +39,22 @@ def write_json(path, obj) -> Path:
         with open(tmp, "w") as f:
             json.dump(obj, f, indent=2, sort_keys=True, default=_jsonable)
             f.write("\n")
+    return atomic_write(path, write)
+
+
+def write_npz(path, **arrays) -> Path:
+    """Arrays to ``path`` (.npz), loadable with allow_pickle=False, atomically."""
+    def write(tmp):
+        with open(tmp, "wb") as f:
+            np.savez(f, allow_pickle=False, **arrays)
+    return atomic_write(path, write)
+
+
+def write_npy(path, array) -> Path:
+    """One array to ``path`` (.npy), atomically."""
+    def write(tmp):
+        with open(tmp, "wb") as f:
+            np.save(f, array, allow_pickle=False)
     return atomic_write(path, write)
 
 

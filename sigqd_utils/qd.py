@@ -28,7 +28,7 @@ from tqdm.auto import tqdm
 
 from .policy import MLP
 from .population import Population
-from .provenance import atomic_write, git_revision, versions, write_pickle
+from .provenance import atomic_write, git_revision, versions, write_npy, write_pickle
 from .rollout import check_episode, rollout
 from .signature import check_depth, sig_dim, signature
 
@@ -111,7 +111,7 @@ def cvt_centroids(config: QDConfig, path=None, progress: bool = True) -> np.ndar
     c, _ = k_means_centroids(centroids=config.centroids, ranges=[config.cvt_range] * shape[1],
                              samples=config.cvt_samples, seed=config.seed)
     if path is not None:
-        atomic_write(path, lambda tmp: np.save(open(tmp, "wb"), c))
+        write_npy(path, c)
     return c
 
 
@@ -147,11 +147,15 @@ def evaluate(config: QDConfig, solutions: np.ndarray, seed: int):
                   seed=seed, keep_paths=True, episode=config.episode)
     returns = out.returns[:, 0]  # (B, R)
     objective = returns.mean(1) if config.objective == "mean" else returns.sum(1)
+    return objective, descriptors(config, out)
+
+
+def descriptors(config: QDConfig, out) -> np.ndarray:
+    """Rollouts of B agents on one cell (with paths) -> (B, measure_dim) descriptors:
+    mean final (x, theta) for ME-Last, mean signature for CVT-Sig."""
     if config.kind == "me_last":  # paths are padded with s_T: the last point is s_T
-        measures = out.paths[:, 0, :, -1][..., [0, 2]].mean(axis=1)
-    else:
-        measures = signature(out.paths[:, 0], out.lengths[:, 0], config.depth).mean(axis=1)
-    return objective, measures
+        return out.paths[:, 0, :, -1][..., [0, 2]].mean(axis=1)
+    return signature(out.paths[:, 0], out.lengths[:, 0], config.depth).mean(axis=1)
 
 
 @dataclass
