@@ -1,4 +1,4 @@
-# sigqd: make test | make reproduce [PROFILE=quick] | make bench | make lab
+# sigqd: make test | make reproduce [PROFILE=quick] [SCHEDULER=tcp://HOST:8786] | make bench | make lab
 PROFILE ?= paper
 PYTHON ?= python3.11
 VENV := .venv
@@ -32,7 +32,7 @@ test: $(STAMP)
 	$(PY) -m pytest -q tests
 
 reproduce: $(STAMP)
-	$(PY) -m sigqd_utils.pipeline --profile $(PROFILE)
+	$(PY) -m sigqd_utils.pipeline --profile $(PROFILE) $(if $(SCHEDULER),--scheduler $(SCHEDULER))
 
 bench: $(STAMP)
 	$(PY) benchmarks/engine.py

@@ -7,3 +7,7 @@ notebooks:
   01_signature_demo: {generations: 4, rollouts: 2}
   02_me_last: {generations: 12, checkpoint_every: 5}
   03_cvt_sig: {generations: 12, checkpoint_every: 5, cvt_samples: 2000}
+  04_rl_baselines: {agents_per_method: 1, timestep_cap: 1000, chunk_timesteps: 1000,
+                    solve_episodes: 100, require_solved: false}
+  05_robustness: {rollouts: 2, grid_shape: [4, 5]}
+  06_table1: {}

@@ -14,6 +14,8 @@ import math
 import numba
 import numpy as np
 
+from .checks import check_int
+
 GRAVITY = 9.8
 MASSCART = 1.0
 MASSPOLE = 0.1
@@ -52,8 +54,7 @@ def step(state, action, gravity, length, polemass_length):
 
 def episode_seeds(seed: int, shape: tuple[int, ...]) -> np.ndarray:
     """One gymnasium reset seed per episode, (shape) uint64, from the run's ``seed``."""
-    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    seed = check_int("seed", seed, minimum=0)
     n = int(np.prod(shape, dtype=np.int64))
     return np.random.SeedSequence(int(seed)).generate_state(n, dtype=np.uint64).reshape(shape)
 

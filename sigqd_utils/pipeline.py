@@ -1,6 +1,7 @@
 """Run the paper's notebooks in order with papermill.
 
     python -m sigqd_utils.pipeline --profile quick [--only 02_me_last] [--force]
+                                   [--scheduler tcp://HOST:8786]
 
 Each step is a notebook of ``notebooks/``, executed on the project's Jupyter
 kernel with the parameters of ``params/<profile>.yaml``; the executed copy goes
@@ -24,6 +25,7 @@ from pathlib import Path
 import yaml
 from tqdm.auto import tqdm
 
+from .parallel import SCHEDULER_ENV, scheduler_address
 from .provenance import ROOT, file_hash, write_json
 
 NOTEBOOKS = ROOT / "notebooks"
@@ -37,6 +39,7 @@ class Step:
     name: str
     outputs: tuple[str, ...]  # relative to data_dir, or "figures/<name>" for figures_dir
     reads: tuple[str, ...] = ()  # earlier steps whose outputs this one reads
+    compares: tuple[str, ...] = ()  # files of params["compare_profile"] read when present
 
 
 STEPS = (
@@ -45,7 +48,15 @@ STEPS = (
     Step("02_me_last", ("me_last.npz", "me_last.json", "me_last_history.csv")),
     Step("03_cvt_sig", ("cvt_sig.npz", "cvt_sig.json", "cvt_sig_history.csv",
                         "cvt_centroids.npy")),
-    # 04_rl_baselines, 05_robustness and 06_table1 plug in here (issues 5 and 6).
+    Step("04_rl_baselines", ("rl_all.npz", "rl_all.json", "rl_all_agents.csv", "rl_all_models",
+                             "figures/rl_all_training.png")),
+    Step("05_robustness", ("profiles.npz", "profiles.json",
+                           *(f"figures/fig2_robustness_{k}.{ext}"
+                             for k in ("me_last", "cvt_sig", "rl_all") for ext in ("png", "pdf"))),
+         reads=("02_me_last", "03_cvt_sig", "04_rl_baselines")),
+    Step("06_table1", ("table1.csv", "table1.md", "figures/table1.md"),
+         reads=("02_me_last", "03_cvt_sig", "04_rl_baselines", "05_robustness"),
+         compares=("table1.csv",)),
 )
 STEP_NAMES = tuple(s.name for s in STEPS)
 
@@ -101,6 +112,17 @@ def input_hash(step: Step, params: dict, stamps_dir: Path) -> str:
             raise PipelineError(f"step {step.name} reads the outputs of {upstream}, which has "
                                 f"not run for this profile: run it first (drop --only)")
         h.update(stamp["output_hash"].encode())
+    if params.get("reuse_profile"):  # this step copies its outputs from another profile
+        other = params["reuse_profile"]
+        stamp = read_stamp(ROOT / "data" / other / "stamps" / f"{step.name}.json")
+        if stamp is None:
+            raise PipelineError(f"step {step.name} reuses the outputs of profile {other!r}, "
+                                f"which has not run it: run `make reproduce PROFILE={other}` first")
+        h.update(stamp["output_hash"].encode())
+    if params.get("compare_profile"):
+        for name in step.compares:
+            f = ROOT / "data" / params["compare_profile"] / name
+            h.update((file_hash(f) if f.exists() else f"{name} absent").encode())
     return h.hexdigest()
 
 
@@ -131,9 +153,13 @@ def execute(step: Step, params: dict, executed: Path, cwd: Path) -> None:
             f"{executed}\n  outputs of earlier steps are untouched") from None
 
 
-def run(profile: str, only: str | None = None, force: bool = False) -> list[dict]:
+def run(profile: str, only: str | None = None, force: bool = False,
+        scheduler: str | None = None) -> list[dict]:
+    """Run the steps of ``profile`` (or only one); ``scheduler``: a Dask address for 04."""
     cfg = load_profile(profile)
     os.environ.setdefault("NUMBA_CACHE_DIR", str(ROOT / ".numba_cache"))  # kernels inherit it
+    if scheduler:  # the kernels inherit it; results do not depend on it, so not hashed
+        os.environ[SCHEDULER_ENV] = scheduler_address(scheduler)
     if only is not None and only not in STEP_NAMES:
         raise PipelineError(f"unknown step {only!r}; valid steps: {', '.join(STEP_NAMES)}")
     data_dir, figures_dir = dirs_for(profile, cfg)
@@ -176,12 +202,14 @@ def main(argv=None) -> int:
     ap.add_argument("--profile", default="quick", help=f"one of {', '.join(profiles())}")
     ap.add_argument("--only", help=f"run one step: {', '.join(STEP_NAMES)}")
     ap.add_argument("--force", action="store_true", help="rerun even if inputs are unchanged")
+    ap.add_argument("--scheduler", help="train RL-All on the Dask cluster at this address "
+                    f"(tcp://HOST:8786; default ${SCHEDULER_ENV}, else local processes)")
     args = ap.parse_args(argv)
     try:
         t0 = time.perf_counter()
-        run(args.profile, args.only, args.force)
+        run(args.profile, args.only, args.force, args.scheduler)
         print(f"profile {args.profile}: finished in {time.perf_counter() - t0:.1f} s")
-    except PipelineError as err:
+    except (PipelineError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     return 0

@@ -20,8 +20,10 @@ def save(fig, path) -> list[Path]:
     out = []
     for ext in ("pdf", "png"):
         target = path.with_suffix(f".{ext}")
-        atomic_write(target, lambda tmp, ext=ext: fig.savefig(tmp, format=ext, dpi=150,
-                                                               bbox_inches="tight"))
+        # no creation date in the PDF: the same run gives the same file
+        meta = {"CreationDate": None} if ext == "pdf" else None
+        atomic_write(target, lambda tmp, ext=ext, meta=meta: fig.savefig(
+            tmp, format=ext, dpi=150, bbox_inches="tight", metadata=meta))
         out.append(target)
     return out
 
@@ -93,7 +95,8 @@ def descriptor_projection(descriptors: np.ndarray, objective: np.ndarray, title:
     return fig
 
 
-def robustness_heatmap(profile: np.ndarray, grid, title: str, ax=None, default=(9.8, 1.0)):
+def robustness_heatmap(profile: np.ndarray, grid, title: str, ax=None, default=(9.8, 1.0),
+                       cbar: bool = True, ticks: bool = True):
     """Figure 2: a (n_g, n_l) profile, gravity down, pole length across, colour 0..500."""
     import seaborn as sns
     if ax is None:
@@ -101,15 +104,56 @@ def robustness_heatmap(profile: np.ndarray, grid, title: str, ax=None, default=(
     else:
         fig = ax.figure
     g, length = grid.gravity_centres, grid.pole_length_centres
-    sns.heatmap(profile, ax=ax, vmin=0, vmax=500, cmap="viridis", square=False,
-                xticklabels=[f"{v:.2g}" for v in length], yticklabels=[f"{v:.3g}" for v in g],
-                cbar_kws={"label": "mean return"})
+    sns.heatmap(profile, ax=ax, vmin=0, vmax=500, cmap="viridis", square=False, cbar=cbar,
+                xticklabels=[f"{v:.2g}" for v in length] if ticks else False,
+                yticklabels=[f"{v:.3g}" for v in g] if ticks else False,
+                cbar_kws={"label": "mean return"} if cbar else None)
     dg = (grid.gravity[1] - grid.gravity[0]) / grid.shape[0]
     dl = (grid.pole_length[1] - grid.pole_length[0]) / grid.shape[1]
     ax.plot((default[1] - grid.pole_length[0]) / dl, (default[0] - grid.gravity[0]) / dg,
             marker="*", color="red", ms=14, mec="white", label="CartPole-v1 (g 9.8, l 1)")
-    ax.legend(loc="lower right", fontsize=8)
-    ax.set_xlabel("pole length l (m)")
-    ax.set_ylabel("gravity g (m/s²)")
-    ax.set_title(title)
+    if ticks:
+        ax.legend(loc="lower right", fontsize=8)
+        ax.set_xlabel("pole length l (m)")
+        ax.set_ylabel("gravity g (m/s²)")
+    ax.set_title(title, fontsize=10 if ticks else 8)
+    return fig
+
+
+def contributor_profiles(fit: np.ndarray, agents, grid, title: str, labels=None, cols: int = 8):
+    """Small multiples: the profiles fit (P, n_g, n_l) of ``agents``, same axes as Figure 2."""
+    agents = list(agents)
+    rows = -(-len(agents) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(1.6 * cols, 1.5 * rows + 0.6), squeeze=False)
+    for ax in axes.flat[len(agents):]:
+        ax.axis("off")
+    for ax, i in zip(axes.flat, agents):
+        name = f"#{i}" if labels is None else f"{labels[i]} #{i}"
+        robustness_heatmap(fit[i], grid, f"{name}: {fit[i].sum():,.0f}", ax=ax, cbar=False,
+                           ticks=False)
+    fig.suptitle(f"{title}: the {len(agents)} contributing agents (gravity down, pole length "
+                 f"across, 0..500; title: robustness score)", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def rl_training(agents):
+    """Timesteps and seconds to solve per method (one dot per seed; x: unsolved at the cap)."""
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.4))
+    methods = list(dict.fromkeys(agents["method"]))
+    for ax, col, label in zip(axes, ("timesteps", "train_seconds"),
+                              ("timesteps trained", "training time (CPU s)")):
+        for i, m in enumerate(methods):
+            g = agents[agents["method"] == m]
+            jitter = np.linspace(-0.15, 0.15, len(g)) if len(g) > 1 else np.zeros(1)
+            ok = g["solved"].to_numpy(bool)
+            ax.scatter(i + jitter[ok], g[col][ok], s=18, color=f"C{i}", label="solved" * (i == 0))
+            ax.scatter(i + jitter[~ok], g[col][~ok], s=30, color="k", marker="x",
+                       label="unsolved (cap)" * (i == 0))
+        ax.set_xticks(range(len(methods)), methods)
+        ax.set_ylabel(label)
+        ax.set_yscale("log")
+    axes[0].legend(fontsize=8)
+    fig.suptitle("RL-All: training until the deterministic actor solves CartPole-v1")
+    fig.tight_layout()
     return fig

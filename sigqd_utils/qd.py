@@ -26,6 +26,7 @@ from ribs.emitters import GaussianEmitter
 from ribs.schedulers import Scheduler
 from tqdm.auto import tqdm
 
+from .checks import check_int
 from .policy import MLP
 from .population import Population
 from .provenance import atomic_write, git_revision, versions, write_npy, write_pickle
@@ -70,9 +71,7 @@ class QDConfig:
         check_depth(self.depth)
         for name in ("generations", "batch_size", "evaluations", "checkpoint_every",
                      "centroids", "cvt_samples"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+            check_int(name, getattr(self, name))
         if not self.sigma > 0:
             raise ValueError(f"sigma must be > 0, got {self.sigma!r}")
         if not 0 < self.learning_rate <= 1:
@@ -251,9 +250,7 @@ def train_one(generations: int, snapshots=(), seed: int = 0, sigma: float = 0.1,
     Returns {generation: params (n_params,)} of the elite at each of
     ``snapshots`` (generation 0 is x0 = 0, the untrained agent).
     """
-    if isinstance(generations, bool) or not isinstance(generations, (int, np.integer)) \
-            or generations < 1:
-        raise ValueError(f"generations must be an integer >= 1, got {generations!r}")
+    check_int("generations", generations)
     mlp = MLP()
     rng = np.random.SeedSequence(seed).generate_state(2)
     archive = GridArchive(solution_dim=mlp.n_params, dims=(1,), ranges=[(0.0, 1.0)],

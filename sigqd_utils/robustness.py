@@ -9,10 +9,15 @@ its sum over cells and the average reward its mean.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
+from tqdm.auto import tqdm
+
 from .policy import MLP
+from .population import Population
+from .provenance import write_json, write_npz
 from .rollout import Physics, check_episode, rollout
 
 
@@ -51,14 +56,43 @@ class Grid:
 
 
 def profiles(mlp: MLP, params, grid: Grid, rollouts: int = 10, seed: int = 0,
-             episode: str = "terminate") -> np.ndarray:
-    """Mean return of every agent on every cell: params (P, n_params) -> (P, *grid.shape)."""
+             episode: str = "terminate", batch: int | None = None,
+             progress: bool = False) -> np.ndarray:
+    """Mean return of every agent on every cell: params (P, n_params) -> (P, *grid.shape).
+
+    Every agent meets the same seeded starts, so ``batch`` (agents per engine
+    call, default all) only sets how often the progress bar moves.
+    """
     check_episode(episode)
+    if not isinstance(grid, Grid):
+        raise ValueError(f"grid must be a sigqd_utils.robustness.Grid, got {type(grid).__name__}")
     params = np.asarray(params)
     if params.ndim == 2 and params.shape[0] == 0:
         raise ValueError("the population is empty: profiles need at least one agent")
-    out = rollout(mlp, params, grid.physics(), rollouts=rollouts, seed=seed, episode=episode)
-    return out.returns.mean(axis=2).reshape(-1, *grid.shape)
+    params = mlp.check_params(params)
+    physics, n = grid.physics(), params.shape[0]
+    step = n if batch is None else max(1, int(batch))
+    fit = np.empty((n, len(physics)))
+    with tqdm(total=n, desc="profiles", unit="agent", disable=not progress) as bar:
+        for lo in range(0, n, step):
+            out = rollout(mlp, params[lo:lo + step], physics, rollouts=rollouts, seed=seed,
+                          episode=episode)
+            fit[lo:lo + step] = out.returns.mean(axis=2)
+            bar.update(out.returns.shape[0])
+    return fit.reshape(n, *grid.shape)
+
+
+def population_profiles(pop: Population, grid: Grid, rollouts: int = 10, seed: int = 0,
+                        episode: str = "terminate", progress: bool = False) -> np.ndarray:
+    """``profiles`` of a Population that may mix activations: one engine call per
+    activation group (RL-All's ARS agents use ReLU) -> (P, *grid.shape)."""
+    if len(pop) == 0:
+        raise ValueError("the population is empty: profiles need at least one agent")
+    fit = np.empty((len(pop), *grid.shape))
+    for mlp, idx in pop.groups():
+        fit[idx] = profiles(mlp, pop.params[idx], grid, rollouts, seed, episode,
+                            batch=16 if progress else None, progress=progress)
+    return fit
 
 
 def contributing(fit: np.ndarray) -> np.ndarray:
@@ -87,3 +121,26 @@ def summarize(fit) -> dict:
     joint = fit.max(axis=0)
     return {"joint": joint, "robustness_score": float(joint.sum()),
             "average_reward": float(joint.mean()), "contributing": contributing(fit)}
+
+
+def save_profiles(path, fits: dict, grid: Grid, meta: dict) -> None:
+    """``path``.npz ({name: (P, n_g, n_l)} plus the grid) and ``path``.json (meta), atomically."""
+    path = Path(path)
+    write_npz(path.with_suffix(".npz"), **fits, grid_gravity=np.array(grid.gravity),
+              grid_pole_length=np.array(grid.pole_length), grid_shape=np.array(grid.shape))
+    write_json(path.with_suffix(".json"), dict(meta, populations=sorted(fits),
+                                               grid=dict(gravity=grid.gravity,
+                                                         pole_length=grid.pole_length,
+                                                         shape=grid.shape)))
+
+
+def load_profiles(path) -> tuple[dict, Grid]:
+    """Inverse of ``save_profiles``: ({name: (P, n_g, n_l)}, Grid)."""
+    path = Path(path).with_suffix(".npz")
+    if not path.exists():
+        raise ValueError(f"robustness profiles {path} are missing: run 05_robustness first")
+    with np.load(path, allow_pickle=False) as z:
+        grid = Grid(tuple(z["grid_gravity"]), tuple(z["grid_pole_length"]),
+                    tuple(z["grid_shape"]))
+        fits = {k: z[k] for k in z.files if not k.startswith("grid_")}
+    return fits, grid

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from .checks import check_int
 from . import cartpole
 from .policy import MLP, forward_into
 
@@ -150,8 +151,7 @@ def rollout(mlp: MLP, params, physics: Physics | None = None, rollouts: int = 10
     if not isinstance(physics, Physics):
         raise ValueError(f"physics must be a Physics, got {type(physics).__name__}")
     check_episode(episode)
-    if isinstance(rollouts, bool) or not isinstance(rollouts, (int, np.integer)) or rollouts < 1:
-        raise ValueError(f"rollouts must be an integer >= 1, got {rollouts!r}")
+    check_int("rollouts", rollouts)
     n_agents, n_cells = params.shape[0], len(physics)
     seeds = None
     if initial_states is None:

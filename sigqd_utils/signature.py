@@ -15,6 +15,8 @@ import itertools
 import iisignature
 import numpy as np
 
+from .checks import check_int
+
 CHANNELS = ("t", "x", "ẋ", "θ", "θ̇")
 
 
@@ -25,9 +27,7 @@ def sig_dim(channels: int, depth: int) -> int:
 
 
 def check_depth(depth) -> int:
-    if isinstance(depth, bool) or not isinstance(depth, (int, np.integer)) or depth < 1:
-        raise ValueError(f"signature depth must be an integer >= 1, got {depth!r}")
-    return int(depth)
+    return check_int("signature depth", depth)
 
 
 def augment(paths, lengths) -> np.ndarray:

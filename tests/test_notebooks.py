@@ -55,6 +55,42 @@ def test_03_cvt_sig(out):
     assert (out / "figures" / "cvt_sig_descriptors.png").exists()
 
 
+def test_04_rl_baselines(out):
+    params = execute("04_rl_baselines", out)
+    pop = Population.load(out / "rl_all")
+    n = params["agents_per_method"]
+    assert pop.labels.tolist() == [m for m in ("PPO", "A2C", "TRPO", "ARS") for _ in range(n)]
+    assert pop.activation.tolist() == ["tanh"] * 3 * n + ["relu"] * n
+    assert pop.descriptors.shape == (4 * n, 0)
+    assert len(list((out / "rl_all_models").glob("*.zip"))) == 4 * n
+    assert (out / "figures" / "rl_all_training.png").exists()
+
+
+def test_05_robustness(out):
+    params = execute("05_robustness", out)
+    shape = tuple(params["grid_shape"])
+    with np.load(out / "profiles.npz") as z:
+        for key in ("me_last", "cvt_sig", "rl_all"):
+            fit = z[key]
+            assert fit.shape == (len(Population.load(out / key)), *shape)
+            assert ((fit >= 0) & (fit <= 500)).all()
+            for ext in ("pdf", "png"):
+                assert (out / "figures" / f"fig2_robustness_{key}.{ext}").stat().st_size > 5_000
+
+
+def test_06_table1(out):
+    execute("06_table1", out)
+    import pandas as pd
+    t = pd.read_csv(out / "table1.csv")
+    assert list(t.columns) == ["population", "number_of_solutions", "contributing_solutions",
+                               "qd_score", "robustness_score", "average_reward"]
+    assert t["population"].tolist() == ["ME-Last", "CVT-Sig", "RL-All"]
+    assert np.allclose(t["average_reward"] * np.prod(SMOKE["notebooks"]["05_robustness"][
+        "grid_shape"]), t["robustness_score"])
+    text = (out / "table1.md").read_text()
+    assert "| ME-Last | 612 |" in text and "Summary" in text
+
+
 def test_notebooks_are_committed_without_outputs():
     for nb in pipeline.NOTEBOOKS.glob("*.ipynb"):
         cells = json.loads(nb.read_text())["cells"]

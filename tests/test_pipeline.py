@@ -59,3 +59,24 @@ def test_failing_notebook_names_cell_and_error(sandbox, capsys):
     err = capsys.readouterr().err
     assert "01_signature_demo" in err and "cell" in err and "ValueError" in err
     assert "generations" in err
+
+
+def test_reusing_a_profile_that_has_not_run_is_a_clear_error(sandbox):
+    step = pipeline.Step("01_signature_demo", ())
+    with pytest.raises(pipeline.PipelineError, match="make reproduce PROFILE=other"):
+        pipeline.input_hash(step, {"reuse_profile": "other"}, sandbox / "stamps")
+
+
+def test_compared_profile_table_enters_the_hash(sandbox):
+    step = pipeline.Step("01_signature_demo", (), compares=("table1.csv",))
+    params = {"compare_profile": "other"}
+    before = pipeline.input_hash(step, params, sandbox / "stamps")
+    (sandbox / "data/other").mkdir(parents=True)
+    (sandbox / "data/other/table1.csv").write_text("population\n")
+    assert pipeline.input_hash(step, params, sandbox / "stamps") != before
+
+
+def test_bad_scheduler_address_is_one_line(capsys):
+    assert pipeline.main(["--profile", "smoke", "--scheduler", "nohost"]) == 2
+    err = capsys.readouterr().err
+    assert "tcp://HOST:8786" in err and "Traceback" not in err

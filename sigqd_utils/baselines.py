@@ -1,0 +1,314 @@
+"""RL-All: PPO, A2C (stable-baselines3), TRPO and ARS (sb3-contrib) agents.
+
+Each agent is trained with the library's default hyperparameters, except
+``net_arch=[16, 16]``, on CartPole-v1, in chunks. After every chunk its
+deterministic actor is exported to the project's MLP flat layout and checked
+with the engine on ``solve_episodes`` fresh episodes: it *solves* when every
+one returns 500. Training stops when it solves or reaches ``timestep_cap``;
+a seed that reaches the cap is recorded as unsolved and the next seed is
+trained, until ``agents_per_method`` agents of each method solve.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import time
+from concurrent.futures import FIRST_COMPLETED, Executor, wait
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from .checks import check_int
+from . import cartpole
+from .policy import MLP
+from .population import Population
+from .provenance import atomic_write, file_hash, git_revision, versions
+from .rollout import rollout
+
+METHODS = ("PPO", "A2C", "TRPO", "ARS")
+ACTIVATION = {"PPO": "tanh", "A2C": "tanh", "TRPO": "tanh", "ARS": "relu"}
+HIDDEN = (16, 16)
+ENV_ID = "CartPole-v1"
+VALIDATION_EPISODES = 1000  # a last, larger check of every trained agent
+
+
+def check_method(method: str) -> str:
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    return method
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """How one agent is trained: timesteps per chunk, the cap, and the solve check."""
+
+    timestep_cap: int = 500_000
+    chunk_timesteps: int = 10_000
+    solve_episodes: int = 100
+
+    def __post_init__(self):
+        for name in ("timestep_cap", "chunk_timesteps", "solve_episodes"):
+            check_int(name, getattr(self, name))
+
+
+def make_model(method: str, seed: int):
+    """A fresh SB3 / sb3-contrib model: defaults, 16x16 networks, CPU, silent."""
+    return algorithm(method)("MlpPolicy", ENV_ID, seed=int(seed), device="cpu", verbose=0,
+                                policy_kwargs=dict(net_arch=list(HIDDEN)))
+
+
+def export_actor(model) -> tuple[np.ndarray, str]:
+    """The deterministic actor of ``model`` as (params (n_params,) float64, activation).
+
+    PPO / A2C / TRPO: ``mlp_extractor.policy_net`` (Linear, Tanh, Linear, Tanh)
+    then ``action_net``; ARS: ``action_net`` (Linear, ReLU, Linear, ReLU, Linear).
+    torch's weight is (out, in); the flat layout wants W as (in, out).
+    """
+    import torch.nn as nn
+
+    policy = model.policy
+    if hasattr(policy, "mlp_extractor"):
+        modules = [*policy.mlp_extractor.policy_net, policy.action_net]
+    else:
+        modules = list(policy.action_net)
+    linears = [m for m in modules if isinstance(m, nn.Linear)]
+    acts = {type(m) for m in modules if not isinstance(m, nn.Linear)}
+    activation = {nn.Tanh: "tanh", nn.ReLU: "relu"}.get(acts.pop()) if len(acts) == 1 else None
+    mlp = MLP(hidden=HIDDEN, activation=activation or "tanh")
+    sizes = [linears[0].in_features] + [m.out_features for m in linears] if linears else []
+    if activation is None or tuple(sizes) != mlp.sizes:
+        raise ValueError(f"cannot export {type(policy).__name__}: expected an MLP {mlp.sizes} "
+                         f"with one tanh or relu activation, got {modules}")
+    layers = [(m.weight.detach().double().numpy().T[None], m.bias.detach().double().numpy()[None])
+              for m in linears]
+    return mlp.flatten(layers)[0], activation
+
+
+def algorithm(method: str):
+    """The SB3 / sb3-contrib class of ``method``."""
+    check_method(method)
+    if method in ("PPO", "A2C"):
+        import stable_baselines3 as lib
+    else:
+        import sb3_contrib as lib
+    return getattr(lib, method)
+
+
+def random_observations(n: int, seed: int = 0) -> np.ndarray:
+    """(n, 4) float32 observations spread over and beyond CartPole's bounds."""
+    scale = np.array([3.0, 3.0, 0.3, 3.0])
+    return np.random.default_rng(seed).uniform(-1, 1, (n, 4)).__mul__(scale).astype(np.float32)
+
+
+def export_agreement(model, method: str, params, activation: str, n: int = 10_000,
+                     seed: int = 0) -> float:
+    """Fraction of ``n`` random observations on which the exported MLP's argmax equals
+    ``model.predict(obs, deterministic=True)``; ``model`` may be a saved zip's path."""
+    if not hasattr(model, "predict"):
+        model = algorithm(method).load(model, device="cpu")
+    obs = random_observations(n, seed)
+    theirs, _ = model.predict(obs, deterministic=True)
+    ours = MLP(hidden=HIDDEN, activation=activation).act(np.asarray(params)[None], obs[None])[0]
+    return float((ours == theirs).mean())
+
+
+def solve_check(params, activation: str, episodes: int, seed: int) -> np.ndarray:
+    """Returns (episodes,) of the agent on CartPole-v1 from ``episodes`` seeded starts."""
+    mlp = MLP(hidden=HIDDEN, activation=activation)
+    return rollout(mlp, np.asarray(params)[None], rollouts=episodes, seed=seed).returns[0, 0]
+
+
+def check_seed(seed: int, chunk: int) -> int:
+    """The seed of the solve check after ``chunk``: fresh starts every time."""
+    return int(np.random.SeedSequence([int(seed), int(chunk), 7]).generate_state(1)[0])
+
+
+def train_agent(method: str, seed: int, config: TrainConfig = TrainConfig()) -> dict:
+    """Train one agent until it solves or reaches the cap (one torch thread).
+
+    Returns a record: method, seed, solved, timesteps, chunks, train/check
+    seconds, the exported params (n_params,) and activation, the last check's
+    mean return, the solved fraction on VALIDATION_EPISODES further episodes,
+    and the SB3 model as zip bytes (``model_zip``).
+    """
+    check_method(method)
+    if not isinstance(config, TrainConfig):
+        raise ValueError(f"config must be a TrainConfig, got {type(config).__name__}")
+    import torch
+
+    torch.set_num_threads(1)
+    t0 = time.perf_counter()
+    model = make_model(method, seed)
+    train_s = time.perf_counter() - t0
+    check_s, chunk, solved = 0.0, 0, False
+    while not solved and model.num_timesteps < config.timestep_cap:
+        t0 = time.perf_counter()
+        steps = min(config.chunk_timesteps, config.timestep_cap - model.num_timesteps)
+        model.learn(total_timesteps=steps, reset_num_timesteps=False)
+        chunk += 1
+        t1 = time.perf_counter()
+        params, activation = export_actor(model)
+        returns = solve_check(params, activation, config.solve_episodes, check_seed(seed, chunk))
+        solved = bool((returns == cartpole.MAX_STEPS).all())
+        train_s += t1 - t0
+        check_s += time.perf_counter() - t1
+    validation = solve_check(params, activation, VALIDATION_EPISODES, check_seed(seed, 0))
+    buf = io.BytesIO()
+    model.save(buf)
+    return dict(method=method, seed=int(seed), solved=solved, timesteps=int(model.num_timesteps),
+                chunks=chunk, train_seconds=train_s, check_seconds=check_s,
+                check_return=float(returns.mean()),
+                validation_solved=float((validation == cartpole.MAX_STEPS).mean()),
+                params=params, activation=activation, model_zip=buf.getvalue())
+
+
+def train_population(agents_per_method: int = 12, config: TrainConfig = TrainConfig(),
+                     methods=METHODS, seed: int = 0, require_solved: bool = True,
+                     max_seeds: int | None = None, executor: Executor | None = None,
+                     progress: bool = True) -> tuple[Population, list[dict]]:
+    """RL-All: ``agents_per_method`` agents of each method, trained on ``executor``.
+
+    Seeds ``seed, seed + 1, ...`` are tried per method in order; with
+    ``require_solved`` an unsolved seed is replaced by the next one (at most
+    ``max_seeds`` per method, default 3 x agents_per_method, else ValueError),
+    without it the first seeds are kept as they are. Returns the Population
+    (methods in order, seeds ascending) and every record, failed ones included.
+    Without an executor the agents train one after another in this process.
+    """
+    agents_per_method = check_int("agents_per_method", agents_per_method)
+    methods = tuple(check_method(m) for m in methods)
+    max_seeds = check_int("max_seeds", max_seeds or 3 * agents_per_method)
+    if max_seeds < agents_per_method:
+        raise ValueError(f"max_seeds ({max_seeds}) must be >= agents_per_method "
+                         f"({agents_per_method})")
+    seed = check_int("seed", seed, minimum=0)
+    t_start = time.perf_counter()
+    tried = {m: 0 for m in methods}
+    records, pending = [], {}
+    bar = tqdm(total=agents_per_method * len(methods), desc="RL-All", disable=not progress)
+
+    def submit(method):
+        if tried[method] >= max_seeds:
+            raise ValueError(f"{method}: only {sum(r['solved'] for r in records if r['method'] == method)}"
+                             f" of {max_seeds} seeds solved within {config.timestep_cap} timesteps; "
+                             f"raise timestep_cap or max_seeds")
+        s = seed + tried[method]
+        tried[method] += 1
+        if executor is None:
+            return train_agent(method, s, config)
+        pending[executor.submit(train_agent, method, s, config)] = method
+
+    def accept(record):
+        records.append(record)
+        ok = record["solved"] or not require_solved
+        bar.update(ok)
+        bar.set_postfix_str(f"{record['method']} seed {record['seed']}: "
+                            f"{'solved' if record['solved'] else 'unsolved'} at "
+                            f"{record['timesteps']} steps")
+        if not ok:
+            return submit(record["method"])
+
+    for _ in range(agents_per_method):  # interleaved, so the slow methods start early
+        for m in methods:
+            rec = submit(m)
+            while rec is not None:
+                rec = accept(rec)
+    while pending:
+        done, _ = wait(pending, return_when=FIRST_COMPLETED)
+        for fut in done:
+            del pending[fut]
+            accept(fut.result())
+    bar.close()
+    wall = time.perf_counter() - t_start
+    return rl_population(records, agents_per_method, methods, require_solved, dict(
+        seed=seed, parameters=dict(asdict(config), agents_per_method=agents_per_method,
+                                   methods=list(methods), require_solved=require_solved,
+                                   max_seeds=max_seeds),
+        wall_seconds=wall)), records
+
+
+def rl_population(records, agents_per_method, methods, require_solved, meta) -> Population:
+    """The kept agents of ``records`` as a Population; meta gets the summary per agent."""
+    kept = []
+    for m in methods:
+        mine = sorted((r for r in records if r["method"] == m), key=lambda r: r["seed"])
+        kept += [r for r in mine if r["solved"] or not require_solved][:agents_per_method]
+    summary = [{k: v for k, v in r.items() if k not in ("params", "model_zip")} for r in records]
+    summary.sort(key=lambda r: (methods.index(r["method"]), r["seed"]))
+    failed = {m: [r["seed"] for r in summary if r["method"] == m and not r["solved"]]
+              for m in methods}
+    return Population(
+        params=np.stack([r["params"] for r in kept]),
+        activation=[r["activation"] for r in kept], labels=[r["method"] for r in kept],
+        objective=[r["check_return"] for r in kept], descriptors=np.empty((len(kept), 0)),
+        meta=dict(meta, kind="rl_all", agents=summary, failed_seeds=failed,
+                  seeds={m: [r["seed"] for r in kept if r["method"] == m] for m in methods},
+                  versions=versions(), git_revision=git_revision()),
+        hidden=HIDDEN)
+
+
+RECORD_COLUMNS = ("method", "seed", "solved", "kept", "timesteps", "chunks", "train_seconds",
+                  "check_seconds", "check_return", "validation_solved")
+
+
+def save(pop: Population, records, out_dir, name: str = "rl_all") -> None:
+    """``<name>.npz/.json``, ``<name>_agents.csv`` (one row per trained seed) and the SB3
+    zips in ``<name>_models/<method>_seed<seed>.zip`` (provenance only), atomically."""
+    out_dir = Path(out_dir)
+    kept = {(m, s) for m, seeds in pop.meta["seeds"].items() for s in seeds}
+    rows = sorted(records, key=lambda r: (METHODS.index(r["method"]), r["seed"]))
+
+    def write_csv(tmp):
+        with open(tmp, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(RECORD_COLUMNS)
+            for r in rows:
+                w.writerow([r["method"], r["seed"], r["solved"], (r["method"], r["seed"]) in kept,
+                            *(r[k] for k in RECORD_COLUMNS[4:])])
+    for r in rows:
+        atomic_write(out_dir / f"{name}_models" / f"{r['method']}_seed{r['seed']}.zip",
+                     lambda tmp, b=r["model_zip"]: Path(tmp).write_bytes(b))
+    atomic_write(out_dir / f"{name}_agents.csv", write_csv)
+    pop.save(out_dir / name)
+
+
+def load_agents(path) -> "pandas.DataFrame":
+    """The per-seed training records written by ``save``."""
+    import pandas as pd
+    return pd.read_csv(path)
+
+
+def summary(agents) -> "pandas.DataFrame":
+    """Per method: kept agents, failed seeds, timesteps and seconds to solve (kept agents)."""
+    import pandas as pd
+    rows = []
+    for m, g in agents.groupby("method", sort=False):
+        k = g[g["kept"]]
+        rows.append({"method": m, "agents": len(k),
+                     "failed_seeds": " ".join(map(str, g.loc[~g["solved"], "seed"])) or "-",
+                     "timesteps_median": int(k["timesteps"].median()),
+                     "timesteps_max": int(k["timesteps"].max()),
+                     "train_seconds_median": round(float(k["train_seconds"].median()), 1),
+                     "train_cpu_seconds_all": round(float(g["train_seconds"].sum()), 1),
+                     "check_cpu_seconds_all": round(float(g["check_seconds"].sum()), 2),
+                     "validation_solved_min": float(k["validation_solved"].min())})
+    return pd.DataFrame(rows).set_index("method")
+
+
+def reuse(from_dir, out_dir, name: str = "rl_all") -> Population:
+    """Copy RL-All from another profile's ``from_dir`` (RL training does not depend on
+    the episode protocol); the copy's meta records where it came from."""
+    from_dir, out_dir = Path(from_dir), Path(out_dir)
+    pop = Population.load(from_dir / name)
+    for src in sorted((from_dir / f"{name}_models").glob("*.zip")):
+        atomic_write(out_dir / f"{name}_models" / src.name,
+                     lambda tmp, b=src.read_bytes(): Path(tmp).write_bytes(b))
+    agents = (from_dir / f"{name}_agents.csv").read_bytes()
+    atomic_write(out_dir / f"{name}_agents.csv", lambda tmp: Path(tmp).write_bytes(agents))
+    pop.meta = dict(pop.meta, copied_from=str(from_dir / name),
+                    copied_hash=file_hash(from_dir / f"{name}.npz"))
+    pop.save(out_dir / name)
+    return pop

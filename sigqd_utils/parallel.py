@@ -1,0 +1,69 @@
+"""One Executor for independent jobs: local processes, or a Dask cluster.
+
+``executor()`` yields a ``concurrent.futures.Executor``: a process pool with
+one worker per core by default, or ``distributed.Client(address).get_executor()``
+when a scheduler address is given (argument, or the environment variable
+SIGQD_DASK_SCHEDULER, which ``python -m sigqd_utils.pipeline --scheduler``
+sets). Jobs must be importable functions of picklable arguments, and must not
+depend on where they run: the same job gives the same result on either.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from concurrent.futures import Executor, ProcessPoolExecutor
+from contextlib import contextmanager
+
+from .checks import check_int
+
+SCHEDULER_ENV = "SIGQD_DASK_SCHEDULER"
+
+
+def scheduler_address(scheduler: str | None = None) -> str | None:
+    """The Dask scheduler to use: ``scheduler``, else $SIGQD_DASK_SCHEDULER, else None."""
+    address = scheduler or os.environ.get(SCHEDULER_ENV) or None
+    if address is not None and "://" not in address:
+        raise ValueError(f"Dask scheduler address must look like tcp://HOST:8786, got {address!r}")
+    return address
+
+
+def describe(scheduler: str | None = None, workers: int | None = None) -> str:
+    address = scheduler_address(scheduler)
+    return f"Dask cluster at {address}" if address else \
+        f"{workers or os.cpu_count()} local processes"
+
+
+@contextmanager
+def executor(scheduler: str | None = None, workers: int | None = None):
+    """Yield an Executor (see the module docstring); closed on exit.
+
+    ``workers`` sets the local pool size (default: one per core); a Dask
+    cluster brings its own workers.
+    """
+    address = scheduler_address(scheduler)
+    if address is None:
+        if workers is not None:
+            check_int("workers", workers)
+        # spawn: a fresh interpreter per worker, safe with torch and numba threads
+        pool = ProcessPoolExecutor(max_workers=workers or os.cpu_count(),
+                                   mp_context=multiprocessing.get_context("spawn"))
+        with pool:
+            yield pool
+        return
+    from distributed import Client
+
+    try:
+        client = Client(address, timeout="10s")
+    except OSError as err:
+        raise ValueError(f"cannot reach the Dask scheduler at {address} ({err}); start it "
+                         f"or unset {SCHEDULER_ENV}") from None
+    with client:
+        yield client.get_executor(pure=False)
+
+
+def run_jobs(pool: Executor | None, fn, jobs) -> list:
+    """[fn(*args) for args in jobs], through ``pool`` (or here, when None), in order."""
+    if pool is None:
+        return [fn(*args) for args in jobs]
+    return [f.result() for f in [pool.submit(fn, *args) for args in jobs]]

@@ -1,0 +1,127 @@
+"""Table 1: solutions, contributing solutions, QD score, robustness score, average reward.
+
+Definitions as in DESIGN.md: solutions = agents in the population (elites of
+the result archive, or the RL agents); QD score = pyribs' ``qd_score`` of the
+result archive (RL-All: none); the rest from ``robustness.summarize``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from .population import Population
+from .provenance import atomic_write
+from .robustness import summarize
+
+COLUMNS = ("population", "number_of_solutions", "contributing_solutions", "qd_score",
+           "robustness_score", "average_reward")
+POPULATIONS = {"me_last": "ME-Last", "cvt_sig": "CVT-Sig", "rl_all": "RL-All"}
+PAPER = pd.DataFrame([
+    ("ME-Last", 612, 34, 312486, 58655, 146.6),
+    ("CVT-Sig", 127, 20, 122101, 102199, 255.5),
+    ("RL-All", 48, 16, np.nan, 101459, 253.6),
+], columns=COLUMNS).set_index("population")
+
+
+def table1(populations: dict[str, Population], fits: dict[str, np.ndarray]) -> pd.DataFrame:
+    """One row per population ({key: Population}, {key: (P, n_g, n_l) profiles})."""
+    rows = []
+    for key, pop in populations.items():
+        if key not in fits:
+            raise ValueError(f"no robustness profiles for population {key!r}")
+        if fits[key].shape[0] != len(pop):
+            raise ValueError(f"profiles of {key!r} cover {fits[key].shape[0]} agents, "
+                             f"the population has {len(pop)}: rerun the robustness step")
+        s = summarize(fits[key])
+        rows.append((POPULATIONS.get(key, key), len(pop), len(s["contributing"]),
+                     pop.meta.get("qd_score", np.nan), s["robustness_score"],
+                     s["average_reward"]))
+    return pd.DataFrame(rows, columns=COLUMNS).set_index("population")
+
+
+def write_csv(table: pd.DataFrame, path) -> None:
+    atomic_write(path, lambda tmp: table.reset_index().to_csv(tmp, index=False,
+                                                             float_format="%.6g"))
+
+
+def read_csv(path) -> pd.DataFrame:
+    return pd.read_csv(path).set_index("population")
+
+
+def side_by_side(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:
+    """Columns grouped by quantity, one sub-column per table ({name: table1})."""
+    joined = pd.concat(tables, axis=1).swaplevel(axis=1)
+    return joined[[(c, name) for c in COLUMNS[1:] for name in tables]]
+
+
+def claims(table: pd.DataFrame) -> pd.DataFrame:
+    """The paper's claims about Table 1, with the paper's value and ours."""
+    def ratio(t, a, b, col="robustness_score"):
+        return float(t.loc[a, col] / t.loc[b, col])
+
+    checks = [
+        ("CVT-Sig's robustness is almost double ME-Last's (ratio >= 1.5)",
+         lambda t: ratio(t, "CVT-Sig", "ME-Last"), lambda v: v >= 1.5),
+        ("CVT-Sig's robustness is on par with RL-All's (ratio within 0.9..1.1)",
+         lambda t: ratio(t, "CVT-Sig", "RL-All"), lambda v: 0.9 <= v <= 1.1),
+        ("CVT-Sig has fewer solutions than ME-Last",
+         lambda t: ratio(t, "CVT-Sig", "ME-Last", "number_of_solutions"), lambda v: v < 1),
+        ("CVT-Sig needs fewer contributing solutions than ME-Last",
+         lambda t: ratio(t, "CVT-Sig", "ME-Last", "contributing_solutions"), lambda v: v < 1),
+    ]
+    rows = [(text, round(value(PAPER), 3), round(value(table), 3), bool(holds(value(table))))
+            for text, value, holds in checks]
+    return pd.DataFrame(rows, columns=["claim", "paper", "ours", "reproduces"])
+
+
+def distance_to_paper(table: pd.DataFrame) -> float:
+    """Mean absolute relative difference to the paper over every number both report."""
+    ours, paper = table[list(COLUMNS[1:])], PAPER.loc[table.index, list(COLUMNS[1:])]
+    rel = (ours - paper).abs() / paper
+    return float(np.nanmean(rel.to_numpy(dtype=float)))
+
+
+SHORT = {"number_of_solutions": "solutions", "contributing_solutions": "contributing",
+         "qd_score": "QD score", "robustness_score": "robustness", "average_reward": "avg reward"}
+
+
+def markdown(table: pd.DataFrame) -> str:
+    """A GitHub table of ``table`` (any columns), numbers rounded for reading."""
+    t = table.reset_index()
+    head = "| " + " | ".join(" ".join(SHORT.get(x, str(x)) for x in c) if isinstance(c, tuple)
+                             else SHORT.get(c, str(c)) for c in t.columns) + " |"
+    rule = "|" + "---|" * len(t.columns)
+
+    def cell(v):
+        if isinstance(v, (bool, np.bool_)):
+            return "yes" if v else "no"
+        if isinstance(v, (float, np.floating)):
+            if np.isnan(v):
+                return "n/a"
+            return f"{v:.2f}" if abs(v) < 10 else f"{v:,.1f}" if abs(v) < 1000 else f"{v:,.0f}"
+        return f"{v:,}" if isinstance(v, (int, np.integer)) else str(v)
+    return "\n".join([head, rule] + ["| " + " | ".join(cell(v) for v in row) + " |"
+                                     for row in t.itertuples(index=False)])
+
+
+def report(tables: dict[str, pd.DataFrame], title: str) -> str:
+    """Markdown: the tables beside the paper's, each claim per table, and a paragraph on
+    which claims reproduce and which table comes closest to the paper ({name: table1})."""
+    lines = [f"# {title}", "", markdown(side_by_side({"paper": PAPER, **tables})), ""]
+    verdicts, distance = {}, {}
+    for name, t in tables.items():
+        c = claims(t)
+        verdicts[name], distance[name] = c, distance_to_paper(t)
+        lines += [f"## The paper's claims, {name}", "", markdown(c.set_index("claim")), ""]
+    closest = f"; closest: {min(distance, key=distance.get)}" if len(distance) > 1 else ""
+    parts = []
+    for name, c in verdicts.items():
+        held = [f"{i + 1}" for i, ok in enumerate(c["reproduces"]) if ok]
+        parts.append(f"{name}: {len(held)} of {len(c)} claims reproduce"
+                     + (f" (claims {', '.join(held)})" if held else ""))
+    lines += ["## Summary", "", "; ".join(parts) + ". "
+              + "Mean relative difference to the paper's numbers: "
+              + ", ".join(f"{n} {d:.0%}" for n, d in distance.items())
+              + f"{closest}.", ""]
+    return "\n".join(lines)

@@ -1,0 +1,87 @@
+"""RL-All: export of SB3 actors, smoke-sized training, the executors, bad input."""
+
+import numpy as np
+import pytest
+
+from sigqd_utils import baselines, parallel
+from sigqd_utils.baselines import TrainConfig
+
+TINY = TrainConfig(timestep_cap=300, chunk_timesteps=300, solve_episodes=100)
+
+
+@pytest.mark.parametrize("method", baselines.METHODS)
+def test_exported_actor_acts_as_predict(method):
+    import torch
+    model = baselines.make_model(method, seed=3)
+    if method == "ARS":  # ARS starts from zero weights: give it some
+        n = len(model.policy.parameters_to_vector())
+        model.policy.load_from_vector(np.random.default_rng(0).normal(0, 1, n))
+    params, activation = baselines.export_actor(model)
+    assert params.shape == (386,) and activation == baselines.ACTIVATION[method]
+    assert baselines.export_agreement(model, method, params, activation) == 1.0
+    # the layout: first layer W (in, out) row-major, then its bias
+    first = [m for m in model.policy.modules() if isinstance(m, torch.nn.Linear)]
+    if method != "ARS":
+        first = list(model.policy.mlp_extractor.policy_net)
+    w = first[0].weight.detach().double().numpy()
+    assert np.array_equal(params[:64].reshape(4, 16), w.T)
+
+
+def test_smoke_training_record_and_zip(tmp_path):
+    rec = baselines.train_agent("A2C", 0, TINY)
+    assert rec["solved"] is False and rec["timesteps"] >= 300 and rec["chunks"] == 1
+    assert rec["params"].shape == (386,) and rec["activation"] == "tanh"
+    zip_path = tmp_path / "a2c.zip"
+    zip_path.write_bytes(rec["model_zip"])
+    model = baselines.algorithm("A2C").load(zip_path, device="cpu")
+    assert np.array_equal(baselines.export_actor(model)[0], rec["params"])
+
+
+def test_population_keeps_first_seeds_without_require_solved(tmp_path):
+    pop, records = baselines.train_population(1, TINY, methods=("TRPO", "ARS"), seed=4,
+                                              require_solved=False, progress=False)
+    assert pop.labels.tolist() == ["TRPO", "ARS"]
+    assert pop.activation.tolist() == ["tanh", "relu"]
+    assert pop.descriptors.shape == (2, 0)
+    assert pop.meta["failed_seeds"] == {"TRPO": [4], "ARS": [4]}
+    baselines.save(pop, records, tmp_path)
+    agents = baselines.load_agents(tmp_path / "rl_all_agents.csv")
+    assert agents["kept"].all() and (~agents["solved"]).all()
+    assert sorted(p.name for p in (tmp_path / "rl_all_models").iterdir()) == [
+        "ARS_seed4.zip", "TRPO_seed4.zip"]
+    assert baselines.summary(agents).loc["ARS", "failed_seeds"] == "4"
+
+
+def test_unsolved_seeds_are_replaced_then_a_clear_error():
+    with pytest.raises(ValueError, match="ARS: only 0 of 2 seeds solved.*raise timestep_cap"):
+        baselines.train_population(1, TINY, methods=("ARS",), max_seeds=2, progress=False)
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: baselines.train_agent("DQN", 0, TINY), "method must be one of"),
+    (lambda: TrainConfig(timestep_cap=0), "timestep_cap must be an integer >= 1"),
+    (lambda: TrainConfig(chunk_timesteps=-5), "chunk_timesteps"),
+    (lambda: baselines.train_population(0, TINY), "agents_per_method"),
+    (lambda: baselines.train_population(1, TINY, methods=("PPO", "SAC")), "method must be"),
+    (lambda: baselines.train_population(2, TINY, max_seeds=1), "max_seeds"),
+    (lambda: parallel.scheduler_address("localhost:8786"), "tcp://HOST:8786"),
+])
+def test_bad_input_gives_one_clear_error(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()
+
+
+def test_dask_cluster_and_local_processes_give_identical_weights():
+    from distributed import LocalCluster
+    jobs = [("PPO", 1), ("ARS", 2)]
+    cfg = TrainConfig(timestep_cap=2048, chunk_timesteps=2048)
+    with parallel.executor(workers=2) as pool:
+        local = parallel.run_jobs(pool, baselines.train_agent, [(*j, cfg) for j in jobs])
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster:
+        with parallel.executor(scheduler=cluster.scheduler_address) as pool:
+            dask = parallel.run_jobs(pool, baselines.train_agent, [(*j, cfg) for j in jobs])
+    for a, b in zip(local, dask):
+        assert (a["method"], a["seed"], a["timesteps"]) == (b["method"], b["seed"], b["timesteps"])
+        assert np.array_equal(a["params"], b["params"])
+    assert not np.array_equal(local[0]["params"][:10], np.zeros(10))

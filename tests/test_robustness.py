@@ -1,0 +1,123 @@
+"""Robustness profiles and Table 1 arithmetic on constructed and engine-made profiles."""
+
+import numpy as np
+import pytest
+
+from sigqd_utils import robustness, table
+from sigqd_utils.policy import MLP
+from sigqd_utils.population import Population
+from sigqd_utils.robustness import Grid, population_profiles, profiles, summarize
+from sigqd_utils.rollout import rollout
+
+MLP_TANH = MLP()
+
+
+def random_params(n, seed=0, scale=0.5):
+    return np.random.default_rng(seed).normal(0, scale, (n, MLP_TANH.n_params))
+
+
+def test_grid_centres_and_cell_order():
+    grid = Grid()
+    assert np.allclose(grid.gravity_centres, np.arange(2.5, 100, 5))
+    assert np.allclose(grid.pole_length_centres, np.arange(0.25, 10, 0.5))
+    phys = grid.physics()
+    assert len(phys) == 400
+    assert phys.gravity[21] == grid.gravity_centres[1]           # gravity-major
+    assert phys.pole_length[21] == grid.pole_length_centres[1]
+
+
+def test_one_agent_best_everywhere_is_the_only_contributor():
+    fit = np.random.default_rng(0).uniform(0, 400, (5, 3, 4))
+    fit[2] = 500
+    s = summarize(fit)
+    assert s["contributing"].tolist() == [2]
+    assert s["robustness_score"] == 500 * 12 and s["average_reward"] == 500
+
+
+def test_duplicate_agents_count_once():
+    fit = np.zeros((4, 2, 2))
+    fit[0] = fit[3] = [[500, 0], [0, 500]]   # the same agent twice
+    fit[1] = [[0, 500], [0, 0]]
+    fit[2] = [[0, 0], [500, 0]]
+    s = summarize(fit)
+    assert sorted(s["contributing"].tolist()) == [0, 1, 2]
+    assert np.array_equal(s["joint"], np.full((2, 2), 500.0))
+
+
+def test_greedy_takes_the_widest_agent_first():
+    fit = np.zeros((3, 1, 4))
+    fit[0, 0] = [10, 10, 10, 0]
+    fit[1, 0] = [0, 0, 0, 10]
+    fit[2, 0] = [10, 0, 0, 0]
+    s = summarize(fit)
+    assert s["contributing"].tolist() == [0, 1]
+    assert s["robustness_score"] == 40 and s["average_reward"] == 10
+
+
+def test_profiles_are_the_mean_of_the_engine_returns():
+    params = random_params(6, seed=1)
+    grid = Grid(gravity=(0, 40), pole_length=(0, 3), shape=(3, 4))
+    fit = profiles(MLP_TANH, params, grid, rollouts=3, seed=5)
+    out = rollout(MLP_TANH, params, grid.physics(), rollouts=3, seed=5)
+    assert fit.shape == (6, 3, 4)
+    assert np.array_equal(fit, out.returns.mean(axis=2).reshape(6, 3, 4))
+    # batching does not change anything: every agent meets the same starts
+    assert np.array_equal(fit, profiles(MLP_TANH, params, grid, rollouts=3, seed=5, batch=4))
+    assert np.array_equal(fit[4:5], profiles(MLP_TANH, params[4:5], grid, rollouts=3, seed=5))
+
+
+def test_mixed_population_is_evaluated_per_activation():
+    params = random_params(4, seed=2)
+    act = np.array(["tanh", "relu", "tanh", "relu"])
+    pop = Population(params=params, activation=act, labels=["x"] * 4, objective=np.zeros(4),
+                     descriptors=np.empty((4, 0)))
+    grid = Grid(shape=(2, 3))
+    fit = population_profiles(pop, grid, rollouts=2, seed=0, episode="fixed_horizon")
+    for a in ("tanh", "relu"):
+        idx = np.flatnonzero(act == a)
+        assert np.array_equal(fit[idx], profiles(MLP(activation=a), params[idx], grid, 2, 0,
+                                                 "fixed_horizon"))
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: profiles(MLP_TANH, np.empty((0, 386)), Grid(), 10), "population is empty"),
+    (lambda: Grid(shape=(0, 20)), "grid shape"),
+    (lambda: Grid(gravity=(5, 5)), "gravity range"),
+    (lambda: profiles(MLP_TANH, random_params(1), Grid(shape=(2, 2)), rollouts=0), "rollouts"),
+    (lambda: profiles(MLP_TANH, random_params(1), (20, 20), 10), "grid must be"),
+    (lambda: profiles(MLP_TANH, random_params(1), Grid(), 10, episode="x"), "episode"),
+    (lambda: summarize(np.empty((0, 20, 20))), "fit must have shape"),
+])
+def test_bad_input_gives_one_clear_error(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()
+
+
+def test_profiles_round_trip(tmp_path):
+    grid = Grid(shape=(2, 3))
+    fits = {"me_last": np.arange(12.0).reshape(2, 2, 3), "rl_all": np.ones((1, 2, 3))}
+    robustness.save_profiles(tmp_path / "profiles", fits, grid, dict(seed=0))
+    back, g = robustness.load_profiles(tmp_path / "profiles")
+    assert g == grid and set(back) == set(fits)
+    assert all(np.array_equal(back[k], fits[k]) for k in fits)
+    with pytest.raises(ValueError, match="missing"):
+        robustness.load_profiles(tmp_path / "nope")
+
+
+def test_table1_rows_follow_the_definitions():
+    fit = np.zeros((3, 2, 2))
+    fit[0] = 500
+    pops = {k: Population(params=random_params(3), activation=["tanh"] * 3, labels=["x"] * 3,
+                          objective=np.zeros(3), descriptors=np.empty((3, 0)),
+                          meta={"qd_score": 123.0} if k != "rl_all" else {})
+            for k in table.POPULATIONS}
+    t = table.table1(pops, {k: fit for k in pops})
+    assert list(t.index) == ["ME-Last", "CVT-Sig", "RL-All"]
+    row = t.loc["ME-Last"]
+    assert (row["number_of_solutions"], row["contributing_solutions"], row["qd_score"],
+            row["robustness_score"], row["average_reward"]) == (3, 1, 123.0, 2000.0, 500.0)
+    assert np.isnan(t.loc["RL-All", "qd_score"])
+    claims = table.claims(table.PAPER)
+    assert claims["reproduces"].all()   # the paper agrees with itself
+    with pytest.raises(ValueError, match="rerun the robustness step"):
+        table.table1(pops, {k: fit[:2] for k in pops})
