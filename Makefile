@@ -37,6 +37,8 @@ reproduce: $(STAMP)
 bench: $(STAMP)
 	$(PY) benchmarks/engine.py
 	$(PY) benchmarks/signature.py
+	$(PY) benchmarks/robustness.py --profile $(PROFILE)
+	$(PY) benchmarks/rl.py --profile $(PROFILE)
 
 lab: $(STAMP)
 	$(VENV)/bin/jupyter lab notebooks

@@ -97,6 +97,40 @@ def forward_into(params, sizes, relu, obs, buf_a, buf_b):
     return inp
 
 
+@numba.njit(inline="always", fastmath=False, cache=True)
+def _dense(params, off, n_in, n_out, inp, out):
+    bias = off + n_in * n_out
+    for j in range(n_out):
+        out[j] = params[bias + j]
+    for i in range(n_in):
+        xi = inp[i]
+        row = off + i * n_out
+        for j in range(n_out):
+            out[j] = out[j] + xi * params[row + j]
+    return bias + n_out
+
+
+@numba.njit(inline="always", fastmath=False, cache=True)
+def forward_16x16(params, relu, obs, buf_a, buf_b):
+    """forward_into for sizes (4, 16, 16, 2), with the widths known to the compiler."""
+    off = _dense(params, 0, 4, 16, obs, buf_a)
+    if relu:
+        for j in range(16):
+            buf_a[j] = max(buf_a[j], 0.0)
+    else:
+        for j in range(16):
+            buf_a[j] = fast_tanh(buf_a[j])
+    off = _dense(params, off, 16, 16, buf_a, buf_b)
+    if relu:
+        for j in range(16):
+            buf_b[j] = max(buf_b[j], 0.0)
+    else:
+        for j in range(16):
+            buf_b[j] = fast_tanh(buf_b[j])
+    _dense(params, off, 16, 2, buf_b, buf_a)
+    return buf_a
+
+
 @numba.njit(parallel=True, fastmath=False, cache=True)
 def _forward_batch(params, sizes, relu, obs, out):
     n_agents, batch = obs.shape[0], obs.shape[1]

@@ -24,7 +24,7 @@ import numpy as np
 
 from .checks import check_int
 from . import cartpole
-from .policy import MLP, forward_into
+from .policy import MLP, forward_16x16, forward_into
 
 EPISODES = ("terminate", "fixed_horizon")
 
@@ -78,6 +78,8 @@ def _rollout_kernel(params, sizes, relu, gravity, pole_length, init, fixed_horiz
     width = sizes.max()
     n_out = sizes[-1]
     per_agent = n_cells * n_rollouts
+    is_16x16 = sizes.shape[0] == 4 and sizes[0] == 4 and sizes[1] == 16 and sizes[2] == 16 \
+        and sizes[3] == 2
     for k in numba.prange(n_agents * per_agent):
         p = k // per_agent
         e = (k % per_agent) // n_rollouts
@@ -102,7 +104,10 @@ def _rollout_kernel(params, sizes, relu, gravity, pole_length, init, fixed_horiz
         while t < max_steps:
             for i in range(4):
                 obs[i] = np.float64(np.float32(state[i]))
-            y = forward_into(agent, sizes, relu, obs, buf_a, buf_b)
+            if is_16x16:
+                y = forward_16x16(agent, relu, obs, buf_a, buf_b)
+            else:
+                y = forward_into(agent, sizes, relu, obs, buf_a, buf_b)
             action = 0  # np.argmax: first maximum, a NaN counts as the maximum
             for j in range(1, n_out):
                 if y[j] > y[action] or (np.isnan(y[j]) and not np.isnan(y[action])):
