@@ -1,19 +1,20 @@
 """Run the paper's notebooks in order with papermill.
 
     python -m sigqd_utils.pipeline --profile quick [--only 02_me_last] [--force]
-                                   [--scheduler tcp://HOST:8786]
+                                   [--scheduler tcp://HOST:8786] [--status]
 
 Each step is a notebook of ``notebooks/``, executed on the project's Jupyter
 kernel with the parameters of ``params/<profile>.yaml``; the executed copy goes
 to ``data/<profile>/executed/``. A step is skipped when its inputs (notebook,
-parameters, ``sigqd_utils`` source, the outputs of the steps it reads) hash
-to what its stamp in ``data/<profile>/stamps/`` recorded and its outputs are
-still there.
+parameters, the ``sigqd_utils`` modules it imports, environment.txt, the
+outputs of the steps it reads) hash to what its stamp in
+``data/<profile>/stamps/`` recorded and its outputs are still there.
 """
 
 from __future__ import annotations
 
 import argparse
+import ast
 import hashlib
 import json
 import os
@@ -32,6 +33,7 @@ NOTEBOOKS = ROOT / "notebooks"
 PARAMS = ROOT / "params"
 KERNEL = "sigqd"
 SOURCE = ROOT / "sigqd_utils"
+ENVIRONMENT = ROOT / "environment.txt"
 
 
 @dataclass(frozen=True)
@@ -102,9 +104,48 @@ def dirs_for(profile: str, cfg: dict) -> tuple[Path, Path]:
     return data_dir, figures_dir
 
 
+def _imports(tree: ast.AST, package: str | None) -> set[str]:
+    """Names of sigqd_utils modules that ``tree`` imports (``package``: for relative ones)."""
+    found = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = package if node.level else node.module
+            base = f"{base}.{node.module}" if node.level and node.module else base
+            names = [base or ""] + [f"{base}.{a.name}" for a in node.names]
+        else:
+            continue
+        found |= {n.split(".")[1] for n in names if n.startswith(f"{SOURCE.name}.")}
+    return found
+
+
+def source_files(notebook: Path) -> list[Path]:
+    """The sigqd_utils modules a notebook imports, directly or through each other."""
+    cells = json.loads(notebook.read_text())["cells"]
+    code = "\n".join("".join(c["source"]) for c in cells if c["cell_type"] == "code")
+    try:
+        todo = _imports(ast.parse(code), None)
+    except SyntaxError:  # IPython magics: be safe, depend on everything
+        todo = {f.stem for f in SOURCE.glob("*.py")}
+    todo.add("__init__")
+    seen = set()
+    while todo:
+        name = todo.pop()
+        f = SOURCE / f"{name}.py"
+        if name in seen or not f.exists():
+            continue
+        seen.add(name)
+        todo |= _imports(ast.parse(f.read_text()), SOURCE.name)
+    return sorted(SOURCE / f"{n}.py" for n in seen)
+
+
 def input_hash(step: Step, params: dict, stamps_dir: Path) -> str:
+    """Hash of what the step's outputs depend on: its notebook, the sigqd_utils modules
+    it imports, the pinned environment, its parameters, the outputs of the steps it reads."""
+    notebook = NOTEBOOKS / f"{step.name}.ipynb"
     h = hashlib.sha256()
-    h.update(file_hash(NOTEBOOKS / f"{step.name}.ipynb", SOURCE).encode())
+    h.update(file_hash(notebook, *source_files(notebook), ENVIRONMENT).encode())
     h.update(json.dumps(params, sort_keys=True, default=str).encode())
     for upstream in step.reads:
         stamp = read_stamp(stamps_dir / f"{upstream}.json")
@@ -175,9 +216,7 @@ def run(profile: str, only: str | None = None, force: bool = False,
         digest = input_hash(step, params, stamps_dir)
         outputs = [output_path(o, data_dir, figures_dir) for o in step.outputs]
         stamp = read_stamp(stamps_dir / f"{step.name}.json")
-        if (not force and stamp and stamp.get("input_hash") == digest
-                and all(p.exists() for p in outputs)
-                and file_hash(*outputs) == stamp.get("output_hash")):
+        if not force and is_current(stamp, digest, outputs):
             tqdm.write(f"  {step.name:20s} unchanged, skipped (ran in {stamp['seconds']:.1f} s)")
             report.append(dict(step=step.name, skipped=True, seconds=stamp["seconds"]))
             continue
@@ -196,16 +235,50 @@ def run(profile: str, only: str | None = None, force: bool = False,
     return report
 
 
+def is_current(stamp: dict | None, digest: str, outputs: list[Path]) -> bool:
+    """True if the stamp records these inputs and the outputs it hashed are still there."""
+    return bool(stamp and stamp.get("input_hash") == digest and all(p.exists() for p in outputs)
+                and file_hash(*outputs) == stamp.get("output_hash"))
+
+
+def status(profile: str) -> list[dict]:
+    """Per step of ``profile``: "current", "stale" or "not run", and its last wall time."""
+    cfg = load_profile(profile)
+    data_dir, figures_dir = dirs_for(profile, cfg)
+    rows = []
+    for step in STEPS:
+        params = step_parameters(cfg, step.name, profile, data_dir, figures_dir)
+        stamp = read_stamp(data_dir / "stamps" / f"{step.name}.json")
+        try:
+            digest = input_hash(step, params, data_dir / "stamps")
+        except PipelineError:
+            digest = None  # an upstream step has not run
+        outputs = [output_path(o, data_dir, figures_dir) for o in step.outputs]
+        state = "not run" if stamp is None else (
+            "current" if digest and is_current(stamp, digest, outputs) else "stale")
+        rows.append(dict(step=step.name, state=state,
+                         seconds=stamp["seconds"] if stamp else None,
+                         finished=stamp.get("finished") if stamp else None))
+    return rows
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m sigqd_utils.pipeline",
                                  description="Run the sigqd notebooks in order with papermill.")
     ap.add_argument("--profile", default="quick", help=f"one of {', '.join(profiles())}")
     ap.add_argument("--only", help=f"run one step: {', '.join(STEP_NAMES)}")
     ap.add_argument("--force", action="store_true", help="rerun even if inputs are unchanged")
+    ap.add_argument("--status", action="store_true",
+                    help="print each step's state (current, stale, not run) and wall time")
     ap.add_argument("--scheduler", help="train RL-All on the Dask cluster at this address "
                     f"(tcp://HOST:8786; default ${SCHEDULER_ENV}, else local processes)")
     args = ap.parse_args(argv)
     try:
+        if args.status:
+            for row in status(args.profile):
+                secs = f"{row['seconds']:8.1f} s" if row["seconds"] is not None else ""
+                print(f"{row['step']:20s} {row['state']:8s} {secs}  {row['finished'] or ''}")
+            return 0
         t0 = time.perf_counter()
         run(args.profile, args.only, args.force, args.scheduler)
         print(f"profile {args.profile}: finished in {time.perf_counter() - t0:.1f} s")

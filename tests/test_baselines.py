@@ -85,3 +85,9 @@ def test_dask_cluster_and_local_processes_give_identical_weights():
         assert (a["method"], a["seed"], a["timesteps"]) == (b["method"], b["seed"], b["timesteps"])
         assert np.array_equal(a["params"], b["params"])
     assert not np.array_equal(local[0]["params"][:10], np.zeros(10))
+
+
+def test_unreachable_scheduler_is_one_clear_error():
+    with pytest.raises(ValueError, match="cannot reach the Dask scheduler at tcp://127.0.0.1:1"):
+        with parallel.executor("tcp://127.0.0.1:1"):
+            pass

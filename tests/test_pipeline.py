@@ -80,3 +80,21 @@ def test_bad_scheduler_address_is_one_line(capsys):
     assert pipeline.main(["--profile", "smoke", "--scheduler", "nohost"]) == 2
     err = capsys.readouterr().err
     assert "tcp://HOST:8786" in err and "Traceback" not in err
+
+
+def test_a_step_depends_on_the_modules_its_notebook_imports():
+    names = {s.name: {f.stem for f in pipeline.source_files(pipeline.NOTEBOOKS / f"{s.name}.ipynb")}
+             for s in pipeline.STEPS}
+    assert {"baselines", "parallel", "rollout", "policy"} <= names["04_rl_baselines"]
+    assert "table" not in names["04_rl_baselines"] and "qd" not in names["04_rl_baselines"]
+    assert {"table", "robustness", "population"} <= names["06_table1"]
+    assert {"qd", "signature", "rollout"} <= names["03_cvt_sig"]
+    assert all("pipeline" not in n for n in names.values())
+
+
+def test_status_reports_each_step(sandbox, capsys):
+    assert pipeline.status("t")[0]["state"] == "not run"
+    pipeline.run("t")
+    assert pipeline.status("t")[0]["state"] == "current"
+    assert pipeline.main(["--profile", "t", "--status"]) == 0
+    assert "01_signature_demo    current" in capsys.readouterr().out
