@@ -105,13 +105,14 @@ def robustness_heatmap(profile: np.ndarray, grid, title: str, ax=None, default=(
         fig = ax.figure
     g, length = grid.gravity_centres, grid.pole_length_centres
     sns.heatmap(profile, ax=ax, vmin=0, vmax=500, cmap="viridis", square=False, cbar=cbar,
-                xticklabels=[f"{v:.2g}" for v in length] if ticks else False,
-                yticklabels=[f"{v:.3g}" for v in g] if ticks else False,
+                xticklabels=[f"{v:g}" for v in length] if ticks else False,
+                yticklabels=[f"{v:g}" for v in g] if ticks else False,
                 cbar_kws={"label": "mean return"} if cbar else None)
     dg = (grid.gravity[1] - grid.gravity[0]) / grid.shape[0]
     dl = (grid.pole_length[1] - grid.pole_length[0]) / grid.shape[1]
     ax.plot((default[1] - grid.pole_length[0]) / dl, (default[0] - grid.gravity[0]) / dg,
-            marker="*", color="red", ms=14, mec="white", label="CartPole-v1 (g 9.8, l 1)")
+            marker="*", color="red", ms=14 if ticks else 7, mec="white",
+            label="CartPole-v1 (g 9.8, l 1)")
     if ticks:
         ax.legend(loc="lower right", fontsize=8)
         ax.set_xlabel("pole length l (m)")

@@ -106,9 +106,10 @@ def markdown(table: pd.DataFrame) -> str:
 
 
 def report(tables: dict[str, pd.DataFrame], title: str) -> str:
-    """Markdown: the tables beside the paper's, each claim per table, and a paragraph on
-    which claims reproduce and which table comes closest to the paper ({name: table1})."""
-    lines = [f"# {title}", "", markdown(side_by_side({"paper": PAPER, **tables})), ""]
+    """Markdown: the tables beside the published one, the paper's claims checked on each,
+    and a paragraph on which claims reproduce and which table comes closest to the
+    paper ({name: table1}, e.g. {"terminate": ..., "fixed_horizon": ...})."""
+    lines = [f"# {title}", "", markdown(side_by_side({"published": PAPER, **tables})), ""]
     verdicts, distance = {}, {}
     for name, t in tables.items():
         c = claims(t)
@@ -119,7 +120,7 @@ def report(tables: dict[str, pd.DataFrame], title: str) -> str:
     for name, c in verdicts.items():
         held = [f"{i + 1}" for i, ok in enumerate(c["reproduces"]) if ok]
         parts.append(f"{name}: {len(held)} of {len(c)} claims reproduce"
-                     + (f" (claims {', '.join(held)})" if held else ""))
+                     + (f" (claim{'s' * (len(held) > 1)} {', '.join(held)})" if held else ""))
     lines += ["## Summary", "", "; ".join(parts) + ". "
               + "Mean relative difference to the paper's numbers: "
               + ", ".join(f"{n} {d:.0%}" for n, d in distance.items())
