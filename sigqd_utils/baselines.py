@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from .checks import check_int
+from .checks import check_choice, check_int
 from . import cartpole
 from .policy import MLP
 from .population import Population
@@ -36,9 +36,7 @@ VALIDATION_EPISODES = 1000  # a last, larger check of every trained agent
 
 
 def check_method(method: str) -> str:
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-    return method
+    return check_choice("method", method, METHODS)
 
 
 @dataclass(frozen=True)

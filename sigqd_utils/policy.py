@@ -19,6 +19,8 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from .checks import check_choice
+
 ACTIVATIONS = ("tanh", "relu")
 
 # Cephes' tanh and exp coefficients (relative error about 2e-16 in float64).
@@ -64,41 +66,8 @@ def fast_tanh(x):
 
 
 @numba.njit(inline="always", fastmath=False, cache=True)
-def forward_into(params, sizes, relu, obs, buf_a, buf_b):
-    """One agent's forward pass: params (n_params,), obs (sizes[0],) float64.
-
-    Writes hidden units alternately into buf_a / buf_b (each >= max width) and
-    returns the buffer holding the outputs (first sizes[-1] entries).
-    """
-    inp = obs
-    off = 0
-    n_layers = sizes.shape[0] - 1
-    for layer in range(n_layers):
-        n_in = sizes[layer]
-        n_out = sizes[layer + 1]
-        bias = off + n_in * n_out
-        out = buf_a if layer % 2 == 0 else buf_b
-        for j in range(n_out):
-            out[j] = params[bias + j]
-        for i in range(n_in):
-            xi = inp[i]
-            row = off + i * n_out
-            for j in range(n_out):
-                out[j] = out[j] + xi * params[row + j]
-        if layer < n_layers - 1:
-            if relu:
-                for j in range(n_out):
-                    out[j] = max(out[j], 0.0)
-            else:
-                for j in range(n_out):
-                    out[j] = fast_tanh(out[j])
-        off = bias + n_out
-        inp = out
-    return inp
-
-
-@numba.njit(inline="always", fastmath=False, cache=True)
 def _dense(params, off, n_in, n_out, inp, out):
+    """out[:n_out] = b + inp @ W for the layer whose W starts at params[off]; next offset."""
     bias = off + n_in * n_out
     for j in range(n_out):
         out[j] = params[bias + j]
@@ -111,22 +80,42 @@ def _dense(params, off, n_in, n_out, inp, out):
 
 
 @numba.njit(inline="always", fastmath=False, cache=True)
+def _activate(h, n, relu):
+    if relu:
+        for j in range(n):
+            h[j] = max(h[j], 0.0)
+    else:
+        for j in range(n):
+            h[j] = fast_tanh(h[j])
+
+
+@numba.njit(inline="always", fastmath=False, cache=True)
+def forward_into(params, sizes, relu, obs, buf_a, buf_b):
+    """One agent's forward pass: params (n_params,), obs (sizes[0],) float64.
+
+    Writes hidden units alternately into buf_a / buf_b (each >= max width) and
+    returns the buffer holding the outputs (first sizes[-1] entries).
+    """
+    inp = obs
+    off = 0
+    n_layers = sizes.shape[0] - 1
+    for layer in range(n_layers):
+        out = buf_a if layer % 2 == 0 else buf_b
+        off = _dense(params, off, sizes[layer], sizes[layer + 1], inp, out)
+        if layer < n_layers - 1:
+            _activate(out, sizes[layer + 1], relu)
+        inp = out
+    return inp
+
+
+@numba.njit(inline="always", fastmath=False, cache=True)
 def forward_16x16(params, relu, obs, buf_a, buf_b):
-    """forward_into for sizes (4, 16, 16, 2), with the widths known to the compiler."""
+    """forward_into for sizes (4, 16, 16, 2), the widths known to the compiler, which
+    then unrolls and vectorises the layers (same arithmetic, same results)."""
     off = _dense(params, 0, 4, 16, obs, buf_a)
-    if relu:
-        for j in range(16):
-            buf_a[j] = max(buf_a[j], 0.0)
-    else:
-        for j in range(16):
-            buf_a[j] = fast_tanh(buf_a[j])
+    _activate(buf_a, 16, relu)
     off = _dense(params, off, 16, 16, buf_a, buf_b)
-    if relu:
-        for j in range(16):
-            buf_b[j] = max(buf_b[j], 0.0)
-    else:
-        for j in range(16):
-            buf_b[j] = fast_tanh(buf_b[j])
+    _activate(buf_b, 16, relu)
     _dense(params, off, 16, 2, buf_b, buf_a)
     return buf_a
 
@@ -149,9 +138,7 @@ def _forward_batch(params, sizes, relu, obs, out):
 
 
 def check_activation(activation: str) -> str:
-    if activation not in ACTIVATIONS:
-        raise ValueError(f"activation must be one of {ACTIVATIONS}, got {activation!r}")
-    return activation
+    return check_choice("activation", activation, ACTIVATIONS)
 
 
 @dataclass(frozen=True)

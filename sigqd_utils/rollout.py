@@ -22,8 +22,8 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from .checks import check_int
 from . import cartpole
+from .checks import check_choice, check_int
 from .policy import MLP, forward_16x16, forward_into
 
 EPISODES = ("terminate", "fixed_horizon")
@@ -133,9 +133,7 @@ def _rollout_kernel(params, sizes, relu, gravity, pole_length, init, fixed_horiz
 
 
 def check_episode(episode: str) -> str:
-    if episode not in EPISODES:
-        raise ValueError(f"episode must be one of {EPISODES}, got {episode!r}")
-    return episode
+    return check_choice("episode", episode, EPISODES)
 
 
 def rollout(mlp: MLP, params, physics: Physics | None = None, rollouts: int = 10, seed: int = 0,

@@ -62,6 +62,13 @@ def test_relu_agents_match_gymnasium(episode):
     assert_matches_gymnasium(MLP_RELU, agents(MLP_RELU, 2, seed=1), PHYSICS, episode)
 
 
+@pytest.mark.parametrize("activation", ["tanh", "relu"])
+def test_other_widths_match_gymnasium(activation):
+    """Hidden sizes other than (16, 16) take the general kernel: just as exact."""
+    mlp = MLP(hidden=(16, 8), activation=activation)
+    assert_matches_gymnasium(mlp, agents(mlp, 2, seed=2), PHYSICS, "terminate")
+
+
 def test_balancer_solves_default_cartpole():
     out = rollout(MLP_TANH, balancer(), rollouts=20, seed=0)
     assert (out.returns == 500).all() and (out.lengths == 500).all()
