@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import io
+import os
 import time
 from concurrent.futures import FIRST_COMPLETED, Executor, wait
 from dataclasses import asdict, dataclass
@@ -25,7 +26,7 @@ from .checks import check_choice, check_int
 from . import cartpole
 from .policy import MLP
 from .population import Population
-from .provenance import atomic_write, file_hash, git_revision, versions
+from .provenance import ROOT, atomic_write, file_hash, git_revision, versions
 from .rollout import rollout
 
 METHODS = ("PPO", "A2C", "TRPO", "ARS")
@@ -306,7 +307,7 @@ def reuse(from_dir, out_dir, name: str = "rl_all") -> Population:
                      lambda tmp, b=src.read_bytes(): Path(tmp).write_bytes(b))
     agents = (from_dir / f"{name}_agents.csv").read_bytes()
     atomic_write(out_dir / f"{name}_agents.csv", lambda tmp: Path(tmp).write_bytes(agents))
-    pop.meta = dict(pop.meta, copied_from=str(from_dir / name),
+    pop.meta = dict(pop.meta, copied_from=os.path.relpath(from_dir / name, ROOT),
                     copied_hash=file_hash(from_dir / f"{name}.npz"))
     pop.save(out_dir / name)
     return pop

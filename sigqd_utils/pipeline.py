@@ -146,7 +146,10 @@ def input_hash(step: Step, params: dict, stamps_dir: Path) -> str:
     notebook = NOTEBOOKS / f"{step.name}.ipynb"
     h = hashlib.sha256()
     h.update(file_hash(notebook, *source_files(notebook), ENVIRONMENT).encode())
-    h.update(json.dumps(params, sort_keys=True, default=str).encode())
+    # paths relative to the checkout: a fresh clone elsewhere has the same hashes
+    where = {k: os.path.relpath(params[k], ROOT) for k in ("data_dir", "figures_dir")
+             if k in params}
+    h.update(json.dumps({**params, **where}, sort_keys=True, default=str).encode())
     for upstream in step.reads:
         stamp = read_stamp(stamps_dir / f"{upstream}.json")
         if stamp is None:

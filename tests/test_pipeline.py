@@ -98,3 +98,14 @@ def test_status_reports_each_step(sandbox, capsys):
     assert pipeline.status("t")[0]["state"] == "current"
     assert pipeline.main(["--profile", "t", "--status"]) == 0
     assert "01_signature_demo    current" in capsys.readouterr().out
+
+
+def test_hashes_do_not_depend_on_where_the_checkout_is(tmp_path, monkeypatch):
+    step = pipeline.Step("01_signature_demo", ())
+    digests = []
+    for where in ("a", "b"):
+        root = tmp_path / where
+        monkeypatch.setattr(pipeline, "ROOT", root)
+        params = {"seed": 0, "data_dir": str(root / "data/p"), "figures_dir": str(root / "f")}
+        digests.append(pipeline.input_hash(step, params, root / "stamps"))
+    assert digests[0] == digests[1]
