@@ -170,6 +170,14 @@ def input_hash(step: Step, params: dict, stamps_dir: Path) -> str:
     return h.hexdigest()
 
 
+def step_state(step: Step, cfg: dict, profile: str, data_dir: Path,
+               figures_dir: Path) -> tuple[dict, list[Path], dict | None]:
+    """A step's injected parameters, its output paths, and its stamp (None if never run)."""
+    params = step_parameters(cfg, step.name, profile, data_dir, figures_dir)
+    outputs = [output_path(o, data_dir, figures_dir) for o in step.outputs]
+    return params, outputs, read_stamp(data_dir / "stamps" / f"{step.name}.json")
+
+
 def read_stamp(path: Path) -> dict | None:
     try:
         with open(path) as f:
@@ -215,10 +223,8 @@ def run(profile: str, only: str | None = None, force: bool = False,
     bar = tqdm(steps, desc=f"sigqd {profile}", unit="step")
     for step in bar:
         bar.set_postfix_str(step.name)
-        params = step_parameters(cfg, step.name, profile, data_dir, figures_dir)
+        params, outputs, stamp = step_state(step, cfg, profile, data_dir, figures_dir)
         digest = input_hash(step, params, stamps_dir)
-        outputs = [output_path(o, data_dir, figures_dir) for o in step.outputs]
-        stamp = read_stamp(stamps_dir / f"{step.name}.json")
         if not force and is_current(stamp, digest, outputs):
             tqdm.write(f"  {step.name:20s} unchanged, skipped (ran in {stamp['seconds']:.1f} s)")
             report.append(dict(step=step.name, skipped=True, seconds=stamp["seconds"]))
@@ -250,13 +256,11 @@ def status(profile: str) -> list[dict]:
     data_dir, figures_dir = dirs_for(profile, cfg)
     rows = []
     for step in STEPS:
-        params = step_parameters(cfg, step.name, profile, data_dir, figures_dir)
-        stamp = read_stamp(data_dir / "stamps" / f"{step.name}.json")
+        params, outputs, stamp = step_state(step, cfg, profile, data_dir, figures_dir)
         try:
             digest = input_hash(step, params, data_dir / "stamps")
         except PipelineError:
             digest = None  # an upstream step has not run
-        outputs = [output_path(o, data_dir, figures_dir) for o in step.outputs]
         state = "not run" if stamp is None else (
             "current" if digest and is_current(stamp, digest, outputs) else "stale")
         rows.append(dict(step=step.name, state=state,
