@@ -5,9 +5,11 @@ common:
   objective: mean
 notebooks:
   01_signature_demo: {generations: 4, rollouts: 2}
-  02_me_last: {generations: 12, checkpoint_every: 5}
-  03_cvt_sig: {generations: 12, checkpoint_every: 5, cvt_samples: 2000}
+  02_me_last: &me_last {generations: 12, checkpoint_every: 5}
+  03_cvt_sig: &cvt_sig {generations: 12, checkpoint_every: 5, cvt_samples: 2000}
   04_rl_baselines: {agents_per_method: 1, timestep_cap: 1000, chunk_timesteps: 1000,
                     solve_episodes: 100, require_solved: false}
-  05_robustness: {rollouts: 2, grid_shape: [4, 5]}
+  05_robustness: &robustness {rollouts: 2, grid_shape: [4, 5]}
   06_table1: {}
+  # the seed study: steps 02, 03 and 05 again with each seed (seed 0: the main run)
+  07_seeds: {seeds: [0, 1], me_last: *me_last, cvt_sig: *cvt_sig, robustness: *robustness}

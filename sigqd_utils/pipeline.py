@@ -59,6 +59,10 @@ STEPS = (
     Step("06_table1", ("table1.csv", "table1.md", "figures/table1.md"),
          reads=("02_me_last", "03_cvt_sig", "04_rl_baselines", "05_robustness"),
          compares=("table1.csv",)),
+    Step("07_seeds", ("seeds", *(f"figures/seeds_{name}.{ext}"
+                                 for name in ("table1", "claims", "robustness")
+                                 for ext in ("png", "pdf"))),
+         reads=("02_me_last", "03_cvt_sig", "04_rl_baselines", "05_robustness")),
 )
 STEP_NAMES = tuple(s.name for s in STEPS)
 

@@ -140,13 +140,22 @@ def make_scheduler(config: QDConfig, centroids=None) -> Scheduler:
     return Scheduler(main, [emitter], result_archive=result)
 
 
-def evaluate(config: QDConfig, solutions: np.ndarray, seed: int):
-    """solutions (B, n_params) -> objective (B,), measures (B, measure_dim)."""
+def evaluate(config: QDConfig, solutions: np.ndarray, seed: int, timings: dict | None = None):
+    """solutions (B, n_params) -> objective (B,), measures (B, measure_dim).
+
+    ``timings``, if given, accumulates the seconds spent in "rollouts" and "descriptors".
+    """
+    t0 = time.perf_counter()
     out = rollout(MLP(hidden=config.hidden), solutions, rollouts=config.evaluations,
                   seed=seed, keep_paths=True, episode=config.episode)
     returns = out.returns[:, 0]  # (B, R)
     objective = returns.mean(1) if config.objective == "mean" else returns.sum(1)
-    return objective, descriptors(config, out)
+    t1 = time.perf_counter()
+    measures = descriptors(config, out)
+    if timings is not None:
+        timings["rollouts"] += t1 - t0
+        timings["descriptors"] += time.perf_counter() - t1
+    return objective, measures
 
 
 def descriptors(config: QDConfig, out) -> np.ndarray:
@@ -163,6 +172,9 @@ class RunState:
     generation: int = 0
     history: list = field(default_factory=list)
     seconds: float = 0.0
+    # seconds per part of a generation: engine, descriptors (signatures), pyribs ask + tell
+    timings: dict = field(default_factory=lambda: dict(rollouts=0.0, descriptors=0.0,
+                                                       archive=0.0))
 
 
 def run(config: QDConfig, out_dir, name: str | None = None, centroids=None,
@@ -191,10 +203,15 @@ def run(config: QDConfig, out_dir, name: str | None = None, centroids=None,
                disable=not progress, mininterval=1.0)
     t0 = time.perf_counter() - state.seconds
     while state.generation < config.generations:
+        t_ask = time.perf_counter()
         sols = state.scheduler.ask()
+        t_eval = time.perf_counter()
         objective, measures = evaluate(config, sols, generation_seed(config.seed,
-                                                                     state.generation))
+                                                                     state.generation),
+                                       state.timings)
+        t_tell = time.perf_counter()
         state.scheduler.tell(objective, measures)
+        state.timings["archive"] += (t_eval - t_ask) + (time.perf_counter() - t_tell)
         state.generation += 1
         stats = state.scheduler.result_archive.stats
         state.seconds = time.perf_counter() - t0
@@ -225,7 +242,8 @@ def result_population(config: QDConfig, state: RunState) -> Population:
         descriptors=data["measures"],
         meta=dict(kind=config.kind, seed=config.seed, parameters=asdict(config),
                   versions=versions(), git_revision=git_revision(),
-                  wall_seconds=state.seconds, generations=state.generation,
+                  wall_seconds=state.seconds, seconds_split=dict(state.timings),
+                  generations=state.generation,
                   qd_score=float(state.scheduler.result_archive.stats.qd_score),
                   coverage=float(state.scheduler.result_archive.stats.coverage)),
         hidden=config.hidden)

@@ -7,6 +7,8 @@ result archive (RL-All: none); the rest from ``robustness.summarize``.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import pandas as pd
 
@@ -55,24 +57,68 @@ def side_by_side(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:
     return joined[[(c, name) for c in COLUMNS[1:] for name in tables]]
 
 
-def claims(table: pd.DataFrame) -> pd.DataFrame:
-    """The paper's claims about Table 1, with the paper's value and ours."""
-    def ratio(t, a, b, col="robustness_score"):
-        return float(t.loc[a, col] / t.loc[b, col])
+@dataclass(frozen=True)
+class Claim:
+    """A claim of the paper about Table 1: the ratio numerator / denominator of ``column``
+    lies in [low, high]."""
 
-    checks = [
-        ("CVT-Sig's robustness is almost double ME-Last's (ratio >= 1.5)",
-         lambda t: ratio(t, "CVT-Sig", "ME-Last"), lambda v: v >= 1.5),
-        ("CVT-Sig's robustness is on par with RL-All's (ratio within 0.9..1.1)",
-         lambda t: ratio(t, "CVT-Sig", "RL-All"), lambda v: 0.9 <= v <= 1.1),
-        ("CVT-Sig has fewer solutions than ME-Last",
-         lambda t: ratio(t, "CVT-Sig", "ME-Last", "number_of_solutions"), lambda v: v < 1),
-        ("CVT-Sig needs fewer contributing solutions than ME-Last",
-         lambda t: ratio(t, "CVT-Sig", "ME-Last", "contributing_solutions"), lambda v: v < 1),
-    ]
-    rows = [(text, round(value(PAPER), 3), round(value(table), 3), bool(holds(value(table))))
-            for text, value, holds in checks]
-    return pd.DataFrame(rows, columns=["claim", "paper", "ours", "reproduces"])
+    text: str
+    numerator: str
+    denominator: str
+    column: str
+    low: float = -np.inf
+    high: float = np.inf
+
+    def ratio(self, t: pd.DataFrame) -> float:
+        return float(t.loc[self.numerator, self.column] / t.loc[self.denominator, self.column])
+
+    def holds(self, value: float) -> bool:
+        return bool(self.low <= value <= self.high)
+
+
+CLAIMS = (
+    Claim("CVT-Sig's robustness is almost double ME-Last's (ratio >= 1.5)",
+          "CVT-Sig", "ME-Last", "robustness_score", low=1.5),
+    Claim("CVT-Sig's robustness is on par with RL-All's (ratio within 0.9..1.1)",
+          "CVT-Sig", "RL-All", "robustness_score", low=0.9, high=1.1),
+    Claim("CVT-Sig has fewer solutions than ME-Last",
+          "CVT-Sig", "ME-Last", "number_of_solutions", high=np.nextafter(1, 0)),
+    Claim("CVT-Sig needs fewer contributing solutions than ME-Last",
+          "CVT-Sig", "ME-Last", "contributing_solutions", high=np.nextafter(1, 0)),
+)
+VERDICTS = ("supported", "contradicted", "inconclusive")
+
+
+def verdict(claim: Claim, ci: tuple[float, float]) -> str:
+    """*supported*: the CI lies in the claim's region; *contradicted*: it excludes both the
+    region and the paper's value; *inconclusive*: otherwise (or no CI)."""
+    lo, hi = ci
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        return "inconclusive"
+    if claim.low <= lo and hi <= claim.high:
+        return "supported"
+    paper = claim.ratio(PAPER)
+    if (hi < claim.low or lo > claim.high) and not lo <= paper <= hi:
+        return "contradicted"
+    return "inconclusive"
+
+
+def claims(table: pd.DataFrame, intervals=None) -> pd.DataFrame:
+    """The paper's claims about Table 1, with the paper's value and ours; with
+    ``intervals`` (one (low, high) CI of our ratio per claim, in ``CLAIMS`` order) also
+    the CI and its verdict."""
+    rows = [(c.text, round(c.ratio(PAPER), 3), round(c.ratio(table), 3),
+             c.holds(c.ratio(table))) for c in CLAIMS]
+    out = pd.DataFrame(rows, columns=["claim", "paper", "ours", "reproduces"])
+    if intervals is not None:
+        intervals = list(intervals)
+        if len(intervals) != len(CLAIMS):
+            raise ValueError(f"intervals must give one (low, high) per claim ({len(CLAIMS)}), "
+                             f"got {len(intervals)}")
+        out["ci_low"] = [round(float(lo), 3) for lo, _ in intervals]
+        out["ci_high"] = [round(float(hi), 3) for _, hi in intervals]
+        out["verdict"] = [verdict(c, ci) for c, ci in zip(CLAIMS, intervals)]
+    return out
 
 
 def distance_to_paper(table: pd.DataFrame) -> float:

@@ -1,0 +1,287 @@
+"""Seed studies: ME-Last and CVT-Sig rerun with other seeds, each with its robustness profiles.
+
+A study is a list of seeds at one profile's settings (those of steps 02, 03 and
+05). Each (seed, population) is one independent job on an Executor (local
+processes or a Dask cluster, see ``parallel``): build the seed's own CVT
+centroids (CVT-Sig; seeded k-means, cached), evolve the population with that
+seed, roll its agents out on the robustness grid. A job writes its files
+atomically into ``<study_dir>/seed_<k>/``:
+
+    me_last.npz/.json, me_last_history.csv       the population (``qd.run``)
+    cvt_sig.npz/.json, cvt_sig_history.csv, cvt_centroids.npy
+    <kind>_profiles.npz/.json                    (P, n_g, n_l) profiles: written last,
+                                                 the job's done marker
+
+A killed study resumes: finished jobs are skipped, an interrupted QD run goes
+on from its checkpoint. The profile's own seed is its main run, read from
+``data/<profile>/`` (steps 02, 03, 05), never recomputed. Robustness episodes
+use the profile's seed for every study seed (common random numbers, as all
+agents meet the same starts), so seeds differ only by their QD run.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import traceback
+from concurrent.futures import Future, as_completed
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from tqdm.auto import tqdm
+
+from . import qd
+from .checks import check_int
+from .population import Population
+from .provenance import atomic_write, versions, write_json
+from .robustness import Grid, load_profiles, population_profiles
+from .table import POPULATIONS, table1
+
+KINDS = tuple(qd.KINDS)  # ("me_last", "cvt_sig")
+
+
+class StudyError(Exception):
+    """Jobs that failed, each with its seed, population and traceback."""
+
+
+@dataclass(frozen=True)
+class StudySettings:
+    """What every seed shares: the QD settings of steps 02/03 (``QDConfig`` fields other
+    than kind and seed), the protocol, and the robustness grid of step 05."""
+
+    seed: int = 0  # the profile's own seed: its main run is this seed's result
+    episode: str = "terminate"
+    objective: str = "mean"
+    me_last: dict = field(default_factory=dict)  # e.g. {"generations": 3000}
+    cvt_sig: dict = field(default_factory=dict)  # e.g. {"generations": 3000, "cvt_samples": ...}
+    rollouts: int = 10
+    grid_shape: tuple[int, int] = (20, 20)
+
+    def __post_init__(self):
+        check_int("seed", self.seed, minimum=0)
+        check_int("rollouts", self.rollouts)
+        object.__setattr__(self, "grid_shape", tuple(self.grid_shape))
+        for kind in KINDS:
+            self.config(kind, self.seed)  # one clear error for a bad QD setting
+        self.grid  # and for a bad grid
+
+    @property
+    def grid(self) -> Grid:
+        return Grid(shape=self.grid_shape)
+
+    def config(self, kind: str, seed: int) -> qd.QDConfig:
+        """The ``QDConfig`` of ``kind`` for study seed ``seed``."""
+        extra = dict(getattr(self, kind))
+        unknown = (set(extra) - set(qd.QDConfig.__dataclass_fields__)) | (
+            set(extra) & {"kind", "seed"})
+        if unknown:
+            raise ValueError(f"study settings for {kind}: unknown or reserved QD settings "
+                             f"{sorted(unknown)}")
+        return qd.QDConfig(kind=kind, seed=seed, episode=self.episode, objective=self.objective,
+                           **extra)
+
+    def job_record(self, kind: str, seed: int) -> dict:
+        """What a job's result depends on (stored with it; a mismatch reruns the job)."""
+        return dict(qd=_plain(asdict(self.config(kind, seed))), rollouts=self.rollouts,
+                    grid=_plain(asdict(self.grid)), robustness_seed=self.seed,
+                    episode=self.episode)
+
+
+def _plain(obj):
+    """Tuples to lists, as JSON gives them back, so records compare equal after a round trip."""
+    return json.loads(json.dumps(obj))
+
+
+def check_seeds(seeds) -> list[int]:
+    """A non-empty list of distinct non-negative integers, or one ValueError naming the problem."""
+    if isinstance(seeds, (str, bytes)) or not hasattr(seeds, "__iter__"):
+        raise ValueError(f"seeds must be a list of integers, e.g. [0, 1, 2], got {seeds!r}")
+    seeds = list(seeds)
+    if not seeds:
+        raise ValueError("seeds is empty: give at least one seed, e.g. [0, 1, 2]")
+    out = [check_int(f"seeds[{i}]", s, minimum=0) for i, s in enumerate(seeds)]
+    dup = sorted({s for s in out if out.count(s) > 1})
+    if dup:
+        raise ValueError(f"seeds must be distinct; repeated: {dup}")
+    return out
+
+
+def seed_dir(study_dir, seed: int) -> Path:
+    return Path(study_dir) / f"seed_{seed}"
+
+
+def profiles_path(study_dir, seed: int, kind: str) -> Path:
+    return seed_dir(study_dir, seed) / f"{kind}_profiles"
+
+
+def is_done(settings: StudySettings, study_dir, seed: int, kind: str) -> bool:
+    """True if the job's profiles exist and were made with these settings."""
+    meta = profiles_path(study_dir, seed, kind).with_suffix(".json")
+    try:
+        record = json.loads(meta.read_text())["job"]
+    except (OSError, KeyError, json.JSONDecodeError):
+        return False
+    return record == settings.job_record(kind, seed) and meta.with_suffix(".npz").exists()
+
+
+def run_job(settings: StudySettings, kind: str, seed: int, study_dir,
+            threads: int | None = None) -> dict:
+    """One (seed, population): centroids, QD run, robustness profiles -> timings (s).
+
+    ``threads``: numba threads for this job (local pools run one job per core).
+    """
+    import time
+
+    import numba
+    if threads is not None:
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    out = seed_dir(study_dir, seed)
+    config = settings.config(kind, seed)
+    t0 = time.perf_counter()
+    centroids = qd.cvt_centroids(config, out / "cvt_centroids.npy", progress=False) \
+        if kind == "cvt_sig" else None
+    t1 = time.perf_counter()
+    pop = qd.run(config, out, name=kind, centroids=centroids, progress=False)
+    t2 = time.perf_counter()
+    fit = population_profiles(pop, settings.grid, settings.rollouts, seed=settings.seed,
+                              episode=settings.episode)
+    t3 = time.perf_counter()
+    split = pop.meta["seconds_split"]
+    seconds = dict(centroids=t1 - t0, evolution=t2 - t1, evolution_rollouts=split["rollouts"],
+                   evolution_descriptors=split["descriptors"], evolution_pyribs=split["archive"],
+                   robustness=t3 - t2)
+    path = profiles_path(study_dir, seed, kind)
+    atomic_write(path.with_suffix(".npz"), lambda tmp: _savez_compressed(tmp, fit=fit))
+    write_json(path.with_suffix(".json"), dict(
+        job=settings.job_record(kind, seed), seconds=seconds, threads=threads,
+        agents=len(pop), versions=versions()))  # written last: marks the job done
+    return dict(seed=seed, kind=kind, **seconds)
+
+
+def _savez_compressed(tmp, **arrays):
+    with open(tmp, "wb") as f:
+        np.savez_compressed(f, allow_pickle=False, **arrays)
+
+
+def local_threads(scheduler: str | None, workers: int | None) -> int | None:
+    """Numba threads per job: one core's share on a local pool; a Dask worker's own default."""
+    from .parallel import scheduler_address
+    if scheduler_address(scheduler):
+        return None
+    return max(1, (os.cpu_count() or 1) // (workers or os.cpu_count() or 1))
+
+
+def check_main_run(settings: StudySettings, data_dir) -> None:
+    """The profile's own run (seed ``settings.seed``) must exist and match the settings."""
+    data_dir = Path(data_dir)
+    for kind in KINDS:
+        pop = Population.load(data_dir / kind)  # a clear error when missing or corrupt
+        made = _plain(pop.meta.get("parameters", {}))
+        want = _plain(asdict(settings.config(kind, settings.seed)))
+        diff = sorted(k for k in set(made) | set(want) if made.get(k) != want.get(k))
+        if diff:
+            raise ValueError(f"{data_dir / kind}.json was made with other settings than the "
+                             f"study's (differ: {', '.join(diff)}): rerun its step "
+                             f"(make reproduce) or fix the study's settings")
+    fits, grid = load_profiles(data_dir / "profiles")
+    if grid != settings.grid:
+        raise ValueError(f"{data_dir / 'profiles.npz'} uses grid {grid}, the study "
+                         f"{settings.grid}: rerun 05_robustness")
+
+
+def run(settings: StudySettings, seeds, study_dir, data_dir, executor=None,
+        threads: int | None = None, progress: bool = True) -> list[dict]:
+    """Compute every (seed, population) job not yet done; returns the timings of those run.
+
+    The profile's own seed comes from ``data_dir`` (checked, not recomputed).
+    ``executor``: a concurrent.futures Executor (None: here, one job after another).
+    Failed jobs are collected and reported together (StudyError) after the others
+    finish, so a rerun only redoes those.
+    """
+    seeds = check_seeds(seeds)
+    if settings.seed in seeds:
+        check_main_run(settings, data_dir)
+    jobs = [(s, k) for s in seeds if s != settings.seed for k in KINDS]
+    todo = [(s, k) for s, k in jobs if not is_done(settings, study_dir, s, k)]
+    done, failures = [], []
+    bar = tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc="seed study", unit="job",
+               disable=not progress)
+    if executor is None:  # here, one after another
+        results = ((s, k, _run_here(run_job, settings, k, s, study_dir, threads))
+                   for s, k in todo)
+    else:
+        futures = {executor.submit(run_job, settings, k, s, study_dir, threads): (s, k)
+                   for s, k in todo}
+        results = ((*futures[f], f) for f in as_completed(futures))
+    for s, k, fut in results:
+        try:
+            res = fut.result()
+        except Exception as err:  # noqa: BLE001 (reported with its seed and traceback)
+            failures.append(f"seed {s} {POPULATIONS[k]}: {type(err).__name__}: {err}\n"
+                            + "".join(traceback.format_exception(err)))
+            continue
+        done.append(res)
+        bar.update(1)
+        bar.set_postfix_str(f"seed {s} {POPULATIONS[k]} in "
+                            f"{res['evolution'] + res['robustness']:.0f} s", refresh=False)
+    bar.close()
+    if failures:
+        raise StudyError(f"{len(failures)} of {len(todo)} seed-study jobs failed (the others "
+                         f"are saved; rerun to retry these):\n" + "\n".join(failures))
+    return done
+
+
+def _run_here(fn, *args) -> Future:
+    """fn(*args) in this process, as a finished Future (result or exception)."""
+    future = Future()
+    try:
+        future.set_result(fn(*args))
+    except Exception as err:  # noqa: BLE001 (the caller reports it)
+        future.set_exception(err)
+    return future
+
+
+def load_seed(settings: StudySettings, seed: int, study_dir, data_dir) -> dict:
+    """{kind: (Population, (P, n_g, n_l) profiles)} of one study seed."""
+    if seed == settings.seed:
+        fits, _ = load_profiles(Path(data_dir) / "profiles")
+        return {k: (Population.load(Path(data_dir) / k), fits[k]) for k in KINDS}
+    out = {}
+    for kind in KINDS:
+        if not is_done(settings, study_dir, seed, kind):
+            raise ValueError(f"seed {seed} of the study has no finished {POPULATIONS[kind]} job "
+                             f"in {seed_dir(study_dir, seed)}: run the study first")
+        with np.load(profiles_path(study_dir, seed, kind).with_suffix(".npz")) as z:
+            out[kind] = (Population.load(seed_dir(study_dir, seed) / kind), z["fit"])
+    return out
+
+
+def seed_table(settings: StudySettings, seeds, study_dir, data_dir):
+    """Table 1 of every seed -> (DataFrame with columns seed, population, Table 1 columns;
+    {kind: (n_seeds, n_g, n_l) joint profiles})."""
+    rows, joints = [], {k: [] for k in KINDS}
+    for s in check_seeds(seeds):
+        runs = load_seed(settings, s, study_dir, data_dir)
+        t = table1({k: p for k, (p, _) in runs.items()}, {k: f for k, (_, f) in runs.items()})
+        rows.append(t.reset_index().assign(seed=s))
+        for k, (_, fit) in runs.items():
+            joints[k].append(fit.max(axis=0))
+    table = pd.concat(rows, ignore_index=True)
+    table = table[["seed"] + [c for c in table.columns if c != "seed"]]
+    return table, {k: np.stack(v) for k, v in joints.items()}
+
+
+def timings(settings: StudySettings, seeds, study_dir) -> pd.DataFrame:
+    """Seconds per finished job (centroids, evolution and its split, robustness), as its
+    profiles' metadata recorded them; the profile's own seed is not a job."""
+    rows = []
+    for s in check_seeds(seeds):
+        for kind in KINDS:
+            meta = profiles_path(study_dir, s, kind).with_suffix(".json")
+            if s != settings.seed and meta.exists():
+                info = json.loads(meta.read_text())
+                rows.append(dict(seed=s, population=POPULATIONS[kind], agents=info["agents"],
+                                 threads=info["threads"], **info["seconds"]))
+    return pd.DataFrame(rows)

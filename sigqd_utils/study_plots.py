@@ -1,0 +1,116 @@
+"""Figures of the seed study (notebook 07): per-seed strips, the claims' forest plot,
+mean joint robustness and the per-cell CVT-Sig - ME-Last difference.
+
+(They sit beside ``plots`` rather than in it: every pipeline step that draws imports
+``plots``, so an edit there would mark RL-All's training as stale.)
+"""
+
+from __future__ import annotations
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from . import plots, table
+
+POPULATION_COLORS = {"ME-Last": "C0", "CVT-Sig": "C1", "RL-All": "C2"}
+
+
+def seed_strips(seed_table, summary):
+    """One panel per Table 1 column: a dot per seed, the estimate with its 95% CI (black),
+    the paper's value (red diamond). RL-All: its 48 agents' value and bootstrap CI."""
+    quantities = list(table.COLUMNS[1:])
+    fig, axes = plt.subplots(1, len(quantities), figsize=(3.1 * len(quantities), 3.6))
+    pops = list(POPULATION_COLORS)
+    for ax, q in zip(axes, quantities):
+        for i, pop in enumerate(pops):
+            seeds = seed_table.loc[seed_table["population"] == pop, q].to_numpy(float)
+            if len(seeds):
+                jitter = np.linspace(-0.18, 0.18, len(seeds)) if len(seeds) > 1 else [0.0]
+                ax.scatter(i + np.asarray(jitter), seeds, s=14, color=POPULATION_COLORS[pop],
+                           alpha=0.8, zorder=2, label="one seed" if i == 0 else None)
+            row = summary[(summary["population"] == pop) & (summary["quantity"] == q)].iloc[0]
+            if np.isfinite(row["estimate"]):
+                err = [[row["estimate"] - row["ci_low"]], [row["ci_high"] - row["estimate"]]]
+                ax.errorbar(i + 0.32, row["estimate"], yerr=np.nan_to_num(err), fmt="o",
+                            color="k", ms=4, capsize=3, zorder=3,
+                            label="estimate, 95% CI" if i == 0 else None)
+            if np.isfinite(row["paper"]):
+                ax.scatter(i + 0.32, row["paper"], marker="D", s=30, color="red", zorder=4,
+                           label="paper" if i == 0 else None)
+        ax.set_xticks(range(len(pops)), pops)
+        ax.set_xlim(-0.5, len(pops) - 0.3)
+        ax.set_title(table.SHORT[q])
+        ax.grid(axis="y", lw=0.3)
+    axes[0].legend(fontsize=7, loc="best")
+    n = seed_table["seed"].nunique()
+    fig.suptitle(f"Table 1 over {n} seeds (ME-Last, CVT-Sig) and RL-All's stratified bootstrap")
+    fig.tight_layout()
+    return fig
+
+
+def claims_forest(claims, per_seed=None):
+    """Each claim's ratio: estimate and 95% CI (black), the claim's region (green), the
+    paper's ratio (red diamond), per-seed ratios (grey dots), the verdict on the right."""
+    fig, ax = plt.subplots(figsize=(10, 0.75 * len(claims) + 1.3))
+    values = [claims["ci_low"], claims["ci_high"], claims["paper"]]
+    lo_all = float(np.nanmin(np.concatenate(values))) / 1.4
+    hi_all = float(np.nanmax(np.concatenate(values))) * 1.4
+    for y, (c, row) in enumerate(zip(table.CLAIMS, claims.itertuples())):
+        y = len(claims) - 1 - y
+        ax.fill_betweenx([y - 0.3, y + 0.3], max(c.low, lo_all), min(c.high, hi_all),
+                         color="tab:green", alpha=0.15, lw=0,
+                         label="the claim's region" if y == len(claims) - 1 else None)
+        if per_seed is not None and c.text in per_seed:
+            r = per_seed[c.text].to_numpy(float)
+            ax.scatter(r, np.full(len(r), y - 0.18), s=9, color="0.5", zorder=2,
+                       label="one seed" if y == len(claims) - 1 else None)
+        ax.errorbar(row.ours, y, xerr=[[row.ours - row.ci_low], [row.ci_high - row.ours]],
+                    fmt="o", color="k", capsize=4, zorder=3,
+                    label="ours, 95% CI" if y == len(claims) - 1 else None)
+        ax.scatter(row.paper, y, marker="D", color="red", zorder=4,
+                   label="paper" if y == len(claims) - 1 else None)
+        ax.text(1.01, y, row.verdict, transform=ax.get_yaxis_transform(), va="center",
+                fontsize=9, weight="bold")
+    ax.axvline(1, color="k", lw=0.5, ls=":")
+    ax.set_xscale("log")
+    ax.set_xlim(lo_all, hi_all)
+    ticks = [t for t in (0.1, 0.2, 0.3, 0.5, 0.7, 1, 1.5, 2, 3, 5) if lo_all <= t <= hi_all]
+    ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
+    ax.xaxis.set_minor_formatter(plt.NullFormatter())
+    ax.set_yticks(range(len(claims)), [c.text for c in table.CLAIMS][::-1], fontsize=8)
+    ax.set_xlabel("ratio (log scale)")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(0, -0.25), ncol=4)
+    ax.set_title("The paper's claims: ratios of the means, 95% bootstrap CIs")
+    fig.tight_layout()
+    return fig
+
+
+def robustness_maps(mean_joints: dict, rl_joint, difference, grid, n_seeds: int):
+    """Mean joint profile over seeds per population ({name: (n_g, n_l)}), RL-All's joint
+    profile (n_g, n_l), and the per-cell mean difference CVT-Sig - ME-Last
+    (``stats.cell_difference``) with a dot where its 95% CI excludes 0."""
+    import seaborn as sns
+    maps = {f"{name}: mean joint profile over {n_seeds} seeds": m
+            for name, m in mean_joints.items()}
+    maps["RL-All: joint profile (trained once)"] = rl_joint
+    fig, axes = plt.subplots(1, len(maps) + 1, figsize=(5.2 * (len(maps) + 1), 4.6))
+    for ax, (title, joint) in zip(axes, maps.items()):
+        plots.robustness_heatmap(joint, grid, f"{title}\n(score {joint.sum():,.0f})", ax=ax,
+                                 cbar=ax is axes[-2])
+    mean, lo, hi = difference
+    ax = axes[-1]
+    lim = max(float(np.abs(mean).max()), 1.0)
+    sns.heatmap(mean, ax=ax, cmap="RdBu", center=0, vmin=-lim, vmax=lim,
+                xticklabels=[f"{v:g}" for v in grid.pole_length_centres],
+                yticklabels=[f"{v:g}" for v in grid.gravity_centres],
+                cbar_kws={"label": "mean return difference"})
+    sig = (lo > 0) | (hi < 0)
+    ii, jj = np.nonzero(sig)
+    ax.scatter(jj + 0.5, ii + 0.5, s=6, color="k", label="95% CI excludes 0")
+    ax.legend(loc="lower right", fontsize=7)
+    ax.set_xlabel("pole length l (m)")
+    ax.set_ylabel("gravity g (m/s²)")
+    ax.set_title(f"CVT-Sig − ME-Last per cell ({n_seeds} paired seeds;\n"
+                 f"{int(sig.sum())} of {sig.size} cells differ)")
+    fig.tight_layout()
+    return fig
