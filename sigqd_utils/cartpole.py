@@ -4,7 +4,9 @@ The state (x, x_dot, theta, theta_dot) is float64; the policy sees its float32
 copy. Gravity and pole length vary per episode: ``pole_length`` is the full
 length (gymnasium's ``length`` is half of it) and ``polemass_length`` follows.
 Every expression below keeps gymnasium's order of operations, and the kernel is
-compiled with fastmath off, so rounding is identical.
+compiled with fastmath off, so rounding is identical. ``math.cos``/``math.sin``
+of theta are libm's, as gymnasium's; the engine calls them itself and passes
+them to ``euler``.
 """
 
 from __future__ import annotations
@@ -29,25 +31,24 @@ MAX_STEPS = 500  # CartPole-v1's TimeLimit
 INIT_LOW, INIT_HIGH = -0.05, 0.05
 
 
-@numba.njit(inline="always", fastmath=False, cache=True)
-def step(state, action, gravity, length, polemass_length):
-    """Advance ``state`` (4,) float64 in place by one Euler step; True if out of bounds.
-
-    ``length`` is half the pole length, ``polemass_length = MASSPOLE * length``.
-    """
-    x, x_dot, theta, theta_dot = state[0], state[1], state[2], state[3]
+@numba.njit(inline="always", fastmath=False, cache=True, error_model="numpy")
+def euler(x, x_dot, theta, theta_dot, costheta, sintheta, action, gravity, length,
+          polemass_length):
+    """One Euler step of gymnasium's CartPole given cos/sin of theta -> the new
+    (x, x_dot, theta, theta_dot), all float64; ``length`` is half the pole length,
+    ``polemass_length = MASSPOLE * length``. No libm call: lanes of it vectorise."""
     force = FORCE_MAG if action == 1 else -FORCE_MAG
-    costheta = math.cos(theta)
-    sintheta = math.sin(theta)
     temp = (force + polemass_length * (theta_dot * theta_dot) * sintheta) / TOTAL_MASS
     thetaacc = (gravity * sintheta - costheta * temp) / (
         length * (4.0 / 3.0 - MASSPOLE * (costheta * costheta) / TOTAL_MASS))
     xacc = temp - polemass_length * thetaacc * costheta / TOTAL_MASS
-    x = x + TAU * x_dot
-    x_dot = x_dot + TAU * xacc
-    theta = theta + TAU * theta_dot
-    theta_dot = theta_dot + TAU * thetaacc
-    state[0], state[1], state[2], state[3] = x, x_dot, theta, theta_dot
+    return (x + TAU * x_dot, x_dot + TAU * xacc, theta + TAU * theta_dot,
+            theta_dot + TAU * thetaacc)
+
+
+@numba.njit(inline="always", fastmath=False, cache=True, error_model="numpy")
+def out_of_bounds(x, theta):
+    """gymnasium's ``terminated``: the cart or the pole beyond its threshold."""
     return (x < -X_THRESHOLD or x > X_THRESHOLD
             or theta < -THETA_THRESHOLD or theta > THETA_THRESHOLD)
 

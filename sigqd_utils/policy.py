@@ -34,7 +34,7 @@ _LN2_LO = 1.42860682030941723212e-6
 _LOG2E = 1.4426950408889634073599
 
 
-@numba.njit(inline="always", fastmath=False, cache=True)
+@numba.njit(inline="always", fastmath=False, cache=True, error_model="numpy")
 def fast_tanh(x):
     """tanh(x) for float64 x, branch-free so that loops over it vectorize.
 
@@ -44,15 +44,19 @@ def fast_tanh(x):
     """
     a = abs(x)
     z = x * x
-    small = x + x * z * ((_TANH_P[0] * z + _TANH_P[1]) * z + _TANH_P[2]) / (
-        ((z + _TANH_Q[0]) * z + _TANH_Q[1]) * z + _TANH_Q[2])
+    small = a < 0.625
     y = min(2.0 * a, 40.0)
     k = math.floor(y * _LOG2E + 0.5)
     r = (y - k * _LN2_HI) - k * _LN2_LO
     rr = r * r
     px = r * ((_EXP_P[0] * rr + _EXP_P[1]) * rr + _EXP_P[2])
     qx = ((_EXP_Q[0] * rr + _EXP_Q[1]) * rr + _EXP_Q[2]) * rr + _EXP_Q[3]
-    e = 1.0 + 2.0 * (px / (qx - px))
+    # One division serves both branches (its operands are chosen first): the small
+    # branch's x z P(z) / Q(z), or the large branch's px / (qx - px) inside exp.
+    num = x * z * ((_TANH_P[0] * z + _TANH_P[1]) * z + _TANH_P[2]) if small else px
+    den = (((z + _TANH_Q[0]) * z + _TANH_Q[1]) * z + _TANH_Q[2]) if small else qx - px
+    q = num / den
+    e = 1.0 + 2.0 * q
     ki = int(k)
     scale = 1.0
     f = 2.0
@@ -62,24 +66,22 @@ def fast_tanh(x):
         ki = ki >> 1
     large = 1.0 - 2.0 / (e * scale + 1.0)
     large = large if x >= 0.0 else -large
-    return small if a < 0.625 else large
+    return x + q if small else large
 
 
-@numba.njit(inline="always", fastmath=False, cache=True)
+@numba.njit(inline="always", fastmath=False, cache=True, error_model="numpy")
 def _dense(params, off, n_in, n_out, inp, out):
     """out[:n_out] = b + inp @ W for the layer whose W starts at params[off]; next offset."""
     bias = off + n_in * n_out
-    for j in range(n_out):
-        out[j] = params[bias + j]
-    for i in range(n_in):
-        xi = inp[i]
-        row = off + i * n_out
-        for j in range(n_out):
-            out[j] = out[j] + xi * params[row + j]
+    for j in range(n_out):  # each sum in a register: bias first, then the inputs in order
+        acc = params[bias + j]
+        for i in range(n_in):
+            acc = acc + inp[i] * params[off + i * n_out + j]
+        out[j] = acc
     return bias + n_out
 
 
-@numba.njit(inline="always", fastmath=False, cache=True)
+@numba.njit(inline="always", fastmath=False, cache=True, error_model="numpy")
 def _activate(h, n, relu):
     if relu:
         for j in range(n):
@@ -89,7 +91,7 @@ def _activate(h, n, relu):
             h[j] = fast_tanh(h[j])
 
 
-@numba.njit(inline="always", fastmath=False, cache=True)
+@numba.njit(inline="always", fastmath=False, cache=True, error_model="numpy")
 def forward_into(params, sizes, relu, obs, buf_a, buf_b):
     """One agent's forward pass: params (n_params,), obs (sizes[0],) float64.
 
@@ -108,7 +110,7 @@ def forward_into(params, sizes, relu, obs, buf_a, buf_b):
     return inp
 
 
-@numba.njit(inline="always", fastmath=False, cache=True)
+@numba.njit(inline="always", fastmath=False, cache=True, error_model="numpy")
 def forward_16x16(params, relu, obs, buf_a, buf_b):
     """forward_into for sizes (4, 16, 16, 2), the widths known to the compiler, which
     then unrolls and vectorises the layers (same arithmetic, same results)."""
@@ -120,7 +122,7 @@ def forward_16x16(params, relu, obs, buf_a, buf_b):
     return buf_a
 
 
-@numba.njit(parallel=True, fastmath=False, cache=True)
+@numba.njit(parallel=True, fastmath=False, cache=True, error_model="numpy")
 def _forward_batch(params, sizes, relu, obs, out):
     n_agents, batch = obs.shape[0], obs.shape[1]
     width = sizes.max()

@@ -19,6 +19,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
 import numba
 import numpy as np
 
@@ -70,7 +72,9 @@ class Rollouts:
     initial_states: np.ndarray  # (1 or P, E, R, 4)
 
 
-@numba.njit(parallel=True, fastmath=False, cache=True)
+# error_model="numpy": no zero-division check before each division (none can be zero
+# here), which would stop the loops over hidden units from vectorising.
+@numba.njit(parallel=True, fastmath=False, cache=True, error_model="numpy")
 def _rollout_kernel(params, sizes, relu, gravity, pole_length, init, fixed_horizon,
                     max_steps, keep_paths, returns, lengths, paths):
     n_agents, n_cells, n_rollouts = returns.shape
@@ -112,7 +116,11 @@ def _rollout_kernel(params, sizes, relu, gravity, pole_length, init, fixed_horiz
             for j in range(1, n_out):
                 if y[j] > y[action] or (np.isnan(y[j]) and not np.isnan(y[action])):
                     action = j
-            out_of_bounds = cartpole.step(state, action, g, length, polemass_length)
+            x, x_dot, theta, theta_dot = cartpole.euler(
+                state[0], state[1], state[2], state[3], math.cos(state[2]), math.sin(state[2]),
+                action, g, length, polemass_length)
+            state[0], state[1], state[2], state[3] = x, x_dot, theta, theta_dot
+            out_of_bounds = cartpole.out_of_bounds(x, theta)
             t += 1
             if keep_paths:
                 for i in range(4):
