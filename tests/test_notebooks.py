@@ -96,3 +96,35 @@ def test_notebooks_are_committed_without_outputs():
         cells = json.loads(nb.read_text())["cells"]
         assert all(not c.get("outputs") for c in cells if c["cell_type"] == "code"), nb.name
         assert any("parameters" in c.get("metadata", {}).get("tags", []) for c in cells), nb.name
+
+
+def test_07_seeds(out):
+    params = execute("07_seeds", out)
+    import pandas as pd
+
+    from sigqd_utils import study
+    seeds = pd.read_csv(out / "seeds" / "table1_seeds.csv")
+    assert seeds["seed"].tolist() == [s for s in params["seeds"] for _ in range(2)]
+    main = pd.read_csv(out / "table1.csv").set_index("population")
+    for _, row in seeds[seeds["seed"] == params["seed"]].iterrows():  # seed 0 is the main run
+        assert row["number_of_solutions"] == main.loc[row["population"], "number_of_solutions"]
+        assert row["robustness_score"] == main.loc[row["population"], "robustness_score"]
+    claims = pd.read_csv(out / "seeds" / "claims.csv")
+    assert set(claims["verdict"]) <= {"supported", "contradicted", "inconclusive"}
+    assert "Probability of improvement" in (out / "seeds" / "summary.md").read_text()
+    for name in ("table1", "claims", "robustness"):
+        assert (out / "figures" / f"seeds_{name}.png").stat().st_size > 10_000
+    # a seed job recomputing the main run's seed gives the main steps' population
+    settings = study.StudySettings(seed=params["seed"], episode=params["episode"],
+                                   objective=params["objective"], me_last=params["me_last"],
+                                   cvt_sig=params["cvt_sig"], **params["robustness"])
+    fits = np.load(out / "profiles.npz")
+    for kind in study.KINDS:
+        study.run_job(settings, kind, params["seed"], out / "recomputed")
+        again = Population.load(study.seed_dir(out / "recomputed", params["seed"]) / kind)
+        main_pop = Population.load(out / kind)
+        assert np.array_equal(again.params, main_pop.params)
+        assert np.array_equal(again.descriptors, main_pop.descriptors)
+        with np.load(study.profiles_path(out / "recomputed", params["seed"], kind)
+                     .with_suffix(".npz")) as z:
+            assert np.array_equal(z["fit"], fits[kind])
