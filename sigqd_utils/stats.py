@@ -253,5 +253,23 @@ def report(summary_table: pd.DataFrame, claims_table: pd.DataFrame, improvement:
                      f"{r.ci_high:.2f}] | {r.basis} | **{r.verdict}** |")
     p, (lo, hi) = improvement["p"], improvement["ci"]
     lines += ["", f"Probability of improvement, P(CVT-Sig's robustness score > ME-Last's): "
-              f"**{p:.2f}** [95% CI {lo:.2f}, {hi:.2f}] ({improvement['basis']}).", ""]
-    return "\n".join(lines)
+              f"**{p:.2f}** [95% CI {lo:.2f}, {hi:.2f}] ({improvement['basis']}).", "",
+              "In plain words:", ""]
+    lines += [f"- {plain_words(c, r)}" for c, r in zip(table.CLAIMS, claims_table.itertuples())]
+    return "\n".join(lines + [""])
+
+
+def plain_words(claim: table.Claim, row) -> str:
+    """One sentence on a claim's verdict (row: a ``claims`` row with ours, CI, verdict)."""
+    region = (f"≥ {claim.low:g}" if np.isinf(claim.high) else
+              "< 1" if np.isinf(claim.low) else f"{claim.low:g}–{claim.high:g}")
+    ci = f"{row.ours:.2f} [95% CI {row.ci_low:.2f}, {row.ci_high:.2f}]"
+    paper_in = row.ci_low <= row.paper <= row.ci_high
+    why = {"supported": f"the whole interval lies in the claim's region ({region})",
+           "contradicted": f"the whole interval lies outside the claim's region ({region}) "
+                           f"and excludes the paper's {row.paper:.2f}",
+           "inconclusive": f"the interval reaches both in and out of the claim's region "
+                           f"({region})" + (f" and holds the paper's {row.paper:.2f}"
+                                            if paper_in else "")}
+    return (f"*{claim.text}*: **{row.verdict}**. Our ratio is {ci} "
+            f"(paper {row.paper:.2f}); {why[row.verdict]}.")
