@@ -36,9 +36,11 @@ reproduce: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/engine.py
+	$(PY) benchmarks/step_profile.py
 	$(PY) benchmarks/signature.py
 	$(PY) benchmarks/robustness.py --profile $(PROFILE)
 	$(PY) benchmarks/rl.py --profile $(PROFILE)
+	$(PY) benchmarks/study.py --profile $(PROFILE)
 
 lab: $(STAMP)
 	$(VENV)/bin/jupyter lab notebooks
