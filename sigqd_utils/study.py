@@ -23,17 +23,20 @@ from __future__ import annotations
 
 import json
 import os
+import time
 import traceback
 from concurrent.futures import Future, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import numba
 import numpy as np
 import pandas as pd
 from tqdm.auto import tqdm
 
 from . import qd
 from .checks import check_int
+from .parallel import scheduler_address
 from .population import Population
 from .provenance import atomic_write, versions, write_json
 from .robustness import Grid, load_profiles, population_profiles
@@ -132,9 +135,6 @@ def run_job(settings: StudySettings, kind: str, seed: int, study_dir,
 
     ``threads``: numba threads for this job (local pools run one job per core).
     """
-    import time
-
-    import numba
     if threads is not None:
         numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
     out = seed_dir(study_dir, seed)
@@ -167,7 +167,6 @@ def _savez_compressed(tmp, **arrays):
 
 def local_threads(scheduler: str | None, workers: int | None) -> int | None:
     """Numba threads per job: one core's share on a local pool; a Dask worker's own default."""
-    from .parallel import scheduler_address
     if scheduler_address(scheduler):
         return None
     return max(1, (os.cpu_count() or 1) // (workers or os.cpu_count() or 1))

@@ -102,7 +102,7 @@ def test_07_seeds(out):
     params = execute("07_seeds", out)
     import pandas as pd
 
-    from sigqd_utils import study
+    from sigqd_utils import study, table
     seeds = pd.read_csv(out / "seeds" / "table1_seeds.csv")
     assert seeds["seed"].tolist() == [s for s in params["seeds"] for _ in range(2)]
     main = pd.read_csv(out / "table1.csv").set_index("population")
@@ -110,7 +110,7 @@ def test_07_seeds(out):
         assert row["number_of_solutions"] == main.loc[row["population"], "number_of_solutions"]
         assert row["robustness_score"] == main.loc[row["population"], "robustness_score"]
     claims = pd.read_csv(out / "seeds" / "claims.csv")
-    assert set(claims["verdict"]) <= {"supported", "contradicted", "inconclusive"}
+    assert set(claims["verdict"]) <= set(table.VERDICTS)
     assert "Probability of improvement" in (out / "seeds" / "summary.md").read_text()
     for name in ("table1", "claims", "robustness"):
         assert (out / "figures" / f"seeds_{name}.png").stat().st_size > 10_000
