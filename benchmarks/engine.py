@@ -5,7 +5,8 @@
 Prints one table; every figure is measured in this run and given as a ratio
 to (a), the loop a researcher writes first (one gymnasium env, numpy MLP, one
 step at a time). Batches: training (30 agents x 3 rollouts, paths kept) and
-robustness (48 agents x 400 cells x 10 rollouts, no paths).
+robustness (48 agents x 400 cells x 10 rollouts, no paths); the training batch without
+paths shows what writing the (90, 501, 4) path array costs.
 """
 
 from __future__ import annotations
@@ -92,6 +93,7 @@ def main():
              vector_env(mlp, params, args.seconds))]
     for name, physics, p, r, paths in [
             ("training batch 30x3, paths", Physics.default(), 30, 3, True),
+            ("training batch 30x3, no paths", Physics.default(), 30, 3, False),
             ("robustness batch 48x400x10", grid.physics(), 48, 10, False)]:
         for threads in (1, cores):
             rows.append((f"(c) engine, {name}, {threads} core{'s' * (threads > 1)}",
