@@ -29,11 +29,9 @@ def seed_strips(seed_table, summary):
                 ax.scatter(i + np.asarray(jitter), seeds, s=14, color=POPULATION_COLORS[pop],
                            alpha=0.8, zorder=2, label="one seed" if i == 0 else None)
             row = summary[(summary["population"] == pop) & (summary["quantity"] == q)].iloc[0]
-            if np.isfinite(row["estimate"]):
-                err = [[row["estimate"] - row["ci_low"]], [row["ci_high"] - row["estimate"]]]
-                ax.errorbar(i + 0.32, row["estimate"], yerr=np.nan_to_num(err), fmt="o",
-                            color="k", ms=4, capsize=3, zorder=3,
-                            label="estimate, 95% CI" if i == 0 else None)
+            if np.isfinite(row["estimate"]):  # the CI need not hold the estimate (RL-All)
+                _interval(ax, i + 0.32, row["estimate"], row["ci_low"], row["ci_high"],
+                          vertical=True, label="estimate, 95% CI" if i == 0 else None)
             if np.isfinite(row["paper"]):
                 ax.scatter(i + 0.32, row["paper"], marker="D", s=30, color="red", zorder=4,
                            label="paper" if i == 0 else None)
@@ -46,6 +44,17 @@ def seed_strips(seed_table, summary):
     fig.suptitle(f"Table 1 over {n} seeds (ME-Last, CVT-Sig) and RL-All's stratified bootstrap")
     fig.tight_layout()
     return fig
+
+
+def _interval(ax, at, estimate, low, high, vertical: bool, label=None):
+    """An estimate (dot) and its interval (line with caps) at position ``at``; unlike
+    ``errorbar`` it draws intervals that do not contain the estimate."""
+    if np.isfinite(low) and np.isfinite(high):
+        line, cap = (ax.vlines, ax.hlines) if vertical else (ax.hlines, ax.vlines)
+        line(at, low, high, color="k", lw=1.5, zorder=3)
+        cap([low, high], at - 0.08, at + 0.08, color="k", lw=1.5, zorder=3)
+    xy = (at, estimate) if vertical else (estimate, at)
+    ax.plot(*xy, "o", color="k", ms=5, zorder=4, label=label)
 
 
 def claims_forest(claims, per_seed=None):
@@ -64,9 +73,8 @@ def claims_forest(claims, per_seed=None):
             r = per_seed[c.text].to_numpy(float)
             ax.scatter(r, np.full(len(r), y - 0.18), s=9, color="0.5", zorder=2,
                        label="one seed" if y == len(claims) - 1 else None)
-        ax.errorbar(row.ours, y, xerr=[[row.ours - row.ci_low], [row.ci_high - row.ours]],
-                    fmt="o", color="k", capsize=4, zorder=3,
-                    label="ours, 95% CI" if y == len(claims) - 1 else None)
+        _interval(ax, y, row.ours, row.ci_low, row.ci_high, vertical=False,
+                  label="ours, 95% CI" if y == len(claims) - 1 else None)
         ax.scatter(row.paper, y, marker="D", color="red", zorder=4,
                    label="paper" if y == len(claims) - 1 else None)
         ax.text(1.01, y, row.verdict, transform=ax.get_yaxis_transform(), va="center",
@@ -110,7 +118,7 @@ def robustness_maps(mean_joints: dict, rl_joint, difference, grid, n_seeds: int)
     ax.legend(loc="lower right", fontsize=7)
     ax.set_xlabel("pole length l (m)")
     ax.set_ylabel("gravity g (m/s²)")
-    ax.set_title(f"CVT-Sig − ME-Last per cell ({n_seeds} paired seeds;\n"
-                 f"{int(sig.sum())} of {sig.size} cells differ)")
+    ax.set_title(f"CVT-Sig − ME-Last per cell ({n_seeds} paired seeds): of {sig.size} cells\n"
+                 f"CVT-Sig better in {int((lo > 0).sum())}, worse in {int((hi < 0).sum())}")
     fig.tight_layout()
     return fig
