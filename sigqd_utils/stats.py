@@ -116,7 +116,12 @@ def bootstrap_means(x, resamples: int, seed: int = 0) -> np.ndarray:
 def rl_bootstrap(fit, labels, resamples: int = RL_RESAMPLES, seed: int = 0) -> pd.DataFrame:
     """Stratified bootstrap of RL-All: resample each method's agents with replacement
     (as many as it has), recompute the joint profile -> one row per resample with
-    robustness_score, average_reward, contributing_solutions (duplicates count once)."""
+    robustness_score, average_reward, contributing_solutions (duplicates count once).
+
+    A resample of 12 holds 1 - (11/12)^12, about 65%, distinct agents, and a joint
+    maximum can only lose by that: the distribution lies at or below the full set's
+    value, so RL-All's interval is conservative (low), which favours CVT-Sig.
+    """
     fit, labels = np.asarray(fit), np.asarray(labels)
     if resamples < 1 or fit.shape[0] != labels.shape[0]:
         raise ValueError(f"rl_bootstrap needs resamples >= 1 and one label per agent, got "
@@ -232,7 +237,9 @@ def report(summary_table: pd.DataFrame, claims_table: pd.DataFrame, improvement:
     their CIs and verdicts, the probability of improvement ({"p", "ci", "basis"})."""
     lines = [f"# {title}", "", "Each cell: estimate [95% CI] (paper). ME-Last and CVT-Sig: "
              "the mean over seeds, CI by bootstrap over seeds; RL-All: its trained agents, CI by "
-             "stratified bootstrap over them.", ""]
+             "stratified bootstrap over them (a resample holds fewer distinct agents, and a "
+             "joint maximum can only lose by that: RL-All's interval lies at or below its "
+             "value).", ""]
     cols = list(QUANTITIES)
     lines += ["| population | " + " | ".join(table.SHORT[c] for c in cols) + " | basis |",
               "|" + "---|" * (len(cols) + 2)]
