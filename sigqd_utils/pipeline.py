@@ -80,9 +80,19 @@ def load_profile(profile: str) -> dict:
     if not path.exists():
         raise PipelineError(f"unknown profile {profile!r}; valid profiles: "
                             f"{', '.join(profiles())} (files in params/)")
-    with open(path) as f:
-        cfg = yaml.safe_load(f) or {}
-    unknown = set(cfg.get("notebooks", {})) - set(STEP_NAMES)
+    try:
+        with open(path) as f:
+            cfg = yaml.safe_load(f) or {}
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
+        problem = getattr(err, "problem", None) or str(err)
+        raise PipelineError(f"{path}: {where}{problem} (not valid YAML)") from None
+    if not isinstance(cfg, dict) or not all(isinstance(cfg.get(k, {}) or {}, dict)
+                                            for k in ("common", "notebooks")):
+        raise PipelineError(f"{path}: must be a mapping with 'common' and 'notebooks' "
+                            f"mappings (see params/quick.yaml)")
+    unknown = set(cfg.get("notebooks", {}) or {}) - set(STEP_NAMES)
     if unknown:
         raise PipelineError(f"{path}: unknown notebooks {sorted(unknown)}; "
                             f"valid: {', '.join(STEP_NAMES)}")
@@ -154,11 +164,18 @@ def input_hash(step: Step, params: dict, stamps_dir: Path) -> str:
     where = {k: os.path.relpath(params[k], ROOT) for k in ("data_dir", "figures_dir")
              if k in params}
     h.update(json.dumps({**params, **where}, sort_keys=True, default=str).encode())
+    by_name = {s.name: s for s in STEPS}
     for upstream in step.reads:
         stamp = read_stamp(stamps_dir / f"{upstream}.json")
         if stamp is None:
             raise PipelineError(f"step {step.name} reads the outputs of {upstream}, which has "
                                 f"not run for this profile: run it first (drop --only)")
+        outputs = [output_path(o, Path(params["data_dir"]), Path(params["figures_dir"]))
+                   for o in by_name[upstream].outputs]
+        if not all(p.exists() for p in outputs) or file_hash(*outputs) != stamp["output_hash"]:
+            raise PipelineError(f"step {step.name} reads the outputs of {upstream}, which "
+                                f"changed or went missing since {upstream} ran: rerun "
+                                f"{upstream} first (drop --only, or --only {upstream})")
         h.update(stamp["output_hash"].encode())
     if params.get("reuse_profile"):  # this step copies its outputs from another profile
         other = params["reuse_profile"]

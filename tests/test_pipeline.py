@@ -109,3 +109,32 @@ def test_hashes_do_not_depend_on_where_the_checkout_is(tmp_path, monkeypatch):
         params = {"seed": 0, "data_dir": str(root / "data/p"), "figures_dir": str(root / "f")}
         digests.append(pipeline.input_hash(step, params, root / "stamps"))
     assert digests[0] == digests[1]
+
+
+def test_malformed_profile_names_file_line_and_problem(sandbox, capsys):
+    (sandbox / "params/t.yaml").write_text("common: {seed: 0\nnotebooks: {}\n")
+    assert pipeline.main(["--profile", "t"]) == 2
+    err = capsys.readouterr().err
+    assert "t.yaml: line 2" in err and "not valid YAML" in err and "Traceback" not in err
+    (sandbox / "params/t.yaml").write_text("- just\n- a list\n")
+    assert pipeline.main(["--profile", "t"]) == 2
+    assert "must be a mapping" in capsys.readouterr().err
+
+
+def test_only_a_step_whose_upstream_outputs_changed_says_so(sandbox, monkeypatch):
+    upstream = pipeline.STEPS[0]
+    reader = pipeline.Step("02_reader", ("r.txt",), reads=(upstream.name,))
+    (sandbox / "notebooks" / "02_reader.ipynb").write_bytes(
+        (sandbox / "notebooks" / "01_signature_demo.ipynb").read_bytes())
+    monkeypatch.setattr(pipeline, "STEPS", (upstream, reader))
+    monkeypatch.setattr(pipeline, "STEP_NAMES", (upstream.name, reader.name))
+    pipeline.run("t", only=upstream.name)
+    cfg = pipeline.load_profile("t")
+    data_dir, figures_dir = pipeline.dirs_for("t", cfg)
+    params = pipeline.step_parameters(cfg, reader.name, "t", data_dir, figures_dir)
+    pipeline.input_hash(reader, params, data_dir / "stamps")  # upstream as stamped: fine
+    (data_dir / "fig1_signatures.npz").write_bytes(b"truncated")
+    with pytest.raises(pipeline.PipelineError, match="changed or went missing since "
+                       "01_signature_demo ran: rerun 01_signature_demo first"):
+        pipeline.input_hash(reader, params, data_dir / "stamps")
+    assert [r["state"] for r in pipeline.status("t")] == ["stale", "not run"]
