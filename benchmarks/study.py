@@ -4,10 +4,10 @@
 
 Reads ``data/<profile>/seeds/seed_<k>/<kind>_profiles.json`` (the seconds each
 job spent: k-means centroids, evolution split into engine rollouts,
-descriptors (CVT-Sig: the signatures) and pyribs, robustness profiles) and the
-wall time of step 07 from the pipeline's stamp. Jobs ran two at a time on the
-local pool, one numba thread each, so the CPU seconds of a seed are the sum
-of its two jobs and the wall time is about half the sum over seeds.
+descriptors (CVT-Sig: the signatures) and pyribs, robustness profiles). The
+jobs ran two at a time on the local pool, one numba thread each, so the
+seconds of a seed are the sum of its two jobs and the study's wall time is
+about half the sum over all jobs.
 """
 
 from __future__ import annotations
@@ -45,11 +45,10 @@ def main():
     per_seed = t.groupby("seed")["total"].sum()
     print(f"per seed (both populations): mean {per_seed.mean():.0f} CPU s, "
           f"min {per_seed.min():.0f}, max {per_seed.max():.0f}")
-    stamp = pipeline.read_stamp(data_dir / "stamps" / "07_seeds.json")
-    if stamp:
-        print(f"step 07 wall time: {stamp['seconds']:.0f} s "
-              f"({stamp['seconds'] / 60:.1f} min) for {t['seed'].nunique()} seeds; sum of "
-              f"the jobs' seconds {t['total'].sum():.0f}")
+    total = t["total"].sum()
+    print(f"all jobs: {total:.0f} s of one core each, about {total / 2 / 60:.1f} min of wall "
+          f"time on 2 local processes (the wall time of the run that computed them is in "
+          f"its log; a rerun of step 07 skips them)")
     print(json.dumps({"shares_of_job_time": (t[list(PARTS)].sum() / t["total"].sum())
                       .round(3).to_dict()}))
 
