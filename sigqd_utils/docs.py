@@ -5,7 +5,7 @@
 A block in a Markdown file is written as
 
     <!-- from: data/paper/seeds/summary.md -->
-    ... the file's text, its first heading dropped ...
+    ... the file's text, its first heading dropped, the others two levels deeper ...
     <!-- end -->
 
 ``python -m sigqd_utils.docs`` rewrites every block of README.md from its
@@ -24,13 +24,15 @@ from .provenance import ROOT, atomic_write
 BLOCK = re.compile(r"(<!-- from: (?P<src>[^ ]+) -->\n)(?P<body>.*?)(<!-- end -->)", re.S)
 
 
-def block_text(src: Path) -> str:
-    """A generated file's text as the README shows it: without its first # heading."""
+def block_text(src: Path, demote: int = 2) -> str:
+    """A generated file's text as the README shows it: without its first # heading, the
+    other headings ``demote`` levels deeper (## -> ####), so they nest under the README's."""
     if not src.exists():
         raise ValueError(f"{src} is missing: run the step that writes it (make reproduce)")
     lines = src.read_text().strip("\n").splitlines()
     if lines and lines[0].startswith("# "):
         lines = lines[1:]
+    lines = ["#" * demote + line if line.startswith("#") else line for line in lines]
     return "\n".join(lines).strip("\n") + "\n"
 
 

@@ -12,9 +12,10 @@ def test_readme_blocks_match_their_files():
 
 
 def test_render_refills_a_stale_block(tmp_path):
-    (tmp_path / "t.md").write_text("# Title\n\n| a |\n|---|\n| 1 |\n")
+    (tmp_path / "t.md").write_text("# Title\n\n## Part\n| a |\n|---|\n| 1 |\n")
     text = "before\n<!-- from: t.md -->\nold\n<!-- end -->\nafter\n"
     new, stale = docs.render(text, root=tmp_path)
     assert stale == ["t.md"]
-    assert new == "before\n<!-- from: t.md -->\n| a |\n|---|\n| 1 |\n<!-- end -->\nafter\n"
+    assert new == ("before\n<!-- from: t.md -->\n#### Part\n| a |\n|---|\n| 1 |\n"
+                   "<!-- end -->\nafter\n")
     assert docs.render(new, root=tmp_path)[1] == []
