@@ -5,6 +5,7 @@ import pytest
 
 from sigqd_utils import baselines, parallel
 from sigqd_utils.baselines import TrainConfig
+from sigqd_utils.population import Population
 
 TINY = TrainConfig(timestep_cap=300, chunk_timesteps=300, solve_episodes=100)
 
@@ -91,3 +92,20 @@ def test_unreachable_scheduler_is_one_clear_error():
     with pytest.raises(ValueError, match="cannot reach the Dask scheduler at tcp://127.0.0.1:1"):
         with parallel.executor("tcp://127.0.0.1:1"):
             pass
+
+
+def test_reuse_copies_rl_all_and_records_its_source(tmp_path):
+    src, dst = tmp_path / "a", tmp_path / "b"
+    pop = Population(params=np.ones((2, 386)), activation=["tanh", "relu"],
+                     labels=["PPO", "ARS"], objective=[500, 500], descriptors=np.zeros((2, 0)),
+                     meta={"seed": 0})
+    pop.save(src / "rl_all")
+    (src / "rl_all_models").mkdir()
+    (src / "rl_all_models" / "PPO_seed0.zip").write_bytes(b"zip")
+    (src / "rl_all_agents.csv").write_text("method,seed\nPPO,0\n")
+    copied = baselines.reuse(src, dst)
+    again = Population.load(dst / "rl_all")
+    assert np.array_equal(again.params, pop.params) and again.labels.tolist() == ["PPO", "ARS"]
+    assert again.meta["copied_hash"] == copied.meta["copied_hash"] and "copied_from" in again.meta
+    assert (dst / "rl_all_models" / "PPO_seed0.zip").read_bytes() == b"zip"
+    assert (dst / "rl_all_agents.csv").read_text() == "method,seed\nPPO,0\n"

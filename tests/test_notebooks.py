@@ -20,11 +20,19 @@ def out(tmp_path_factory):
 
 
 def execute(step, out):
+    """Run ``step`` on the smoke profile into ``out``, after the steps it reads (once each),
+    so that every test also passes alone (``-k test_05``)."""
+    for upstream in READS[step]:
+        if not (out / f"{upstream}.ipynb").exists():
+            execute(upstream, out)
     params = pipeline.step_parameters(SMOKE, step, "smoke", out, out / "figures")
     pm.execute_notebook(str(pipeline.NOTEBOOKS / f"{step}.ipynb"), str(out / f"{step}.ipynb"),
                         parameters=params, kernel_name=pipeline.KERNEL,
                         cwd=str(pipeline.NOTEBOOKS), progress_bar=False)
     return params
+
+
+READS = {s.name: s.reads for s in pipeline.STEPS}
 
 
 def test_01_signature_demo(out):
@@ -87,8 +95,15 @@ def test_06_table1(out):
     assert t["population"].tolist() == ["ME-Last", "CVT-Sig", "RL-All"]
     assert np.allclose(t["average_reward"] * np.prod(SMOKE["notebooks"]["05_robustness"][
         "grid_shape"]), t["robustness_score"])
+    # the table is Table 1 recomputed from the saved populations and profiles
+    from sigqd_utils import robustness, table
+    fits, _ = robustness.load_profiles(out / "profiles")
+    again = table.table1({k: Population.load(out / k) for k in table.POPULATIONS}, fits)
+    ours = table.read_csv(out / "table1.csv")
+    assert np.allclose(again.to_numpy(float), ours.to_numpy(float), rtol=1e-6, equal_nan=True)
     text = (out / "table1.md").read_text()
-    assert "| ME-Last | 612 |" in text and "Summary" in text
+    assert "## Summary" in text and f"| ME-Last | {table.PAPER.loc['ME-Last', 'number_of_solutions']}" \
+        in text
 
 
 def test_notebooks_are_committed_without_outputs():

@@ -1,5 +1,7 @@
 """The papermill runner: clear errors, stamps, skipping unchanged steps."""
 
+import json
+
 import pytest
 
 from sigqd_utils import pipeline
@@ -138,3 +140,28 @@ def test_only_a_step_whose_upstream_outputs_changed_says_so(sandbox, monkeypatch
                        "01_signature_demo ran: rerun 01_signature_demo first"):
         pipeline.input_hash(reader, params, data_dir / "stamps")
     assert [r["state"] for r in pipeline.status("t")] == ["stale", "not run"]
+
+
+def test_readers_rerun_when_upstream_outputs_change_not_when_restored(sandbox, monkeypatch):
+    upstream = pipeline.STEPS[0]
+    reader = pipeline.Step("02_reader", ("r.txt",), reads=(upstream.name,))
+    cells = [{"cell_type": "code", "metadata": {"tags": ["parameters"]}, "outputs": [],
+              "execution_count": None, "source": "data_dir = '.'\n"},
+             {"cell_type": "code", "metadata": {}, "outputs": [], "execution_count": None,
+              "source": "from pathlib import Path\n(Path(data_dir) / 'r.txt').write_text('r')\n"}]
+    (sandbox / "notebooks" / "02_reader.ipynb").write_text(json.dumps(
+        {"cells": cells, "metadata": {"kernelspec": {"name": "sigqd", "display_name": "sigqd",
+                                                     "language": "python"}},
+         "nbformat": 4, "nbformat_minor": 5}))
+    monkeypatch.setattr(pipeline, "STEPS", (upstream, reader))
+    monkeypatch.setattr(pipeline, "STEP_NAMES", (upstream.name, reader.name))
+    assert [r["skipped"] for r in pipeline.run("t")] == [False, False]
+    assert [r["skipped"] for r in pipeline.run("t")] == [True, True]
+    # an edited output: its step reruns and writes the same bytes again, so its reader's
+    # inputs are as stamped and it stays skipped
+    (sandbox / "data/t/figures/fig1_signatures.png").write_bytes(b"edited")
+    assert [r["skipped"] for r in pipeline.run("t")] == [False, True]
+    # other parameters upstream: other outputs, so the reader reruns too
+    (sandbox / "params/t.yaml").write_text(
+        "common: {seed: 0}\nnotebooks:\n  01_signature_demo: {generations: 3, rollouts: 2}\n")
+    assert [r["skipped"] for r in pipeline.run("t")] == [False, False]

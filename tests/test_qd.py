@@ -4,7 +4,9 @@ import numpy as np
 import pytest
 
 from sigqd_utils import qd
+from sigqd_utils.policy import MLP
 from sigqd_utils.population import Population
+from sigqd_utils.rollout import rollout
 
 ME = qd.QDConfig(kind="me_last", generations=8, checkpoint_every=3, seed=3)
 CVT = qd.QDConfig(kind="cvt_sig", generations=6, checkpoint_every=2, seed=3, cvt_samples=2000)
@@ -72,11 +74,23 @@ def test_fixed_horizon_and_sum_objective(tmp_path):
     config = qd.QDConfig(kind="me_last", generations=4, episode="fixed_horizon", objective="sum")
     pop = qd.run(config, tmp_path, progress=False)
     assert (pop.objective <= 1500).all() and pop.meta["parameters"]["episode"] == "fixed_horizon"
+    # fixed horizon: a cart that leaves the track keeps going, so final states pass |x| = 2.4
+    assert (np.abs(pop.descriptors[:, 0]) > 2.4 + 0.1).any()
+    # sum: the objective is the sum of the three evaluations, three times their mean
+    sols = pop.params[:5]
+    total, _ = qd.evaluate(config, sols, seed=11)
+    mean, _ = qd.evaluate(qd.QDConfig(kind="me_last", episode="fixed_horizon"), sols, seed=11)
+    returns = rollout(MLP(), sols, rollouts=3, seed=11, episode="fixed_horizon").returns[:, 0]
+    assert np.array_equal(total, returns.sum(1)) and np.allclose(total, 3 * mean)
 
 
 def test_train_one_improves():
     kept = qd.train_one(6, snapshots=(0, 6), seed=0, progress=False)
-    assert set(kept) == {0, 6} and not np.array_equal(kept[0], kept[6])
+    assert set(kept) == {0, 6}
+    # on fresh episodes (not the ones it was selected on) the trained agent does better
+    returns = rollout(MLP(), np.stack([kept[0], kept[6]]), rollouts=50, seed=12345).returns
+    before, after = returns[:, 0].mean(axis=1)
+    assert after > before + 10, (before, after)
 
 
 @pytest.mark.parametrize("kwargs, match", [

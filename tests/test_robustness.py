@@ -121,3 +121,13 @@ def test_table1_rows_follow_the_definitions():
     assert claims["reproduces"].all()   # the paper agrees with itself
     with pytest.raises(ValueError, match="rerun the robustness step"):
         table.table1(pops, {k: fit[:2] for k in pops})
+
+
+def test_report_checks_the_claims_and_names_the_closest_table():
+    paper_like = table.PAPER.copy()
+    far = table.PAPER.copy()
+    far["robustness_score"] = far["robustness_score"] * [1.0, 0.5, 2.0]  # ratio 1.74 -> 0.44
+    text = table.report({"paper_like": paper_like, "far": far}, "T")
+    assert text.startswith("# T") and "## The paper's claims, paper_like" in text
+    assert "paper_like: 4 of 4 claims reproduce" in text
+    assert "far: 2 of 4 claims reproduce" in text and "closest: paper_like" in text
