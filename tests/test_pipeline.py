@@ -145,9 +145,10 @@ def test_only_a_step_whose_upstream_outputs_changed_says_so(sandbox, monkeypatch
 def test_readers_rerun_when_upstream_outputs_change_not_when_restored(sandbox, monkeypatch):
     upstream = pipeline.STEPS[0]
     reader = pipeline.Step("02_reader", ("r.txt",), reads=(upstream.name,))
-    cells = [{"cell_type": "code", "metadata": {"tags": ["parameters"]}, "outputs": [],
-              "execution_count": None, "source": "data_dir = '.'\n"},
-             {"cell_type": "code", "metadata": {}, "outputs": [], "execution_count": None,
+    cells = [{"cell_type": "code", "id": "p", "metadata": {"tags": ["parameters"]},
+              "outputs": [], "execution_count": None, "source": "data_dir = '.'\n"},
+             {"cell_type": "code", "id": "w", "metadata": {}, "outputs": [],
+              "execution_count": None,
               "source": "from pathlib import Path\n(Path(data_dir) / 'r.txt').write_text('r')\n"}]
     (sandbox / "notebooks" / "02_reader.ipynb").write_text(json.dumps(
         {"cells": cells, "metadata": {"kernelspec": {"name": "sigqd", "display_name": "sigqd",
