@@ -28,9 +28,7 @@ def main():
     cfg = pipeline.load_profile(profile)
     data_dir, figures_dir = pipeline.dirs_for(profile, cfg)
     p = pipeline.step_parameters(cfg, "07_seeds", profile, data_dir, figures_dir)
-    settings = study.StudySettings(seed=p["seed"], episode=p["episode"],
-                                   objective=p["objective"], me_last=p["me_last"],
-                                   cvt_sig=p["cvt_sig"], **p["robustness"])
+    settings = study.StudySettings.from_parameters(p)
     t = study.timings(settings, p["seeds"], data_dir / "seeds")
     if t.empty:
         raise SystemExit(f"no finished seed-study jobs in {data_dir / 'seeds'}: run step 07")

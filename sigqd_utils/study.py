@@ -70,6 +70,13 @@ class StudySettings:
             self.config(kind, self.seed)  # one clear error for a bad QD setting
         self.grid  # and for a bad grid
 
+    @classmethod
+    def from_parameters(cls, params: dict) -> "StudySettings":
+        """The settings of step 07's parameters (as the pipeline injects them)."""
+        return cls(seed=params["seed"], episode=params["episode"],
+                   objective=params["objective"], me_last=params["me_last"],
+                   cvt_sig=params["cvt_sig"], **params["robustness"])
+
     @property
     def grid(self) -> Grid:
         return Grid(shape=self.grid_shape)
@@ -184,7 +191,7 @@ def check_main_run(settings: StudySettings, data_dir) -> None:
             raise ValueError(f"{data_dir / kind}.json was made with other settings than the "
                              f"study's (differ: {', '.join(diff)}): rerun its step "
                              f"(make reproduce) or fix the study's settings")
-    fits, grid = load_profiles(data_dir / "profiles")
+    _, grid = load_profiles(data_dir / "profiles")
     if grid != settings.grid:
         raise ValueError(f"{data_dir / 'profiles.npz'} uses grid {grid}, the study "
                          f"{settings.grid}: rerun 05_robustness")

@@ -23,8 +23,7 @@ def execute(step, out):
     """Run ``step`` on the smoke profile into ``out``, after the steps it reads (once each),
     so that every test also passes alone (``-k test_05``)."""
     for upstream in READS[step]:
-        if not (out / f"{upstream}.ipynb").exists():
-            execute(upstream, out)
+        ensure(upstream, out)
     params = pipeline.step_parameters(SMOKE, step, "smoke", out, out / "figures")
     pm.execute_notebook(str(pipeline.NOTEBOOKS / f"{step}.ipynb"), str(out / f"{step}.ipynb"),
                         parameters=params, kernel_name=pipeline.KERNEL,
@@ -33,6 +32,12 @@ def execute(step, out):
 
 
 READS = {s.name: s.reads for s in pipeline.STEPS}
+
+
+def ensure(step, out):
+    """``step``'s outputs in ``out``: run it (and what it reads) unless it already ran."""
+    if not (out / f"{step}.ipynb").exists():
+        execute(step, out)
 
 
 def test_01_signature_demo(out):
@@ -114,6 +119,7 @@ def test_notebooks_are_committed_without_outputs():
 
 
 def test_07_seeds(out):
+    ensure("06_table1", out)  # its table1.csv is compared with seed 0's row below
     params = execute("07_seeds", out)
     import pandas as pd
 
@@ -130,9 +136,7 @@ def test_07_seeds(out):
     for name in ("table1", "claims", "robustness"):
         assert (out / "figures" / f"seeds_{name}.png").stat().st_size > 10_000
     # a seed job recomputing the main run's seed gives the main steps' population
-    settings = study.StudySettings(seed=params["seed"], episode=params["episode"],
-                                   objective=params["objective"], me_last=params["me_last"],
-                                   cvt_sig=params["cvt_sig"], **params["robustness"])
+    settings = study.StudySettings.from_parameters(params)
     fits = np.load(out / "profiles.npz")
     for kind in study.KINDS:
         study.run_job(settings, kind, params["seed"], out / "recomputed")
