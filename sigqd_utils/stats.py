@@ -77,10 +77,6 @@ def ratio_of_means(x, y, axis=-1):
     return np.mean(x, axis=axis) / np.mean(y, axis=axis)
 
 
-def difference_of_means(x, y, axis=-1):
-    return np.mean(x, axis=axis) - np.mean(y, axis=axis)
-
-
 def probability_of_improvement(x, y) -> float:
     """P(X > Y) over all pairs of runs, ties counting one half (rliable's definition)."""
     x, y = np.asarray(x, dtype=np.float64)[:, None], np.asarray(y, dtype=np.float64)[None, :]
