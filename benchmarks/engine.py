@@ -66,12 +66,14 @@ def vector_env(mlp, params, seconds, n_envs=64):
     return steps / (time.perf_counter() - t0)
 
 
-def engine(mlp, params, physics, rollouts, keep_paths, threads, seconds):
+def engine(mlp, params, physics, rollouts, keep_paths, threads, seconds, episode="terminate"):
     numba.set_num_threads(threads)
-    rollout(mlp, params[:1], physics, rollouts=1, keep_paths=keep_paths)  # compile
+    rollout(mlp, params[:1], physics, rollouts=1, keep_paths=keep_paths,
+            episode=episode)  # compile
     steps, t0, seed = 0, time.perf_counter(), 0
     while time.perf_counter() - t0 < seconds:
-        out = rollout(mlp, params, physics, rollouts=rollouts, seed=seed, keep_paths=keep_paths)
+        out = rollout(mlp, params, physics, rollouts=rollouts, seed=seed, keep_paths=keep_paths,
+                      episode=episode)
         steps += int(out.lengths.sum())
         seed += 1
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)

@@ -7,7 +7,7 @@ back into the next iteration so that nothing is hoisted out of the loop:
 
 - the 4-16-16-2 forward pass (policy.forward_16x16: two dense layers + 32 tanh)
 - its 32 tanh alone (policy.fast_tanh), and the forward pass with ReLU (no tanh)
-- the Euler update (cartpole.step) without and with its libm sin/cos
+- the Euler update (cartpole.euler) without and with its libm sin/cos
 - libm sin + cos alone
 - the float64 -> float32 -> float64 round trip of the observation
 
@@ -25,10 +25,10 @@ import time
 import numba
 import numpy as np
 
+from engine import engine
 from sigqd_utils import cartpole
 from sigqd_utils.policy import MLP, fast_tanh, forward_16x16
 from sigqd_utils.robustness import Grid
-from sigqd_utils.rollout import rollout
 
 
 @numba.njit(fastmath=False, error_model="numpy")
@@ -103,16 +103,10 @@ def ns_per(fn, steps, *args):
 
 
 def engine_ns(episode, seconds=3.0):
+    """ns per step of the engine on the robustness batch (48 agents x 400 cells x 10), 1 core."""
     mlp = MLP()
     params = np.random.default_rng(0).normal(0.0, 0.5, (48, mlp.n_params))
-    physics = Grid().physics()
-    rollout(mlp, params[:1], physics, rollouts=1, episode=episode)
-    steps, t0, seed = 0, time.perf_counter(), 0
-    while time.perf_counter() - t0 < seconds:
-        steps += int(rollout(mlp, params, physics, rollouts=10, seed=seed,
-                             episode=episode).lengths.sum())
-        seed += 1
-    return (time.perf_counter() - t0) / steps * 1e9
+    return 1e9 / engine(mlp, params, Grid().physics(), 10, False, 1, seconds, episode)
 
 
 def main():
