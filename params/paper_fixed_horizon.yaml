@@ -10,7 +10,8 @@ notebooks:
   03_cvt_sig: &cvt_sig {generations: 3000, checkpoint_every: 250, cvt_samples: 100000}
   # RL training does not depend on the protocol: RL-All is the paper profile's
   04_rl_baselines: {reuse_profile: paper}
-  05_robustness: &robustness {rollouts: 10, grid_shape: [20, 20]}
+  05_robustness: &robustness {rollouts: 10, grid_shape: [20, 20], gravity_range: [0, 100],
+                                pole_length_range: [0, 10]}
   06_table1: {compare_profile: paper}
   # the seed study: steps 02, 03 and 05 again with each seed (seed 0: the main run)
   07_seeds: {seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9], me_last: *me_last, cvt_sig: *cvt_sig, robustness: *robustness}

@@ -9,7 +9,8 @@ notebooks:
   03_cvt_sig: &cvt_sig {generations: 300, checkpoint_every: 100, cvt_samples: 20000}
   04_rl_baselines: {agents_per_method: 2, timestep_cap: 200000, chunk_timesteps: 10000,
                     solve_episodes: 100, require_solved: true}
-  05_robustness: &robustness {rollouts: 10, grid_shape: [20, 20]}
+  05_robustness: &robustness {rollouts: 10, grid_shape: [20, 20], gravity_range: [0, 100],
+                                pole_length_range: [0, 10]}
   06_table1: {}
   # the seed study: steps 02, 03 and 05 again with each seed (seed 0: the main run)
   07_seeds: {seeds: [0, 1, 2], me_last: *me_last, cvt_sig: *cvt_sig, robustness: *robustness}

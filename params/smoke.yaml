@@ -9,7 +9,8 @@ notebooks:
   03_cvt_sig: &cvt_sig {generations: 12, checkpoint_every: 5, cvt_samples: 2000}
   04_rl_baselines: {agents_per_method: 1, timestep_cap: 1000, chunk_timesteps: 1000,
                     solve_episodes: 100, require_solved: false}
-  05_robustness: &robustness {rollouts: 2, grid_shape: [4, 5]}
+  05_robustness: &robustness {rollouts: 2, grid_shape: [4, 5], gravity_range: [0, 100],
+                                pole_length_range: [0, 10]}
   06_table1: {}
   # the seed study: steps 02, 03 and 05 again with each seed (seed 0: the main run)
   07_seeds: {seeds: [0, 1], me_last: *me_last, cvt_sig: *cvt_sig, robustness: *robustness}

@@ -20,13 +20,14 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
-from tqdm.auto import tqdm
 
+from . import cartpole, layout
 from .checks import check_choice, check_int
-from . import cartpole
 from .policy import MLP
 from .population import Population
-from .provenance import ROOT, atomic_write, file_hash, git_revision, versions
+from .progress import bar as progress_bar
+from .provenance import (ROOT, atomic_write, file_hash, plain, read_run, record_run,
+                         versions, write_bytes)
 from .rollout import rollout
 
 METHODS = ("PPO", "A2C", "TRPO", "ARS")
@@ -184,10 +185,10 @@ def train_population(agents_per_method: int = 12, config: TrainConfig = TrainCon
         raise ValueError(f"max_seeds ({max_seeds}) must be >= agents_per_method "
                          f"({agents_per_method})")
     seed = check_int("seed", seed, minimum=0)
-    t_start = time.perf_counter()
     tried = {m: 0 for m in methods}
     records, pending = [], {}
-    bar = tqdm(total=agents_per_method * len(methods), desc="RL-All", disable=not progress)
+    bar = progress_bar(total=agents_per_method * len(methods), desc="RL-All",
+                       disable=not progress)
 
     def submit(method):
         if tried[method] >= max_seeds:
@@ -221,12 +222,41 @@ def train_population(agents_per_method: int = 12, config: TrainConfig = TrainCon
             del pending[fut]
             accept(fut.result())
     bar.close()
-    wall = time.perf_counter() - t_start
     return rl_population(records, agents_per_method, methods, require_solved, dict(
-        seed=seed, parameters=dict(asdict(config), agents_per_method=agents_per_method,
-                                   methods=list(methods), require_solved=require_solved,
-                                   max_seeds=max_seeds),
-        wall_seconds=wall)), records
+        seed=seed, parameters=parameters(agents_per_method, config, methods, require_solved,
+                                         max_seeds))), records
+
+
+def parameters(agents_per_method: int, config: TrainConfig, methods=METHODS,
+               require_solved: bool = True, max_seeds: int | None = None) -> dict:
+    """What RL-All's agents depend on, as its metadata records it."""
+    return plain(dict(asdict(config), agents_per_method=agents_per_method, methods=list(methods),
+                      require_solved=require_solved,
+                      max_seeds=max_seeds or 3 * agents_per_method))
+
+
+def train_and_save(agents_per_method: int, config: TrainConfig, out_dir, seed: int = 0,
+                   require_solved: bool = True, workers: int | None = None,
+                   reuse: bool = False, name: str = layout.RL) -> Population:
+    """Step 04: train RL-All on local processes or Dask (``parallel.executor``) and
+    ``save`` it with its wall time; ``reuse``: load the saved RL-All instead when it was
+    made with these settings (the pipeline sets it when only figure code changed)."""
+    from . import parallel
+    if reuse:
+        try:
+            pop = Population.load(Path(out_dir) / name)
+        except ValueError:
+            pop = None
+        if pop is not None and pop.meta.get("seed") == seed and pop.meta.get(
+                "parameters") == parameters(agents_per_method, config,
+                                            require_solved=require_solved):
+            return pop
+    t0 = time.perf_counter()
+    with parallel.executor(workers=workers) as pool:
+        pop, records = train_population(agents_per_method, config, seed=seed,
+                                        require_solved=require_solved, executor=pool)
+    save(pop, records, out_dir, name, wall_seconds=time.perf_counter() - t0)
+    return pop
 
 
 def rl_population(records, agents_per_method, methods, require_solved, meta) -> Population:
@@ -235,7 +265,8 @@ def rl_population(records, agents_per_method, methods, require_solved, meta) -> 
     for m in methods:
         mine = sorted((r for r in records if r["method"] == m), key=lambda r: r["seed"])
         kept += [r for r in mine if r["solved"] or not require_solved][:agents_per_method]
-    summary = [{k: v for k, v in r.items() if k not in ("params", "model_zip")} for r in records]
+    summary = [{k: v for k, v in r.items() if k not in ("params", "model_zip", *TIMINGS)}
+               for r in records]
     summary.sort(key=lambda r: (methods.index(r["method"]), r["seed"]))
     failed = {m: [r["seed"] for r in summary if r["method"] == m and not r["solved"]]
               for m in methods}
@@ -245,17 +276,20 @@ def rl_population(records, agents_per_method, methods, require_solved, meta) -> 
         objective=[r["check_return"] for r in kept], descriptors=np.empty((len(kept), 0)),
         meta=dict(meta, kind="rl_all", agents=summary, failed_seeds=failed,
                   seeds={m: [r["seed"] for r in kept if r["method"] == m] for m in methods},
-                  versions=versions(), git_revision=git_revision()),
+                  versions=versions()),
         hidden=HIDDEN)
 
 
-RECORD_COLUMNS = ("method", "seed", "solved", "kept", "timesteps", "chunks", "train_seconds",
-                  "check_seconds", "check_return", "validation_solved")
+RECORD_COLUMNS = ("method", "seed", "solved", "kept", "timesteps", "chunks", "check_return",
+                  "validation_solved")
+TIMINGS = ("train_seconds", "check_seconds")  # per agent, in the run record
 
 
-def save(pop: Population, records, out_dir, name: str = "rl_all") -> None:
-    """``<name>.npz/.json``, ``<name>_agents.csv`` (one row per trained seed) and the SB3
-    zips in ``<name>_models/<method>_seed<seed>.zip`` (provenance only), atomically."""
+def save(pop: Population, records, out_dir, name: str = layout.RL,
+         wall_seconds: float | None = None) -> None:
+    """``<name>.npz/.json``, ``<name>_agents.csv`` (one row per trained seed), the SB3
+    zips in ``<name>_models/<method>_seed<seed>.zip`` (provenance only, git-ignored) and
+    the run record (wall time, seconds per agent), atomically."""
     out_dir = Path(out_dir)
     kept = {(m, s) for m, seeds in pop.meta["seeds"].items() for s in seeds}
     rows = sorted(records, key=lambda r: (METHODS.index(r["method"]), r["seed"]))
@@ -268,10 +302,19 @@ def save(pop: Population, records, out_dir, name: str = "rl_all") -> None:
                 w.writerow([r["method"], r["seed"], r["solved"], (r["method"], r["seed"]) in kept,
                             *(r[k] for k in RECORD_COLUMNS[4:])])
     for r in rows:
-        atomic_write(out_dir / f"{name}_models" / f"{r['method']}_seed{r['seed']}.zip",
-                     lambda tmp, b=r["model_zip"]: Path(tmp).write_bytes(b))
-    atomic_write(out_dir / f"{name}_agents.csv", write_csv)
+        write_bytes(out_dir / layout.rl_model(r["method"], r["seed"], name), r["model_zip"])
+    atomic_write(out_dir / layout.rl_agents(name), write_csv)
     pop.save(out_dir / name)
+    record_run(out_dir, name, wall_seconds=wall_seconds, agents=[
+        {k: r[k] for k in ("method", "seed", *TIMINGS)} for r in rows])
+
+
+def timings(data_dir, name: str = layout.RL):
+    """Per trained seed: method, seed, train and check seconds, from the run record
+    (None if this checkout has not trained RL-All)."""
+    import pandas as pd
+    record = read_run(data_dir, name)
+    return None if record is None else pd.DataFrame(record["agents"])
 
 
 def load_agents(path) -> "pandas.DataFrame":
@@ -281,32 +324,28 @@ def load_agents(path) -> "pandas.DataFrame":
 
 
 def summary(agents) -> "pandas.DataFrame":
-    """Per method: kept agents, failed seeds, timesteps and seconds to solve (kept agents)."""
+    """Per method: kept agents, failed seeds, timesteps to solve (median and max over the
+    kept agents) and the lowest validation solved fraction of a kept agent."""
     import pandas as pd
     rows = []
     for m, g in agents.groupby("method", sort=False):
         k = g[g["kept"]]
         rows.append({"method": m, "agents": len(k),
                      "failed_seeds": " ".join(map(str, g.loc[~g["solved"], "seed"])) or "-",
-                     "timesteps_median": int(k["timesteps"].median()),
-                     "timesteps_max": int(k["timesteps"].max()),
-                     "train_seconds_median": round(float(k["train_seconds"].median()), 1),
-                     "train_cpu_seconds_all": round(float(g["train_seconds"].sum()), 1),
-                     "check_cpu_seconds_all": round(float(g["check_seconds"].sum()), 2),
+                     "timesteps_median_kept": int(k["timesteps"].median()),
+                     "timesteps_max_kept": int(k["timesteps"].max()),
                      "validation_solved_min": float(k["validation_solved"].min())})
     return pd.DataFrame(rows).set_index("method")
 
 
-def reuse(from_dir, out_dir, name: str = "rl_all") -> Population:
+def reuse(from_dir, out_dir, name: str = layout.RL) -> Population:
     """Copy RL-All from another profile's ``from_dir`` (RL training does not depend on
     the episode protocol); the copy's meta records where it came from."""
     from_dir, out_dir = Path(from_dir), Path(out_dir)
     pop = Population.load(from_dir / name)
-    for src in sorted((from_dir / f"{name}_models").glob("*.zip")):
-        atomic_write(out_dir / f"{name}_models" / src.name,
-                     lambda tmp, b=src.read_bytes(): Path(tmp).write_bytes(b))
-    agents = (from_dir / f"{name}_agents.csv").read_bytes()
-    atomic_write(out_dir / f"{name}_agents.csv", lambda tmp: Path(tmp).write_bytes(agents))
+    for src in sorted((from_dir / layout.rl_models(name)).glob("*.zip")):
+        write_bytes(out_dir / layout.rl_models(name) / src.name, src.read_bytes())
+    write_bytes(out_dir / layout.rl_agents(name), (from_dir / layout.rl_agents(name)).read_bytes())
     pop.meta = dict(pop.meta, copied_from=os.path.relpath(from_dir / name, ROOT),
                     copied_hash=file_hash(from_dir / f"{name}.npz"))
     pop.save(out_dir / name)

@@ -139,11 +139,14 @@ def contributor_profiles(fit: np.ndarray, agents, grid, title: str, labels=None,
 
 
 def rl_training(agents):
-    """Timesteps and seconds to solve per method (one dot per seed; x: unsolved at the cap)."""
+    """Timesteps to solve and validation solved fraction per method (one dot per seed;
+    x: unsolved at the cap). Training times are in the run record, not here: a figure
+    of the results must come out the same on every run."""
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.4))
     methods = list(dict.fromkeys(agents["method"]))
-    for ax, col, label in zip(axes, ("timesteps", "train_seconds"),
-                              ("timesteps trained", "training time (CPU s)")):
+    for ax, col, label, log in zip(axes, ("timesteps", "validation_solved"),
+                                   ("timesteps trained", "solved fraction of 1000 fresh episodes"),
+                                   (True, False)):
         for i, m in enumerate(methods):
             g = agents[agents["method"] == m]
             jitter = np.linspace(-0.15, 0.15, len(g)) if len(g) > 1 else np.zeros(1)
@@ -153,8 +156,23 @@ def rl_training(agents):
                        label="unsolved (cap)" * (i == 0))
         ax.set_xticks(range(len(methods)), methods)
         ax.set_ylabel(label)
-        ax.set_yscale("log")
+        if log:
+            ax.set_yscale("log")
     axes[0].legend(fontsize=8)
     fig.suptitle("RL-All: training until the deterministic actor solves CartPole-v1")
     fig.tight_layout()
+    return fig
+
+
+def grid_archive(pop, dims, ranges, vmax: float, title: str):
+    """ME-Last's result archive as pyribs draws it: objective per (x_T, θ_T) cell, 0..vmax."""
+    from ribs.archives import GridArchive
+    from ribs.visualize import grid_archive_heatmap
+    archive = GridArchive(solution_dim=pop.params.shape[1], dims=dims, ranges=ranges)
+    archive.add(pop.params, pop.objective, pop.descriptors)
+    fig, ax = plt.subplots(figsize=(6.5, 5))
+    grid_archive_heatmap(archive, ax=ax, vmin=0, vmax=vmax)
+    ax.set_xlabel("last cart position x_T")
+    ax.set_ylabel("last pole angle θ_T (rad)")
+    ax.set_title(title)
     return fig

@@ -16,6 +16,8 @@ import numpy as np
 from .policy import MLP, check_activation
 from .provenance import write_json, write_npz
 
+NAMES = {"me_last": "ME-Last", "cvt_sig": "CVT-Sig", "rl_all": "RL-All"}  # key: label
+
 
 @dataclass
 class Population:

@@ -1,4 +1,10 @@
-"""Atomic outputs and what made them: package versions, git revision, seeds."""
+"""Atomic outputs and what made them: package versions (results), run records (apart).
+
+Results hold only what the code computes from its inputs and seeds, so the same
+inputs give the same bytes. What differs from run to run (wall times, git
+revision, host) goes to a run record, ``<results folder>/runs/<name>.json``,
+which git ignores (``record_run``, ``read_run``).
+"""
 
 from __future__ import annotations
 
@@ -6,7 +12,9 @@ import hashlib
 import json
 import os
 import pickle
+import platform
 import subprocess
+import time
 import tempfile
 from importlib import metadata
 from pathlib import Path
@@ -14,8 +22,16 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+RUNS = "runs"  # the run records' folder inside a results folder (git-ignored)
 PACKAGES = ("numpy", "numba", "gymnasium", "ribs", "iisignature", "stable_baselines3",
             "sb3_contrib", "torch", "papermill")
+
+
+def _file_mode() -> int:
+    """The mode an ordinary new file gets: 0o666 less the umask (mkstemp would give 0o600)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
 
 
 def atomic_write(path, write) -> Path:
@@ -26,12 +42,21 @@ def atomic_write(path, write) -> Path:
     os.close(fd)
     try:
         write(tmp)
+        os.chmod(tmp, _file_mode())
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.remove(tmp)
         raise
     return path
+
+
+def write_text(path, text: str) -> Path:
+    return atomic_write(path, lambda tmp: Path(tmp).write_text(text))
+
+
+def write_bytes(path, data: bytes) -> Path:
+    return atomic_write(path, lambda tmp: Path(tmp).write_bytes(data))
 
 
 def write_json(path, obj) -> Path:
@@ -50,6 +75,14 @@ def write_npz(path, **arrays) -> Path:
     return atomic_write(path, write)
 
 
+def write_npz_compressed(path, **arrays) -> Path:
+    """As ``write_npz``, zlib-compressed (large, sparse arrays such as profiles)."""
+    def write(tmp):
+        with open(tmp, "wb") as f:
+            np.savez_compressed(f, allow_pickle=False, **arrays)
+    return atomic_write(path, write)
+
+
 def write_npy(path, array) -> Path:
     """One array to ``path`` (.npy), atomically."""
     def write(tmp):
@@ -63,6 +96,11 @@ def write_pickle(path, obj) -> Path:
         with open(tmp, "wb") as f:
             pickle.dump(obj, f, protocol=pickle.HIGHEST_PROTOCOL)
     return atomic_write(path, write)
+
+
+def plain(obj):
+    """``obj`` as JSON gives it back (tuples as lists), so records compare after a round trip."""
+    return json.loads(json.dumps(obj, default=_jsonable))
 
 
 def _jsonable(x):
@@ -94,6 +132,40 @@ def git_revision() -> str | None:
     if rev.returncode:
         return None
     return rev.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
+
+
+def run_facts() -> dict:
+    """What differs between two runs of the same inputs: revision, host, CPU, time."""
+    return dict(git_revision=git_revision(), host=platform.node(), cpu=cpu_model(),
+                python=platform.python_version(), finished=time.strftime("%Y-%m-%d %H:%M:%S"))
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def run_path(folder, name: str) -> Path:
+    """Where the run record of result ``name`` in ``folder`` lives."""
+    return Path(folder) / RUNS / f"{name}.json"
+
+
+def record_run(folder, name: str, **facts) -> Path:
+    """Write the run record of result ``name`` (wall times, ...) with ``run_facts()``."""
+    return write_json(run_path(folder, name), dict(facts, **run_facts()))
+
+
+def read_run(folder, name: str) -> dict | None:
+    """The run record of result ``name`` in ``folder``, or None if this checkout never ran it."""
+    try:
+        return json.loads(run_path(folder, name).read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
 
 
 def file_hash(*paths) -> str:

@@ -26,17 +26,20 @@ from ribs.emitters import GaussianEmitter
 from ribs.schedulers import Scheduler
 from tqdm.auto import tqdm
 
+from . import layout
+from .cartpole import MAX_STEPS
 from .checks import check_int
 from .policy import MLP
-from .population import Population
-from .provenance import atomic_write, git_revision, versions, write_npy, write_pickle
+from .population import NAMES, Population
+from .progress import bar as progress_bar
+from .provenance import atomic_write, plain, record_run, versions, write_npy, write_pickle
 from .rollout import check_episode, rollout
 from .signature import check_depth, sig_dim, signature
 
-KINDS = {"me_last": "ME-Last", "cvt_sig": "CVT-Sig"}
+KINDS = {k: NAMES[k] for k in ("me_last", "cvt_sig")}
 OBJECTIVES = ("mean", "sum")
 HISTORY_COLUMNS = ("generation", "coverage", "num_elites", "qd_score", "objective_max",
-                   "objective_mean", "seconds")
+                   "objective_mean")
 
 
 @dataclass(frozen=True)
@@ -80,6 +83,11 @@ class QDConfig:
     @property
     def label(self) -> str:
         return KINDS[self.kind]
+
+    @property
+    def objective_bound(self) -> float:
+        """The largest objective an agent can reach: 500 per rollout, once or summed."""
+        return float(MAX_STEPS * (self.evaluations if self.objective == "sum" else 1))
 
     @property
     def measure_dim(self) -> int:
@@ -148,14 +156,20 @@ def evaluate(config: QDConfig, solutions: np.ndarray, seed: int, timings: dict |
     t0 = time.perf_counter()
     out = rollout(MLP(hidden=config.hidden), solutions, rollouts=config.evaluations,
                   seed=seed, keep_paths=True, episode=config.episode)
-    returns = out.returns[:, 0]  # (B, R)
-    objective = returns.mean(1) if config.objective == "mean" else returns.sum(1)
+    objective = aggregate(out.returns[:, 0], config.objective)
     t1 = time.perf_counter()
     measures = descriptors(config, out)
     if timings is not None:
         timings["rollouts"] += t1 - t0
         timings["descriptors"] += time.perf_counter() - t1
     return objective, measures
+
+
+def aggregate(returns: np.ndarray, objective: str) -> np.ndarray:
+    """(B, R) returns of B agents -> (B,) objective: their mean or sum over the R rollouts."""
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
+    return returns.mean(1) if objective == "mean" else returns.sum(1)
 
 
 def descriptors(config: QDConfig, out) -> np.ndarray:
@@ -178,16 +192,24 @@ class RunState:
 
 
 def run(config: QDConfig, out_dir, name: str | None = None, centroids=None,
-        progress: bool = True, stop_after: int | None = None) -> Population:
+        progress: bool = True, stop_after: int | None = None,
+        reuse: bool = False) -> Population | None:
     """Evolve one population; checkpoints, history and result go to ``out_dir``.
 
     Files: ``<name>.npz/.json`` (the elitist result archive as a Population),
-    ``<name>_history.csv``, ``<name>_checkpoint.pkl`` (removed at the end).
-    ``stop_after`` ends early after that many generations (to test resuming).
+    ``<name>_history.csv``, ``<name>_checkpoint.pkl`` (removed at the end), and the
+    run record ``runs/<name>.json`` (wall time and its split; git-ignored).
+    ``stop_after`` ends early after that many generations (to test resuming) and
+    returns None. ``reuse``: load the saved result if it was made with ``config``
+    (the pipeline sets it when only figure code changed).
     """
     out_dir = Path(out_dir)
     name = name or config.kind
-    ckpt = out_dir / f"{name}_checkpoint.pkl"
+    if reuse:
+        pop = saved_result(config, out_dir / name)
+        if pop is not None:
+            return pop
+    ckpt = out_dir / layout.checkpoint(name)
     state = None
     if ckpt.exists():
         try:
@@ -196,11 +218,15 @@ def run(config: QDConfig, out_dir, name: str | None = None, centroids=None,
         except (OSError, pickle.UnpicklingError, EOFError, AttributeError) as err:
             raise ValueError(f"checkpoint {ckpt} is corrupt ({err}); delete it to start over")
         if saved_config != config:
-            state = None  # other settings: start afresh
+            changed = sorted(k for k, v in asdict(config).items()
+                             if asdict(saved_config).get(k) != v)
+            tqdm.write(f"checkpoint {ckpt} was made with other settings (differ: "
+                       f"{', '.join(changed)}): discarded, starting from generation 0")
+            state = None
     if state is None:
         state = RunState(make_scheduler(config, centroids))
-    bar = tqdm(total=config.generations, initial=state.generation, desc=config.label,
-               disable=not progress, mininterval=1.0)
+    bar = progress_bar(total=config.generations, initial=state.generation, desc=config.label,
+                       disable=not progress, mininterval=1.0)
     t0 = time.perf_counter() - state.seconds
     while state.generation < config.generations:
         t_ask = time.perf_counter()
@@ -216,7 +242,7 @@ def run(config: QDConfig, out_dir, name: str | None = None, centroids=None,
         stats = state.scheduler.result_archive.stats
         state.seconds = time.perf_counter() - t0
         state.history.append((state.generation, stats.coverage, stats.num_elites,
-                              stats.qd_score, stats.obj_max, stats.obj_mean, state.seconds))
+                              stats.qd_score, stats.obj_max, stats.obj_mean))
         bar.update(1)
         bar.set_postfix(coverage=f"{stats.coverage:.3f}", qd=f"{stats.qd_score:.0f}",
                         best=f"{stats.obj_max:.0f}", refresh=False)
@@ -228,9 +254,19 @@ def run(config: QDConfig, out_dir, name: str | None = None, centroids=None,
     bar.close()
     pop = result_population(config, state)
     pop.save(out_dir / name)
-    write_history(out_dir / f"{name}_history.csv", state.history)
+    write_history(out_dir / layout.history(name), state.history)
+    record_run(out_dir, name, wall_seconds=state.seconds, seconds_split=dict(state.timings))
     ckpt.unlink(missing_ok=True)
     return pop
+
+
+def saved_result(config: QDConfig, path) -> Population | None:
+    """The Population saved at ``path`` if it was made with ``config``, else None."""
+    try:
+        pop = Population.load(path)
+    except ValueError:
+        return None
+    return pop if pop.meta.get("parameters") == plain(asdict(config)) else None
 
 
 def result_population(config: QDConfig, state: RunState) -> Population:
@@ -241,9 +277,7 @@ def result_population(config: QDConfig, state: RunState) -> Population:
         labels=np.full(n, config.label), objective=data["objective"],
         descriptors=data["measures"],
         meta=dict(kind=config.kind, seed=config.seed, parameters=asdict(config),
-                  versions=versions(), git_revision=git_revision(),
-                  wall_seconds=state.seconds, seconds_split=dict(state.timings),
-                  generations=state.generation,
+                  versions=versions(), generations=state.generation,
                   qd_score=float(state.scheduler.result_archive.stats.qd_score),
                   coverage=float(state.scheduler.result_archive.stats.coverage)),
         hidden=config.hidden)
@@ -262,13 +296,17 @@ def load_history(path) -> dict:
 
 
 def train_one(generations: int, snapshots=(), seed: int = 0, sigma: float = 0.1,
-              batch_size: int = 30, evaluations: int = 3, progress: bool = True) -> dict:
-    """Improve one agent by the same Gaussian search: a one-cell pyribs archive.
+              batch_size: int = 30, evaluations: int = 3, episode: str = "terminate",
+              objective: str = "mean", progress: bool = True) -> dict:
+    """Improve one agent by the same Gaussian search: a one-cell pyribs archive, rollouts
+    with the profile's ``episode`` protocol, scored by its ``objective``.
 
     Returns {generation: params (n_params,)} of the elite at each of
     ``snapshots`` (generation 0 is x0 = 0, the untrained agent).
     """
     check_int("generations", generations)
+    check_episode(episode)
+    aggregate(np.zeros((1, 1)), objective)  # one clear error for an unknown objective
     mlp = MLP()
     rng = np.random.SeedSequence(seed).generate_state(2)
     archive = GridArchive(solution_dim=mlp.n_params, dims=(1,), ranges=[(0.0, 1.0)],
@@ -277,28 +315,12 @@ def train_one(generations: int, snapshots=(), seed: int = 0, sigma: float = 0.1,
                               batch_size=batch_size, seed=int(rng[1]))
     scheduler = Scheduler(archive, [emitter])
     kept = {0: np.zeros(mlp.n_params)} if 0 in snapshots else {}
-    for g in tqdm(range(1, generations + 1), desc="training one agent", disable=not progress):
+    for g in progress_bar(range(1, generations + 1), desc="training one agent",
+                          disable=not progress):
         sols = scheduler.ask()
-        out = rollout(mlp, sols, rollouts=evaluations, seed=generation_seed(seed, g))
-        scheduler.tell(out.returns[:, 0].mean(1), np.zeros((len(sols), 1)))
+        out = rollout(mlp, sols, rollouts=evaluations, seed=generation_seed(seed, g),
+                      episode=episode)
+        scheduler.tell(aggregate(out.returns[:, 0], objective), np.zeros((len(sols), 1)))
         if g in snapshots:
             kept[g] = archive.data("solution")[0].copy()
     return kept
-
-
-PAPER = {"me_last": {"solutions": 612, "qd_score": 312486},
-         "cvt_sig": {"solutions": 127, "qd_score": 122101}}
-
-
-def paper_comparison(pop: Population, kind: str) -> str:
-    """A small text table of this population's numbers next to the paper's Table 1."""
-    paper = PAPER[kind]
-    n, qd_score = len(pop), pop.meta["qd_score"]
-    rows = [("number of solutions (elites)", paper["solutions"], n),
-            ("elites with objective 500", "n/a", int(np.sum(pop.objective >= 500))),
-            ("QD score", paper["qd_score"], round(qd_score)),
-            ("QD score / elite (a mean return is at most 500)",
-             round(paper["qd_score"] / paper["solutions"], 1), round(qd_score / max(n, 1), 1))]
-    lines = [f"{'':50s} {'paper':>10s} {'ours':>10s}"]
-    lines += [f"{name:50s} {p!s:>10s} {o!s:>10s}" for name, p, o in rows]
-    return "\n".join(lines)

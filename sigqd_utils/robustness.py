@@ -8,16 +8,17 @@ its sum over cells and the average reward its mean.
 
 from __future__ import annotations
 
+import json
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from tqdm.auto import tqdm
-
 from .policy import MLP
 from .population import Population
-from .provenance import write_json, write_npz
+from .progress import bar as progress_bar
+from .provenance import record_run, write_json, write_npz
 from .rollout import Physics, check_episode, rollout
 
 
@@ -34,9 +35,14 @@ class Grid:
         if len(shape) != 2 or min(shape) < 1:
             raise ValueError(f"grid shape must be two integers >= 1, got {self.shape}")
         for name in ("gravity", "pole_length"):
-            lo, hi = getattr(self, name)
+            try:
+                lo, hi = (float(v) for v in getattr(self, name))
+            except (TypeError, ValueError):
+                raise ValueError(f"grid {name} range must be two numbers [low, high], got "
+                                 f"{getattr(self, name)!r}") from None
             if not lo < hi:
                 raise ValueError(f"grid {name} range must have low < high, got {(lo, hi)}")
+            object.__setattr__(self, name, (lo, hi))
         object.__setattr__(self, "shape", shape)
 
     @property
@@ -49,6 +55,11 @@ class Grid:
         lo, hi = self.pole_length
         return lo + (np.arange(self.shape[1]) + 0.5) * (hi - lo) / self.shape[1]
 
+    def record(self) -> dict:
+        """The grid as JSON keeps it."""
+        return dict(gravity=list(self.gravity), pole_length=list(self.pole_length),
+                    shape=list(self.shape))
+
     def physics(self) -> Physics:
         """All cells, gravity-major: cell (i, j) is entry i * shape[1] + j."""
         g, length = np.meshgrid(self.gravity_centres, self.pole_length_centres, indexing="ij")
@@ -57,7 +68,7 @@ class Grid:
 
 def profiles(mlp: MLP, params, grid: Grid, rollouts: int = 10, seed: int = 0,
              episode: str = "terminate", batch: int | None = None,
-             progress: bool = False) -> np.ndarray:
+             progress: bool = False, desc: str = "profiles") -> np.ndarray:
     """Mean return of every agent on every cell: params (P, n_params) -> (P, *grid.shape).
 
     Every agent meets the same seeded starts, so ``batch`` (agents per engine
@@ -73,7 +84,7 @@ def profiles(mlp: MLP, params, grid: Grid, rollouts: int = 10, seed: int = 0,
     physics, n = grid.physics(), params.shape[0]
     step = n if batch is None else max(1, int(batch))
     fit = np.empty((n, len(physics)))
-    with tqdm(total=n, desc="profiles", unit="agent", disable=not progress) as bar:
+    with progress_bar(total=n, desc=desc, unit="agent", disable=not progress) as bar:
         for lo in range(0, n, step):
             out = rollout(mlp, params[lo:lo + step], physics, rollouts=rollouts, seed=seed,
                           episode=episode)
@@ -91,8 +102,39 @@ def population_profiles(pop: Population, grid: Grid, rollouts: int = 10, seed: i
     fit = np.empty((len(pop), *grid.shape))
     for mlp, idx in pop.groups():
         fit[idx] = profiles(mlp, pop.params[idx], grid, rollouts, seed, episode,
-                            batch=16 if progress else None, progress=progress)
+                            batch=16 if progress else None, progress=progress,
+                            desc=f"{pop.meta.get('kind', 'profiles')} ({mlp.activation})")
     return fit
+
+
+def evaluate(populations: dict, grid: Grid, out_path, rollouts: int = 10, seed: int = 0,
+             episode: str = "terminate", progress: bool = True,
+             reuse: bool = False) -> dict:
+    """Profiles of every population ({key: Population}) -> {key: (P, n_g, n_l)}, saved at
+    ``out_path`` (.npz/.json) with the seconds per population in its run record.
+    ``reuse``: load the saved profiles if they were made with these settings."""
+    out_path = Path(out_path)
+    meta = dict(seed=seed, episode=episode, rollouts=rollouts)
+    if reuse and saved_meta(out_path) == dict(meta, populations=sorted(populations),
+                                              grid=grid.record()):
+        return load_profiles(out_path)[0]
+    fits, seconds = {}, {}
+    for key, pop in populations.items():
+        t0 = time.perf_counter()
+        fits[key] = population_profiles(pop, grid, rollouts=rollouts, seed=seed,
+                                        episode=episode, progress=progress)
+        seconds[key] = time.perf_counter() - t0
+    save_profiles(out_path, fits, grid, meta)
+    record_run(out_path.parent, out_path.name, seconds=seconds)
+    return fits
+
+
+def saved_meta(path) -> dict | None:
+    """The metadata saved with profiles at ``path``, or None."""
+    try:
+        return json.loads(Path(path).with_suffix(".json").read_text())
+    except (OSError, ValueError):
+        return None
 
 
 def contributing(fit: np.ndarray) -> np.ndarray:
@@ -129,9 +171,7 @@ def save_profiles(path, fits: dict, grid: Grid, meta: dict) -> None:
     write_npz(path.with_suffix(".npz"), **fits, grid_gravity=np.array(grid.gravity),
               grid_pole_length=np.array(grid.pole_length), grid_shape=np.array(grid.shape))
     write_json(path.with_suffix(".json"), dict(meta, populations=sorted(fits),
-                                               grid=dict(gravity=grid.gravity,
-                                                         pole_length=grid.pole_length,
-                                                         shape=grid.shape)))
+                                               grid=grid.record()))
 
 
 def load_profiles(path) -> tuple[dict, Grid]:

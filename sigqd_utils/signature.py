@@ -81,3 +81,9 @@ def level_slices(depth: int, channels: int = len(CHANNELS)) -> list[slice]:
         out.append(slice(start, start + channels ** n))
         start += channels ** n
     return out
+
+
+def time_words(depth: int, channels: int = len(CHANNELS)) -> list[int]:
+    """Indices of the words made of the time channel alone (t, tt, ttt, ...), one per level:
+    for a path with t = k / T from 0 to 1 they equal 1/n!, the same for every agent."""
+    return [sl.start for sl in level_slices(depth, channels)]

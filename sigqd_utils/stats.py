@@ -220,11 +220,7 @@ def cell_difference(a, b, confidence: float = CONFIDENCE, resamples: int = RESAM
 
 
 def _fmt(v: float) -> str:
-    if not np.isfinite(v):
-        return "n/a"
-    if float(v).is_integer():
-        return f"{v:,.0f}"
-    return f"{v:.2f}" if abs(v) < 10 else f"{v:,.1f}" if abs(v) < 1000 else f"{v:,.0f}"
+    return table.number(v, whole=True)
 
 
 def report(summary_table: pd.DataFrame, claims_table: pd.DataFrame, improvement: dict,

@@ -9,11 +9,13 @@ atomically into ``<study_dir>/seed_<k>/``:
 
     me_last.npz/.json, me_last_history.csv       the population (``qd.run``)
     cvt_sig.npz/.json, cvt_sig_history.csv, cvt_centroids.npy
-    <kind>_profiles.npz/.json                    (P, n_g, n_l) profiles: written last,
-                                                 the job's done marker
+    <kind>_profiles.npz/.json                    (P, n_g, n_l) profiles, the job's settings
+    runs/<kind>_profiles.json                    the job's seconds (git-ignored): written
+                                                 last, the job's done marker
 
 A killed study resumes: finished jobs are skipped, an interrupted QD run goes
-on from its checkpoint. The profile's own seed is its main run, read from
+on from its checkpoint. A fresh clone has the results but no run records, so
+it recomputes every job and the pipeline compares them with the committed ones. The profile's own seed is its main run, read from
 ``data/<profile>/`` (steps 02, 03, 05), never recomputed. Robustness episodes
 use the profile's seed for every study seed (common random numbers, as all
 agents meet the same starts), so seeds differ only by their QD run.
@@ -21,7 +23,6 @@ agents meet the same starts), so seeds differ only by their QD run.
 
 from __future__ import annotations
 
-import json
 import os
 import time
 import traceback
@@ -32,15 +33,14 @@ from pathlib import Path
 import numba
 import numpy as np
 import pandas as pd
-from tqdm.auto import tqdm
-
-from . import qd
+from . import layout, qd
 from .checks import check_int
 from .parallel import scheduler_address
-from .population import Population
-from .provenance import atomic_write, versions, write_json
+from .population import NAMES, Population
+from .progress import bar as progress_bar
+from .provenance import plain, read_run, record_run, versions, write_json, write_npz_compressed
 from .robustness import Grid, load_profiles, population_profiles
-from .table import POPULATIONS, table1
+from .table import table1
 
 KINDS = tuple(qd.KINDS)  # ("me_last", "cvt_sig")
 
@@ -61,6 +61,8 @@ class StudySettings:
     cvt_sig: dict = field(default_factory=dict)  # e.g. {"generations": 3000, "cvt_samples": ...}
     rollouts: int = 10
     grid_shape: tuple[int, int] = (20, 20)
+    gravity_range: tuple[float, float] = (0.0, 100.0)
+    pole_length_range: tuple[float, float] = (0.0, 10.0)
 
     def __post_init__(self):
         check_int("seed", self.seed, minimum=0)
@@ -79,7 +81,8 @@ class StudySettings:
 
     @property
     def grid(self) -> Grid:
-        return Grid(shape=self.grid_shape)
+        return Grid(gravity=tuple(self.gravity_range), pole_length=tuple(self.pole_length_range),
+                    shape=self.grid_shape)
 
     def config(self, kind: str, seed: int) -> qd.QDConfig:
         """The ``QDConfig`` of ``kind`` for study seed ``seed``."""
@@ -94,14 +97,9 @@ class StudySettings:
 
     def job_record(self, kind: str, seed: int) -> dict:
         """What a job's result depends on (stored with it; a mismatch reruns the job)."""
-        return dict(qd=_plain(asdict(self.config(kind, seed))), rollouts=self.rollouts,
-                    grid=_plain(asdict(self.grid)), robustness_seed=self.seed,
+        return dict(qd=plain(asdict(self.config(kind, seed))), rollouts=self.rollouts,
+                    grid=plain(asdict(self.grid)), robustness_seed=self.seed,
                     episode=self.episode)
-
-
-def _plain(obj):
-    """Tuples to lists, as JSON gives them back, so records compare equal after a round trip."""
-    return json.loads(json.dumps(obj))
 
 
 def check_seeds(seeds) -> list[int]:
@@ -123,17 +121,15 @@ def seed_dir(study_dir, seed: int) -> Path:
 
 
 def profiles_path(study_dir, seed: int, kind: str) -> Path:
-    return seed_dir(study_dir, seed) / f"{kind}_profiles"
+    return seed_dir(study_dir, seed) / layout.job_profiles(kind)
 
 
 def is_done(settings: StudySettings, study_dir, seed: int, kind: str) -> bool:
-    """True if the job's profiles exist and were made with these settings."""
-    meta = profiles_path(study_dir, seed, kind).with_suffix(".json")
-    try:
-        record = json.loads(meta.read_text())["job"]
-    except (OSError, KeyError, json.JSONDecodeError):
-        return False
-    return record == settings.job_record(kind, seed) and meta.with_suffix(".npz").exists()
+    """True if this checkout ran the job with these settings and its profiles are there."""
+    path = profiles_path(study_dir, seed, kind)
+    record = read_run(path.parent, path.name) or {}
+    return record.get("job") == settings.job_record(kind, seed) and all(
+        path.with_suffix(ext).exists() for ext in (".npz", ".json"))
 
 
 def run_job(settings: StudySettings, kind: str, seed: int, study_dir,
@@ -147,7 +143,7 @@ def run_job(settings: StudySettings, kind: str, seed: int, study_dir,
     out = seed_dir(study_dir, seed)
     config = settings.config(kind, seed)
     t0 = time.perf_counter()
-    centroids = qd.cvt_centroids(config, out / "cvt_centroids.npy", progress=False) \
+    centroids = qd.cvt_centroids(config, out / layout.CENTROIDS, progress=False) \
         if kind == "cvt_sig" else None
     t1 = time.perf_counter()
     pop = qd.run(config, out, name=kind, centroids=centroids, progress=False)
@@ -155,21 +151,16 @@ def run_job(settings: StudySettings, kind: str, seed: int, study_dir,
     fit = population_profiles(pop, settings.grid, settings.rollouts, seed=settings.seed,
                               episode=settings.episode)
     t3 = time.perf_counter()
-    split = pop.meta["seconds_split"]
+    split = read_run(out, kind)["seconds_split"]
     seconds = dict(centroids=t1 - t0, evolution=t2 - t1, evolution_rollouts=split["rollouts"],
                    evolution_descriptors=split["descriptors"], evolution_pyribs=split["archive"],
                    robustness=t3 - t2)
     path = profiles_path(study_dir, seed, kind)
-    atomic_write(path.with_suffix(".npz"), lambda tmp: _savez_compressed(tmp, fit=fit))
-    write_json(path.with_suffix(".json"), dict(
-        job=settings.job_record(kind, seed), seconds=seconds, threads=threads,
-        agents=len(pop), versions=versions()))  # written last: marks the job done
+    job = settings.job_record(kind, seed)
+    write_npz_compressed(path.with_suffix(".npz"), fit=fit)
+    write_json(path.with_suffix(".json"), dict(job=job, agents=len(pop), versions=versions()))
+    record_run(out, path.name, job=job, seconds=seconds, threads=threads)  # the done marker
     return dict(seed=seed, kind=kind, **seconds)
-
-
-def _savez_compressed(tmp, **arrays):
-    with open(tmp, "wb") as f:
-        np.savez_compressed(f, allow_pickle=False, **arrays)
 
 
 def local_threads(scheduler: str | None, workers: int | None) -> int | None:
@@ -184,16 +175,16 @@ def check_main_run(settings: StudySettings, data_dir) -> None:
     data_dir = Path(data_dir)
     for kind in KINDS:
         pop = Population.load(data_dir / kind)  # a clear error when missing or corrupt
-        made = _plain(pop.meta.get("parameters", {}))
-        want = _plain(asdict(settings.config(kind, settings.seed)))
+        made = plain(pop.meta.get("parameters", {}))
+        want = plain(asdict(settings.config(kind, settings.seed)))
         diff = sorted(k for k in set(made) | set(want) if made.get(k) != want.get(k))
         if diff:
             raise ValueError(f"{data_dir / kind}.json was made with other settings than the "
                              f"study's (differ: {', '.join(diff)}): rerun its step "
                              f"(make reproduce) or fix the study's settings")
-    _, grid = load_profiles(data_dir / "profiles")
+    _, grid = load_profiles(data_dir / layout.PROFILES)
     if grid != settings.grid:
-        raise ValueError(f"{data_dir / 'profiles.npz'} uses grid {grid}, the study "
+        raise ValueError(f"{data_dir / layout.PROFILES}.npz uses grid {grid}, the study "
                          f"{settings.grid}: rerun 05_robustness")
 
 
@@ -212,7 +203,7 @@ def run(settings: StudySettings, seeds, study_dir, data_dir, executor=None,
     jobs = [(s, k) for s in seeds if s != settings.seed for k in KINDS]
     todo = [(s, k) for s, k in jobs if not is_done(settings, study_dir, s, k)]
     done, failures = [], []
-    bar = tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc="seed study", unit="job",
+    bar = progress_bar(total=len(jobs), initial=len(jobs) - len(todo), desc="seed study", unit="job",
                disable=not progress)
     if executor is None:  # here, one after another
         results = ((s, k, _run_here(run_job, settings, k, s, study_dir, threads))
@@ -225,12 +216,12 @@ def run(settings: StudySettings, seeds, study_dir, data_dir, executor=None,
         try:
             res = fut.result()
         except Exception as err:  # noqa: BLE001 (reported with its seed and traceback)
-            failures.append(f"seed {s} {POPULATIONS[k]}: {type(err).__name__}: {err}\n"
+            failures.append(f"seed {s} {NAMES[k]}: {type(err).__name__}: {err}\n"
                             + "".join(traceback.format_exception(err)))
             continue
         done.append(res)
         bar.update(1)
-        bar.set_postfix_str(f"seed {s} {POPULATIONS[k]} in "
+        bar.set_postfix_str(f"seed {s} {NAMES[k]} in "
                             f"{res['evolution'] + res['robustness']:.0f} s", refresh=False)
     bar.close()
     if failures:
@@ -252,12 +243,12 @@ def _run_here(fn, *args) -> Future:
 def load_seed(settings: StudySettings, seed: int, study_dir, data_dir) -> dict:
     """{kind: (Population, (P, n_g, n_l) profiles)} of one study seed."""
     if seed == settings.seed:
-        fits, _ = load_profiles(Path(data_dir) / "profiles")
+        fits, _ = load_profiles(Path(data_dir) / layout.PROFILES)
         return {k: (Population.load(Path(data_dir) / k), fits[k]) for k in KINDS}
     out = {}
     for kind in KINDS:
         if not is_done(settings, study_dir, seed, kind):
-            raise ValueError(f"seed {seed} of the study has no finished {POPULATIONS[kind]} job "
+            raise ValueError(f"seed {seed} of the study has no finished {NAMES[kind]} job "
                              f"in {seed_dir(study_dir, seed)}: run the study first")
         with np.load(profiles_path(study_dir, seed, kind).with_suffix(".npz")) as z:
             out[kind] = (Population.load(seed_dir(study_dir, seed) / kind), z["fit"])
@@ -280,14 +271,15 @@ def seed_table(settings: StudySettings, seeds, study_dir, data_dir):
 
 
 def timings(settings: StudySettings, seeds, study_dir) -> pd.DataFrame:
-    """Seconds per finished job (centroids, evolution and its split, robustness), as its
-    profiles' metadata recorded them; the profile's own seed is not a job."""
+    """Seconds per job this checkout ran (centroids, evolution and its split, robustness),
+    from the jobs' run records; the profile's own seed is not a job."""
     rows = []
     for s in check_seeds(seeds):
         for kind in KINDS:
-            meta = profiles_path(study_dir, s, kind).with_suffix(".json")
-            if s != settings.seed and meta.exists():
-                info = json.loads(meta.read_text())
-                rows.append(dict(seed=s, population=POPULATIONS[kind], agents=info["agents"],
+            path = profiles_path(study_dir, s, kind)
+            info = read_run(path.parent, path.name)
+            if s != settings.seed and info is not None:
+                agents = Population.load(seed_dir(study_dir, s) / kind).params.shape[0]
+                rows.append(dict(seed=s, population=NAMES[kind], agents=agents,
                                  threads=info["threads"], **info["seconds"]))
     return pd.DataFrame(rows)

@@ -12,13 +12,13 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from .population import Population
+from .population import NAMES, Population
 from .provenance import atomic_write
 from .robustness import summarize
 
 COLUMNS = ("population", "number_of_solutions", "contributing_solutions", "qd_score",
            "robustness_score", "average_reward")
-POPULATIONS = {"me_last": "ME-Last", "cvt_sig": "CVT-Sig", "rl_all": "RL-All"}
+# the paper's Table 1 as published: the one source of its numbers in this project
 PAPER = pd.DataFrame([
     ("ME-Last", 612, 34, 312486, 58655, 146.6),
     ("CVT-Sig", 127, 20, 122101, 102199, 255.5),
@@ -36,7 +36,7 @@ def table1(populations: dict[str, Population], fits: dict[str, np.ndarray]) -> p
             raise ValueError(f"profiles of {key!r} cover {fits[key].shape[0]} agents, "
                              f"the population has {len(pop)}: rerun the robustness step")
         s = summarize(fits[key])
-        rows.append((POPULATIONS.get(key, key), len(pop), len(s["contributing"]),
+        rows.append((NAMES.get(key, key), len(pop), len(s["contributing"]),
                      pop.meta.get("qd_score", np.nan), s["robustness_score"],
                      s["average_reward"]))
     return pd.DataFrame(rows, columns=COLUMNS).set_index("population")
@@ -143,12 +143,46 @@ def markdown(table: pd.DataFrame) -> str:
         if isinstance(v, (bool, np.bool_)):
             return "yes" if v else "no"
         if isinstance(v, (float, np.floating)):
-            if np.isnan(v):
-                return "n/a"
-            return f"{v:.2f}" if abs(v) < 10 else f"{v:,.1f}" if abs(v) < 1000 else f"{v:,.0f}"
+            return number(v)
         return f"{v:,}" if isinstance(v, (int, np.integer)) else str(v)
     return "\n".join([head, rule] + ["| " + " | ".join(cell(v) for v in row) + " |"
                                      for row in t.itertuples(index=False)])
+
+
+def number(v: float, whole: bool = False) -> str:
+    """A number for reading: 2 decimals below 10, 1 below 1000, none above ("n/a" if not
+    finite); ``whole``: whole numbers without decimals."""
+    if not np.isfinite(v):
+        return "n/a"
+    if whole and float(v).is_integer():
+        return f"{v:,.0f}"
+    return f"{v:.2f}" if abs(v) < 10 else f"{v:,.1f}" if abs(v) < 1000 else f"{v:,.0f}"
+
+
+def paper_qd(kind: str) -> dict:
+    """The paper's number of elites and QD score of ``kind`` ("me_last" or "cvt_sig"),
+    under the names of a QD history ({"num_elites": ..., "qd_score": ...})."""
+    row = PAPER.loc[NAMES[kind]]
+    return {"num_elites": int(row["number_of_solutions"]), "qd_score": float(row["qd_score"])}
+
+
+def paper_comparison(pop: Population, kind: str) -> str:
+    """A small text table of this population's numbers next to the paper's Table 1."""
+    paper = paper_qd(kind)
+    n, qd_score = len(pop), pop.meta["qd_score"]
+    rows = [("number of solutions (elites)", paper["num_elites"], n),
+            ("elites with objective 500", "n/a", int(np.sum(pop.objective >= 500))),
+            ("QD score", round(paper["qd_score"]), round(qd_score)),
+            ("QD score / elite (a mean return is at most 500)",
+             round(paper["qd_score"] / paper["num_elites"], 1), round(qd_score / max(n, 1), 1))]
+    lines = [f"{'':50s} {'paper':>10s} {'ours':>10s}"]
+    lines += [f"{name:50s} {p!s:>10s} {o!s:>10s}" for name, p, o in rows]
+    return "\n".join(lines)
+
+
+def protocol(profile_dir) -> str:
+    """The episode protocol a profile's results were made with (from its ME-Last run)."""
+    return Population.load(f"{profile_dir}/me_last").meta["parameters"]["episode"]
 
 
 def report(tables: dict[str, pd.DataFrame], title: str) -> str:
