@@ -1,4 +1,5 @@
-# sigqd: make test | make reproduce [PROFILE=quick] [SCHEDULER=tcp://HOST:8786] | make bench | make lab
+# sigqd: make test | make reproduce [PROFILE=quick] [SCHEDULER=tcp://HOST:8786] | make verify
+#        | make docs | make bench | make lab
 PROFILE ?= paper
 PYTHON ?= python3.11
 VENV := .venv
@@ -6,33 +7,43 @@ PY := $(VENV)/bin/python
 PIP := $(PY) -m pip
 STAMP := $(VENV)/.installed
 export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
-export PYTHONPATH := $(CURDIR)
 export MPLBACKEND := Agg
+LINTED := sigqd_utils tests benchmarks notebooks
 
-.PHONY: venv test reproduce bench lab clean
+.PHONY: venv test lint reproduce verify docs bench lab clean
 
 venv: $(STAMP)
 
-# Rebuilt whenever environment.txt changes: torch first (the CPU build), then the
-# rest, then iisignature, whose setup.py needs numpy already installed.
-$(STAMP): environment.txt
+# Rebuilt whenever environment.txt or pyproject.toml changes: torch first (the CPU
+# build), then the rest, then iisignature, whose setup.py needs numpy already
+# installed, then this package itself (editable, its dependencies already pinned).
+$(STAMP): environment.txt pyproject.toml
 	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found; run with PYTHON=/path/to/python3.11"; exit 1; }
 	rm -rf $(VENV)
 	$(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
-	$(PIP) install -q $$(grep -E '^(torch|setuptools|wheel)==' environment.txt)
+	$(PIP) install -q $$(grep -E '^(torch|setuptools)==' environment.txt)
 	grep -vE '^(iisignature)==' environment.txt > $(VENV)/requirements-main.txt
 	$(PIP) install -q -r $(VENV)/requirements-main.txt
 	$(PIP) install -q --no-build-isolation $$(grep -E '^iisignature==' environment.txt)
-	echo "$(CURDIR)" > $$($(PY) -c "import sysconfig; print(sysconfig.get_paths()['purelib'])")/sigqd.pth
+	$(PIP) install -q --no-deps --no-build-isolation -e .
 	$(PY) -m ipykernel install --sys-prefix --name sigqd --display-name "Python (sigqd)" >/dev/null
 	touch $(STAMP)
 
-test: $(STAMP)
+test: lint
 	$(PY) -m pytest -q tests
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check $(LINTED)
 
 reproduce: $(STAMP)
 	$(PY) -m sigqd_utils.pipeline --profile $(PROFILE) $(if $(SCHEDULER),--scheduler $(SCHEDULER))
+
+verify: $(STAMP)
+	$(PY) -m sigqd_utils.verify --profile $(PROFILE)
+
+docs: $(STAMP)
+	$(PY) -m sigqd_utils.docs
 
 bench: $(STAMP)
 	$(PY) benchmarks/engine.py

@@ -2,33 +2,38 @@
 
     python benchmarks/rl.py [--profile paper]
 
-Reads ``data/<profile>/rl_all_agents.csv`` (written by notebook 04) for the
-split per method, then times one solve check (100 episodes of a kept agent)
-with the engine, side by side with SB3's ``evaluate_policy`` on a gymnasium
-env, the check a researcher would write first.
+Reads ``data/<profile>/rl_all_agents.csv`` (written by notebook 04) and the run
+record ``data/<profile>/runs/rl_all.json`` (the training seconds of this
+checkout's run) for the split per method, then times one solve check (100
+episodes of a kept agent) with the engine, side by side with SB3's
+``evaluate_policy`` on a gymnasium env, the check a researcher would write
+first. The output also goes to ``benchmarks/results/rl_<profile>.md``.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import contextlib
+import io
 import time
 
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.evaluation import evaluate_policy
 
-from sigqd_utils import baselines
-from sigqd_utils.provenance import ROOT
+from sigqd_utils import baselines, layout
+from sigqd_utils.provenance import ROOT, read_run, write_text
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--profile", default="paper")
-    args = ap.parse_args()
+def main(args):
     data = ROOT / "data" / args.profile
-    agents = baselines.load_agents(data / "rl_all_agents.csv")
-    meta = json.loads((data / "rl_all.json").read_text())
+    agents = baselines.load_agents(data / layout.rl_agents())
+    timings = baselines.timings(data)
+    record = read_run(data, layout.RL)
+    if timings is None or record.get("wall_seconds") is None:
+        raise SystemExit(f"no RL-All run record in {data / 'runs'}: train it here first "
+                         f"(make reproduce PROFILE={args.profile})")
+    agents = agents.merge(timings, on=["method", "seed"])
     print(f"{'method':6s} {'seeds':>5s} {'failed':>6s} {'timesteps':>10s} {'train CPU s':>11s} "
           f"{'check CPU s':>11s} {'checks':>7s}")
     for m, g in agents.groupby("method", sort=False):
@@ -37,14 +42,15 @@ def main():
               f"{g['check_seconds'].sum():11.2f} "
               f"{g['check_seconds'].sum() / g['train_seconds'].sum():7.2%}")
     train, check = agents["train_seconds"].sum(), agents["check_seconds"].sum()
-    wall = meta["wall_seconds"]
+    wall = record["wall_seconds"]
     print(f"{'all':6s} {len(agents):5d} {int((~agents['solved']).sum()):6d} {'':10s} "
           f"{train:11.1f} {check:11.2f} {check / train:7.2%}")
+    print("(timesteps: median over every trained seed, failed ones included)")
     print(f"wall {wall:.0f} s ({wall / 60:.1f} min) for {train + check:.0f} CPU s: "
           f"{(train + check) / wall:.2f} cores busy on average")
 
     kept = agents[agents["kept"] & (agents["method"] == "PPO")].iloc[0]
-    path = data / "rl_all_models" / f"PPO_seed{kept['seed']}.zip"
+    path = data / layout.rl_model("PPO", kept["seed"])
     model = baselines.algorithm("PPO").load(path, device="cpu")
     params, activation = baselines.export_actor(model)
     baselines.solve_check(params, activation, 1, 0)  # compile
@@ -65,4 +71,11 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--profile", default="paper")
+    args = ap.parse_args()
+    with contextlib.redirect_stdout(io.StringIO()) as out:
+        main(args)
+    print(out.getvalue(), end="")
+    write_text(ROOT / "benchmarks" / "results" / f"rl_{args.profile}.md",
+               f"# benchmarks/rl.py --profile {args.profile}\n\n```\n{out.getvalue()}```\n")

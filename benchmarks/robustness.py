@@ -17,14 +17,13 @@ import time
 
 import numba
 import numpy as np
-
 from engine import naive_loop
+
 from sigqd_utils.policy import MLP
-from sigqd_utils.population import Population
+from sigqd_utils.population import NAMES, Population
 from sigqd_utils.provenance import ROOT
 from sigqd_utils.robustness import Grid, population_profiles
 from sigqd_utils.rollout import rollout
-from sigqd_utils.table import POPULATIONS
 
 
 def steps_of(pop, grid, episode):
@@ -45,7 +44,7 @@ def main():
     data = ROOT / "data" / args.profile
     episode = json.loads((data / "profiles.json").read_text())["episode"]
     grid = Grid()
-    pops = {k: Population.load(data / k) for k in POPULATIONS}
+    pops = {k: Population.load(data / k) for k in NAMES}
     naive = naive_loop(MLP(), pops["me_last"].params, args.naive_seconds)
     cores = numba.config.NUMBA_NUM_THREADS
     population_profiles(pops["rl_all"], grid, 1, 0, episode)  # compile both activations
@@ -63,7 +62,7 @@ def main():
             times.append(time.perf_counter() - t0)
         numba.set_num_threads(cores)
         totals += (steps, *times, steps / naive)
-        print(f"{POPULATIONS[key]:10s} {len(pop):6d} {steps:13,d} {times[0]:9.1f} {times[1]:9.1f} "
+        print(f"{NAMES[key]:10s} {len(pop):6d} {steps:13,d} {times[0]:9.1f} {times[1]:9.1f} "
               f"{steps / times[1]:11,.0f} {steps / naive:15,.0f} {steps / naive / times[1]:8.0f}")
     print(f"{'all':10s} {sum(map(len, pops.values())):6d} {int(totals[0]):13,d} "
           f"{totals[1]:9.1f} {totals[2]:9.1f} {totals[0] / totals[2]:11,.0f} "

@@ -17,8 +17,8 @@ import iisignature
 import numpy as np
 
 from sigqd_utils import qd
-from sigqd_utils.rollout import rollout
 from sigqd_utils.policy import MLP
+from sigqd_utils.rollout import rollout
 from sigqd_utils.signature import augment, signature
 
 

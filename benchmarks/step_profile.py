@@ -24,8 +24,8 @@ import time
 
 import numba
 import numpy as np
-
 from engine import engine
+
 from sigqd_utils import cartpole
 from sigqd_utils.policy import MLP, fast_tanh, forward_16x16
 from sigqd_utils.robustness import Grid

@@ -18,6 +18,7 @@ import time
 from concurrent.futures import FIRST_COMPLETED, Executor, wait
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -26,9 +27,20 @@ from .checks import check_choice, check_int
 from .policy import MLP
 from .population import Population
 from .progress import bar as progress_bar
-from .provenance import (ROOT, atomic_write, file_hash, plain, read_run, record_run,
-                         versions, write_bytes)
+from .provenance import (
+    ROOT,
+    atomic_write,
+    file_hash,
+    plain,
+    read_run,
+    record_run,
+    versions,
+    write_bytes,
+)
 from .rollout import rollout
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 METHODS = ("PPO", "A2C", "TRPO", "ARS")
 ACTIVATION = {"PPO": "tanh", "A2C": "tanh", "TRPO": "tanh", "ARS": "relu"}
@@ -192,9 +204,9 @@ def train_population(agents_per_method: int = 12, config: TrainConfig = TrainCon
 
     def submit(method):
         if tried[method] >= max_seeds:
-            raise ValueError(f"{method}: only {sum(r['solved'] for r in records if r['method'] == method)}"
-                             f" of {max_seeds} seeds solved within {config.timestep_cap} timesteps; "
-                             f"raise timestep_cap or max_seeds")
+            solved = sum(r["solved"] for r in records if r["method"] == method)
+            raise ValueError(f"{method}: only {solved} of {max_seeds} seeds solved within "
+                             f"{config.timestep_cap} timesteps; raise timestep_cap or max_seeds")
         s = seed + tried[method]
         tried[method] += 1
         if executor is None:
@@ -317,13 +329,13 @@ def timings(data_dir, name: str = layout.RL):
     return None if record is None else pd.DataFrame(record["agents"])
 
 
-def load_agents(path) -> "pandas.DataFrame":
+def load_agents(path) -> "pd.DataFrame":
     """The per-seed training records written by ``save``."""
     import pandas as pd
     return pd.read_csv(path)
 
 
-def summary(agents) -> "pandas.DataFrame":
+def summary(agents) -> "pd.DataFrame":
     """Per method: kept agents, failed seeds, timesteps to solve (median and max over the
     kept agents) and the lowest validation solved fraction of a kept agent."""
     import pandas as pd

@@ -1,4 +1,4 @@
-"""Keep the README's generated blocks equal to the files they come from.
+"""Keep the numbers and tables of README.md and BENCHMARKS.md equal to the files they come from.
 
     python -m sigqd_utils.docs [--check]
 
@@ -8,20 +8,55 @@ A block in a Markdown file is written as
     ... the file's text, its first heading dropped, the others two levels deeper ...
     <!-- end -->
 
-``python -m sigqd_utils.docs`` rewrites every block of README.md from its
-file; ``--check`` only says which blocks are stale (exit 1), as the tests do.
+and one number inside a sentence as
+
+    <!-- from: data/paper/table1.csv#RL-All.robustness_score -->183,962<!-- end -->
+
+(a CSV's row, named by its first column or as ``@<index>``, and column; or a JSON
+file's dotted key). ``python -m
+sigqd_utils.docs`` rewrites every block and number from its file; ``--check`` only
+says which are stale (exit 1), as the tests do.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
+import json
 import re
 import sys
 from pathlib import Path
 
-from .provenance import ROOT, atomic_write
+from .provenance import ROOT, write_text
 
-BLOCK = re.compile(r"(<!-- from: (?P<src>[^ ]+) -->\n)(?P<body>.*?)(<!-- end -->)", re.S)
+BLOCK = re.compile(r"(<!-- from: (?P<src>[^ #]+)(?:#(?P<key>[^ ]+))? -->\n?)(?P<body>.*?)"
+                   r"(<!-- end -->)", re.S)
+FILES = ("README.md", "BENCHMARKS.md")
+
+
+def value_text(src: Path, key: str) -> str:
+    """One number of a CSV (``row.column``, the row named by its first column) or a JSON
+    file (dotted keys), formatted for reading (``table.number``)."""
+    if not src.exists():
+        raise ValueError(f"{src} is missing: run the step that writes it (make reproduce)")
+    try:
+        if src.suffix == ".csv":
+            row, column = key.split(".", 1)
+            with open(src, newline="") as f:
+                records = list(csv.DictReader(f))
+            rows = {r[next(iter(r))]: r for r in records}
+            value = (records[int(row[1:])] if row.startswith("@") else rows[row])[column]
+        else:
+            value = json.loads(src.read_text())
+            for part in key.split("."):
+                value = value[int(part)] if isinstance(value, list) else value[part]
+    except (KeyError, IndexError, ValueError) as err:
+        raise ValueError(f"{src}#{key}: no such value ({err})") from None
+    from .table import number
+    try:
+        return number(float(value), whole=True)
+    except (TypeError, ValueError):
+        return str(value)
 
 
 def block_text(src: Path, demote: int = 2) -> str:
@@ -41,10 +76,11 @@ def render(text: str, root: Path = ROOT) -> tuple[str, list[str]]:
     stale = []
 
     def fill(m):
-        body = block_text(root / m["src"])
+        src = root / m["src"]
+        body = value_text(src, m["key"]) if m["key"] else block_text(src)
         if body != m["body"]:
-            stale.append(m["src"])
-        return m[1] + body + m[4]
+            stale.append(m["src"] + (f"#{m['key']}" if m["key"] else ""))
+        return m[1] + body + m[5]
     return BLOCK.sub(fill, text), stale
 
 
@@ -52,22 +88,25 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m sigqd_utils.docs", description=__doc__.split(
         "\n")[0])
     ap.add_argument("--check", action="store_true", help="only report stale blocks")
-    ap.add_argument("--file", default=str(ROOT / "README.md"))
+    ap.add_argument("--file", action="append", help="a Markdown file (default: "
+                    + ", ".join(FILES) + ")")
     args = ap.parse_args(argv)
-    path = Path(args.file)
-    try:
-        new, stale = render(path.read_text())
-    except ValueError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    if args.check:
-        for src in stale:
-            print(f"{path.name}: the block from {src} is stale: run python -m sigqd_utils.docs")
-        return 1 if stale else 0
-    if stale:
-        atomic_write(path, lambda tmp: Path(tmp).write_text(new))
-    print(f"{path.name}: {len(stale)} block(s) rewritten ({', '.join(stale) or 'none stale'})")
-    return 0
+    any_stale = False
+    for path in map(Path, args.file or [ROOT / f for f in FILES]):
+        try:
+            new, stale = render(path.read_text())
+        except ValueError as err:
+            print(f"error: {path.name}: {err}", file=sys.stderr)
+            return 2
+        any_stale |= bool(stale)
+        if args.check:
+            for src in stale:
+                print(f"{path.name}: the block from {src} is stale: run make docs")
+            continue
+        if stale:
+            write_text(path, new)
+        print(f"{path.name}: {len(stale)} block(s) rewritten ({', '.join(stale) or 'none stale'})")
+    return 1 if args.check and any_stale else 0
 
 
 if __name__ == "__main__":

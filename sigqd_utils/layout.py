@@ -42,6 +42,11 @@ def rl_agents(name: str = RL) -> str:
     return f"{name}_agents.csv"
 
 
+def rl_summary(name: str = RL) -> str:
+    """Per method: kept agents, failed seeds, timesteps to solve (Markdown)."""
+    return f"{name}_summary.md"
+
+
 def rl_models(name: str = RL) -> str:
     """The SB3 model zips' folder (git-ignored: SB3 stamps each zip with its save time)."""
     return f"{name}_models"

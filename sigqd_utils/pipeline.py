@@ -36,7 +36,8 @@ from tqdm.auto import tqdm
 from . import layout, verify
 from .layout import figure, pair
 from .parallel import SCHEDULER_ENV, scheduler_address
-from .progress import PROGRESS_ENV, read as read_progress
+from .progress import PROGRESS_ENV
+from .progress import read as read_progress
 from .provenance import ROOT, file_hash, run_facts, write_json
 
 NOTEBOOKS = ROOT / "notebooks"
@@ -62,10 +63,10 @@ class Step:
 
 
 QD = ("02_me_last", "03_cvt_sig")
-ALL_POPULATIONS = (*QD, "04_rl_baselines")
+POPULATION_STEPS = (*QD, "04_rl_baselines")
 STEPS = (
     Step("01_signature_demo", (layout.FIG1, *figure("fig1_signatures")),
-         computes=("qd", "rollout", "signature"), draws=("plots",)),
+         computes=("qd", "rollout", "signature", "layout"), draws=("plots",)),
     Step("02_me_last", (*pair("me_last"), layout.history("me_last"),
                         *figure("me_last_archive"), *figure("me_last_history")),
          computes=("qd",), draws=("plots", "table")),
@@ -73,20 +74,20 @@ STEPS = (
                         *figure("cvt_sig_descriptors"), *figure("cvt_sig_history")),
          computes=("qd", "signature"), draws=("plots", "table")),
     Step("04_rl_baselines", (*pair(layout.RL), layout.rl_agents(), layout.rl_models(),
-                             *figure("rl_all_training")),
-         computes=("baselines", "parallel"), draws=("plots",)),
+                             layout.rl_summary(), *figure("rl_all_training")),
+         computes=("baselines", "parallel"), draws=("plots", "table")),
     Step("05_robustness", (*pair(layout.PROFILES),
                            *(f for k in ("me_last", "cvt_sig", "rl_all")
                              for f in (*figure(f"fig2_robustness_{k}"),
                                        *figure(f"robustness_contributors_{k}")))),
-         computes=("robustness", "population"), draws=("plots",), reads=ALL_POPULATIONS),
+         computes=("robustness", "population", "layout"), draws=("plots",), reads=POPULATION_STEPS),
     Step("06_table1", (layout.TABLE1_CSV, layout.TABLE1_MD, f"{layout.FIGURES}/{layout.TABLE1_MD}"),
-         computes=("table", "robustness"), reads=(*ALL_POPULATIONS, "05_robustness"),
+         computes=("table", "robustness", "layout"), reads=(*POPULATION_STEPS, "05_robustness"),
          compares=(layout.TABLE1_CSV,)),
     Step("07_seeds", (layout.SEEDS, *(f for name in ("table1", "claims", "robustness")
                                       for f in figure(f"seeds_{name}"))),
          computes=("study", "stats", "table", "parallel"), draws=("plots", "study_plots"),
-         reads=(*ALL_POPULATIONS, "05_robustness")),
+         reads=(*POPULATION_STEPS, "05_robustness")),
 )
 STEP_NAMES = tuple(s.name for s in STEPS)
 
@@ -218,13 +219,14 @@ def input_hash(step: Step, params: dict, stamps_dir: Path) -> str:
         if stamp is None:
             raise PipelineError(f"step {step.name} reads the outputs of {upstream}, which has "
                                 f"not run for this profile: run it first (drop --only)")
-        outputs = [output_path(o, Path(params["data_dir"]), Path(params["figures_dir"]))
-                   for o in by_name[upstream].outputs]
-        if not all(p.exists() for p in outputs) or file_hash(*outputs) != stamp["output_hash"]:
+        results = result_paths(by_name[upstream], Path(params["data_dir"]),
+                               Path(params["figures_dir"]))
+        if not all(p.exists() for p in results) or file_hash(*results) != stamp.get(
+                "result_hash"):
             raise PipelineError(f"step {step.name} reads the outputs of {upstream}, which "
                                 f"changed or went missing since {upstream} ran: rerun "
                                 f"{upstream} first (drop --only, or --only {upstream})")
-        h.update(stamp["output_hash"].encode())
+        h.update(stamp["result_hash"].encode())
     if params.get("reuse_profile"):  # this step copies its outputs from another profile
         other = params["reuse_profile"]
         stamp = read_stamp(ROOT / "data" / other / layout.STEP_RECORDS / f"{step.name}.json")
@@ -238,6 +240,13 @@ def input_hash(step: Step, params: dict, stamps_dir: Path) -> str:
             f = ROOT / "data" / params["compare_profile"] / name
             h.update((file_hash(f) if f.exists() else f"{name} absent").encode())
     return h.hexdigest()
+
+
+def result_paths(step: Step, data_dir: Path, figures_dir: Path) -> list[Path]:
+    """A step's outputs other than figures: what the steps that read it depend on, so a
+    redrawn figure does not rerun its readers."""
+    return [output_path(o, data_dir, figures_dir) for o in step.outputs
+            if not o.startswith(f"{layout.FIGURES}/")]
 
 
 def step_state(step: Step, cfg: dict, profile: str, data_dir: Path,
@@ -353,7 +362,9 @@ def run(profile: str, only: str | None = None, force: bool = False,
                                 f"add them to its Step in sigqd_utils/pipeline.py")
         write_json(stamps_dir / f"{step.name}.json",
                    dict(step=step.name, input_hash=digest, draw_hash=drawn,
-                        output_hash=file_hash(*outputs), seconds=seconds, reused=reuse,
+                        output_hash=file_hash(*outputs),
+                        result_hash=file_hash(*result_paths(step, data_dir, figures_dir)),
+                        seconds=seconds, reused=reuse,
                         parameters=params, **run_facts()))
         tqdm.write(f"  {step.name:20s} done in {seconds:.1f} s" + " (redrawn)" * reuse)
         report.append(dict(step=step.name, skipped=False, seconds=seconds, reused=reuse))

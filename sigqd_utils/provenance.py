@@ -14,8 +14,8 @@ import os
 import pickle
 import platform
 import subprocess
-import time
 import tempfile
+import time
 from importlib import metadata
 from pathlib import Path
 

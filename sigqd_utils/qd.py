@@ -106,7 +106,8 @@ def cvt_centroids(config: QDConfig, path=None, progress: bool = True) -> np.ndar
         try:
             c = np.load(path, allow_pickle=False)
         except (OSError, ValueError) as err:
-            raise ValueError(f"centroid file {path} is unreadable ({err}); delete it to rebuild")
+            raise ValueError(f"centroid file {path} is unreadable ({err}); delete it to "
+                             f"rebuild") from None
         if c.shape != shape:
             raise ValueError(f"centroid file {path} has shape {c.shape}, expected {shape} "
                              f"for {config.centroids} centroids of depth-{config.depth} "
@@ -216,7 +217,8 @@ def run(config: QDConfig, out_dir, name: str | None = None, centroids=None,
             with open(ckpt, "rb") as f:
                 saved_config, state = pickle.load(f)
         except (OSError, pickle.UnpicklingError, EOFError, AttributeError) as err:
-            raise ValueError(f"checkpoint {ckpt} is corrupt ({err}); delete it to start over")
+            raise ValueError(f"checkpoint {ckpt} is corrupt ({err}); delete it to start "
+                             f"over") from None
         if saved_config != config:
             changed = sorted(k for k, v in asdict(config).items()
                              if asdict(saved_config).get(k) != v)
@@ -246,7 +248,8 @@ def run(config: QDConfig, out_dir, name: str | None = None, centroids=None,
         bar.update(1)
         bar.set_postfix(coverage=f"{stats.coverage:.3f}", qd=f"{stats.qd_score:.0f}",
                         best=f"{stats.obj_max:.0f}", refresh=False)
-        if state.generation % config.checkpoint_every == 0 or state.generation == config.generations:
+        if (state.generation % config.checkpoint_every == 0
+                or state.generation == config.generations):
             write_pickle(ckpt, (config, state))
         if stop_after is not None and state.generation >= stop_after:
             bar.close()

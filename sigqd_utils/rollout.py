@@ -17,9 +17,8 @@ returns do not depend on which population it is evaluated with.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import math
+from dataclasses import dataclass
 
 import numba
 import numpy as np

@@ -15,8 +15,9 @@ atomically into ``<study_dir>/seed_<k>/``:
 
 A killed study resumes: finished jobs are skipped, an interrupted QD run goes
 on from its checkpoint. A fresh clone has the results but no run records, so
-it recomputes every job and the pipeline compares them with the committed ones. The profile's own seed is its main run, read from
-``data/<profile>/`` (steps 02, 03, 05), never recomputed. Robustness episodes
+it recomputes every job and the pipeline compares them with the committed ones.
+The profile's own seed is its main run, read from ``data/<profile>/`` (steps
+02, 03, 05), never recomputed. Robustness episodes
 use the profile's seed for every study seed (common random numbers, as all
 agents meet the same starts), so seeds differ only by their QD run.
 """
@@ -33,6 +34,7 @@ from pathlib import Path
 import numba
 import numpy as np
 import pandas as pd
+
 from . import layout, qd
 from .checks import check_int
 from .parallel import scheduler_address
@@ -70,7 +72,7 @@ class StudySettings:
         object.__setattr__(self, "grid_shape", tuple(self.grid_shape))
         for kind in KINDS:
             self.config(kind, self.seed)  # one clear error for a bad QD setting
-        self.grid  # and for a bad grid
+        _ = self.grid  # and for a bad grid
 
     @classmethod
     def from_parameters(cls, params: dict) -> "StudySettings":
@@ -203,8 +205,8 @@ def run(settings: StudySettings, seeds, study_dir, data_dir, executor=None,
     jobs = [(s, k) for s in seeds if s != settings.seed for k in KINDS]
     todo = [(s, k) for s, k in jobs if not is_done(settings, study_dir, s, k)]
     done, failures = [], []
-    bar = progress_bar(total=len(jobs), initial=len(jobs) - len(todo), desc="seed study", unit="job",
-               disable=not progress)
+    bar = progress_bar(total=len(jobs), initial=len(jobs) - len(todo), desc="seed study",
+                       unit="job", disable=not progress)
     if executor is None:  # here, one after another
         results = ((s, k, _run_here(run_job, settings, k, s, study_dir, threads))
                    for s, k in todo)

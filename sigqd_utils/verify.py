@@ -164,7 +164,8 @@ def _table(old: bytes, new: bytes) -> str:
     import pandas as pd
     a, b = pd.read_csv(io.BytesIO(old)), pd.read_csv(io.BytesIO(new))
     if list(a.columns) != list(b.columns) or a.shape != b.shape:
-        return f"shape or columns differ: {a.shape} {list(a.columns)} -> {b.shape} {list(b.columns)}"
+        return (f"shape or columns differ: {a.shape} {list(a.columns)} -> {b.shape} "
+                f"{list(b.columns)}")
     cells = [(i, c, a.at[i, c], b.at[i, c]) for c in a.columns for i in a.index
              if not (a.at[i, c] == b.at[i, c] or (pd.isna(a.at[i, c]) and pd.isna(b.at[i, c])))]
     shown = "; ".join(f"row {i} {c}: {x} -> {y}" for i, c, x, y in cells[:MAX_LISTED])

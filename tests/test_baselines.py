@@ -51,6 +51,12 @@ def test_population_keeps_first_seeds_without_require_solved(tmp_path):
     assert sorted(p.name for p in (tmp_path / "rl_all_models").iterdir()) == [
         "ARS_seed4.zip", "TRPO_seed4.zip"]
     assert baselines.summary(agents).loc["ARS", "failed_seeds"] == "4"
+    # timings live in the run record, apart from the results
+    assert "seconds" not in (tmp_path / "rl_all_agents.csv").read_text()
+    assert "seconds" not in (tmp_path / "rl_all.json").read_text()
+    timings = baselines.timings(tmp_path)
+    assert timings["method"].tolist() == ["TRPO", "ARS"] and (timings["train_seconds"] > 0).all()
+    assert baselines.timings(tmp_path / "elsewhere") is None
 
 
 def test_unsolved_seeds_are_replaced_then_a_clear_error():

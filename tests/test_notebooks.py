@@ -8,7 +8,7 @@ import pytest
 import yaml
 
 from sigqd_utils import pipeline
-from sigqd_utils.population import Population
+from sigqd_utils.population import NAMES, Population
 from sigqd_utils.qd import load_history
 
 SMOKE = yaml.safe_load(open(pipeline.PARAMS / "smoke.yaml"))
@@ -103,12 +103,12 @@ def test_06_table1(out):
     # the table is Table 1 recomputed from the saved populations and profiles
     from sigqd_utils import robustness, table
     fits, _ = robustness.load_profiles(out / "profiles")
-    again = table.table1({k: Population.load(out / k) for k in table.POPULATIONS}, fits)
+    again = table.table1({k: Population.load(out / k) for k in NAMES}, fits)
     ours = table.read_csv(out / "table1.csv")
     assert np.allclose(again.to_numpy(float), ours.to_numpy(float), rtol=1e-6, equal_nan=True)
     text = (out / "table1.md").read_text()
-    assert "## Summary" in text and f"| ME-Last | {table.PAPER.loc['ME-Last', 'number_of_solutions']}" \
-        in text
+    published = table.PAPER.loc["ME-Last", "number_of_solutions"]
+    assert "## Summary" in text and f"| ME-Last | {published}" in text
 
 
 def test_notebooks_are_committed_without_outputs():

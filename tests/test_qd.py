@@ -1,11 +1,14 @@
 """ME-Last and CVT-Sig on smoke settings: shapes, bounds, resume, determinism, bad input."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from sigqd_utils import qd
 from sigqd_utils.policy import MLP
 from sigqd_utils.population import Population
+from sigqd_utils.provenance import read_run
 from sigqd_utils.rollout import rollout
 
 ME = qd.QDConfig(kind="me_last", generations=8, checkpoint_every=3, seed=3)
@@ -40,6 +43,31 @@ def test_me_last_population(tmp_path):
     hist = qd.load_history(tmp_path / "me_last_history.csv")
     assert len(hist["generation"]) == 8 and hist["num_elites"][-1] == len(pop)
     assert not (tmp_path / "me_last_checkpoint.pkl").exists()
+    # run facts are in the run record, not in the results
+    record = read_run(tmp_path, "me_last")
+    assert record["wall_seconds"] > 0 and set(record["seconds_split"]) == {
+        "rollouts", "descriptors", "archive"}
+    assert "seconds" not in hist and "wall_seconds" not in pop.meta
+    assert "git_revision" not in (tmp_path / "me_last.json").read_text()
+
+
+def test_reuse_loads_the_saved_result_made_with_the_same_settings(tmp_path):
+    qd.run(ME, tmp_path, progress=False)
+    stamp = (tmp_path / "me_last.npz").stat().st_mtime_ns
+    again = qd.run(ME, tmp_path, progress=False, reuse=True)
+    assert (tmp_path / "me_last.npz").stat().st_mtime_ns == stamp  # loaded, not recomputed
+    same_population(again, Population.load(tmp_path / "me_last"))
+    other = dataclasses.replace(ME, generations=3)
+    assert qd.run(other, tmp_path, progress=False, reuse=True).meta["generations"] == 3
+
+
+def test_a_checkpoint_with_other_settings_is_reported_then_discarded(tmp_path, capsys):
+    assert qd.run(ME, tmp_path, progress=False, stop_after=3) is None
+    other = dataclasses.replace(ME, sigma=0.2)
+    pop = qd.run(other, tmp_path, progress=False)
+    out = capsys.readouterr()
+    assert "other settings (differ: sigma): discarded" in out.out + out.err
+    assert pop.meta["generations"] == ME.generations
 
 
 def test_cvt_sig_population(tmp_path, centroids):
@@ -91,6 +119,20 @@ def test_train_one_improves():
     returns = rollout(MLP(), np.stack([kept[0], kept[6]]), rollouts=50, seed=12345).returns
     before, after = returns[:, 0].mean(axis=1)
     assert after > before + 10, (before, after)
+
+
+def test_train_one_honours_the_protocol_and_objective(monkeypatch):
+    seen, told = [], []
+    real_rollout, real_aggregate = qd.rollout, qd.aggregate
+    monkeypatch.setattr(qd, "rollout", lambda *a, **kw: seen.append(kw["episode"]) or
+                        real_rollout(*a, **kw))
+    monkeypatch.setattr(qd, "aggregate", lambda r, o: told.append(o) or real_aggregate(r, o))
+    qd.train_one(2, seed=1, episode="fixed_horizon", objective="sum", progress=False)
+    assert seen == ["fixed_horizon"] * 2 and told[-2:] == ["sum", "sum"]
+    with pytest.raises(ValueError, match="objective must be one of"):
+        qd.train_one(3, objective="median", progress=False)
+    with pytest.raises(ValueError, match="episode"):
+        qd.train_one(3, episode="forever", progress=False)
 
 
 @pytest.mark.parametrize("kwargs, match", [

@@ -5,7 +5,7 @@ import pytest
 
 from sigqd_utils import robustness, table
 from sigqd_utils.policy import MLP
-from sigqd_utils.population import Population
+from sigqd_utils.population import NAMES, Population
 from sigqd_utils.robustness import Grid, population_profiles, profiles, summarize
 from sigqd_utils.rollout import rollout
 
@@ -110,7 +110,7 @@ def test_table1_rows_follow_the_definitions():
     pops = {k: Population(params=random_params(3), activation=["tanh"] * 3, labels=["x"] * 3,
                           objective=np.zeros(3), descriptors=np.empty((3, 0)),
                           meta={"qd_score": 123.0} if k != "rl_all" else {})
-            for k in table.POPULATIONS}
+            for k in NAMES}
     t = table.table1(pops, {k: fit for k in pops})
     assert list(t.index) == ["ME-Last", "CVT-Sig", "RL-All"]
     row = t.loc["ME-Last"]

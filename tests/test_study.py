@@ -83,6 +83,22 @@ def test_killed_study_resumes_and_new_seeds_compute_alone(tmp_path, uninterrupte
     assert not study.is_done(other, tmp_path, 1, "me_last")
 
 
+def test_results_without_run_records_are_recomputed_to_the_same_bytes(tmp_path, uninterrupted):
+    """A fresh clone has the committed results but not the git-ignored run records: the
+    jobs run again and write the same files, so the pipeline can compare them with git."""
+    import shutil
+    shutil.copytree(study.seed_dir(uninterrupted, 1), study.seed_dir(tmp_path, 1),
+                    ignore=shutil.ignore_patterns("runs"))
+    before = {p.name: p.read_bytes() for p in study.seed_dir(tmp_path, 1).iterdir()
+              if p.is_file()}
+    assert not study.is_done(SETTINGS, tmp_path, 1, "me_last")
+    assert len(study.run(SETTINGS, [1], tmp_path, tmp_path, progress=False)) == 2
+    after = {p.name: p.read_bytes() for p in study.seed_dir(tmp_path, 1).iterdir()
+             if p.is_file()}
+    assert after == before and "seconds" not in after["me_last_profiles.json"].decode()
+    assert "wall_seconds" not in after["me_last.json"].decode()
+
+
 def test_each_seed_builds_its_own_centroids(uninterrupted, tmp_path):
     study.run(SETTINGS, [2], tmp_path, tmp_path, progress=False)
     c1 = np.load(study.seed_dir(uninterrupted, 1) / "cvt_centroids.npy")

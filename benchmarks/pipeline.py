@@ -1,0 +1,111 @@
+"""Where a profile's wall time goes: every step, and inside the long ones, from the run records.
+
+    python benchmarks/pipeline.py [--profile paper]
+
+Reads this checkout's run records (``data/<profile>/runs/``, git-ignored: they
+exist after ``make reproduce`` here) and writes what BENCHMARKS.md and the
+README quote into ``benchmarks/results/pipeline_<profile>.json`` and ``.md``
+(committed), with the machine and revision they were measured on.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+import pandas as pd
+
+from sigqd_utils import baselines, layout, pipeline, table
+from sigqd_utils.population import NAMES
+from sigqd_utils.provenance import ROOT, read_run, write_json, write_text
+
+RESULTS = ROOT / "benchmarks" / "results"
+
+
+def collect(profile: str) -> dict:
+    cfg = pipeline.load_profile(profile)
+    data_dir, _ = pipeline.dirs_for(profile, cfg)
+    stamps = {s.name: pipeline.read_stamp(data_dir / layout.STEP_RECORDS / f"{s.name}.json")
+              for s in pipeline.STEPS}
+    missing = [name for name, stamp in stamps.items() if stamp is None]
+    if missing:
+        raise SystemExit(f"profile {profile}: no run records of {missing} in this checkout: "
+                         f"run `make reproduce PROFILE={profile}` first")
+    steps = {name: round(stamp["seconds"], 1) for name, stamp in stamps.items()}
+    out = dict(profile=profile, steps=steps, total=round(sum(steps.values()), 1),
+               reused={n: bool(s.get("reused")) for n, s in stamps.items()},
+               cpu=stamps["01_signature_demo"]["cpu"],
+               git_revision=stamps["01_signature_demo"]["git_revision"])
+    for kind in ("me_last", "cvt_sig"):
+        run = read_run(data_dir, kind) or {}
+        out[kind] = dict(wall_seconds=round(run.get("wall_seconds", float("nan")), 1),
+                         **{k: round(v, 1) for k, v in run.get("seconds_split", {}).items()})
+    robustness = read_run(data_dir, layout.PROFILES) or {}
+    out["robustness_seconds"] = {NAMES[k]: round(v, 1)
+                                 for k, v in robustness.get("seconds", {}).items()}
+    rl = read_run(data_dir, layout.RL)
+    if rl is not None and rl.get("wall_seconds") is not None:
+        t = baselines.timings(data_dir)
+        per = t.groupby("method", sort=False)[["train_seconds", "check_seconds"]].sum()
+        out["rl_all"] = dict(wall_seconds=round(rl["wall_seconds"], 1), seeds_trained=len(t),
+                             cpu_seconds={m: dict(train=round(r.train_seconds, 1),
+                                                  check=round(r.check_seconds, 2))
+                                          for m, r in per.iterrows()})
+    return out
+
+
+def markdown(facts: dict) -> str:
+    steps = pd.DataFrame([facts["steps"]], index=[facts["profile"]]).assign(
+        all=facts["total"]).rename_axis("population")
+    lines = [f"# Wall time of profile {facts['profile']}", "",
+             f"Seconds per step as the pipeline measured them (kernel start included) on "
+             f"{facts['cpu']}, revision {facts['git_revision'][:12]}.", "",
+             table.markdown(steps.rename_axis("profile")), ""]
+    qd = pd.DataFrame({NAMES[k]: facts[k] for k in ("me_last", "cvt_sig")}).T
+    lines += ["## QD runs: wall seconds and their split", "",
+              table.markdown(qd.rename_axis("population")), ""]
+    lines += ["## Robustness profiles, seconds per population", "",
+              table.markdown(pd.DataFrame([facts["robustness_seconds"]], index=["seconds"])
+                             .rename_axis("")), ""]
+    if "rl_all" in facts:
+        rl = facts["rl_all"]
+        per = pd.DataFrame(rl["cpu_seconds"]).T.rename(columns={
+            "train": "training CPU s", "check": "solve-check CPU s"})
+        lines += ["## RL-All", "", f"{rl['seeds_trained']} seeds trained in "
+                  f"{rl['wall_seconds']:,.0f} s wall; CPU seconds per method over every "
+                  f"trained seed:", "", table.markdown(per.rename_axis("method")), ""]
+    return "\n".join(lines)
+
+
+def steps_table() -> str:
+    """Seconds per step of every profile measured so far (``pipeline_<profile>.json``)."""
+    rows = {}
+    for path in sorted(RESULTS.glob("pipeline_*.json")):
+        facts = json.loads(path.read_text())
+        rows[facts["profile"]] = {**{k[:2]: v for k, v in facts["steps"].items()},
+                                  "all": facts["total"], "CPU": facts["cpu"]}
+    order = [p for p in pipeline.profiles() if p in rows]
+    frame = pd.DataFrame([rows[p] for p in order], index=order).rename_axis("profile")
+    return ("# Seconds per step\n\n" + table.markdown(frame) + "\n\nWall clock of each step "
+            "(kernel start included) as the pipeline measured it, from the run records of "
+            "the last full run of each profile (`python benchmarks/pipeline.py --profile "
+            "<profile>`).\n")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--profile", default="paper")
+    args = ap.parse_args(argv)
+    facts = collect(args.profile)
+    write_json(RESULTS / f"pipeline_{args.profile}.json", facts)
+    text = markdown(facts)
+    write_text(RESULTS / f"pipeline_{args.profile}.md", text)
+    write_text(RESULTS / "pipeline_steps.md", steps_table())
+    print(text)
+    print(json.dumps(facts["steps"]), file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
