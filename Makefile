@@ -1,5 +1,5 @@
 # sigqd: make test | make reproduce [PROFILE=quick] [SCHEDULER=tcp://HOST:8786] | make verify
-#        | make docs | make bench | make lab
+#        | make book [PROFILE=paper] | make e2e | make docs | make bench | make lab
 PROFILE ?= paper
 PYTHON ?= python3.11
 VENV := .venv
@@ -10,7 +10,7 @@ export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
 export MPLBACKEND := Agg
 LINTED := sigqd_utils tests benchmarks notebooks
 
-.PHONY: venv test lint reproduce verify docs bench lab clean
+.PHONY: venv test lint reproduce verify book e2e chromium docs bench lab clean
 
 venv: $(STAMP)
 
@@ -41,6 +41,16 @@ reproduce: $(STAMP)
 
 verify: $(STAMP)
 	$(PY) -m sigqd_utils.verify --profile $(PROFILE)
+
+book: $(STAMP)
+	$(PY) -m sigqd_utils.book --profile $(PROFILE)
+
+# the browser tests need Chromium: Debian's package (as root; Playwright drives it, no download)
+chromium:
+	@command -v chromium >/dev/null || apt-get install -y -q chromium >/dev/null
+
+e2e: $(STAMP) chromium
+	$(PY) -m pytest -q tests/browser
 
 docs: $(STAMP)
 	$(PY) -m sigqd_utils.docs

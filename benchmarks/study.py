@@ -2,9 +2,10 @@
 
     python benchmarks/study.py [--profile paper]
 
-Reads ``data/<profile>/seeds/seed_<k>/<kind>_profiles.json`` (the seconds each
-job spent: k-means centroids, evolution split into engine rollouts,
-descriptors (CVT-Sig: the signatures) and pyribs, robustness profiles). The
+Reads the jobs' run records, ``data/<profile>/seeds/seed_<k>/runs/<kind>_profiles.json``
+(the seconds each job spent in this checkout: k-means centroids, evolution split
+into engine rollouts, descriptors (CVT-Sig: the signatures) and pyribs,
+robustness profiles). The
 jobs ran two at a time on the local pool, one numba thread each, so the
 seconds of a seed are the sum of its two jobs and the study's wall time is
 about half the sum over all jobs.
@@ -15,7 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from sigqd_utils import pipeline, study
+from sigqd_utils import layout, pipeline, study
 
 PARTS = ("centroids", "evolution_rollouts", "evolution_descriptors", "evolution_pyribs",
          "robustness")
@@ -29,9 +30,10 @@ def main():
     data_dir, figures_dir = pipeline.dirs_for(profile, cfg)
     p = pipeline.step_parameters(cfg, "07_seeds", profile, data_dir, figures_dir)
     settings = study.StudySettings.from_parameters(p)
-    t = study.timings(settings, p["seeds"], data_dir / "seeds")
+    t = study.timings(settings, p["seeds"], data_dir / layout.SEEDS)
     if t.empty:
-        raise SystemExit(f"no finished seed-study jobs in {data_dir / 'seeds'}: run step 07")
+        raise SystemExit(f"no seed-study job ran in this checkout ({data_dir / layout.SEEDS}): "
+                         f"run step 07")
     t["evolution_other"] = t["evolution"] - t[["evolution_rollouts", "evolution_descriptors",
                                                "evolution_pyribs"]].sum(axis=1)
     t["total"] = t["centroids"] + t["evolution"] + t["robustness"]

@@ -47,6 +47,7 @@ SOURCE = ROOT / "sigqd_utils"
 ENVIRONMENT = ROOT / "environment.txt"
 REUSE = "reuse"  # the parameter a notebook declares when it can load instead of compute
 PATHS = ("profile", "data_dir", "figures_dir")  # injected by the pipeline into every step
+INLINE = "module://matplotlib_inline.backend_inline"  # saved figures are the same bytes as Agg's
 
 
 @dataclass(frozen=True)
@@ -276,7 +277,8 @@ def execute(step: Step, params: dict, executed: Path, cwd: Path, bar=None) -> No
                             f"(it registers the kernel of .venv)") from None
     progress = executed.with_suffix(".progress")
     progress.unlink(missing_ok=True)
-    os.environ[PROGRESS_ENV] = str(progress)  # the kernel inherits it
+    os.environ[PROGRESS_ENV] = str(progress)  # the kernel inherits it, and:
+    os.environ["MPLBACKEND"] = INLINE  # figures shown in the executed notebook, as in Jupyter
     done = threading.Event()
     watcher = threading.Thread(target=_watch, args=(progress, bar, step.name, done), daemon=True)
     watcher.start()

@@ -1,0 +1,114 @@
+"""The site (`make book`) in a real browser: built on the smoke profile, opened in Chromium,
+every page loads, every image renders, no link is broken, notebook pages show their figures."""
+
+import json
+import threading
+from functools import partial
+from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
+from pathlib import Path
+from urllib.parse import urldefrag, urljoin, urlparse
+from urllib.request import urlopen
+
+import pytest
+
+from sigqd_utils import book, layout, pipeline
+from sigqd_utils.provenance import ROOT
+
+ARTEFACTS = ROOT / "build" / "artifacts"  # screenshots of the test (git-ignored)
+
+if not Path(book.CHROMIUM).exists():
+    pytest.skip(f"browser tests need Chromium at {book.CHROMIUM}: apt-get install chromium "
+                f"(make e2e installs it)", allow_module_level=True)
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory):
+    """The smoke profile's site, served on a free loopback port."""
+    pipeline.run("smoke")  # skipped when current
+    out = tmp_path_factory.mktemp("book") / "smoke"
+    index = book.build("smoke", out)
+    handler = partial(SimpleHTTPRequestHandler, directory=str(out))
+    handler.log_message = lambda *a: None
+    server = ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    yield f"http://127.0.0.1:{server.server_port}/", index
+    server.shutdown()
+
+
+@pytest.fixture(scope="module")
+def browser():
+    from playwright.sync_api import sync_playwright
+    with sync_playwright() as p:
+        chromium = p.chromium.launch(executable_path=book.CHROMIUM, args=["--no-sandbox"])
+        yield chromium
+        chromium.close()
+
+
+def crawl(browser, root: str):
+    """Visit every page of the site at ``root`` reachable from its front page -> {url: facts}."""
+    view = browser.new_page(viewport={"width": 1280, "height": 900})
+    todo, pages = [urljoin(root, "index.html")], {}
+    while todo:
+        url = todo.pop()
+        if url in pages:
+            continue
+        response = view.goto(url)
+        assert response is not None and response.ok, url
+        view.wait_for_load_state("load")
+        images = view.eval_on_selector_all(
+            "article img", "xs => xs.map(i => [i.src, i.complete && i.naturalWidth > 0])")
+        links = view.eval_on_selector_all("a[href]", "xs => xs.map(a => a.href)")
+        pages[url] = dict(images=images, title=view.title())
+        name = urlparse(url).path.strip("/").replace("/", "_") or "index"
+        ARTEFACTS.mkdir(parents=True, exist_ok=True)
+        view.screenshot(path=str(ARTEFACTS / f"book_{name}.png"))
+        for link in links:
+            target = urldefrag(link)[0]
+            if not target.startswith(root) or target in pages:
+                continue
+            if target.endswith(".html") or target.endswith("/"):
+                todo.append(target)
+            else:  # a download or a source file: it must exist
+                with urlopen(target) as r:
+                    assert r.status == 200, target
+    view.close()
+    return pages
+
+
+def test_every_page_loads_with_its_images_and_links(site, browser):
+    root, _ = site
+    pages = crawl(browser, root)
+    names = {urlparse(u).path.rsplit("/", 1)[-1] for u in pages}
+    assert {f"{s.name}.html" for s in pipeline.STEPS} <= names
+    for url, facts in pages.items():
+        bad = [src for src, ok in facts["images"] if not ok]
+        assert not bad, f"{url}: images that do not render: {bad}"
+    data_dir, _ = pipeline.dirs_for("smoke", pipeline.load_profile("smoke"))
+    for step in pipeline.STEPS:
+        cells = json.loads((data_dir / layout.EXECUTED / f"{step.name}.ipynb").read_text())
+        figures = sum("image/png" in o.get("data", {}) for c in cells["cells"]
+                      for o in c.get("outputs", []))
+        shown = [f for u, f in pages.items() if u.endswith(f"{step.name}.html")][0]
+        assert len(shown["images"]) >= figures, (step.name, figures, shown["images"])
+        assert figures or step.name == "06_table1", f"{step.name} shows no figure"
+
+
+def test_pages_say_what_produced_them_and_tables_are_html(site, browser):
+    root, _ = site
+    view = browser.new_page()
+    view.goto(urljoin(root, "notebooks/06_table1.html"))
+    text = view.inner_text("article")
+    assert "profile smoke" in text and "seed 0" in text and "code revision" in text
+    assert view.locator("article table").count() >= 3  # Table 1 and the claims, as HTML
+    assert "it/s" not in text and "HBox" not in text  # no progress-bar residue
+    view.goto(urljoin(root, "index.html"))
+    assert view.locator("article table").count() >= 2 and "Reproducing the paper" in \
+        view.inner_text("article")
+    view.close()
+
+
+def test_an_unrun_profile_is_one_clear_error(monkeypatch, tmp_path):
+    monkeypatch.setattr(pipeline, "dirs_for", lambda p, c: (tmp_path / p, tmp_path / "f"))
+    with pytest.raises(pipeline.PipelineError, match="has not been run in this checkout.*"
+                       "make reproduce PROFILE=quick"):
+        book.build("quick", tmp_path / "out")
