@@ -7,7 +7,8 @@ PY := $(VENV)/bin/python
 PIP := $(PY) -m pip
 STAMP := $(VENV)/.installed
 export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
-export MPLBACKEND := Agg
+# no MPLBACKEND here: it would reach the kernels of `make lab` and hide their figures
+# (matplotlib picks Agg by itself without a display; the pipeline's kernels use inline)
 LINTED := sigqd_utils tests benchmarks notebooks
 
 .PHONY: venv test lint reproduce verify book e2e chromium docs bench lab clean
@@ -64,7 +65,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/study.py --profile $(PROFILE)
 
 lab: $(STAMP)
-	$(VENV)/bin/jupyter lab notebooks
+	$(VENV)/bin/jupyter lab notebooks $(if $(filter 0,$(shell id -u)),--allow-root)
 
 clean:
 	rm -rf $(VENV) .numba_cache

@@ -13,12 +13,13 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 
 import pandas as pd
 
 from sigqd_utils import baselines, layout, pipeline, table
 from sigqd_utils.population import NAMES
-from sigqd_utils.provenance import ROOT, read_run, write_json, write_text
+from sigqd_utils.provenance import ROOT, RUNS, read_run, write_json, write_text
 
 RESULTS = ROOT / "benchmarks" / "results"
 
@@ -37,6 +38,7 @@ def collect(profile: str) -> dict:
                reused={n: bool(s.get("reused")) for n, s in stamps.items()},
                cpu=stamps["01_signature_demo"]["cpu"],
                git_revision=stamps["01_signature_demo"]["git_revision"])
+    out["seed_jobs_run"] = seed_jobs_run(data_dir, stamps["07_seeds"])
     for kind in ("me_last", "cvt_sig"):
         run = read_run(data_dir, kind) or {}
         out[kind] = dict(wall_seconds=round(run.get("wall_seconds", float("nan")), 1),
@@ -55,12 +57,21 @@ def collect(profile: str) -> dict:
     return out
 
 
+def seed_jobs_run(data_dir, stamp: dict) -> int:
+    """How many seed-study jobs step 07 computed in its last run (the others were done)."""
+    start = time.mktime(time.strptime(stamp["finished"], "%Y-%m-%d %H:%M:%S")) - stamp["seconds"]
+    records = (data_dir / layout.SEEDS).glob(f"seed_*/{RUNS}/*_profiles.json")
+    return sum(time.mktime(time.strptime(json.loads(r.read_text())["finished"],
+                                         "%Y-%m-%d %H:%M:%S")) >= start - 1 for r in records)
+
+
 def markdown(facts: dict) -> str:
     steps = pd.DataFrame([facts["steps"]], index=[facts["profile"]]).assign(
         all=facts["total"]).rename_axis("population")
     lines = [f"# Wall time of profile {facts['profile']}", "",
              f"Seconds per step as the pipeline measured them (kernel start included) on "
-             f"{facts['cpu']}, revision {facts['git_revision'][:12]}.", "",
+             f"{facts['cpu']}, revision {facts['git_revision'][:12]}; step 07 computed "
+             f"{facts['seed_jobs_run']} seed-study jobs.", "",
              table.markdown(steps.rename_axis("profile")), ""]
     qd = pd.DataFrame({NAMES[k]: facts[k] for k in ("me_last", "cvt_sig")}).T
     lines += ["## QD runs: wall seconds and their split", "",
@@ -84,13 +95,16 @@ def steps_table() -> str:
     for path in sorted(RESULTS.glob("pipeline_*.json")):
         facts = json.loads(path.read_text())
         rows[facts["profile"]] = {**{k[:2]: v for k, v in facts["steps"].items()},
-                                  "all": facts["total"], "CPU": facts["cpu"]}
+                                  "all": facts["total"],
+                                  "seed jobs computed": facts["seed_jobs_run"],
+                                  "CPU": facts["cpu"]}
     order = [p for p in pipeline.profiles() if p in rows]
     frame = pd.DataFrame([rows[p] for p in order], index=order).rename_axis("profile")
     return ("# Seconds per step\n\n" + table.markdown(frame) + "\n\nWall clock of each step "
             "(kernel start included) as the pipeline measured it, from the run records of "
             "the last full run of each profile (`python benchmarks/pipeline.py --profile "
-            "<profile>`).\n")
+            "<profile>`). Step 07 computes only the seed-study jobs not done before (the "
+            "column says how many it computed); the others are read.\n")
 
 
 def main(argv=None) -> int:

@@ -174,9 +174,10 @@ def _table(old: bytes, new: bytes) -> str:
 
 def _json(old: bytes, new: bytes) -> str:
     def flat(x, prefix=""):
-        if isinstance(x, dict):
-            return {k: v for key, val in x.items() for k, v in flat(val, f"{prefix}{key}.").items()}
-        return {prefix.rstrip("."): x}
+        items = x.items() if isinstance(x, dict) else enumerate(x) if isinstance(x, list) else ()
+        if not items:
+            return {prefix.rstrip("."): x}
+        return {k: v for key, val in items for k, v in flat(val, f"{prefix}{key}.").items()}
     a, b = flat(json.loads(old)), flat(json.loads(new))
     keys = sorted(k for k in set(a) | set(b) if a.get(k, "<absent>") != b.get(k, "<absent>"))
     shown = "; ".join(f"{k}: {a.get(k, '<absent>')} -> {b.get(k, '<absent>')}"
