@@ -77,26 +77,59 @@ def export_actor(model) -> tuple[np.ndarray, str]:
 
     PPO / A2C / TRPO: ``mlp_extractor.policy_net`` (Linear, Tanh, Linear, Tanh)
     then ``action_net``; ARS: ``action_net`` (Linear, ReLU, Linear, ReLU, Linear).
-    torch's weight is (out, in); the flat layout wants W as (in, out).
+    Any hidden widths; CartPole's 4 inputs and 2 actions. torch's weight is
+    (out, in); the flat layout wants W as (in, out). A policy that is not such
+    an MLP gets one ValueError saying what it is.
     """
+    params, activation, _ = export_mlp(model)
+    return params, activation
+
+
+def export_mlp(model) -> tuple[np.ndarray, str, tuple[int, ...]]:
+    """As ``export_actor``, also returning the hidden widths."""
     import torch.nn as nn
 
     policy = model.policy
-    if hasattr(policy, "mlp_extractor"):
+    if hasattr(policy, "mlp_extractor") and hasattr(policy, "action_net"):
         modules = [*policy.mlp_extractor.policy_net, policy.action_net]
-    else:
+    elif isinstance(getattr(policy, "action_net", None), nn.Sequential):
         modules = list(policy.action_net)
+    else:
+        raise ValueError(f"cannot export {type(policy).__name__}: not an MLP policy with an "
+                         f"action network (the engine runs MLPs 4 -> ... -> 2)")
     linears = [m for m in modules if isinstance(m, nn.Linear)]
     acts = {type(m) for m in modules if not isinstance(m, nn.Linear)}
     activation = {nn.Tanh: "tanh", nn.ReLU: "relu"}.get(acts.pop()) if len(acts) == 1 else None
-    mlp = MLP(hidden=HIDDEN, activation=activation or "tanh")
-    sizes = [linears[0].in_features] + [m.out_features for m in linears] if linears else []
-    if activation is None or tuple(sizes) != mlp.sizes:
-        raise ValueError(f"cannot export {type(policy).__name__}: expected an MLP {mlp.sizes} "
-                         f"with one tanh or relu activation, got {modules}")
+    sizes = tuple([linears[0].in_features] + [m.out_features for m in linears]) if linears else ()
+    if activation is None or len(sizes) < 3 or sizes[0] != 4 or sizes[-1] != 2 or any(
+            m.bias is None for m in linears):
+        raise ValueError(f"cannot export {type(policy).__name__}: the engine runs MLPs "
+                         f"4 -> hidden... -> 2 with biases and one tanh or relu activation, "
+                         f"got {[type(m).__name__ for m in modules]} with sizes {sizes}")
+    mlp = MLP(hidden=sizes[1:-1], activation=activation)
     layers = [(m.weight.detach().double().numpy().T[None], m.bias.detach().double().numpy()[None])
               for m in linears]
-    return mlp.flatten(layers)[0], activation
+    return mlp.flatten(layers)[0], activation, sizes[1:-1]
+
+
+def load_model(path):
+    """An SB3 / sb3-contrib model saved as a zip -> (model, method): ARS by its policy's
+    module, PPO / A2C / TRPO by their hyperparameters (all three load as ActorCriticPolicy)."""
+    import json
+    import zipfile
+    try:
+        with zipfile.ZipFile(path) as z:
+            data = json.loads(z.read("data"))
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile) as err:
+        raise ValueError(f"{path} is not a model saved by stable-baselines3 ({err})") from None
+    module = str((data.get("policy_class") or {}).get("__module__", ""))
+    method = ("ARS" if ".ars." in module else "TRPO" if "cg_max_steps" in data
+              else "PPO" if "clip_range" in data else "A2C")
+    try:
+        return algorithm(method).load(path, device="cpu"), method
+    except Exception as err:  # noqa: BLE001 (SB3 raises many kinds; one line for the user)
+        raise ValueError(f"{path}: stable-baselines3 could not load it as {method} "
+                         f"({type(err).__name__}: {err})") from None
 
 
 def algorithm(method: str):

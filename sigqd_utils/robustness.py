@@ -184,3 +184,9 @@ def load_profiles(path) -> tuple[dict, Grid]:
                     tuple(z["grid_shape"]))
         fits = {k: z[k] for k in z.files if not k.startswith("grid_")}
     return fits, grid
+
+
+if __name__ == "__main__":  # your own agent's challenge: sigqd_utils.challenge, kept apart
+    import importlib  # from this module so that step 05 does not depend on drawing code
+    import sys
+    sys.exit(importlib.import_module("sigqd_utils.challenge").main())

@@ -1,0 +1,140 @@
+"""Your own agent through the robustness challenge: its profile, heat map, score and rank.
+
+    python -m sigqd_utils.robustness MODEL [--grid 20x20] [--rollouts 10] [--seed 0]
+                                     [--episode terminate] [--against paper] [--out DIR]
+
+MODEL is an SB3 / sb3-contrib model zip (PPO, A2C, TRPO or ARS with an MLP
+policy of any widths, tanh or ReLU) or a flat parameter vector in the
+project's MLP layout (``.npy``, or ``.npz`` with an array ``params``; give
+``--hidden`` and ``--activation``). Writes ``<name>_profile.npz`` (the (n_g,
+n_l) mean returns and the grid), ``<name>_robustness.png/.pdf`` (the heat map
+of Figure 2) and ``<name>_score.json``, and prints how the agent's robustness
+score ranks among the agents of the committed populations of ``--against``
+(when that profile's grid, rollouts and protocol are the same).
+
+Here rather than in ``robustness`` so that the robustness step does not depend
+on drawing code (``pipeline.Step.draws``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from . import layout
+from .population import NAMES, Population
+from .provenance import ROOT, write_json, write_npz
+from .robustness import Grid, load_profiles, population_profiles, saved_meta
+
+
+def load_agent(source, activation: str = "tanh", hidden=(16, 16)) -> Population:
+    """One agent as a Population: an SB3 zip's exported actor, or a flat (n_params,) array
+    (or a .npy / .npz file holding one) with ``activation`` and ``hidden``."""
+    label = "own agent"
+    if isinstance(source, (str, Path)):
+        path = Path(source)
+        if not path.exists():
+            raise ValueError(f"{path} does not exist")
+        label = path.stem
+        if path.suffix == ".zip":
+            from .baselines import export_mlp, load_model
+            model, method = load_model(path)
+            params, activation, hidden = export_mlp(model)
+            return Population(params[None], [activation], [f"{method} ({label})"], [np.nan],
+                              np.empty((1, 0)), meta=dict(source=str(path), method=method),
+                              hidden=hidden)
+        try:
+            loaded = np.load(path, allow_pickle=False)
+            params = loaded["params"] if isinstance(loaded, np.lib.npyio.NpzFile) else loaded
+        except (OSError, KeyError, ValueError) as err:
+            raise ValueError(f"{path}: expected an SB3 .zip, a .npy array or an .npz with "
+                             f"'params' ({err})") from None
+    else:
+        params = source
+    params = np.asarray(params, dtype=np.float64).reshape(1, -1)
+    return Population(params, [activation], [label], [np.nan], np.empty((1, 0)),
+                      meta=dict(source=label), hidden=tuple(hidden))
+
+
+def parse_grid(text: str) -> tuple[int, int]:
+    """"20x20" -> (20, 20)."""
+    try:
+        g, length = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ValueError(f"--grid must look like 20x20 (gravity x pole-length cells), "
+                         f"got {text!r}") from None
+    return g, length
+
+
+def ranks(score: float, against: Path, grid: Grid, rollouts: int, seed: int,
+          episode: str) -> dict | None:
+    """{population label: (rank of ``score`` among its agents' scores, agents)}, or None
+    when ``against``'s profiles were made with another grid, rollouts, seed or protocol."""
+    meta = saved_meta(against / layout.PROFILES)
+    if meta is None:
+        return None
+    fits, their_grid = load_profiles(against / layout.PROFILES)
+    if (their_grid != grid or meta.get("rollouts") != rollouts or meta.get("seed") != seed
+            or meta.get("episode") != episode):
+        return None
+    out = {}
+    for key, fit in fits.items():
+        scores = fit.reshape(fit.shape[0], -1).sum(axis=1)
+        out[NAMES.get(key, key)] = (int(np.sum(scores > score)) + 1, len(scores))
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m sigqd_utils.robustness",
+                                 description=__doc__.splitlines()[0])
+    ap.add_argument("model", help="an SB3 model .zip, or a flat parameter .npy / .npz")
+    ap.add_argument("--grid", default="20x20", help="gravity x pole-length cells (20x20)")
+    ap.add_argument("--rollouts", type=int, default=10, help="episodes per cell (10)")
+    ap.add_argument("--seed", type=int, default=0, help="episode seed (0, as the paper runs)")
+    ap.add_argument("--episode", default="terminate", help="terminate or fixed_horizon")
+    ap.add_argument("--against", default="paper", help="rank against this profile's agents")
+    ap.add_argument("--hidden", default="16,16", help="hidden widths of a flat vector")
+    ap.add_argument("--activation", default="tanh", help="tanh or relu (flat vector)")
+    ap.add_argument("--out", default=".", help="folder for the profile, heat map and score")
+    args = ap.parse_args(argv)
+    try:
+        hidden = tuple(int(h) for h in args.hidden.split(",") if h)
+        pop = load_agent(args.model, args.activation, hidden)
+        grid = Grid(shape=parse_grid(args.grid))
+        fit = population_profiles(pop, grid, rollouts=args.rollouts, seed=args.seed,
+                                  episode=args.episode)[0]
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    from . import plots
+    name, out = Path(args.model).stem, Path(args.out)
+    score = float(fit.sum())
+    write_npz(out / f"{name}_profile.npz", profile=fit, grid_gravity=np.array(grid.gravity),
+              grid_pole_length=np.array(grid.pole_length), grid_shape=np.array(grid.shape))
+    fig = plots.robustness_heatmap(fit, grid, f"{pop.labels[0]}: robustness {score:,.0f} "
+                                              f"(average {fit.mean():.1f})")
+    plots.save(fig, out / f"{name}_robustness")
+    against = ROOT / "data" / args.against
+    rank = ranks(score, against, grid, args.rollouts, args.seed, args.episode)
+    write_json(out / f"{name}_score.json", dict(
+        agent=pop.labels[0], robustness_score=score, average_reward=float(fit.mean()),
+        grid=grid.record(), rollouts=args.rollouts, seed=args.seed, episode=args.episode,
+        hidden=list(pop.hidden), activation=str(pop.activation[0]),
+        ranks={k: dict(rank=r, agents=n) for k, (r, n) in (rank or {}).items()},
+        against=args.against))
+    best = grid.shape[0] * grid.shape[1] * 500
+    print(f"{pop.labels[0]}: robustness score {score:,.0f} of {best:,}"
+          f" (average return {fit.mean():.1f}) on a {grid.shape[0]}x{grid.shape[1]} grid, "
+          f"{args.rollouts} rollouts per cell, episode={args.episode}")
+    if rank is None:
+        print(f"no ranking: profile {args.against!r} has no profiles with this grid, "
+              f"rollouts, seed and protocol")
+    else:
+        for label, (r, n) in rank.items():
+            print(f"  rank {r} of {n + 1} among {label}'s agents of profile {args.against}")
+    print(f"wrote {out / (name + '_profile.npz')}, {out / (name + '_robustness.png')} (and .pdf),"
+          f" {out / (name + '_score.json')}")
+    return 0
