@@ -54,11 +54,16 @@ def test_second_run_skips_and_force_reruns(sandbox):
     assert not pipeline.run("t")[0]["skipped"]  # parameters changed
 
 
-def test_failing_notebook_names_cell_and_error(sandbox, capsys):
+def run_failing(sandbox, capsys, settings: str) -> str:
+    """Run profile t with these 01_signature_demo settings; it must fail: its message."""
     (sandbox / "params/t.yaml").write_text(
-        "common: {seed: 0}\nnotebooks:\n  01_signature_demo: {generations: 0}\n")
+        f"common: {{seed: 0}}\nnotebooks:\n  01_signature_demo: {settings}\n")
     assert pipeline.main(["--profile", "t"]) == 2
-    err = capsys.readouterr().err
+    return capsys.readouterr().err
+
+
+def test_failing_notebook_names_cell_and_error(sandbox, capsys):
+    err = run_failing(sandbox, capsys, "{generations: 0}")
     assert "01_signature_demo" in err and "cell" in err and "ValueError" in err
     assert "generations" in err
 
@@ -118,10 +123,7 @@ def test_a_figure_only_change_redraws_without_recomputing(tmp_path, monkeypatch)
 
 
 def test_a_setting_the_notebook_does_not_declare_is_one_clear_error(sandbox, capsys):
-    (sandbox / "params/t.yaml").write_text(
-        "common: {seed: 0}\nnotebooks:\n  01_signature_demo: {generatons: 2}\n")
-    assert pipeline.main(["--profile", "t"]) == 2
-    err = capsys.readouterr().err
+    err = run_failing(sandbox, capsys, "{generatons: 2}")
     assert "['generatons']" in err and "does not declare" in err and "generations" in err
 
 
