@@ -8,8 +8,11 @@ every path the package and the notebooks write or read.
 
 from __future__ import annotations
 
-from .provenance import RUNS
+from pathlib import Path
 
+from .provenance import ROOT, RUNS
+
+SCRATCH = "scratch"  # data/scratch/<notebook>/: where notebooks run by hand write (git-ignored)
 RUNS_DIR = RUNS  # run records: wall times, revision, host, stamps (git-ignored)
 FIGURES = "figures"
 EXECUTED = "executed"  # papermill's executed notebooks (git-ignored)
@@ -64,3 +67,23 @@ def job_profiles(kind: str) -> str:
 def figure(name: str) -> tuple[str, str]:
     """A figure as PNG (for the page) and PDF (for print)."""
     return f"{FIGURES}/{name}.png", f"{FIGURES}/{name}.pdf"
+
+
+def profile_dir(profile: str):
+    """A profile's results folder, ``data/<profile>/`` of this checkout."""
+    return ROOT / "data" / profile
+
+
+def folders(notebook: str, profile: str, data_dir=None, figures_dir=None):
+    """A notebook's (inputs, data_dir, figures_dir). The pipeline passes both folders:
+    the notebook reads and writes there. Run by hand (both None), it reads the profile's
+    results and writes to the git-ignored ``data/scratch/<notebook>/``, and says so."""
+    if data_dir is None:
+        inputs, data_dir = profile_dir(profile), ROOT / "data" / SCRATCH / notebook
+        print(f"run by hand: reading {inputs.relative_to(ROOT)}/, writing to "
+              f"{data_dir.relative_to(ROOT)}/ (git-ignored); set data_dir to write elsewhere")
+    else:
+        inputs = data_dir = Path(data_dir)
+    figures_dir = Path(figures_dir) if figures_dir is not None else Path(data_dir) / FIGURES
+    Path(data_dir).mkdir(parents=True, exist_ok=True)
+    return Path(inputs), Path(data_dir), figures_dir

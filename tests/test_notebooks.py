@@ -147,3 +147,20 @@ def test_07_seeds(out):
         with np.load(study.profiles_path(out / "recomputed", params["seed"], kind)
                      .with_suffix(".npz")) as z:
             assert np.array_equal(z["fit"], fits[kind])
+
+
+def test_a_notebook_run_by_hand_reads_the_profile_and_writes_to_scratch():
+    """No data_dir (as in JupyterLab): 06 reads the committed quick results and writes its
+    Table 1 to the git-ignored data/scratch/06_table1/, leaving data/quick as it was."""
+    from sigqd_utils import layout
+    quick = layout.profile_dir("quick")
+    before = {p: p.stat().st_mtime_ns for p in quick.glob("*") if p.is_file()}
+    scratch = pipeline.ROOT / "data" / layout.SCRATCH / "06_table1"
+    scratch.mkdir(parents=True, exist_ok=True)
+    out = pm.execute_notebook(str(pipeline.NOTEBOOKS / "06_table1.ipynb"),
+                              str(scratch / "executed.ipynb"), kernel_name=pipeline.KERNEL,
+                              cwd=str(pipeline.NOTEBOOKS), progress_bar=False)
+    said = "".join(o.get("text", "") for c in out["cells"] for o in c.get("outputs", []))
+    assert "run by hand: reading data/quick/, writing to data/scratch/06_table1/" in said
+    assert (scratch / layout.TABLE1_CSV).read_bytes() == (quick / layout.TABLE1_CSV).read_bytes()
+    assert {p: p.stat().st_mtime_ns for p in quick.glob("*") if p.is_file()} == before

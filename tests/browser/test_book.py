@@ -108,7 +108,7 @@ def test_pages_say_what_produced_them_and_tables_are_html(site, browser):
 
 
 def test_an_unrun_profile_is_one_clear_error(monkeypatch, tmp_path):
-    monkeypatch.setattr(pipeline, "dirs_for", lambda p, c: (tmp_path / p, tmp_path / "f"))
+    monkeypatch.setattr(book, "dirs_for", lambda p, c: (tmp_path / p, tmp_path / "f"))
     with pytest.raises(pipeline.PipelineError, match="has not been run in this checkout.*"
                        "make reproduce PROFILE=quick"):
         book.build("quick", tmp_path / "out")
