@@ -19,7 +19,7 @@ import pandas as pd
 
 from sigqd_utils import baselines, layout, pipeline, table
 from sigqd_utils.population import NAMES
-from sigqd_utils.provenance import ROOT, RUNS, read_run, write_json, write_text
+from sigqd_utils.provenance import ROOT, RUNS, read_json, read_run, write_json, write_text
 
 RESULTS = ROOT / "benchmarks" / "results"
 
@@ -27,7 +27,7 @@ RESULTS = ROOT / "benchmarks" / "results"
 def collect(profile: str) -> dict:
     cfg = pipeline.load_profile(profile)
     data_dir, _ = pipeline.dirs_for(profile, cfg)
-    stamps = {s.name: pipeline.read_stamp(data_dir / layout.STEP_RECORDS / f"{s.name}.json")
+    stamps = {s.name: read_json(data_dir / layout.step_record(s.name))
               for s in pipeline.STEPS}
     missing = [name for name, stamp in stamps.items() if stamp is None]
     if missing:

@@ -288,13 +288,9 @@ def train_and_save(agents_per_method: int, config: TrainConfig, out_dir, seed: i
     made with these settings (the pipeline sets it when only figure code changed)."""
     from . import parallel
     if reuse:
-        try:
-            pop = Population.load(Path(out_dir) / name)
-        except ValueError:
-            pop = None
-        if pop is not None and pop.meta.get("seed") == seed and pop.meta.get(
-                "parameters") == parameters(agents_per_method, config,
-                                            require_solved=require_solved):
+        pop = Population.saved(Path(out_dir) / name, seed=seed, parameters=parameters(
+            agents_per_method, config, require_solved=require_solved))
+        if pop is not None:
             return pop
     t0 = time.perf_counter()
     with parallel.executor(workers=workers) as pool:

@@ -21,8 +21,8 @@ import sys
 from pathlib import Path
 
 from . import layout
-from .pipeline import STEPS, PipelineError, dirs_for, load_profile, read_stamp
-from .provenance import ROOT, write_text
+from .pipeline import STEPS, PipelineError, dirs_for, load_profile
+from .provenance import ROOT, read_json, write_text
 
 CONFIG = ROOT / "book"  # conf.py
 BUILD = ROOT / "build" / "book"
@@ -100,11 +100,11 @@ def sources(profile: str, src: Path) -> list[str]:
     (src / "notebooks").mkdir(parents=True)
     data_dir, _ = dirs_for(profile, load_profile(profile))
     for step, path in notebooks.items():
-        stamp = read_stamp(data_dir / layout.STEP_RECORDS / f"{step}.json")
+        stamp = read_json(data_dir / layout.step_record(step))
         nb = page(json.loads(path.read_text()), stamp, profile, step)
         write_text(src / "notebooks" / f"{step}.ipynb", json.dumps(nb))
     readme = (ROOT / "README.md").read_text()
-    revision = (read_stamp(data_dir / layout.STEP_RECORDS / f"{STEPS[0].name}.json") or {}).get(
+    revision = (read_json(data_dir / layout.step_record(STEPS[0].name)) or {}).get(
         "git_revision")
     toc = "\n".join(f"notebooks/{s}" for s in notebooks)
     index = (f"# sigqd: *Generalizing Diversity with the Signature Transform*, reproduced\n\n"

@@ -26,8 +26,8 @@ import numpy as np
 
 from . import layout
 from .population import NAMES, Population
-from .provenance import ROOT, write_json, write_npz
-from .robustness import Grid, load_profiles, population_profiles, saved_meta
+from .provenance import ROOT, read_json, write_json, write_npz
+from .robustness import Grid, load_profiles, population_profiles
 
 
 def load_agent(source, activation: str = "tanh", hidden=(16, 16)) -> Population:
@@ -73,7 +73,7 @@ def ranks(score: float, against: Path, grid: Grid, rollouts: int, seed: int,
           episode: str) -> dict | None:
     """{population label: (rank of ``score`` among its agents' scores, agents)}, or None
     when ``against``'s profiles were made with another grid, rollouts, seed or protocol."""
-    meta = saved_meta(against / layout.PROFILES)
+    meta = read_json((against / layout.PROFILES).with_suffix(".json"))
     if meta is None:
         return None
     fits, their_grid = load_profiles(against / layout.PROFILES)
@@ -112,8 +112,7 @@ def main(argv=None) -> int:
     from . import plots
     name, out = Path(args.model).stem, Path(args.out)
     score = float(fit.sum())
-    write_npz(out / f"{name}_profile.npz", profile=fit, grid_gravity=np.array(grid.gravity),
-              grid_pole_length=np.array(grid.pole_length), grid_shape=np.array(grid.shape))
+    write_npz(out / f"{name}_profile.npz", profile=fit, **grid.arrays())
     fig = plots.robustness_heatmap(fit, grid, f"{pop.labels[0]}: robustness {score:,.0f} "
                                               f"(average {fit.mean():.1f})")
     plots.save(fig, out / f"{name}_robustness")

@@ -13,7 +13,6 @@ from pathlib import Path
 from .provenance import ROOT, RUNS
 
 SCRATCH = "scratch"  # data/scratch/<notebook>/: where notebooks run by hand write (git-ignored)
-RUNS_DIR = RUNS  # run records: wall times, revision, host, stamps (git-ignored)
 FIGURES = "figures"
 EXECUTED = "executed"  # papermill's executed notebooks (git-ignored)
 STEP_RECORDS = f"{RUNS}/steps"  # the pipeline's stamps (git-ignored)
@@ -24,6 +23,11 @@ TABLE1_CSV = "table1.csv"
 TABLE1_MD = "table1.md"
 SEEDS = "seeds"  # the seed study's folder
 RL = "rl_all"
+
+
+def step_record(step: str) -> str:
+    """A pipeline step's stamp."""
+    return f"{STEP_RECORDS}/{step}.json"
 
 
 def pair(name: str) -> tuple[str, str]:

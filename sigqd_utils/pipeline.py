@@ -38,7 +38,7 @@ from .layout import figure, pair
 from .parallel import SCHEDULER_ENV, scheduler_address
 from .progress import PROGRESS_ENV
 from .progress import read as read_progress
-from .provenance import ROOT, file_hash, run_facts, write_json
+from .provenance import ROOT, file_hash, read_json, run_facts, write_json
 
 NOTEBOOKS = ROOT / "notebooks"
 PARAMS = ROOT / "params"
@@ -216,7 +216,7 @@ def input_hash(step: Step, params: dict, stamps_dir: Path) -> str:
     h.update(json.dumps({**given, **where}, sort_keys=True, default=str).encode())
     by_name = {s.name: s for s in STEPS}
     for upstream in step.reads:
-        stamp = read_stamp(stamps_dir / f"{upstream}.json")
+        stamp = read_json(stamps_dir / f"{upstream}.json")
         if stamp is None:
             raise PipelineError(f"step {step.name} reads the outputs of {upstream}, which has "
                                 f"not run for this profile: run it first (drop --only)")
@@ -230,7 +230,7 @@ def input_hash(step: Step, params: dict, stamps_dir: Path) -> str:
         h.update(stamp["result_hash"].encode())
     if params.get("reuse_profile"):  # this step copies its outputs from another profile
         other = params["reuse_profile"]
-        stamp = read_stamp(ROOT / "data" / other / layout.STEP_RECORDS / f"{step.name}.json")
+        stamp = read_json(ROOT / "data" / other / layout.step_record(step.name))
         if stamp is None:
             raise PipelineError(f"step {step.name} reuses the outputs of profile {other!r}, "
                                 f"which has not run it here: run `make reproduce "
@@ -255,15 +255,7 @@ def step_state(step: Step, cfg: dict, profile: str, data_dir: Path,
     """A step's injected parameters, its output paths, and its stamp (None if never run)."""
     params = step_parameters(cfg, step.name, profile, data_dir, figures_dir)
     outputs = [output_path(o, data_dir, figures_dir) for o in step.outputs]
-    return params, outputs, read_stamp(data_dir / layout.STEP_RECORDS / f"{step.name}.json")
-
-
-def read_stamp(path: Path) -> dict | None:
-    try:
-        with open(path) as f:
-            return json.load(f)
-    except (OSError, json.JSONDecodeError):
-        return None
+    return params, outputs, read_json(data_dir / layout.step_record(step.name))
 
 
 def execute(step: Step, params: dict, executed: Path, cwd: Path, bar=None) -> None:
@@ -277,6 +269,7 @@ def execute(step: Step, params: dict, executed: Path, cwd: Path, bar=None) -> No
                             f"(it registers the kernel of .venv)") from None
     progress = executed.with_suffix(".progress")
     progress.unlink(missing_ok=True)
+    backend = os.environ.get("MPLBACKEND")
     os.environ[PROGRESS_ENV] = str(progress)  # the kernel inherits it, and:
     os.environ["MPLBACKEND"] = INLINE  # figures shown in the executed notebook, as in Jupyter
     done = threading.Event()
@@ -295,6 +288,10 @@ def execute(step: Step, params: dict, executed: Path, cwd: Path, bar=None) -> No
         done.set()
         watcher.join()
         os.environ.pop(PROGRESS_ENV, None)
+        if backend is None:
+            os.environ.pop("MPLBACKEND", None)
+        else:
+            os.environ["MPLBACKEND"] = backend
         progress.unlink(missing_ok=True)
 
 
@@ -311,7 +308,7 @@ def _watch(progress: Path, bar, name: str, done: threading.Event, every: float =
 def undeclared_outputs(step: Step, since: float, data_dir: Path, figures_dir: Path) -> list[str]:
     """Files in the step's folders written since ``since`` that no step declares."""
     declared = [output_path(o, data_dir, figures_dir) for s in STEPS for o in s.outputs]
-    skip = (data_dir / layout.RUNS_DIR, data_dir / layout.EXECUTED)
+    skip = (data_dir / layout.RUNS, data_dir / layout.EXECUTED)
     found = []
     for folder in {data_dir, figures_dir}:
         for f in folder.rglob("*"):
@@ -430,7 +427,7 @@ def main(argv=None) -> int:
         print(f"profile {args.profile}: finished in {time.perf_counter() - t0:.1f} s")
         check = verify.check(result_files(args.profile))
         print(check.text())
-        write_json(dirs_for(args.profile, load_profile(args.profile))[0] / layout.RUNS_DIR
+        write_json(dirs_for(args.profile, load_profile(args.profile))[0] / layout.RUNS
                    / "verdict.json", dict(check.record(), **run_facts()))
     except (PipelineError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)

@@ -70,6 +70,16 @@ class Population:
         write_json(path.with_suffix(".json"), self.meta)
 
     @classmethod
+    def saved(cls, path, **meta) -> "Population | None":
+        """The Population saved at ``path`` if its metadata has these values (e.g. the
+        parameters it was made with), else None: the ``reuse`` of the pipeline's steps."""
+        try:
+            pop = cls.load(path)
+        except ValueError:
+            return None
+        return pop if all(pop.meta.get(k) == v for k, v in meta.items()) else None
+
+    @classmethod
     def load(cls, path) -> "Population":
         path = Path(path)
         npz, meta = path.with_suffix(".npz"), path.with_suffix(".json")

@@ -19,19 +19,18 @@ PROGRESS_ENV = "SIGQD_PROGRESS"
 INTERVAL = 0.5  # seconds between two writes of the progress file
 
 
-def _reporting(base: type) -> type:
-    class Reporting(base):
-        _last = 0.0
+class Reporting(tqdm):
+    """A ``tqdm.auto`` bar whose every refresh also goes to the progress file."""
 
-        def display(self, *args, **kwargs):
-            shown = super().display(*args, **kwargs)
-            now = time.monotonic()
-            if now - self._last >= INTERVAL or self.n == self.total:
-                self._last = now
-                report(self.format_meter(**self.format_dict))
-            return shown
+    _last = 0.0
 
-    return Reporting
+    def display(self, *args, **kwargs):
+        shown = super().display(*args, **kwargs)
+        now = time.monotonic()
+        if now - self._last >= INTERVAL or self.n == self.total:
+            self._last = now
+            report(self.format_meter(**self.format_dict))
+        return shown
 
 
 def report(line: str) -> None:
@@ -47,15 +46,11 @@ def report(line: str) -> None:
         pass  # progress is a courtesy: never fail a step for it
 
 
-_CLASSES: dict[type, type] = {}
-
-
 def bar(*args, **kwargs):
     """A tqdm bar (``tqdm.auto``) that also reports to the pipeline when it watches."""
     if not os.environ.get(PROGRESS_ENV) or kwargs.get("disable"):
         return tqdm(*args, **kwargs)
-    cls = _CLASSES.setdefault(tqdm, _reporting(tqdm))
-    return cls(*args, **kwargs)
+    return Reporting(*args, **kwargs)
 
 
 def read(path) -> str:

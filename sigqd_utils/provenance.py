@@ -162,8 +162,13 @@ def record_run(folder, name: str, **facts) -> Path:
 
 def read_run(folder, name: str) -> dict | None:
     """The run record of result ``name`` in ``folder``, or None if this checkout never ran it."""
+    return read_json(run_path(folder, name))
+
+
+def read_json(path) -> dict | None:
+    """A JSON file's content, or None if it is missing or unreadable."""
     try:
-        return json.loads(run_path(folder, name).read_text())
+        return json.loads(Path(path).read_text())
     except (OSError, json.JSONDecodeError):
         return None
 

@@ -207,7 +207,7 @@ def run(config: QDConfig, out_dir, name: str | None = None, centroids=None,
     out_dir = Path(out_dir)
     name = name or config.kind
     if reuse:
-        pop = saved_result(config, out_dir / name)
+        pop = Population.saved(out_dir / name, parameters=plain(asdict(config)))
         if pop is not None:
             return pop
     ckpt = out_dir / layout.checkpoint(name)
@@ -261,15 +261,6 @@ def run(config: QDConfig, out_dir, name: str | None = None, centroids=None,
     record_run(out_dir, name, wall_seconds=state.seconds, seconds_split=dict(state.timings))
     ckpt.unlink(missing_ok=True)
     return pop
-
-
-def saved_result(config: QDConfig, path) -> Population | None:
-    """The Population saved at ``path`` if it was made with ``config``, else None."""
-    try:
-        pop = Population.load(path)
-    except ValueError:
-        return None
-    return pop if pop.meta.get("parameters") == plain(asdict(config)) else None
 
 
 def result_population(config: QDConfig, state: RunState) -> Population:

@@ -8,7 +8,6 @@ its sum over cells and the average reward its mean.
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,7 +17,7 @@ import numpy as np
 from .policy import MLP
 from .population import Population
 from .progress import bar as progress_bar
-from .provenance import record_run, write_json, write_npz
+from .provenance import read_json, record_run, write_json, write_npz
 from .rollout import Physics, check_episode, rollout
 
 
@@ -59,6 +58,12 @@ class Grid:
         """The grid as JSON keeps it."""
         return dict(gravity=list(self.gravity), pole_length=list(self.pole_length),
                     shape=list(self.shape))
+
+    def arrays(self) -> dict:
+        """The grid as arrays saved beside profiles (``load_profiles`` reads them back)."""
+        return dict(grid_gravity=np.array(self.gravity),
+                    grid_pole_length=np.array(self.pole_length),
+                    grid_shape=np.array(self.shape))
 
     def physics(self) -> Physics:
         """All cells, gravity-major: cell (i, j) is entry i * shape[1] + j."""
@@ -115,8 +120,8 @@ def evaluate(populations: dict, grid: Grid, out_path, rollouts: int = 10, seed: 
     ``reuse``: load the saved profiles if they were made with these settings."""
     out_path = Path(out_path)
     meta = dict(seed=seed, episode=episode, rollouts=rollouts)
-    if reuse and saved_meta(out_path) == dict(meta, populations=sorted(populations),
-                                              grid=grid.record()):
+    saved = read_json(out_path.with_suffix(".json")) if reuse else None
+    if saved == dict(meta, populations=sorted(populations), grid=grid.record()):
         return load_profiles(out_path)[0]
     fits, seconds = {}, {}
     for key, pop in populations.items():
@@ -127,14 +132,6 @@ def evaluate(populations: dict, grid: Grid, out_path, rollouts: int = 10, seed: 
     save_profiles(out_path, fits, grid, meta)
     record_run(out_path.parent, out_path.name, seconds=seconds)
     return fits
-
-
-def saved_meta(path) -> dict | None:
-    """The metadata saved with profiles at ``path``, or None."""
-    try:
-        return json.loads(Path(path).with_suffix(".json").read_text())
-    except (OSError, ValueError):
-        return None
 
 
 def contributing(fit: np.ndarray) -> np.ndarray:
@@ -168,8 +165,7 @@ def summarize(fit) -> dict:
 def save_profiles(path, fits: dict, grid: Grid, meta: dict) -> None:
     """``path``.npz ({name: (P, n_g, n_l)} plus the grid) and ``path``.json (meta), atomically."""
     path = Path(path)
-    write_npz(path.with_suffix(".npz"), **fits, grid_gravity=np.array(grid.gravity),
-              grid_pole_length=np.array(grid.pole_length), grid_shape=np.array(grid.shape))
+    write_npz(path.with_suffix(".npz"), **fits, **grid.arrays())
     write_json(path.with_suffix(".json"), dict(meta, populations=sorted(fits),
                                                grid=grid.record()))
 
