@@ -1,5 +1,5 @@
 # sigqd: make test | make reproduce [PROFILE=quick] [SCHEDULER=tcp://HOST:8786] | make verify
-#        | make book [PROFILE=paper] | make e2e | make docs | make bench | make lab
+#        | make book [PROFILE=paper] | make e2e | make docs | make bench | make lab | make app
 PROFILE ?= paper
 PYTHON ?= python3.11
 VENV := .venv
@@ -11,7 +11,7 @@ export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
 # (matplotlib picks Agg by itself without a display; the pipeline's kernels use inline)
 LINTED := sigqd_utils tests benchmarks notebooks
 
-.PHONY: venv test lint reproduce verify book e2e chromium docs bench lab clean
+.PHONY: venv test lint reproduce verify book e2e chromium docs bench lab app clean
 
 venv: $(STAMP)
 
@@ -63,9 +63,14 @@ bench: $(STAMP)
 	$(PY) benchmarks/robustness.py --profile $(PROFILE)
 	$(PY) benchmarks/rl.py --profile $(PROFILE)
 	$(PY) benchmarks/study.py --profile $(PROFILE)
+	$(PY) benchmarks/explorer.py
 
 lab: $(STAMP)
 	$(VENV)/bin/jupyter lab notebooks $(if $(filter 0,$(shell id -u)),--allow-root)
+
+# the explorer as a page of its own (Voila), on http://localhost:8866/
+app: $(STAMP)
+	$(VENV)/bin/voila notebooks/explore.ipynb --no-browser --port=8866 --Voila.ip=127.0.0.1
 
 clean:
 	rm -rf $(VENV) .numba_cache

@@ -1,0 +1,727 @@
+"""The explorer: one profile's results, interactive (``notebooks/explore.ipynb``, ``make app``).
+
+It only reads results (populations, robustness profiles, QD histories), so it
+opens in seconds on any profile that has them. ``Results`` holds them and the
+computations a reader asks for (agents at a cell, one agent's rollout, its
+expected signature and nearest CVT-Sig neighbours, the PCA of CVT-Sig's
+descriptors); ``Explorer`` lays them out as ipywidgets around matplotlib
+figures, which are interactive canvases under ipympl (``%matplotlib widget``)
+and still images elsewhere (every figure is redrawn on each change, so the
+explorer also works, and is tested, without a browser).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from . import cartpole, layout
+from .population import NAMES, Population
+from .provenance import read_json
+from .qd import QDConfig, load_history
+from .robustness import Grid, load_profiles, population_profiles
+from .rollout import Physics, rollout
+from .signature import signature
+
+# where the heat map's axes sit in its figure (left, bottom, width, height), fixed so that a
+# browser test can click a cell: see ``cell_position``
+HEATMAP_AXES = (0.13, 0.12, 0.62, 0.78)
+SIGNATURE_EPISODES = 3  # as CVT-Sig's descriptor: the mean over 3 episodes of CartPole-v1
+NEIGHBOURS = 3
+SHOWN_PROFILES = 8  # agents at a cell whose own profiles are drawn
+
+
+def available_profiles() -> list[str]:
+    """Profiles of this checkout that have robustness profiles to explore."""
+    root = layout.profile_dir("x").parent
+    return sorted(p.name for p in root.iterdir()
+                  if (p / layout.pair(layout.PROFILES)[0]).exists())
+
+
+@dataclass
+class Results:
+    """One profile's results: populations {key: Population}, their robustness profiles
+    {key: (P, n_g, n_l)} on ``grid``, the profiles' settings (seed, rollouts, episode),
+    the QD runs' histories {key: {column: (G,)}} and settings."""
+
+    profile: str
+    populations: dict
+    fits: dict
+    grid: Grid
+    settings: dict
+    histories: dict = field(default_factory=dict)
+    configs: dict = field(default_factory=dict)
+    own: set = field(default_factory=set)  # keys of agents loaded by the reader
+    _computed: dict = field(default_factory=dict, repr=False)  # (what, key, k) -> array
+
+    @classmethod
+    def load(cls, profile: str = "paper", folder=None) -> "Results":
+        folder = Path(folder) if folder is not None else layout.profile_dir(profile)
+        if not (folder / layout.pair(layout.PROFILES)[0]).exists():
+            have = ", ".join(available_profiles()) or "none"
+            raise ValueError(f"profile {profile!r} has no results in {folder}: run "
+                             f"`make reproduce PROFILE={profile}` (profiles with results: {have})")
+        fits, grid = load_profiles(folder / layout.PROFILES)
+        settings = read_json(folder / layout.pair(layout.PROFILES)[1]) or {}
+        pops = {k: Population.load(folder / k) for k in NAMES if k in fits}
+        histories, configs = {}, {}
+        for key in ("me_last", "cvt_sig"):
+            if (folder / layout.history(key)).exists():
+                histories[key] = load_history(folder / layout.history(key))
+            if key in pops:
+                params = dict(pops[key].meta.get("parameters", {}), kind=key)
+                configs[key] = QDConfig(**{k: tuple(map(_tuple, v)) if isinstance(v, list)
+                                           else v for k, v in params.items()
+                                           if k in QDConfig.__dataclass_fields__})
+        return cls(profile, pops, {k: fits[k] for k in pops}, grid, settings, histories,
+                   configs)
+
+    # -- robustness --------------------------------------------------------------------
+    def joint(self, key: str) -> np.ndarray:
+        """The population's joint profile (n_g, n_l): the cell-wise best agent."""
+        return self.fits[key].max(axis=0)
+
+    def scores(self, key: str) -> np.ndarray:
+        """Each agent's robustness score (P,): its profile's sum over cells."""
+        return self.fits[key].reshape(len(self.fits[key]), -1).sum(axis=1)
+
+    def agents_at(self, key: str, i: int, j: int) -> np.ndarray:
+        """Agents reaching the joint maximum at cell (i, j), best robustness score first."""
+        fit = self.fits[key]
+        idx = np.flatnonzero(fit[:, i, j] == fit[:, i, j].max())
+        return idx[np.argsort(-self.scores(key)[idx], kind="stable")]
+
+    def cell(self, gravity: float, pole_length: float) -> tuple[int, int] | None:
+        """The grid cell (i, j) holding (gravity, pole_length), or None outside the grid."""
+        (g0, g1), (l0, l1), (ng, nl) = self.grid.gravity, self.grid.pole_length, self.grid.shape
+        i, j = int((gravity - g0) // ((g1 - g0) / ng)), int((pole_length - l0) // ((l1 - l0) / nl))
+        return (i, j) if 0 <= i < ng and 0 <= j < nl else None
+
+    def physics(self, i: int, j: int) -> tuple[float, float]:
+        """(gravity, full pole length) at the centre of cell (i, j)."""
+        return float(self.grid.gravity_centres[i]), float(self.grid.pole_length_centres[j])
+
+    # -- one agent -----------------------------------------------------------------------
+    def agent(self, key: str, k: int):
+        """(MLP, params (n_params,)) of agent k of population ``key``."""
+        pop = self.populations[key]
+        for mlp, idx in pop.groups():
+            if k in idx:
+                return mlp, pop.params[k]
+        raise ValueError(f"{key} has no agent {k} (it has {len(pop)})")
+
+    def episode(self, key: str, k: int, cell: tuple[int, int] | None) -> dict:
+        """Agent k's first episode of the robustness profile at ``cell`` (None: CartPole-v1
+        from the profile's first start): states (T + 1, 4), return, gravity, pole length."""
+        mlp, params = self.agent(key, k)
+        seed = int(self.settings.get("seed", 0))
+        rollouts = int(self.settings.get("rollouts", 10))
+        episode = self.settings.get("episode", "terminate")
+        if cell is None:
+            g, length, index = cartpole.GRAVITY, cartpole.POLE_LENGTH, 0
+        else:
+            (g, length), index = self.physics(*cell), cell[0] * self.grid.shape[1] + cell[1]
+        seeds = cartpole.episode_seeds(seed, (self.grid.shape[0] * self.grid.shape[1], rollouts))
+        start = cartpole.initial_states(seeds[index, :1])[None]
+        out = rollout(mlp, params[None], Physics([g], [length]), rollouts=1, keep_paths=True,
+                      episode=episode, initial_states=start)
+        steps = int(out.lengths[0, 0, 0])
+        return dict(states=out.paths[0, 0, 0, :steps + 1], ret=float(out.returns[0, 0, 0]),
+                    gravity=g, pole_length=length, steps=steps, episode=episode)
+
+    def signature(self, key: str, k: int) -> np.ndarray:
+        """Agent k's expected depth-3 signature (155,): CVT-Sig's descriptor, as archived for
+        CVT-Sig's agents, computed as CVT-Sig does (3 episodes of CartPole-v1) for others."""
+        if key == "cvt_sig":
+            return self.populations[key].descriptors[k]
+        if ("signature", key, k) not in self._computed:
+            config = self.configs.get("cvt_sig", QDConfig(kind="cvt_sig"))
+            mlp, params = self.agent(key, k)
+            out = rollout(mlp, params[None], rollouts=SIGNATURE_EPISODES, keep_paths=True,
+                          seed=config.seed, episode=config.episode)
+            self._computed["signature", key, k] = signature(
+                out.paths[:, 0], out.lengths[:, 0], config.depth).mean(axis=1)[0]
+        return self._computed["signature", key, k]
+
+    def last_state(self, key: str, k: int) -> np.ndarray:
+        """Agent k's mean final (x_T, theta_T): ME-Last's descriptor, archived or computed."""
+        if key == "me_last":
+            return self.populations[key].descriptors[k]
+        if ("last", key, k) not in self._computed:
+            config = self.configs.get("me_last", QDConfig())
+            mlp, params = self.agent(key, k)
+            out = rollout(mlp, params[None], rollouts=config.evaluations, keep_paths=True,
+                          seed=config.seed, episode=config.episode)
+            self._computed["last", key, k] = out.paths[0, 0, :, -1][:, [0, 2]].mean(axis=0)
+        return self._computed["last", key, k]
+
+    def neighbours(self, sig: np.ndarray, exclude: int | None = None) -> np.ndarray:
+        """The NEIGHBOURS CVT-Sig agents whose descriptors are nearest ``sig`` (Euclidean)."""
+        d = np.linalg.norm(self.populations["cvt_sig"].descriptors - sig, axis=1)
+        if exclude is not None:
+            d[exclude] = np.inf
+        return np.argsort(d, kind="stable")[:NEIGHBOURS]
+
+    def projection(self):
+        """CVT-Sig's descriptors in 2-D: (xy (P, 2), fitted sklearn PCA)."""
+        from sklearn.decomposition import PCA
+        pca = PCA(n_components=2).fit(self.populations["cvt_sig"].descriptors)
+        return pca.transform(self.populations["cvt_sig"].descriptors), pca
+
+    def me_last_grid(self, values) -> np.ndarray:
+        """ME-Last's result archive as ``values`` (P,) (objective, robustness score) per
+        (x_T, theta_T) cell: (dims), NaN where the archive is empty."""
+        grid = np.full(self.configs["me_last"].grid_dims, np.nan)
+        cells = self.me_last_cells(self.populations["me_last"].descriptors)
+        grid[cells[:, 0], cells[:, 1]] = values
+        return grid
+
+    def me_last_cells(self, points) -> np.ndarray:
+        """(N, 2) (x_T, theta_T) -> (N, 2) cell indices of ME-Last's grid (pyribs' rule)."""
+        config = self.configs["me_last"]
+        lo = np.array([r[0] for r in config.grid_ranges])
+        hi = np.array([r[1] for r in config.grid_ranges])
+        dims = np.array(config.grid_dims)
+        idx = np.floor((np.atleast_2d(points) - lo) / (hi - lo) * dims).astype(int)
+        return np.clip(idx, 0, dims - 1)
+
+    # -- your own agent ------------------------------------------------------------------
+    def add_agent(self, source, activation: str = "tanh", hidden=(16, 16)) -> str:
+        """Load an SB3 zip or a flat parameter file (``challenge.load_agent``), profile it on
+        this profile's grid and settings, and add it as a population of one -> its key."""
+        from .challenge import load_agent
+        pop = load_agent(source, activation, hidden)
+        fit = population_profiles(pop, self.grid, rollouts=int(self.settings.get("rollouts", 10)),
+                                  seed=int(self.settings.get("seed", 0)),
+                                  episode=self.settings.get("episode", "terminate"))
+        key = f"own: {pop.labels[0]}"
+        self.populations[key], self.fits[key] = pop, fit
+        self.own.add(key)
+        return key
+
+    def label(self, key: str) -> str:
+        return NAMES.get(key, key)
+
+
+def _tuple(v):
+    return tuple(v) if isinstance(v, list) else v
+
+
+def cell_position(grid: Grid, i: int, j: int) -> tuple[float, float]:
+    """Where cell (i, j)'s centre lies in the heat map's figure, as fractions of its width
+    and height from the top-left corner (gravity grows downwards, as in Figure 2)."""
+    left, bottom, width, height = HEATMAP_AXES
+    x = left + width * (j + 0.5) / grid.shape[1]
+    y = 1 - (bottom + height * (1 - (i + 0.5) / grid.shape[0]))
+    return x, y
+
+
+def _figure(name: str, width: float, height: float):
+    """A figure that is not displayed on creation (the layout places it); under ipympl its
+    canvas widget carries the CSS class ``sigqd-<name>`` (for browser tests)."""
+    with plt.ioff():
+        fig = plt.figure(figsize=(width, height))
+    canvas = fig.canvas
+    if hasattr(canvas, "add_class"):
+        canvas.add_class(f"sigqd-{name}")
+    for attr, value in (("header_visible", False), ("toolbar_visible", False),
+                        ("resizable", False), ("footer_visible", False)):
+        if hasattr(canvas, attr):
+            setattr(canvas, attr, value)
+    return fig
+
+
+class Explorer:
+    """Widgets around ``Results``: pick a profile and population; click the heat map, the
+    PCA or ME-Last's grid to pick agents; watch a rollout; slide through the QD history.
+
+    ``select_cell``, ``select_agent``, ``set_frame``, ``set_generation`` and ``add_agent``
+    are what the clicks and sliders call; ``timings`` keeps the seconds of each."""
+
+    def __init__(self, profile: str = "paper", folder=None):
+        import ipywidgets as w
+        self.w = w
+        self.results = Results.load(profile, folder)
+        self.key = "cvt_sig" if "cvt_sig" in self.results.populations else next(
+            iter(self.results.populations))
+        self.cell: tuple[int, int] | None = None
+        self.agent: tuple[str, int] | None = None
+        self.timings: dict[str, float] = {}
+        self._episode = None
+        self._build()
+        self.select_population(self.key)
+        self._draw_history()
+
+    # -- layout --------------------------------------------------------------------------
+    def _view(self, fig):
+        """The figure as a widget: ipympl's canvas itself, else an Output showing it."""
+        if isinstance(fig.canvas, self.w.DOMWidget):
+            return fig.canvas
+        out = self.w.Output()
+        self._static.append((out, fig))
+        return out
+
+    def _build(self):
+        w = self.w
+        self._static = []
+        profiles = available_profiles() or [self.results.profile]
+        self.profile_menu = w.Dropdown(options=profiles, value=self.results.profile,
+                                       description="profile")
+        self.population_menu = w.Dropdown(description="population")
+        self.status = w.HTML().add_class("sigqd-status")
+        self.agent_list = w.Select(rows=8, layout=w.Layout(width="420px")).add_class(
+            "sigqd-agents")
+        self.cell_label = w.HTML().add_class("sigqd-cell")
+        self.agent_label = w.HTML().add_class("sigqd-agent")
+        self.heat_fig = _figure("heatmap", 5.2, 4.2)
+        self.cells_fig = _figure("cells", 10, 2.4)
+        self.rollout_fig = _figure("rollout", 10, 3.4)
+        self.signature_fig = _figure("signature", 10, 2.8)
+        self.pca_fig = _figure("pca", 5.2, 4.2)
+        self.grid_fig = _figure("grid", 5.2, 4.2)
+        self.history_fig = _figure("history", 10, 3.2)
+        self.colour_menu = w.Dropdown(options=[("objective", "objective"),
+                                               ("robustness score", "robustness")],
+                                      description="colour by")
+        self.frame = w.IntSlider(min=0, max=1, description="step", continuous_update=True)
+        self.play = w.Play(min=0, max=1, interval=40, description="play")
+        w.jslink((self.play, "value"), (self.frame, "value"))
+        gens = max((len(h["generation"]) for h in self.results.histories.values()), default=1)
+        self.generation = w.IntSlider(min=1, max=gens, value=gens, description="generation",
+                                      continuous_update=False, layout=w.Layout(width="600px"))
+        self.history_label = w.HTML().add_class("sigqd-history")
+        self.own_path = w.Text(placeholder="path to an SB3 .zip or a parameter .npy / .npz",
+                               description="agent file", layout=w.Layout(width="520px"))
+        self.own_button = w.Button(description="profile it", button_style="primary")
+        self.own_label = w.HTML().add_class("sigqd-own")
+
+        self._quiet = False  # set while the code itself moves a widget, so observers wait
+        self.profile_menu.observe(lambda c: self._chosen(self.set_profile, c["new"]),
+                                  names="value")
+        self.population_menu.observe(lambda c: self._chosen(self.select_population, c["new"]),
+                                     names="value")
+        self.agent_list.observe(lambda c: self._chosen(
+            lambda k: self.select_agent(self.key, k), c["new"]), names="value")
+        self.frame.observe(lambda c: self.set_frame(c["new"]), names="value")
+        self.generation.observe(lambda c: self.set_generation(c["new"]), names="value")
+        self.colour_menu.observe(lambda c: self._draw_descriptors(), names="value")
+        self.own_button.on_click(lambda _: self.add_agent(self.own_path.value.strip()))
+        self.heat_fig.canvas.mpl_connect("button_press_event", self._on_heat_click)
+        self.pca_fig.canvas.mpl_connect("button_press_event", self._on_pca_click)
+        self.grid_fig.canvas.mpl_connect("button_press_event", self._on_grid_click)
+        self._build_cell_profiles()
+        self._build_rollout()
+        self._build_signature()
+
+    def robustness_panel(self):
+        w = self.w
+        return w.VBox([w.HBox([self.profile_menu, self.population_menu]), self.status,
+                       w.HBox([self._view(self.heat_fig),
+                               w.VBox([self.cell_label, self.agent_list])]),
+                       self._view(self.cells_fig)])
+
+    def agent_panel(self):
+        w = self.w
+        return w.VBox([self.agent_label, w.HBox([self.play, self.frame]),
+                       self._view(self.rollout_fig), self._view(self.signature_fig)])
+
+    def descriptor_panel(self):
+        w = self.w
+        return w.VBox([self.colour_menu, w.HBox([self._view(self.pca_fig),
+                                                 self._view(self.grid_fig)])])
+
+    def history_panel(self):
+        w = self.w
+        return w.VBox([self.generation, self.history_label, self._view(self.history_fig)])
+
+    def own_agent_panel(self):
+        w = self.w
+        return w.VBox([w.HBox([self.own_path, self.own_button]), self.own_label])
+
+    def app(self):
+        """Every panel in one page (``make app``)."""
+        w = self.w
+        titles = ["Robustness: click a cell", "The selected agent", "Descriptors: click an agent",
+                  "QD history", "Your own agent"]
+        panels = [self.robustness_panel(), self.agent_panel(), self.descriptor_panel(),
+                  self.history_panel(), self.own_agent_panel()]
+        return w.VBox([x for t, p in zip(titles, panels) for x in (w.HTML(f"<h3>{t}</h3>"), p)])
+
+    def _redraw(self, *figs):
+        for fig in figs:
+            fig.canvas.draw_idle()
+        for out, fig in self._static:
+            if fig in figs:
+                from IPython.display import display
+                out.clear_output(wait=True)
+                with out:
+                    display(fig)
+
+    def _timed(self, name, t0):
+        self.timings[name] = time.perf_counter() - t0
+
+    # -- actions -------------------------------------------------------------------------
+    def set_profile(self, profile: str):
+        t0 = time.perf_counter()
+        self.results = Results.load(profile)
+        self.cell = self.agent = None
+        self.cells_fig.clear()
+        self._build_cell_profiles()  # the new profile's grid
+        del self._marks  # the descriptor plots are redrawn for the new results
+        self.key = "cvt_sig" if "cvt_sig" in self.results.populations else next(
+            iter(self.results.populations))
+        gens = max((len(h["generation"]) for h in self.results.histories.values()), default=1)
+        self._set(self.generation, max=gens, value=gens)
+        self.select_population(self.key)
+        self._draw_history()
+        self._timed("profile", t0)
+
+    def _chosen(self, action, value):
+        """A widget's new value, from the reader: act on it (not when the code set it)."""
+        if not self._quiet and value is not None:
+            action(value)
+
+    def _set(self, widget, **values):
+        """Set a widget's traits without its observers acting."""
+        self._quiet = True
+        try:
+            for name, value in values.items():
+                setattr(widget, name, value)
+        finally:
+            self._quiet = False
+
+    def select_population(self, key: str, agent: int | None = None):
+        """Show population ``key``: its joint heat map, the agents at the selected cell (the
+        best cell at first), and select ``agent`` (default: the cell's best agent)."""
+        t0 = time.perf_counter()
+        r = self.results
+        if key not in r.populations:
+            raise ValueError(f"no population {key!r}; have {', '.join(r.populations)}")
+        self.key = key
+        self._set(self.population_menu, options=[(r.label(k), k) for k in r.populations],
+                  value=key)
+        joint = r.joint(key)
+        self.status.value = (f"<b>{r.label(key)}</b> of profile <b>{r.profile}</b>: "
+                             f"{len(r.populations[key])} agents, robustness score "
+                             f"{joint.sum():,.0f}, average reward {joint.mean():.1f} "
+                             f"({r.settings.get('rollouts')} episodes per cell, "
+                             f"{r.settings.get('episode')}, seed {r.settings.get('seed')})")
+        self._draw_heatmap()
+        if not hasattr(self, "_marks"):
+            self._draw_descriptors()
+        best = tuple(int(v) for v in np.unravel_index(np.argmax(joint), joint.shape))
+        self.select_cell(*(self.cell or best), agent=agent)
+        self._timed("population", t0)
+
+    def select_cell(self, i: int, j: int, agent: int | None = None):
+        """List the agents reaching the joint maximum at cell (i, j), draw their own profiles,
+        and select ``agent`` (default: the best of them)."""
+        t0 = time.perf_counter()
+        r = self.results
+        self.cell = (int(i), int(j))
+        agents = r.agents_at(self.key, i, j)
+        g, length = r.physics(i, j)
+        best = r.fits[self.key][agents[0], i, j]
+        self.cell_label.value = (f"cell g = {g:g} m/s², l = {length:g} m: <b>{len(agents)}</b> "
+                                 f"agent(s) reach the best mean return {best:.1f}")
+        scores, labels = r.scores(self.key), r.populations[self.key].labels
+        agent = int(agents[0]) if agent is None else int(agent)
+        self._set(self.agent_list,
+                  options=[(f"{labels[k]} #{k}: robustness {scores[k]:,.0f}", int(k))
+                           for k in agents],
+                  value=agent if agent in agents else None)
+        self._draw_cell_marker()
+        self._draw_cell_profiles(agents)
+        self.select_agent(self.key, agent)
+        self._timed("cell", t0)
+
+    def select_agent(self, key: str, k: int):
+        """Roll agent k of ``key`` out in the selected cell's physics, draw its states, its
+        expected signature with its nearest CVT-Sig neighbours', and highlight it."""
+        t0 = time.perf_counter()
+        r = self.results
+        self.agent = (key, int(k))
+        ep = r.episode(key, k, self.cell)
+        self._episode = ep
+        score = r.scores(key)[k]
+        label = r.populations[key].labels[k]
+        self.agent_label.value = (
+            f"<b>{label} #{k}</b> of {r.label(key)} (robustness {score:,.0f}) at g = "
+            f"{ep['gravity']:g} m/s², l = {ep['pole_length']:g} m: return {ep['ret']:.0f} "
+            f"in {ep['steps']} steps ({ep['episode']}; the cell's first episode)")
+        self._set(self.play, max=max(ep["steps"], 1))
+        self._set(self.frame, max=max(ep["steps"], 1))
+        self._draw_rollout(ep)
+        self._draw_signature(key, k)
+        self._highlight()
+        self._timed("agent", t0)
+
+    def set_frame(self, t: int):
+        """Move the cart-pole drawing and the traces' cursor to step t of the rollout."""
+        if self._episode is None:
+            return
+        ep, t = self._episode, min(int(t), self._episode["steps"])
+        x, _, theta, _ = ep["states"][t]
+        self._cart.set_x(x - 0.25)
+        self._pole.set_data([x, x + ep["pole_length"] * np.sin(theta)],
+                            [0.05, 0.05 + ep["pole_length"] * np.cos(theta)])
+        for line in self._cursors:
+            line.set_xdata([t, t])
+        self._frame_text.set_text(f"step {t}")
+        self._redraw(self.rollout_fig)
+
+    def set_generation(self, g: int):
+        """Show the QD runs' coverage, QD score and objectives at generation g."""
+        t0 = time.perf_counter()
+        parts = []
+        for key, h in self.results.histories.items():
+            row = min(int(g), len(h["generation"])) - 1
+            parts.append(f"<b>{self.results.label(key)}</b> at generation "
+                         f"{int(h['generation'][row])}:"
+                         f" coverage {h['coverage'][row]:.3f} ({int(h['num_elites'][row])} elites),"
+                         f" QD score {h['qd_score'][row]:,.0f}, best {h['objective_max'][row]:.1f},"
+                         f" mean {h['objective_mean'][row]:.1f}")
+        self.history_label.value = "<br>".join(parts) or "no QD history in this profile"
+        for line in getattr(self, "_generation_lines", []):
+            line.set_xdata([g, g])
+        self._redraw(self.history_fig)
+        self._timed("generation", t0)
+
+    def add_agent(self, source, activation: str = "tanh", hidden=(16, 16)) -> str | None:
+        """Profile your own agent (an SB3 zip or a parameter file) and select it."""
+        t0 = time.perf_counter()
+        try:
+            key = self.results.add_agent(source, activation, hidden)
+        except ValueError as err:
+            self.own_label.value = f"<span style='color:#b00'>error: {err}</span>"
+            return None
+        self.own_label.value = (f"{key}: robustness score {self.results.scores(key)[0]:,.0f}; "
+                                f"{self._rank(key)}")
+        self.select_population(key)
+        self._timed("own agent", t0)
+        return key
+
+    def _rank(self, key: str) -> str:
+        score = self.results.scores(key)[0]
+        parts = [f"rank {int((self.results.scores(k) > score).sum()) + 1} of "
+                 f"{len(self.results.populations[k]) + 1} among {self.results.label(k)}"
+                 for k in self.results.populations if k not in self.results.own]
+        return ", ".join(parts)
+
+    # -- clicks --------------------------------------------------------------------------
+    def _on_heat_click(self, event):
+        if event.inaxes is getattr(self, "_heat_ax", None) and event.xdata is not None:
+            cell = self.results.cell(event.ydata, event.xdata)
+            if cell is not None:
+                self.select_cell(*cell)
+
+    def _on_pca_click(self, event):
+        if event.inaxes is getattr(self, "_pca_ax", None) and event.xdata is not None:
+            xy = self._pca_xy  # nearest in the plot's proportions: axes scaled by their range
+            span = np.ptp(xy, axis=0) + 1e-12
+            k = int(np.argmin((((xy - [event.xdata, event.ydata]) / span) ** 2).sum(axis=1)))
+            self.select_population("cvt_sig", agent=k)
+
+    def _on_grid_click(self, event):
+        if event.inaxes is getattr(self, "_grid_ax", None) and event.xdata is not None:
+            r = self.results
+            cells = r.me_last_cells(r.populations["me_last"].descriptors)
+            hit = np.flatnonzero((cells == r.me_last_cells([event.xdata, event.ydata])).all(1))
+            if hit.size:
+                self.select_population("me_last", agent=int(hit[0]))
+
+    # -- drawing -------------------------------------------------------------------------
+    def _draw_heatmap(self):
+        r, fig = self.results, self.heat_fig
+        fig.clear()
+        ax = self._heat_ax = fig.add_axes(HEATMAP_AXES)
+        cax = fig.add_axes((0.8, 0.12, 0.035, 0.78))
+        (g0, g1), (l0, l1) = r.grid.gravity, r.grid.pole_length
+        im = ax.imshow(r.joint(self.key), extent=(l0, l1, g1, g0), aspect="auto",
+                       cmap="viridis", vmin=0, vmax=cartpole.MAX_STEPS, interpolation="nearest")
+        fig.colorbar(im, cax=cax, label="mean return")
+        ax.plot(cartpole.POLE_LENGTH, cartpole.GRAVITY, marker="*", color="red", ms=12,
+                mec="white")
+        ax.set_xlabel("pole length l (m)")
+        ax.set_ylabel("gravity g (m/s²)")
+        ax.set_title(f"{r.label(self.key)}: joint profile", fontsize=10)
+        self._cell_box = ax.add_patch(plt.Rectangle((0, 0), 0, 0, fill=False, ec="red", lw=2))
+        self._draw_cell_marker()
+
+    def _draw_cell_marker(self):
+        if self.cell is None or not hasattr(self, "_cell_box"):
+            return
+        r, (i, j) = self.results, self.cell
+        dg = (r.grid.gravity[1] - r.grid.gravity[0]) / r.grid.shape[0]
+        dl = (r.grid.pole_length[1] - r.grid.pole_length[0]) / r.grid.shape[1]
+        self._cell_box.set_bounds(r.grid.pole_length[0] + j * dl, r.grid.gravity[0] + i * dg,
+                                  dl, dg)
+        self._redraw(self.heat_fig)
+
+    def _build_cell_profiles(self):
+        """SHOWN_PROFILES small heat maps, made once; each cell choice refills them."""
+        fig = self.cells_fig
+        fig.subplots_adjust(left=0.02, right=0.98, bottom=0.02, top=0.72, wspace=0.25)
+        self._cell_images, self._cell_boxes = [], []
+        for ax in fig.subplots(1, SHOWN_PROFILES, squeeze=False)[0]:
+            ax.set_xticks([])
+            ax.set_yticks([])
+            self._cell_images.append(ax.imshow(np.zeros(self.results.grid.shape),
+                                               cmap="viridis", vmin=0,
+                                               vmax=cartpole.MAX_STEPS, aspect="auto",
+                                               interpolation="nearest"))
+            self._cell_boxes.append(ax.add_patch(plt.Rectangle((0, 0), 1, 1, fill=False,
+                                                               ec="red", lw=1.5)))
+
+    def _draw_cell_profiles(self, agents):
+        r, fig = self.results, self.cells_fig
+        shown = agents[:SHOWN_PROFILES]
+        for n, (image, box) in enumerate(zip(self._cell_images, self._cell_boxes)):
+            image.axes.set_visible(n < len(shown))
+            if n < len(shown):
+                k = shown[n]
+                image.set_data(r.fits[self.key][k])
+                box.set_xy((self.cell[1] - 0.5, self.cell[0] - 0.5))
+                image.axes.set_title(f"#{k}\n{r.scores(self.key)[k]:,.0f}", fontsize=7)
+        fig.suptitle(f"own profiles of {len(shown)} of the {len(agents)} agents at the cell, "
+                     f"best first (title: agent, robustness score)", fontsize=9)
+        self._redraw(fig)
+
+    def _build_rollout(self):
+        """The rollout figure's artists, made once and moved on every agent and frame."""
+        fig = self.rollout_fig
+        ax = self._pole_ax = fig.add_axes((0.04, 0.15, 0.3, 0.75))
+        ax.set_xlim(-cartpole.X_THRESHOLD * 2, cartpole.X_THRESHOLD * 2)
+        ax.axhline(0, color="k", lw=1)
+        for edge in (-cartpole.X_THRESHOLD, cartpole.X_THRESHOLD):
+            ax.axvline(edge, color="gray", ls=":", lw=1)
+        ax.set_yticks([])
+        ax.set_xlabel("x (m); dotted: where the episode ends")
+        self._cart = ax.add_patch(plt.Rectangle((-0.25, -0.05), 0.5, 0.1, color="C0"))
+        (self._pole,) = ax.plot([0, 0], [0, 0], color="C1", lw=3)
+        self._frame_text = ax.text(0.02, 0.95, "", transform=ax.transAxes, va="top")
+        self._traces, self._cursors = [], []
+        for c, name in enumerate(("x (m)", "ẋ (m/s)", "θ (rad)", "θ̇ (rad/s)")):
+            ax = fig.add_axes((0.42 + (c % 2) * 0.29, 0.57 - (c // 2) * 0.45, 0.25, 0.33))
+            self._traces.append(ax.plot([0], [0], lw=1)[0])
+            ax.set_title(name, fontsize=8)
+            ax.tick_params(labelsize=7)
+            self._cursors.append(ax.axvline(0, color="red", lw=1))
+
+    def _draw_rollout(self, ep):
+        top = 0.05 + ep["pole_length"] * 1.1
+        self._pole_ax.set_ylim(-top * 0.3, top)
+        steps = np.arange(ep["steps"] + 1)
+        for c, line in enumerate(self._traces):
+            line.set_data(steps, ep["states"][:, c])
+            line.axes.relim()
+            line.axes.autoscale_view()
+        self._set(self.frame, value=0)
+        self.set_frame(0)
+
+    def _build_signature(self):
+        fig = self.signature_fig
+        ax = self._sig_ax = fig.add_axes((0.07, 0.18, 0.9, 0.7))
+        self._sig_lines = [ax.plot([], [], lw=0.8, alpha=0.8)[0] for _ in range(NEIGHBOURS)]
+        self._sig_lines.append(ax.plot([], [], color="k", lw=1.4)[0])
+        ax.set_yscale("symlog", linthresh=1e-3)
+        ax.set_title("expected signature and its nearest CVT-Sig neighbours (symlog)",
+                     fontsize=9)
+
+    def _draw_signature(self, key, k):
+        r, ax = self.results, self._sig_ax
+        if "cvt_sig" not in r.populations:
+            ax.set_title("no CVT-Sig population here: no signature neighbours", fontsize=9)
+            return self._redraw(self.signature_fig)
+        sig = r.signature(key, k)
+        near = r.neighbours(sig, exclude=k if key == "cvt_sig" else None)
+        descs = r.populations["cvt_sig"].descriptors
+        index = np.arange(sig.size)
+        for line, n in zip(self._sig_lines, near):
+            line.set_data(index, descs[n])
+            line.set_label(f"CVT-Sig #{n} (distance {np.linalg.norm(descs[n] - sig):.3g})")
+        self._sig_lines[-1].set_data(index, sig)
+        self._sig_lines[-1].set_label(f"{r.label(key)} #{k}")
+        ax.set_xlabel(f"signature coefficient (depth 3, {sig.size} in all)", fontsize=8)
+        ax.relim()
+        ax.autoscale_view()
+        ax.legend(fontsize=7, ncol=4, loc="upper right")
+        self._redraw(self.signature_fig)
+
+    def _draw_descriptors(self):
+        """CVT-Sig's PCA and ME-Last's grid, coloured as chosen; then the highlight."""
+        r = self.results
+        colour = self.colour_menu.value
+        for fig in (self.pca_fig, self.grid_fig):
+            fig.clear()
+        self._marks = {}
+        if "cvt_sig" in r.populations:
+            if getattr(self, "_pca_of", None) is not r:
+                self._pca_xy, self._pca = r.projection()
+                self._pca_of = r
+            xy, ev = self._pca_xy, self._pca.explained_variance_ratio_
+            c = r.populations["cvt_sig"].objective if colour == "objective" else r.scores(
+                "cvt_sig")
+            ax = self._pca_ax = self.pca_fig.add_axes((0.16, 0.12, 0.6, 0.78))
+            sc = ax.scatter(xy[:, 0], xy[:, 1], c=c, cmap="magma", s=12, vmin=0)
+            self.pca_fig.colorbar(sc, cax=self.pca_fig.add_axes((0.8, 0.12, 0.035, 0.78)),
+                                  label=colour)
+            ax.set_xlabel(f"PC 1 ({ev[0]:.0%} of variance)")
+            ax.set_ylabel(f"PC 2 ({ev[1]:.0%} of variance)")
+            ax.set_title(f"CVT-Sig's {len(xy)} descriptors, PCA ({ev.sum():.0%} explained)",
+                         fontsize=9)
+            self._marks["pca"] = ax.plot([], [], marker="o", ms=12, mfc="none", mec="cyan",
+                                         mew=2)[0]
+        if "me_last" in r.populations:
+            pop, (x0, x1), (t0, t1) = (r.populations["me_last"],
+                                       *r.configs["me_last"].grid_ranges)
+            values = pop.objective if colour == "objective" else r.scores("me_last")
+            ax = self._grid_ax = self.grid_fig.add_axes((0.16, 0.12, 0.6, 0.78))
+            im = ax.imshow(r.me_last_grid(values).T, origin="lower", extent=(x0, x1, t0, t1),
+                           aspect="auto", cmap="magma", vmin=0, interpolation="nearest")
+            self.grid_fig.colorbar(im, cax=self.grid_fig.add_axes((0.8, 0.12, 0.035, 0.78)),
+                                   label=colour)
+            ax.set_xlabel("last cart position x_T")
+            ax.set_ylabel("last pole angle θ_T (rad)")
+            ax.set_title(f"ME-Last's archive ({len(pop)} elites)", fontsize=9)
+            self._marks["grid"] = ax.plot([], [], marker="o", ms=12, mfc="none", mec="cyan",
+                                          mew=2)[0]
+        self._highlight()
+
+    def _highlight(self):
+        """Circle the selected agent in both descriptor plots (its descriptors computed as
+        the archives' when it is not in them)."""
+        r = self.results
+        if self.agent is not None:
+            key, k = self.agent
+            if "pca" in self._marks:
+                p = self._pca_xy[k] if key == "cvt_sig" else self._pca.transform(
+                    r.signature(key, k)[None])[0]
+                self._marks["pca"].set_data([p[0]], [p[1]])
+            if "grid" in self._marks:
+                x, theta = r.last_state(key, k)
+                self._marks["grid"].set_data([x], [theta])
+        self._redraw(self.pca_fig, self.grid_fig)
+
+    def _draw_history(self):
+        r, fig = self.results, self.history_fig
+        fig.clear()
+        axes = fig.subplots(1, 4)
+        self._generation_lines = []
+        for ax, (col, title) in zip(axes, (("coverage", "coverage"), ("qd_score", "QD score"),
+                                           ("objective_max", "best objective"),
+                                           ("objective_mean", "mean objective"))):
+            for key, h in r.histories.items():
+                ax.plot(h["generation"], h[col], label=r.label(key), lw=1)
+            ax.set_title(title, fontsize=9)
+            ax.set_xlabel("generation", fontsize=8)
+            ax.tick_params(labelsize=7)
+            self._generation_lines.append(ax.axvline(self.generation.value, color="red", lw=1))
+        if r.histories:
+            axes[0].legend(fontsize=7)
+        fig.tight_layout()
+        self.set_generation(self.generation.value)
