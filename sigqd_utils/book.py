@@ -21,6 +21,7 @@ import sys
 from pathlib import Path
 
 from . import layout
+from .browser import CHROMIUM
 from .pipeline import STEPS, PipelineError, dirs_for, load_profile
 from .provenance import ROOT, read_json, write_text
 
@@ -29,7 +30,6 @@ BUILD = ROOT / "build" / "book"
 README_SECTIONS = ("Results", "Does the result hold?", "Reproducing the paper")
 WIDGET = "application/vnd.jupyter.widget-view+json"  # tqdm's notebook bars
 IMAGE = re.compile(r"!\[([^\]]*)\]\(([^)\s]+\.(?:png|svg|jpg))\)")
-CHROMIUM = "/usr/bin/chromium"
 
 
 def executed(profile: str) -> dict[str, Path]:
