@@ -43,6 +43,7 @@ if TYPE_CHECKING:
     import pandas as pd
 
 METHODS = ("PPO", "A2C", "TRPO", "ARS")
+SAMPLING = ("PPO", "A2C", "TRPO")  # stochastic actors: predict() samples; ARS's acts greedily
 ACTIVATION = {"PPO": "tanh", "A2C": "tanh", "TRPO": "tanh", "ARS": "relu"}
 HIDDEN = (16, 16)
 ENV_ID = "CartPole-v1"

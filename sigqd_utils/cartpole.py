@@ -30,6 +30,24 @@ X_THRESHOLD = 2.4
 MAX_STEPS = 500  # CartPole-v1's TimeLimit
 INIT_LOW, INIT_HIGH = -0.05, 0.05
 
+# How a pole length l (full length, m) becomes gymnasium's attributes, as a user would set
+# them on ``env.unwrapped``: ``length`` = l / 2 ("half", gymnasium's meaning of ``length``) or
+# l ("full"), with ``polemass_length`` recomputed as masspole * length, or left at its
+# default 0.05 ("_stale": what assigning ``env.unwrapped.length`` alone does).
+POLE_LENGTH_MODES = ("half", "full", "half_stale", "full_stale")
+
+
+def pole_attributes(pole_length, mode: str = "half") -> tuple[np.ndarray, np.ndarray]:
+    """Full pole lengths (E,) in m -> gymnasium's (length, polemass_length), each (E,),
+    under ``mode`` (one of POLE_LENGTH_MODES)."""
+    if mode not in POLE_LENGTH_MODES:
+        raise ValueError(f"pole_length_mode must be one of {POLE_LENGTH_MODES}, got {mode!r}")
+    pole_length = np.asarray(pole_length, dtype=np.float64)
+    length = 0.5 * pole_length if mode.startswith("half") else pole_length.copy()
+    if mode.endswith("_stale"):
+        return length, np.full_like(length, MASSPOLE * (0.5 * POLE_LENGTH))
+    return length, MASSPOLE * length
+
 
 @numba.njit(inline="always", fastmath=False, cache=True, error_model="numpy")
 def euler(x, x_dot, theta, theta_dot, costheta, sintheta, action, gravity, length,

@@ -142,9 +142,10 @@ class Results:
             config = self.configs.get("cvt_sig", QDConfig(kind="cvt_sig"))
             mlp, params = self.agent(key, k)
             out = rollout(mlp, params[None], rollouts=SIGNATURE_EPISODES, keep_paths=True,
-                          seed=config.seed, episode=config.episode)
+                          seed=config.seed, episode=config.episode, max_steps=config.max_steps)
             self._computed["signature", key, k] = signature(
-                out.paths[:, 0], out.lengths[:, 0], config.depth).mean(axis=1)[0]
+                out.paths[:, 0], out.lengths[:, 0], config.depth, config.sig_time,
+                config.sig_basepoint).mean(axis=1)[0]
         return self._computed["signature", key, k]
 
     def last_state(self, key: str, k: int) -> np.ndarray:

@@ -35,6 +35,11 @@ def pair(name: str) -> tuple[str, str]:
     return f"{name}.npz", f"{name}.json"
 
 
+def main_archive(name: str) -> str:
+    """A QD run's annealed main archive as a Population (.npz and .json, with ``pair``)."""
+    return f"{name}_main"
+
+
 def history(name: str) -> str:
     """A QD run's per-generation history."""
     return f"{name}_history.csv"

@@ -28,13 +28,13 @@ from tqdm.auto import tqdm
 
 from . import layout
 from .cartpole import MAX_STEPS
-from .checks import check_int
+from .checks import check_choice, check_int
 from .policy import MLP
 from .population import NAMES, Population
 from .progress import bar as progress_bar
 from .provenance import atomic_write, plain, record_run, versions, write_npy, write_pickle
 from .rollout import check_episode, rollout
-from .signature import check_depth, sig_dim, signature
+from .signature import channels, check_depth, sig_dim, signature
 
 KINDS = {k: NAMES[k] for k in ("me_last", "cvt_sig")}
 OBJECTIVES = ("mean", "sum")
@@ -61,6 +61,9 @@ class QDConfig:
     cvt_samples: int = 100_000
     cvt_range: tuple[float, float] = (-1.0, 1.0)
     depth: int = 3
+    sig_time: str = "fraction"  # CVT-Sig's path: signature.TIMES
+    sig_basepoint: bool = True  # CVT-Sig's path: s_k - s_0 (True) or s_k
+    max_steps: int = MAX_STEPS  # the episodes' TimeLimit in training
     hidden: tuple[int, ...] = (16, 16)
     checkpoint_every: int = 250
     seed: int = 0
@@ -72,8 +75,11 @@ class QDConfig:
             raise ValueError(f"objective must be one of {OBJECTIVES}, got {self.objective!r}")
         check_episode(self.episode)
         check_depth(self.depth)
+        channels(self.sig_time)  # one clear error for an unknown time channel
+        if not isinstance(self.sig_basepoint, (bool, np.bool_)):
+            raise ValueError(f"sig_basepoint must be true or false, got {self.sig_basepoint!r}")
         for name in ("generations", "batch_size", "evaluations", "checkpoint_every",
-                     "centroids", "cvt_samples"):
+                     "centroids", "cvt_samples", "max_steps"):
             check_int(name, getattr(self, name))
         if not self.sigma > 0:
             raise ValueError(f"sigma must be > 0, got {self.sigma!r}")
@@ -87,11 +93,11 @@ class QDConfig:
     @property
     def objective_bound(self) -> float:
         """The largest objective an agent can reach: 500 per rollout, once or summed."""
-        return float(MAX_STEPS * (self.evaluations if self.objective == "sum" else 1))
+        return float(self.max_steps * (self.evaluations if self.objective == "sum" else 1))
 
     @property
     def measure_dim(self) -> int:
-        return 2 if self.kind == "me_last" else sig_dim(5, self.depth)
+        return 2 if self.kind == "me_last" else sig_dim(channels(self.sig_time), self.depth)
 
 
 def generation_seed(seed: int, generation: int) -> int:
@@ -156,7 +162,8 @@ def evaluate(config: QDConfig, solutions: np.ndarray, seed: int, timings: dict |
     """
     t0 = time.perf_counter()
     out = rollout(MLP(hidden=config.hidden), solutions, rollouts=config.evaluations,
-                  seed=seed, keep_paths=True, episode=config.episode)
+                  seed=seed, keep_paths=True, episode=config.episode,
+                  max_steps=config.max_steps)
     objective = aggregate(out.returns[:, 0], config.objective)
     t1 = time.perf_counter()
     measures = descriptors(config, out)
@@ -178,7 +185,8 @@ def descriptors(config: QDConfig, out) -> np.ndarray:
     mean final (x, theta) for ME-Last, mean signature for CVT-Sig."""
     if config.kind == "me_last":  # paths are padded with s_T: the last point is s_T
         return out.paths[:, 0, :, -1][..., [0, 2]].mean(axis=1)
-    return signature(out.paths[:, 0], out.lengths[:, 0], config.depth).mean(axis=1)
+    return signature(out.paths[:, 0], out.lengths[:, 0], config.depth, config.sig_time,
+                     config.sig_basepoint).mean(axis=1)
 
 
 @dataclass
@@ -194,12 +202,14 @@ class RunState:
 
 def run(config: QDConfig, out_dir, name: str | None = None, centroids=None,
         progress: bool = True, stop_after: int | None = None,
-        reuse: bool = False) -> Population | None:
+        reuse: bool = False, keep_main: bool = True) -> Population | None:
     """Evolve one population; checkpoints, history and result go to ``out_dir``.
 
     Files: ``<name>.npz/.json`` (the elitist result archive as a Population),
-    ``<name>_history.csv``, ``<name>_checkpoint.pkl`` (removed at the end), and the
-    run record ``runs/<name>.json`` (wall time and its split; git-ignored).
+    ``<name>_main.npz/.json`` (with ``keep_main``: the annealed main archive, whose elites
+    are the last accepted solutions; ``layout.main_archive``), ``<name>_history.csv``,
+    ``<name>_checkpoint.pkl`` (removed at the end), and the run record
+    ``runs/<name>.json`` (wall time and its split; git-ignored).
     ``stop_after`` ends early after that many generations (to test resuming) and
     returns None. ``reuse``: load the saved result if it was made with ``config``
     (the pipeline sets it when only figure code changed).
@@ -257,14 +267,23 @@ def run(config: QDConfig, out_dir, name: str | None = None, centroids=None,
     bar.close()
     pop = result_population(config, state)
     pop.save(out_dir / name)
+    if keep_main:
+        result_population(config, state, "main").save(out_dir / layout.main_archive(name))
     write_history(out_dir / layout.history(name), state.history)
     record_run(out_dir, name, wall_seconds=state.seconds, seconds_split=dict(state.timings))
     ckpt.unlink(missing_ok=True)
     return pop
 
 
-def result_population(config: QDConfig, state: RunState) -> Population:
-    data = state.scheduler.result_archive.data()
+ARCHIVES = ("result", "main")  # the elitist result archive (Table 1's), the annealed one
+
+
+def result_population(config: QDConfig, state: RunState, archive: str = "result") -> Population:
+    """The run's ``archive`` ("result": elitist, as Table 1 uses; "main": the annealed
+    archive pyribs' ``scheduler.archive`` holds) as a Population."""
+    check_choice("archive", archive, ARCHIVES)
+    arch = state.scheduler.result_archive if archive == "result" else state.scheduler.archive
+    data = arch.data()
     n = len(data["objective"])
     return Population(
         params=data["solution"], activation=np.full(n, "tanh"),
@@ -272,8 +291,8 @@ def result_population(config: QDConfig, state: RunState) -> Population:
         descriptors=data["measures"],
         meta=dict(kind=config.kind, seed=config.seed, parameters=asdict(config),
                   versions=versions(), generations=state.generation,
-                  qd_score=float(state.scheduler.result_archive.stats.qd_score),
-                  coverage=float(state.scheduler.result_archive.stats.coverage)),
+                  qd_score=float(arch.stats.qd_score), coverage=float(arch.stats.coverage),
+                  **({} if archive == "result" else dict(archive=archive))),
         hidden=config.hidden)
 
 

@@ -9,16 +9,18 @@ its sum over cells and the average reward its mean.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
+from .cartpole import MAX_STEPS
+from .checks import check_choice, check_int
 from .policy import MLP
 from .population import Population
 from .progress import bar as progress_bar
 from .provenance import read_json, record_run, write_json, write_npz
-from .rollout import Physics, check_episode, rollout
+from .rollout import Physics, check_actions, check_episode, rollout
 
 
 @dataclass(frozen=True)
@@ -65,61 +67,96 @@ class Grid:
                     grid_pole_length=np.array(self.pole_length),
                     grid_shape=np.array(self.shape))
 
-    def physics(self) -> Physics:
+    def physics(self, pole_length_mode: str = "half") -> Physics:
         """All cells, gravity-major: cell (i, j) is entry i * shape[1] + j."""
         g, length = np.meshgrid(self.gravity_centres, self.pole_length_centres, indexing="ij")
-        return Physics(gravity=g.ravel(), pole_length=length.ravel())
+        return Physics(gravity=g.ravel(), pole_length=length.ravel(),
+                       pole_length_mode=pole_length_mode)
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """How the robustness rollouts are run (issue 11's switches; the defaults are today's):
+    ``pole_length_mode`` (``cartpole.POLE_LENGTH_MODES``), ``rl_actions`` ("deterministic"
+    or "sampled": RL-All's PPO, A2C and TRPO agents draw their actions, ARS never),
+    ``max_steps`` (the episodes' TimeLimit)."""
+
+    pole_length_mode: str = "half"
+    rl_actions: str = "deterministic"
+    max_steps: int = MAX_STEPS
+
+    def __post_init__(self):
+        Physics([1.0], [1.0], pole_length_mode=self.pole_length_mode)
+        check_choice("rl_actions", self.rl_actions, ("deterministic", "sampled"))
+        object.__setattr__(self, "max_steps", check_int("max_steps", self.max_steps))
+
+    def record(self) -> dict:
+        return asdict(self)
+
+    def actions(self, label: str) -> str:
+        """The actions of an agent labelled ``label`` (its method, for RL-All)."""
+        from .baselines import SAMPLING
+        return self.rl_actions if label in SAMPLING else "deterministic"
 
 
 def profiles(mlp: MLP, params, grid: Grid, rollouts: int = 10, seed: int = 0,
              episode: str = "terminate", batch: int | None = None,
-             progress: bool = False, desc: str = "profiles") -> np.ndarray:
+             progress: bool = False, desc: str = "profiles",
+             protocol: Protocol = Protocol(), actions: str = "deterministic") -> np.ndarray:
     """Mean return of every agent on every cell: params (P, n_params) -> (P, *grid.shape).
 
     Every agent meets the same seeded starts, so ``batch`` (agents per engine
-    call, default all) only sets how often the progress bar moves.
+    call, default all) only sets how often the progress bar moves. ``protocol`` sets
+    the physics' pole attributes and the horizon; ``actions`` these agents' actions.
     """
     check_episode(episode)
+    check_actions(actions)
     if not isinstance(grid, Grid):
         raise ValueError(f"grid must be a sigqd_utils.robustness.Grid, got {type(grid).__name__}")
     params = np.asarray(params)
     if params.ndim == 2 and params.shape[0] == 0:
         raise ValueError("the population is empty: profiles need at least one agent")
     params = mlp.check_params(params)
-    physics, n = grid.physics(), params.shape[0]
+    physics, n = grid.physics(protocol.pole_length_mode), params.shape[0]
     step = n if batch is None else max(1, int(batch))
     fit = np.empty((n, len(physics)))
     with progress_bar(total=n, desc=desc, unit="agent", disable=not progress) as bar:
         for lo in range(0, n, step):
             out = rollout(mlp, params[lo:lo + step], physics, rollouts=rollouts, seed=seed,
-                          episode=episode)
+                          episode=episode, max_steps=protocol.max_steps, actions=actions)
             fit[lo:lo + step] = out.returns.mean(axis=2)
             bar.update(out.returns.shape[0])
     return fit.reshape(n, *grid.shape)
 
 
 def population_profiles(pop: Population, grid: Grid, rollouts: int = 10, seed: int = 0,
-                        episode: str = "terminate", progress: bool = False) -> np.ndarray:
-    """``profiles`` of a Population that may mix activations: one engine call per
-    activation group (RL-All's ARS agents use ReLU) -> (P, *grid.shape)."""
+                        episode: str = "terminate", progress: bool = False,
+                        protocol: Protocol = Protocol()) -> np.ndarray:
+    """``profiles`` of a Population that may mix activations and ways of acting: one engine
+    call per activation and actions group (RL-All's ARS agents use ReLU and act greedily)
+    -> (P, *grid.shape)."""
     if len(pop) == 0:
         raise ValueError("the population is empty: profiles need at least one agent")
     fit = np.empty((len(pop), *grid.shape))
-    for mlp, idx in pop.groups():
-        fit[idx] = profiles(mlp, pop.params[idx], grid, rollouts, seed, episode,
-                            batch=16 if progress else None, progress=progress,
-                            desc=f"{pop.meta.get('kind', 'profiles')} ({mlp.activation})")
+    actions = np.array([protocol.actions(label) for label in pop.labels])
+    for mlp, group in pop.groups():
+        for act in sorted(set(actions[group].tolist())):
+            idx = group[actions[group] == act]
+            fit[idx] = profiles(mlp, pop.params[idx], grid, rollouts, seed, episode,
+                                batch=16 if progress else None, progress=progress,
+                                desc=f"{pop.meta.get('kind', 'profiles')} ({mlp.activation})",
+                                protocol=protocol, actions=act)
     return fit
 
 
 def evaluate(populations: dict, grid: Grid, out_path, rollouts: int = 10, seed: int = 0,
              episode: str = "terminate", progress: bool = True,
-             reuse: bool = False) -> dict:
+             reuse: bool = False, protocol: Protocol = Protocol()) -> dict:
     """Profiles of every population ({key: Population}) -> {key: (P, n_g, n_l)}, saved at
-    ``out_path`` (.npz/.json) with the seconds per population in its run record.
-    ``reuse``: load the saved profiles if they were made with these settings."""
+    ``out_path`` (.npz/.json, the protocol in its metadata) with the seconds per population
+    in its run record. ``reuse``: load the saved profiles if made with these settings."""
     out_path = Path(out_path)
-    meta = dict(seed=seed, episode=episode, rollouts=rollouts)
+    meta = dict(seed=seed, episode=episode, rollouts=rollouts, protocol=protocol.record())
     saved = read_json(out_path.with_suffix(".json")) if reuse else None
     if saved == dict(meta, populations=sorted(populations), grid=grid.record()):
         return load_profiles(out_path)[0]
@@ -127,7 +164,7 @@ def evaluate(populations: dict, grid: Grid, out_path, rollouts: int = 10, seed: 
     for key, pop in populations.items():
         t0 = time.perf_counter()
         fits[key] = population_profiles(pop, grid, rollouts=rollouts, seed=seed,
-                                        episode=episode, progress=progress)
+                                        episode=episode, progress=progress, protocol=protocol)
         seconds[key] = time.perf_counter() - t0
     save_profiles(out_path, fits, grid, meta)
     record_run(out_path.parent, out_path.name, seconds=seconds)

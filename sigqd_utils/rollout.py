@@ -30,12 +30,17 @@ from .policy import MLP, forward_16x16, forward_into
 EPISODES = ("terminate", "fixed_horizon")
 
 
+ACTIONS = ("deterministic", "sampled")
+
+
 @dataclass(frozen=True)
 class Physics:
-    """E environment cells: gravity (E,) in m/s^2 and full pole length (E,) in m."""
+    """E environment cells: gravity (E,) in m/s^2 and full pole length (E,) in m, made
+    gymnasium's attributes by ``pole_length_mode`` (``cartpole.POLE_LENGTH_MODES``)."""
 
     gravity: np.ndarray
     pole_length: np.ndarray
+    pole_length_mode: str = "half"
 
     def __post_init__(self):
         g = np.atleast_1d(np.asarray(self.gravity, dtype=np.float64))
@@ -50,6 +55,11 @@ class Physics:
             raise ValueError("pole_length must be finite and > 0 (it is the full pole length)")
         object.__setattr__(self, "gravity", g)
         object.__setattr__(self, "pole_length", length)
+        cartpole.pole_attributes(length[:1], self.pole_length_mode)  # one clear error
+
+    def attributes(self) -> tuple[np.ndarray, np.ndarray]:
+        """gymnasium's (length, polemass_length) per cell, each (E,)."""
+        return cartpole.pole_attributes(self.pole_length, self.pole_length_mode)
 
     @classmethod
     def default(cls) -> "Physics":
@@ -71,11 +81,41 @@ class Rollouts:
     initial_states: np.ndarray  # (1 or P, E, R, 4)
 
 
+@numba.njit(inline="always", cache=True)
+def _uniform(stream, t):
+    """A uniform float in [0, 1) for step t of an episode's stream: splitmix64's output
+    function on stream + (t + 1) * golden gamma, the top 53 bits."""
+    z = stream + np.uint64(t + 1) * np.uint64(0x9E3779B97F4A7C15)
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    z = z ^ (z >> np.uint64(31))
+    return np.float64(z >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+
+
+@numba.njit(inline="always", cache=True, error_model="numpy")
+def _sample(logits, n_out, best, u):
+    """An action drawn from softmax(logits) with the uniform u (the categorical
+    distribution of SB3's discrete policies); ``best`` (the argmax) for NaN logits."""
+    top = logits[best]
+    total = 0.0
+    for j in range(n_out):
+        total += math.exp(logits[j] - top)
+    if not total > 0.0 or np.isnan(total):
+        return best
+    target = u * total
+    acc = 0.0
+    for j in range(n_out):
+        acc += math.exp(logits[j] - top)
+        if target < acc:
+            return j
+    return n_out - 1
+
+
 # error_model="numpy": no zero-division check before each division (none can be zero
 # here), which would stop the loops over hidden units from vectorising.
 @numba.njit(parallel=True, fastmath=False, cache=True, error_model="numpy")
-def _rollout_kernel(params, sizes, relu, gravity, pole_length, init, fixed_horizon,
-                    max_steps, keep_paths, returns, lengths, paths):
+def _rollout_kernel(params, sizes, relu, gravity, half_length, polemass, init, fixed_horizon,
+                    max_steps, keep_paths, sample, sample_seeds, returns, lengths, paths):
     n_agents, n_cells, n_rollouts = returns.shape
     shared_init = init.shape[0] == 1
     width = sizes.max()
@@ -94,9 +134,10 @@ def _rollout_kernel(params, sizes, relu, gravity, pole_length, init, fixed_horiz
         buf_b = np.empty(width)
         for i in range(4):
             state[i] = init[ip, e, r, i]
-        length = 0.5 * pole_length[e]
-        polemass_length = cartpole.MASSPOLE * length
+        length = half_length[e]
+        polemass_length = polemass[e]
         g = gravity[e]
+        stream = sample_seeds[e, r]
         agent = params[p]
         if keep_paths:
             for i in range(4):
@@ -115,6 +156,8 @@ def _rollout_kernel(params, sizes, relu, gravity, pole_length, init, fixed_horiz
             for j in range(1, n_out):
                 if y[j] > y[action] or (np.isnan(y[j]) and not np.isnan(y[action])):
                     action = j
+            if sample:
+                action = _sample(y, n_out, action, _uniform(stream, t))
             x, x_dot, theta, theta_dot = cartpole.euler(
                 state[0], state[1], state[2], state[3], math.cos(state[2]), math.sin(state[2]),
                 action, g, length, polemass_length)
@@ -143,16 +186,34 @@ def check_episode(episode: str) -> str:
     return check_choice("episode", episode, EPISODES)
 
 
+def action_streams(seed: int, shape: tuple[int, ...]) -> np.ndarray:
+    """One uint64 stream seed per episode for sampled actions: a SeedSequence child of
+    the run's ``seed`` (spawn key 1), independent of the episodes' reset seeds."""
+    seed = check_int("seed", seed, minimum=0)
+    n = int(np.prod(shape, dtype=np.int64))
+    return np.random.SeedSequence(seed, spawn_key=(1,)).generate_state(
+        n, dtype=np.uint64).reshape(shape)
+
+
+def check_actions(actions: str) -> str:
+    return check_choice("actions", actions, ACTIONS)
+
+
 def rollout(mlp: MLP, params, physics: Physics | None = None, rollouts: int = 10, seed: int = 0,
             keep_paths: bool = False, episode: str = "terminate",
-            initial_states=None) -> Rollouts:
+            initial_states=None, max_steps: int = cartpole.MAX_STEPS,
+            actions: str = "deterministic") -> Rollouts:
     """Roll out every agent on every physics cell ``rollouts`` times.
 
     params (P, n_params); physics with E cells (default: CartPole-v1);
     initial_states, if given, (P, E, R, 4) or (E, R, 4) float64 replaces the
-    seeded ones. Returns ``Rollouts`` with returns and lengths (P, E, R) and,
-    with ``keep_paths``, the float64 states s_0..s_T padded with s_T to
-    (P, E, R, 501, 4).
+    seeded ones; ``max_steps`` is the TimeLimit (CartPole-v1's 500).
+    ``actions="sampled"`` draws each action from the softmax of the MLP's outputs
+    (SB3's ``predict(deterministic=False)`` for PPO, A2C, TRPO), from a stream seeded
+    per episode by ``action_streams(seed, (E, R))`` and shared by all agents.
+    Returns ``Rollouts`` with returns and lengths (P, E, R) and, with
+    ``keep_paths``, the float64 states s_0..s_T padded with s_T to (P, E, R,
+    max_steps + 1, 4).
     """
     if not isinstance(mlp, MLP):
         raise ValueError(f"mlp must be a sigqd_utils.policy.MLP, got {type(mlp).__name__}")
@@ -161,7 +222,9 @@ def rollout(mlp: MLP, params, physics: Physics | None = None, rollouts: int = 10
     if not isinstance(physics, Physics):
         raise ValueError(f"physics must be a Physics, got {type(physics).__name__}")
     check_episode(episode)
+    check_actions(actions)
     check_int("rollouts", rollouts)
+    steps = check_int("max_steps", max_steps)
     n_agents, n_cells = params.shape[0], len(physics)
     seeds = None
     if initial_states is None:
@@ -182,10 +245,13 @@ def rollout(mlp: MLP, params, physics: Physics | None = None, rollouts: int = 10
     shape = (n_agents, n_cells, rollouts)
     returns = np.empty(shape)
     lengths = np.empty(shape, dtype=np.int64)
-    steps = cartpole.MAX_STEPS
     paths = np.empty(shape + (steps + 1, 4)) if keep_paths else np.empty((1, 1, 1, 1, 4))
+    length, polemass = physics.attributes()
+    sampled = actions == "sampled"
+    streams = action_streams(seed, (n_cells, rollouts)) if sampled else np.zeros(
+        (1, 1), dtype=np.uint64)
     _rollout_kernel(params, np.array(mlp.sizes, dtype=np.int64), mlp.activation == "relu",
-                    physics.gravity, physics.pole_length, init, episode == "fixed_horizon",
-                    steps, keep_paths, returns, lengths, paths)
+                    physics.gravity, length, polemass, init, episode == "fixed_horizon",
+                    steps, keep_paths, sampled, streams, returns, lengths, paths)
     return Rollouts(returns=returns, lengths=lengths, paths=paths if keep_paths else None,
                     seeds=seeds, initial_states=init)

@@ -15,9 +15,13 @@ import itertools
 import iisignature
 import numpy as np
 
-from .checks import check_int
+from .cartpole import TAU
+from .checks import check_choice, check_int
 
 CHANNELS = ("t", "x", "ẋ", "θ", "θ̇")
+# the time channel of the path (issue 11's switch): t = k / T (the paper's), t = k * tau in
+# seconds (tau = 0.02 s, CartPole's step), or none (the states alone, 4 channels)
+TIMES = ("fraction", "seconds", "none")
 
 
 def sig_dim(channels: int, depth: int) -> int:
@@ -30,8 +34,18 @@ def check_depth(depth) -> int:
     return check_int("signature depth", depth)
 
 
-def augment(paths, lengths) -> np.ndarray:
-    """(..., N, 4) states, (...) steps T -> (..., N, 5) path (min(k/T, 1), s_k - s_0)."""
+def channels(time: str = "fraction") -> int:
+    """Channels of the path: 5 with a time channel, 4 without."""
+    check_choice("signature time", time, TIMES)
+    return len(CHANNELS) - (time == "none")
+
+
+def augment(paths, lengths, time: str = "fraction", basepoint: bool = True) -> np.ndarray:
+    """(..., N, 4) states, (...) steps T -> (..., N, 5) path (min(k/T, 1), s_k - s_0).
+
+    ``time="seconds"``: the first channel is min(k, T) * tau; ``"none"``: no time
+    channel, (..., N, 4). ``basepoint=False``: s_k itself instead of s_k - s_0."""
+    check_choice("signature time", time, TIMES)
     paths = np.asarray(paths, dtype=np.float64)
     lengths = np.asarray(lengths)
     if paths.ndim < 2 or paths.shape[-1] != len(CHANNELS) - 1:
@@ -42,19 +56,25 @@ def augment(paths, lengths) -> np.ndarray:
     if lengths.size and (lengths.min() < 1 or lengths.max() > paths.shape[-2] - 1):
         raise ValueError(f"lengths must lie in [1, {paths.shape[-2] - 1}] for paths of "
                          f"{paths.shape[-2]} points, got [{lengths.min()}, {lengths.max()}]")
+    states = paths - paths[..., :1, :] if basepoint else paths
+    if time == "none":
+        return states
     k = np.arange(paths.shape[-2], dtype=np.float64)
-    t = np.minimum(k / lengths[..., None].astype(np.float64), 1.0)
-    return np.concatenate([t[..., None], paths - paths[..., :1, :]], axis=-1)
+    ends = lengths[..., None].astype(np.float64)
+    t = np.minimum(k / ends, 1.0) if time == "fraction" else np.minimum(k, ends) * TAU
+    return np.concatenate([t[..., None], states], axis=-1)
 
 
-def signature(paths, lengths, depth: int = 3) -> np.ndarray:
-    """Signatures of rollouts: (..., N, 4), (...) -> (..., sig_dim(5, depth)).
+def signature(paths, lengths, depth: int = 3, time: str = "fraction",
+              basepoint: bool = True) -> np.ndarray:
+    """Signatures of rollouts: (..., N, 4), (...) -> (..., sig_dim(channels(time), depth))
+    of the path ``augment`` makes (the paper's: t = k / T, basepointed).
 
     Points past the longest episode are dropped first (they are padding), so
     a batch of short episodes costs less.
     """
     depth = check_depth(depth)
-    x = augment(paths, lengths)
+    x = augment(paths, lengths, time, basepoint)
     lengths = np.asarray(lengths)
     if lengths.size:
         x = x[..., :int(lengths.max()) + 1, :]

@@ -148,7 +148,8 @@ def run_job(settings: StudySettings, kind: str, seed: int, study_dir,
     centroids = qd.cvt_centroids(config, out / layout.CENTROIDS, progress=False) \
         if kind == "cvt_sig" else None
     t1 = time.perf_counter()
-    pop = qd.run(config, out, name=kind, centroids=centroids, progress=False)
+    # the main archive is kept by the main steps only (issue 11's population switch)
+    pop = qd.run(config, out, name=kind, centroids=centroids, progress=False, keep_main=False)
     t2 = time.perf_counter()
     fit = population_profiles(pop, settings.grid, settings.rollouts, seed=settings.seed,
                               episode=settings.episode)

@@ -19,14 +19,20 @@ def numpy_mlp_actions(mlp, params, obs):
     return h.argmax(-1)
 
 
-def gym_episode(mlp, params, gravity, pole_length, seed, episode="terminate"):
-    """One CartPole-v1 episode in gymnasium: (return, [float64 states s_0..s_T])."""
-    env = gym.make("CartPole-v1")
+def gym_episode(mlp, params, gravity, pole_length, seed, episode="terminate",
+                pole_length_mode="half", max_steps=500):
+    """One CartPole-v1 episode in gymnasium: (return, [float64 states s_0..s_T]).
+
+    The pole is set up as a user would on ``env.unwrapped``: ``length`` = l / 2 (half) or l
+    (full), ``polemass_length`` recomputed, or not (the *_stale modes); ``max_steps`` is
+    the TimeLimit of ``gym.make``."""
+    env = gym.make("CartPole-v1", max_episode_steps=max_steps)
     obs, _ = env.reset(seed=int(seed))
     cp = env.unwrapped
     cp.gravity = gravity
-    cp.length = 0.5 * pole_length
-    cp.polemass_length = cp.masspole * cp.length
+    cp.length = 0.5 * pole_length if pole_length_mode.startswith("half") else pole_length
+    if not pole_length_mode.endswith("_stale"):
+        cp.polemass_length = cp.masspole * cp.length
     states, total = [cp.state.copy()], 0.0
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # stepping past termination (fixed_horizon)

@@ -115,3 +115,33 @@ def test_reuse_copies_rl_all_and_records_its_source(tmp_path):
     assert again.meta["copied_hash"] == copied.meta["copied_hash"] and "copied_from" in again.meta
     assert (dst / "rl_all_models" / "PPO_seed0.zip").read_bytes() == b"zip"
     assert (dst / "rl_all_agents.csv").read_text() == "method,seed\nPPO,0\n"
+
+
+@pytest.mark.parametrize("method", ["PPO", "A2C", "TRPO"])
+def test_sampled_actions_have_sb3s_predict_frequencies(method):
+    """On fixed observations, the engine's sampled actions (softmax of the exported actor's
+    logits, its own seeded stream) are taken as often as SB3's
+    ``predict(deterministic=False)`` takes them: 20,000 draws each, 5-sigma tolerance."""
+    import torch
+
+    from sigqd_utils.policy import MLP
+    from sigqd_utils.rollout import _sample, _uniform
+    model = baselines.make_model(method, seed=5)
+    with torch.no_grad():  # spread the logits so that both actions are likely, unequally
+        model.policy.action_net.weight.mul_(100.0)
+    params, activation = baselines.export_actor(model)
+    obs = np.array([[0.01, 0.2, -0.03, 0.1], [-0.5, -1.0, 0.1, 0.8], [1.0, 0.5, 0.15, -1.2]],
+                   dtype=np.float32)
+    n = 20_000
+    logits = MLP(activation=activation).forward(params[None], obs[None])[0]
+    u = np.array([_uniform(np.uint64(99), t) for t in range(n)])
+    spread = []
+    for o, z in zip(obs, logits):
+        theirs = model.predict(np.repeat(o[None], n, axis=0), deterministic=False)[0].mean()
+        ours = np.mean([_sample(z, 2, int(z[1] > z[0]), x) for x in u])
+        p = 1 / (1 + np.exp(z[0] - z[1]))
+        probs = model.policy.get_distribution(torch.as_tensor(o[None])).distribution.probs
+        assert abs(float(probs[0, 1]) - p) < 1e-6  # the exported logits are SB3's
+        assert abs(ours - theirs) < 5 * np.sqrt(2 * p * (1 - p) / n) + 1e-9, (ours, theirs, p)
+        spread.append(p)
+    assert max(spread) - min(spread) > 0.2  # the observations test different probabilities

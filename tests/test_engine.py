@@ -33,22 +33,23 @@ PHYSICS = Physics(gravity=[9.8, 0.5, 100.0, 100.0, 0.5, 30.0],
                   pole_length=[1.0, 0.1, 10.0, 0.1, 10.0, 2.5])
 
 
-def assert_matches_gymnasium(mlp, params, physics, episode, rollouts=2, seed=7):
+def assert_matches_gymnasium(mlp, params, physics, episode, rollouts=2, seed=7, max_steps=500):
     out = rollout(mlp, params, physics, rollouts=rollouts, seed=seed, keep_paths=True,
-                  episode=episode)
+                  episode=episode, max_steps=max_steps)
     long_episodes = 0
     for p in range(params.shape[0]):
         for e in range(len(physics)):
             for r in range(rollouts):
                 ret, states = gym_episode(mlp, params[p], physics.gravity[e],
-                                          physics.pole_length[e], out.seeds[e, r], episode)
+                                          physics.pole_length[e], out.seeds[e, r], episode,
+                                          physics.pole_length_mode, max_steps)
                 t = len(states) - 1
                 assert out.returns[p, e, r] == ret, (p, e, r)
                 assert out.lengths[p, e, r] == t, (p, e, r)
                 path = out.paths[p, e, r]
                 assert np.array_equal(path[:t + 1], states), (p, e, r)  # bit for bit
                 assert (path[t + 1:] == states[-1]).all()  # padded with s_T
-                long_episodes += t >= 100
+                long_episodes += t >= min(100, max_steps)
     assert long_episodes > 0  # the comparison covered long, balancing episodes
 
 
@@ -60,6 +61,31 @@ def test_tanh_agents_match_gymnasium(episode):
 @pytest.mark.parametrize("episode", ["terminate", "fixed_horizon"])
 def test_relu_agents_match_gymnasium(episode):
     assert_matches_gymnasium(MLP_RELU, agents(MLP_RELU, 2, seed=1), PHYSICS, episode)
+
+
+@pytest.mark.parametrize("mode", cartpole.POLE_LENGTH_MODES)
+@pytest.mark.parametrize("episode", ["terminate", "fixed_horizon"])
+def test_every_pole_length_mode_matches_gymnasium_set_up_that_way(mode, episode):
+    """length = l / 2 or l on env.unwrapped, polemass_length recomputed or left at 0.05."""
+    physics = Physics(PHYSICS.gravity, PHYSICS.pole_length, pole_length_mode=mode)
+    assert_matches_gymnasium(MLP_TANH, agents(MLP_TANH, 2, seed=3), physics, episode)
+
+
+@pytest.mark.parametrize("max_steps", [1000, 37])
+def test_max_steps_matches_a_gymnasium_time_limit_of_that_length(max_steps):
+    out = rollout(MLP_TANH, balancer(), rollouts=2, max_steps=max_steps)
+    assert (out.returns == max_steps).all()  # the balancer lasts to the limit
+    assert_matches_gymnasium(MLP_TANH, agents(MLP_TANH, 1, seed=4), PHYSICS, "fixed_horizon",
+                             max_steps=max_steps)
+
+
+def test_the_modes_are_different_physics():
+    params = agents(MLP_TANH, 3, seed=5)
+    returns = [rollout(MLP_TANH, params, Physics(PHYSICS.gravity, PHYSICS.pole_length, m),
+                       rollouts=2).returns for m in cartpole.POLE_LENGTH_MODES]
+    for a in range(4):
+        for b in range(a):
+            assert not np.array_equal(returns[a], returns[b])
 
 
 @pytest.mark.parametrize("activation", ["tanh", "relu"])
@@ -152,7 +178,36 @@ def test_flatten_roundtrip_and_size():
     (lambda: Physics(gravity=[9.8, 1.0], pole_length=[1.0]), "gravity and pole_length"),
     (lambda: MLP(activation="sigmoid"), "activation"),
     (lambda: MLP(hidden=(16, 0)), "hidden"),
+    (lambda: Physics([9.8], [1.0], pole_length_mode="quarter"), "pole_length_mode must be one"),
+    (lambda: rollout(MLP_TANH, np.zeros((1, 386)), actions="greedy"), "actions must be one"),
+    (lambda: rollout(MLP_TANH, np.zeros((1, 386)), max_steps=0), "max_steps"),
 ])
 def test_bad_input_raises_one_clear_error(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+def test_sampled_actions_follow_the_softmax_of_the_outputs():
+    """With all agents sharing one stream per episode, an agent whose two logits differ by
+    d takes action 1 with probability 1 / (1 + e^-d) (here checked through the first step
+    of many episodes: 4,000 starts, a 5-sigma tolerance)."""
+    from sigqd_utils.rollout import _sample, _uniform
+    n = 200_000
+    u = np.array([_uniform(np.uint64(12345), t) for t in range(n)])
+    assert 0 <= u.min() and u.max() < 1 and abs(u.mean() - 0.5) < 5 * np.sqrt(1 / 12 / n)
+    for d in (-2.0, 0.0, 0.7, 3.0):
+        logits = np.array([0.0, d])
+        ones = np.mean([_sample(logits, 2, int(d > 0), x) for x in u[:20_000]])
+        p = 1 / (1 + np.exp(-d))
+        assert abs(ones - p) < 5 * np.sqrt(p * (1 - p) / 20_000), (d, ones, p)
+
+
+def test_sampled_rollouts_are_seeded_per_episode():
+    params = agents(MLP_TANH, 3, seed=6)
+    a = rollout(MLP_TANH, params, PHYSICS, rollouts=3, seed=2, actions="sampled")
+    b = rollout(MLP_TANH, params, PHYSICS, rollouts=3, seed=2, actions="sampled")
+    alone = rollout(MLP_TANH, params[1:2], PHYSICS, rollouts=3, seed=2, actions="sampled")
+    det = rollout(MLP_TANH, params, PHYSICS, rollouts=3, seed=2)
+    assert np.array_equal(a.returns, b.returns)  # same seed, same episodes
+    assert np.array_equal(a.returns[1:2], alone.returns)  # independent of the batch
+    assert not np.array_equal(a.returns, det.returns)

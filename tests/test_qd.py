@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from sigqd_utils import qd
+from sigqd_utils import layout, qd
 from sigqd_utils.policy import MLP
 from sigqd_utils.population import Population
 from sigqd_utils.provenance import read_run
@@ -49,6 +49,35 @@ def test_me_last_population(tmp_path):
         "rollouts", "descriptors", "archive"}
     assert "seconds" not in hist and "wall_seconds" not in pop.meta
     assert "git_revision" not in (tmp_path / "me_last.json").read_text()
+
+
+def test_the_annealed_main_archive_is_kept_beside_the_result(tmp_path):
+    """The result archive is elitist over everything the main one accepted: in every cell
+    its elite is at least as good; the main archive is what ``scheduler.archive`` holds."""
+    from ribs.archives import GridArchive
+    pop = qd.run(ME, tmp_path, progress=False)
+    main = Population.load(tmp_path / layout.main_archive("me_last"))
+    assert main.meta["archive"] == "main" and "archive" not in pop.meta
+    grid = GridArchive(solution_dim=386, dims=ME.grid_dims, ranges=ME.grid_ranges)
+    best = dict(zip(grid.index_of(pop.descriptors).tolist(), pop.objective))
+    for cell, obj in zip(grid.index_of(main.descriptors).tolist(), main.objective):
+        assert best[cell] >= obj
+    assert len(main) <= len(pop)
+    assert qd.run(ME, tmp_path / "no_main", progress=False, keep_main=False) is not None
+    assert not (tmp_path / "no_main" / "me_last_main.npz").exists()
+
+
+def test_max_steps_and_signature_paths_in_training():
+    from test_engine import balancer
+    config = qd.QDConfig(kind="cvt_sig", max_steps=1000)
+    assert config.objective_bound == 1000.0
+    objective, _ = qd.evaluate(config, balancer(), seed=0)
+    assert objective[0] == 1000.0  # the balancer lasts to the longer limit
+    for time, dim in (("fraction", 155), ("seconds", 155), ("none", 84)):
+        c = qd.QDConfig(kind="cvt_sig", sig_time=time, sig_basepoint=time != "none")
+        assert c.measure_dim == dim
+        _, measures = qd.evaluate(c, balancer(), seed=0)
+        assert measures.shape == (1, dim)
 
 
 def test_reuse_loads_the_saved_result_made_with_the_same_settings(tmp_path):
@@ -141,6 +170,9 @@ def test_train_one_honours_the_protocol_and_objective(monkeypatch):
     (dict(objective="median"), "objective"),
     (dict(episode="forever"), "episode"),
     (dict(sigma=0), "sigma"),
+    (dict(sig_time="hours"), "signature time"),
+    (dict(sig_basepoint="yes"), "sig_basepoint"),
+    (dict(max_steps=0), "max_steps"),
 ])
 def test_bad_config(kwargs, match):
     with pytest.raises(ValueError, match=match):

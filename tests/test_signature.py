@@ -58,6 +58,24 @@ def test_matches_chen_reference(rollouts, depth):
             assert np.allclose(sig[p, r], reference_signature(x, depth), rtol=1e-9, atol=1e-12)
 
 
+@pytest.mark.parametrize("time", ["fraction", "seconds", "none"])
+@pytest.mark.parametrize("basepoint", [True, False])
+def test_path_variants_match_chen_reference(rollouts, time, basepoint):
+    """Issue 11's descriptor variants: t = k / T, t = k * 0.02 s or no time channel; the
+    states basepointed (s_k - s_0) or not."""
+    paths, lengths = rollouts.paths[:, 0], rollouts.lengths[:, 0]
+    sig = signature(paths, lengths, 3, time=time, basepoint=basepoint)
+    for p in range(3):
+        for r in range(2):
+            T = lengths[p, r]
+            s = paths[p, r, :T + 1]
+            s = s - s[0] if basepoint else s
+            t = {"fraction": np.arange(T + 1) / T, "seconds": np.arange(T + 1) * 0.02}.get(time)
+            x = s if t is None else np.column_stack([t, s])
+            assert sig.shape[-1] == sig_dim(x.shape[1], 3)
+            assert np.allclose(sig[p, r], reference_signature(x, 3), rtol=1e-9, atol=1e-12)
+
+
 def test_padding_leaves_signature_unchanged(rollouts):
     paths, lengths = rollouts.paths[:, 0], rollouts.lengths[:, 0]
     full = signature(paths, lengths, 3)
@@ -83,6 +101,7 @@ def test_time_words_and_sizes(rollouts):
     (lambda p, n: signature(p, n + 600, 3), "lengths"),
     (lambda p, n: signature(p[..., :3], n, 3), "paths"),
     (lambda p, n: signature(p, n[:, :1], 3), "lengths"),
+    (lambda p, n: signature(p, n, 3, time="minutes"), "signature time must be one of"),
 ])
 def test_bad_input(rollouts, call, match):
     with pytest.raises(ValueError, match=match):
