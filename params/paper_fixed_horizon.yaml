@@ -15,3 +15,6 @@ notebooks:
   06_table1: {compare_profile: paper}
   # the seed study: steps 02, 03 and 05 again with each seed (seed 0: the main run)
   07_seeds: {seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9], me_last: *me_last, cvt_sig: *cvt_sig, robustness: *robustness}
+  # issue 11: the protocol sweep (robustness side and the main archive; no training
+  # variants here: each would cost a fixed-horizon QD run plus its profiles)
+  08_protocols: {robustness: *robustness, training: [], combine: true}

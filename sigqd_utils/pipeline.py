@@ -91,6 +91,9 @@ STEPS = (
                                       for f in figure(f"seeds_{name}"))),
          computes=("study", "stats", "table", "parallel"), draws=("plots", "study_plots"),
          reads=(*POPULATION_STEPS, "05_robustness")),
+    Step("08_protocols", (layout.PROTOCOLS, *figure("protocols")),
+         computes=("protocols", "robustness", "qd", "table"), draws=("plots",),
+         reads=(*POPULATION_STEPS, "05_robustness")),
 )
 STEP_NAMES = tuple(s.name for s in STEPS)
 

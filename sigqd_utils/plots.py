@@ -176,3 +176,32 @@ def grid_archive(pop, dims, ranges, vmax: float, title: str):
     ax.set_ylabel("last pole angle θ_T (rad)")
     ax.set_title(title)
     return fig
+
+
+def protocols(table, paper, shown: int = 6):
+    """Issue 11's sweep: each of the ``shown`` best variants' (and today's) Table 1 numbers
+    over the paper's, on a log scale; 1 is the paper. ``table``: protocols' variants.csv
+    rows; ``paper``: table.PAPER."""
+    cols = [("number_of_solutions", "solutions"), ("contributing_solutions", "contributing"),
+            ("qd_score", "QD score"), ("robustness_score", "robustness")]
+    keys = [(p, c, f"{p}\n{label}") for c, label in cols for p in paper.index
+            if np.isfinite(paper.loc[p, c]) and not (p == "RL-All" and c == cols[0][0])]
+    rows = table.head(shown)
+    today = table[table["variant"] == "half,deterministic,result"]
+    if not today.empty and today.index[0] not in rows.index:
+        import pandas as pd
+        rows = pd.concat([rows, today])
+    fig, ax = plt.subplots(figsize=(12, 4.6))
+    x = np.arange(len(keys))
+    for n, (_, row) in enumerate(rows.iterrows()):
+        y = [row[f"{p}:{c}"] / paper.loc[p, c] for p, c, _ in keys]
+        ax.plot(x + (n - len(rows) / 2) * 0.05, y, marker="o", ls="none", ms=6,
+                label=f"#{row['rank']} {row['variant']} (distance {row['distance']:.2f})")
+    ax.axhline(1, color="k", lw=1)
+    ax.set_yscale("log")
+    ax.set_xticks(x, [k for *_, k in keys], fontsize=8)
+    ax.set_ylabel("ours / paper (log scale; 1 = the paper)")
+    ax.set_title("Which protocol did the paper use? Table 1 of each variant over the paper's")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    fig.tight_layout()
+    return fig

@@ -164,3 +164,25 @@ def test_a_notebook_run_by_hand_reads_the_profile_and_writes_to_scratch():
     assert "run by hand: reading data/quick/, writing to data/scratch/06_table1/" in said
     assert (scratch / layout.TABLE1_CSV).read_bytes() == (quick / layout.TABLE1_CSV).read_bytes()
     assert {p: p.stat().st_mtime_ns for p in quick.glob("*") if p.is_file()} == before
+
+
+def test_08_protocols(out):
+    ensure("06_table1", out)
+    execute("08_protocols", out)
+    import pandas as pd
+
+    from sigqd_utils import protocols, table
+    ranked = pd.read_csv(out / "protocols" / "variants.csv")
+    assert ranked["rank"].tolist() == list(range(1, len(ranked) + 1))
+    assert (ranked["distance"].diff().dropna() >= 0).all()
+    # every pole_length_mode x rl_actions, plus the training side under today's protocol
+    names = set(ranked["variant"])
+    assert {v.name for v in protocols.robustness_variants()} <= names
+    assert "half,deterministic,main" in names and "half,deterministic,result,sig_time=none" \
+        in names
+    today = protocols.table_of(ranked[ranked["variant"] == "half,deterministic,result"].iloc[0])
+    ours = table.read_csv(out / "table1.csv")
+    assert np.allclose(today.to_numpy(float), ours[today.columns].to_numpy(float), rtol=1e-6,
+                       equal_nan=True)
+    assert (out / "figures" / "protocols.png").exists()
+    assert "| paper |" in (out / "protocols" / "ranking.md").read_text()

@@ -11,13 +11,14 @@ from urllib.request import urlopen
 
 import pytest
 
-from sigqd_utils import book, browser, layout, pipeline
+from sigqd_utils import book, layout, pipeline
+from sigqd_utils.browser import CHROMIUM
 from sigqd_utils.provenance import ROOT
 
 ARTEFACTS = ROOT / "build" / "artifacts"  # screenshots of the test (git-ignored)
 
-if not Path(browser.CHROMIUM).exists():
-    pytest.skip(f"browser tests need Chromium at {browser.CHROMIUM}: apt-get install chromium "
+if not Path(CHROMIUM).exists():
+    pytest.skip(f"browser tests need Chromium at {CHROMIUM}: apt-get install chromium "
                 f"(make e2e installs it)", allow_module_level=True)
 
 
@@ -39,7 +40,7 @@ def site(tmp_path_factory):
 def browser():
     from playwright.sync_api import sync_playwright
     with sync_playwright() as p:
-        chromium = p.chromium.launch(executable_path=browser.CHROMIUM, args=["--no-sandbox"])
+        chromium = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
         yield chromium
         chromium.close()
 

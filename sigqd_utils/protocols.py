@@ -1,0 +1,326 @@
+"""Which protocol did the paper use? Its open choices as switches, swept and ranked (issue 11).
+
+A *variant* is one setting of every switch the paper leaves open:
+
+- robustness side (evaluated on the profile's committed populations, no retraining):
+  ``pole_length_mode`` (``cartpole.POLE_LENGTH_MODES``) and ``rl_actions``
+  ("deterministic" or "sampled", which changes RL-All only);
+- training side (new QD runs at the profile's settings, one seed):
+  ``population`` (the elitist "result" archive or the annealed "main" one: no new run, both
+  are kept by steps 02 and 03) and overrides of ``qd.QDConfig`` (``max_steps``,
+  ``sig_time``, ``sig_basepoint``; the ``episode`` and ``objective`` of the two paper
+  profiles are the sweep's two bases).
+
+Every variant gets its Table 1 and two distances to the paper: the mean relative
+difference over its 13 published numbers (RL-All's 48 solutions are fixed by design),
+and over the two robustness claims' ratios (CVT-Sig/ME-Last 1.74, CVT-Sig/RL-All 1.01).
+Files under ``data/<profile>/protocols/``:
+
+    profiles/<population>-<source>-<mode>-<actions>.npz/.json   one population's profiles
+    runs/<variant>/<kind>.npz/.json ...                          a training variant's QD run
+    variants.csv                                                 every variant, ranked
+    ranking.md                                                   the ranked table (Markdown)
+
+Each job's file is written atomically and is its done marker (its JSON holds the settings
+it was made with): a killed sweep resumes, a finished job is never recomputed, a job made
+with other settings is redone. Jobs run one after another, each on both cores (numba).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from . import layout, qd
+from .cartpole import POLE_LENGTH_MODES
+from .population import NAMES, Population
+from .progress import bar as progress_bar
+from .provenance import plain, read_json, write_text
+from .robustness import Grid, Protocol, load_profiles, population_profiles, save_profiles
+from .rollout import ACTIONS
+from .table import CLAIMS, COLUMNS, PAPER, markdown, table1
+
+FOLDER = layout.PROTOCOLS
+ARCHIVES = qd.ARCHIVES
+TRAINING_SWITCHES = ("max_steps", "sig_time", "sig_basepoint")
+ROBUSTNESS_CLAIMS = tuple(c for c in CLAIMS if c.column == "robustness_score")
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One setting of the switches; ``training`` holds QDConfig overrides (sorted pairs)."""
+
+    pole_length_mode: str = "half"
+    rl_actions: str = "deterministic"
+    population: str = "result"
+    training: tuple = ()
+
+    def __post_init__(self):
+        Protocol(self.pole_length_mode, self.rl_actions)  # one clear error each
+        if self.population not in ARCHIVES:
+            raise ValueError(f"population must be one of {ARCHIVES}, got {self.population!r}")
+        training = tuple(sorted(dict(self.training).items()))
+        for key, _ in training:
+            if key not in TRAINING_SWITCHES:
+                raise ValueError(f"training switch must be one of {TRAINING_SWITCHES}, got "
+                                 f"{key!r}")
+        object.__setattr__(self, "training", training)
+
+    @property
+    def name(self) -> str:
+        parts = [self.pole_length_mode, self.rl_actions, self.population]
+        parts += [f"{k}={v}" for k, v in self.training]
+        return ",".join(str(p) for p in parts)
+
+    @property
+    def protocol(self) -> Protocol:
+        return Protocol(self.pole_length_mode, self.rl_actions)
+
+    def record(self) -> dict:
+        return dict(pole_length_mode=self.pole_length_mode, rl_actions=self.rl_actions,
+                    population=self.population, training=dict(self.training))
+
+
+@dataclass(frozen=True)
+class SweepSettings:
+    """The profile's robustness settings (as step 05's) and the training variants to run:
+    ``training`` is a list of QDConfig overrides, each one variant (e.g. [{"max_steps":
+    1000}, {"sig_time": "none"}]); ``combine`` also runs the combination of the training
+    overrides that each brought the paper closer."""
+
+    seed: int = 0
+    episode: str = "terminate"
+    rollouts: int = 10
+    grid: Grid = field(default_factory=Grid)
+    training: tuple = ()
+    combine: bool = True
+
+    def __post_init__(self):
+        if not all(isinstance(t, dict) or isinstance(t, tuple) for t in self.training):
+            raise ValueError(f"training must be a list of mappings of QDConfig overrides, "
+                             f"e.g. [{{max_steps: 1000}}], got {self.training!r}")
+        object.__setattr__(self, "training", tuple(Variant(training=tuple(dict(t).items()))
+                                                   .training for t in self.training))
+
+    @classmethod
+    def from_parameters(cls, params: dict) -> "SweepSettings":
+        """The settings of step 08's parameters (as the pipeline injects them)."""
+        r = params["robustness"]
+        grid = Grid(gravity=r["gravity_range"], pole_length=r["pole_length_range"],
+                    shape=r["grid_shape"])
+        return cls(seed=params["seed"], episode=params["episode"], rollouts=r["rollouts"],
+                   grid=grid, training=tuple(params.get("training") or ()),
+                   combine=bool(params.get("combine", True)))
+
+
+def robustness_variants() -> list[Variant]:
+    """Every pole_length_mode x rl_actions, on the result archives."""
+    return [Variant(m, a) for m, a in itertools.product(POLE_LENGTH_MODES, ACTIONS)]
+
+
+def distance(table: pd.DataFrame) -> float:
+    """Mean |ours - paper| / paper over the paper's 13 published numbers of Table 1 (every
+    number but RL-All's solutions, 48 by design)."""
+    cols = list(COLUMNS[1:])
+    ours, paper = table.loc[PAPER.index, cols].astype(float), PAPER[cols].astype(float)
+    rel = ((ours - paper).abs() / paper).to_numpy()
+    rel[list(PAPER.index).index("RL-All"), cols.index("number_of_solutions")] = np.nan
+    return float(np.nanmean(rel))
+
+
+def claims_distance(table: pd.DataFrame) -> float:
+    """Mean |ours - paper| / paper over the two robustness claims' ratios."""
+    return float(np.mean([abs(c.ratio(table) - c.ratio(PAPER)) / c.ratio(PAPER)
+                          for c in ROBUSTNESS_CLAIMS]))
+
+
+def table_of(row) -> pd.DataFrame:
+    """A variants.csv row's Table 1 (populations x COLUMNS)."""
+    return pd.DataFrame([[row[f"{p}:{c}"] for c in COLUMNS[1:]] for p in PAPER.index],
+                        index=PAPER.index, columns=list(COLUMNS[1:]))
+
+
+class Sweep:
+    """The sweep of one profile's results folder ``data_dir`` (its populations, main
+    archives and robustness profiles, as steps 02-05 leave them), written to
+    ``out_dir``/protocols (default: ``data_dir``)."""
+
+    def __init__(self, settings: SweepSettings, data_dir, out_dir=None, progress: bool = True):
+        self.settings = settings
+        self.data_dir = Path(data_dir)
+        self.out = Path(out_dir if out_dir is not None else data_dir) / FOLDER
+        self.progress = progress
+        for key in NAMES:
+            if not (self.data_dir / layout.pair(key)[0]).exists():
+                raise ValueError(f"{self.data_dir / key}.npz is missing: the sweep evaluates "
+                                 f"the profile's populations (run steps 02-05 first)")
+
+    # -- populations ---------------------------------------------------------------------
+    def population(self, key: str, variant: Variant) -> tuple[Population, str]:
+        """The population ``key`` of ``variant`` and a name for its source."""
+        if key == "rl_all":
+            return Population.load(self.data_dir / key), "main_run"
+        if variant.training:
+            return self.train(key, dict(variant.training), variant.population), \
+                "+".join(f"{k}={v}" for k, v in variant.training) + f"+{variant.population}"
+        path = self.data_dir / (key if variant.population == "result"
+                                else layout.main_archive(key))
+        if not path.with_suffix(".npz").exists():
+            raise ValueError(f"{path}.npz is missing: rerun steps 02 and 03, which keep the "
+                             f"main archive since issue 11")
+        return Population.load(path), variant.population
+
+    def config(self, key: str, overrides: dict) -> qd.QDConfig:
+        """The profile's QD settings of ``key`` (from its population's metadata) with the
+        training overrides; a switch that does not touch ``key``'s run is dropped."""
+        params = Population.load(self.data_dir / key).meta["parameters"]
+        fields = qd.QDConfig.__dataclass_fields__
+        base = {k: tuple(tuple(x) if isinstance(x, list) else x for x in v)
+                if isinstance(v, list) else v for k, v in params.items() if k in fields}
+        if key == "me_last":
+            overrides = {k: v for k, v in overrides.items() if not k.startswith("sig_")}
+        return qd.QDConfig(**dict(base, **overrides))
+
+    def train(self, key: str, overrides: dict, archive: str) -> Population:
+        """A training variant's QD run (resumable; skipped when done with these settings)."""
+        config = self.config(key, overrides)
+        relevant = {k: v for k, v in overrides.items()
+                    if getattr(qd.QDConfig(), k) != v and getattr(config, k) == v}
+        if not relevant:  # nothing changes this population's run: the main run's
+            return Population.load(self.data_dir / (key if archive == "result"
+                                                    else layout.main_archive(key)))
+        folder = self.out / "runs" / ",".join(f"{k}={v}" for k, v in sorted(relevant.items()))
+        done = Population.saved(folder / key, parameters=plain(asdict(config)))
+        if done is None:
+            centroids = (qd.cvt_centroids(config, folder / layout.CENTROIDS,
+                                          progress=self.progress)
+                         if key == "cvt_sig" else None)
+            qd.run(config, folder, name=key, centroids=centroids, progress=self.progress)
+        return Population.load(folder / (key if archive == "result"
+                                         else layout.main_archive(key)))
+
+    # -- profiles ------------------------------------------------------------------------
+    def profiles(self, key: str, variant: Variant) -> tuple[Population, np.ndarray]:
+        """The population ``key`` of ``variant`` and its profiles under the variant's
+        protocol: the step-05 profiles for today's protocol, else a cached job."""
+        s = self.settings
+        pop, source = self.population(key, variant)
+        protocol = variant.protocol if key == "rl_all" else Protocol(variant.pole_length_mode)
+        if protocol == Protocol() and source in ("main_run", "result"):
+            fits, grid = load_profiles(self.data_dir / layout.PROFILES)
+            meta = read_json((self.data_dir / layout.PROFILES).with_suffix(".json")) or {}
+            if (grid == s.grid and meta.get("rollouts") == s.rollouts
+                    and meta.get("seed") == s.seed and meta.get("episode") == s.episode
+                    and fits[key].shape[0] == len(pop)):
+                return pop, fits[key]
+        path = self.out / "profiles" / (f"{key}-{source}-{protocol.pole_length_mode}-"
+                                        f"{protocol.rl_actions}")
+        meta = dict(seed=s.seed, episode=s.episode, rollouts=s.rollouts,
+                    protocol=protocol.record(), source=source, agents=len(pop),
+                    parameters=pop.meta.get("parameters"))
+        saved = read_json(path.with_suffix(".json"))
+        if (saved == plain(dict(meta, populations=[key], grid=s.grid.record()))
+                and path.with_suffix(".npz").exists()):  # the JSON is written last
+            return pop, load_profiles(path)[0][key]
+        fit = population_profiles(pop, s.grid, rollouts=s.rollouts, seed=s.seed,
+                                  episode=s.episode, protocol=protocol)
+        save_profiles(path, {key: fit}, s.grid, plain(meta))
+        return pop, fit
+
+    def evaluate(self, variant: Variant) -> dict:
+        """A variant's Table 1 (its 15 numbers) and distances -> one row of variants.csv."""
+        pops, fits = {}, {}
+        for key in NAMES:
+            pops[key], fits[key] = self.profiles(key, variant)
+        t = table1(pops, fits)
+        row = dict(variant=variant.name, **variant.record())
+        row["training"] = json.dumps(row["training"], sort_keys=True)
+        for pop_name in t.index:
+            for col in COLUMNS[1:]:
+                row[f"{pop_name}:{col}"] = float(t.loc[pop_name, col])
+        row["distance"] = distance(t)
+        row["claims_distance"] = claims_distance(t)
+        for c in ROBUSTNESS_CLAIMS:
+            row[f"ratio {c.numerator}/{c.denominator}"] = c.ratio(t)
+        return row
+
+    # -- the sweep -----------------------------------------------------------------------
+    def run(self) -> pd.DataFrame:
+        """Every robustness-side variant, then each training variant (and the archive
+        switch) under today's and the best robustness-side protocol, then the combination
+        the single factors point to; ranked by distance -> variants.csv, ranking.md."""
+        rows, seen = [], set()
+
+        def add(variants, desc):
+            for v in progress_bar(variants, desc=desc, unit="variant",
+                                  disable=not self.progress):
+                if v.name not in seen:
+                    seen.add(v.name)
+                    rows.append(self.evaluate(v))
+
+        add(robustness_variants(), "robustness side")
+        table = pd.DataFrame(rows)
+        best = table.sort_values("distance", kind="stable").iloc[0]
+        protocols = [Variant(), Variant(best["pole_length_mode"], best["rl_actions"])]
+        singles = [v for p in protocols for v in (
+            Variant(p.pole_length_mode, p.rl_actions, "main"),
+            *(Variant(p.pole_length_mode, p.rl_actions, training=t)
+              for t in self.settings.training))]
+        add(singles, "training side")
+        if self.settings.combine:
+            add(self.combination(pd.DataFrame(rows), protocols[1]), "combination")
+        return self.write(pd.DataFrame(rows))
+
+    def combination(self, table: pd.DataFrame, protocol: Variant) -> list[Variant]:
+        """The training factors (archive, overrides) that each made the paper closer under
+        ``protocol``, together -- when there are at least two of them."""
+        def dist(v):
+            return float(table.loc[table["variant"] == v.name, "distance"].iloc[0])
+        base = dist(Variant(protocol.pole_length_mode, protocol.rl_actions))
+        helps = []
+        if dist(Variant(protocol.pole_length_mode, protocol.rl_actions, "main")) < base:
+            helps.append(("population", "main"))
+        for t in self.settings.training:
+            if dist(Variant(protocol.pole_length_mode, protocol.rl_actions, training=t)) < base:
+                helps += [("training", t)]
+        if len(helps) < 2:
+            return []
+        training = tuple(kv for kind, t in helps if kind == "training" for kv in t)
+        if len(dict(training)) < len(training):  # two values of one switch: not combinable
+            return []
+        archive = "main" if ("population", "main") in helps else "result"
+        return [Variant(protocol.pole_length_mode, protocol.rl_actions, archive, training)]
+
+    def write(self, table: pd.DataFrame) -> pd.DataFrame:
+        table = table.sort_values(["distance", "variant"], kind="stable").reset_index(drop=True)
+        table.insert(0, "rank", np.arange(1, len(table) + 1))
+        self.out.mkdir(parents=True, exist_ok=True)
+        write_text(self.out / "variants.csv", table.to_csv(index=False, float_format="%.6g"))
+        write_text(self.out / "ranking.md", ranking_markdown(table))
+        return table
+
+
+def ranking_markdown(table: pd.DataFrame) -> str:
+    """The ranked variants: switches, distances, the claims' ratios, robustness scores."""
+    ratio_cols = [c for c in table.columns if c.startswith("ratio ")]
+    cols = ["rank", "pole_length_mode", "rl_actions", "population", "training", "distance",
+            "claims_distance", *ratio_cols,
+            *(f"{p}:robustness_score" for p in PAPER.index),
+            *(f"{p}:number_of_solutions" for p in ("ME-Last", "CVT-Sig"))]
+    t = table[cols].copy()
+    t["training"] = [", ".join(f"{k}={v}" for k, v in json.loads(x).items()) or "-"
+                     for x in t["training"]]
+    t = t.rename(columns={c: c.replace(":robustness_score", " robustness")
+                          .replace(":number_of_solutions", " solutions") for c in t.columns})
+    paper = {"rank": "paper", "distance": 0.0, "claims_distance": 0.0,
+             **{c: r.ratio(PAPER) for c, r in zip(ratio_cols, ROBUSTNESS_CLAIMS)},
+             **{f"{p} robustness": PAPER.loc[p, "robustness_score"] for p in PAPER.index},
+             **{f"{p} solutions": PAPER.loc[p, "number_of_solutions"]
+                for p in ("ME-Last", "CVT-Sig")}}
+    t = pd.concat([pd.DataFrame([paper]), t], ignore_index=True).fillna("")
+    return markdown(t.set_index("rank")) + "\n"
