@@ -17,7 +17,7 @@ and over the two robustness claims' ratios (CVT-Sig/ME-Last 1.74, CVT-Sig/RL-All
 Files under ``data/<profile>/protocols/``:
 
     profiles/<population>-<source>-<mode>-<actions>.npz/.json   one population's profiles
-    runs/<variant>/<kind>.npz/.json ...                          a training variant's QD run
+    training/<variant>/<kind>.npz/.json ...                      a training variant's QD run
     variants.csv                                                 every variant, ranked
     ranking.md                                                   the ranked table (Markdown)
 
@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -40,7 +41,7 @@ from . import layout, qd
 from .cartpole import POLE_LENGTH_MODES
 from .population import NAMES, Population
 from .progress import bar as progress_bar
-from .provenance import plain, read_json, write_text
+from .provenance import plain, read_json, record_run, write_text
 from .robustness import Grid, Protocol, load_profiles, population_profiles, save_profiles
 from .rollout import ACTIONS
 from .table import CLAIMS, COLUMNS, PAPER, markdown, table1
@@ -194,7 +195,7 @@ class Sweep:
         if not relevant:  # nothing changes this population's run: the main run's
             return Population.load(self.data_dir / (key if archive == "result"
                                                     else layout.main_archive(key)))
-        folder = self.out / "runs" / ",".join(f"{k}={v}" for k, v in sorted(relevant.items()))
+        folder = self.out / "training" / ",".join(f"{k}={v}" for k, v in sorted(relevant.items()))
         done = Population.saved(folder / key, parameters=plain(asdict(config)))
         if done is None:
             centroids = (qd.cvt_centroids(config, folder / layout.CENTROIDS,
@@ -254,14 +255,16 @@ class Sweep:
         """Every robustness-side variant, then each training variant (and the archive
         switch) under today's and the best robustness-side protocol, then the combination
         the single factors point to; ranked by distance -> variants.csv, ranking.md."""
-        rows, seen = [], set()
+        rows, seen, seconds = [], set(), {}
 
         def add(variants, desc):
+            t0 = time.perf_counter()
             for v in progress_bar(variants, desc=desc, unit="variant",
                                   disable=not self.progress):
                 if v.name not in seen:
                     seen.add(v.name)
                     rows.append(self.evaluate(v))
+            seconds[desc] = seconds.get(desc, 0.0) + time.perf_counter() - t0
 
         add(robustness_variants(), "robustness side")
         table = pd.DataFrame(rows)
@@ -274,7 +277,9 @@ class Sweep:
         add(singles, "training side")
         if self.settings.combine:
             add(self.combination(pd.DataFrame(rows), protocols[1]), "combination")
-        return self.write(pd.DataFrame(rows))
+        ranked = self.write(pd.DataFrame(rows))
+        record_run(self.out, "sweep", seconds=seconds, variants=len(rows))
+        return ranked
 
     def combination(self, table: pd.DataFrame, protocol: Variant) -> list[Variant]:
         """The training factors (archive, overrides) that each made the paper closer under
@@ -298,7 +303,7 @@ class Sweep:
 
     def write(self, table: pd.DataFrame) -> pd.DataFrame:
         table = table.sort_values(["distance", "variant"], kind="stable").reset_index(drop=True)
-        table.insert(0, "rank", np.arange(1, len(table) + 1))
+        table.insert(1, "rank", np.arange(1, len(table) + 1))  # rows named by variant
         self.out.mkdir(parents=True, exist_ok=True)
         write_text(self.out / "variants.csv", table.to_csv(index=False, float_format="%.6g"))
         write_text(self.out / "ranking.md", ranking_markdown(table))

@@ -79,7 +79,39 @@ def test_mixed_population_is_evaluated_per_activation():
                                                  "fixed_horizon"))
 
 
+def test_the_protocol_samples_only_stochastic_rl_agents_and_sets_the_physics(tmp_path):
+    """rl_actions="sampled" changes PPO, A2C and TRPO agents, never ARS or QD agents; the
+    pole mode and horizon reach the engine; the protocol is in the saved metadata."""
+    from sigqd_utils.robustness import Protocol
+    from sigqd_utils.rollout import Physics
+    params = random_params(4, seed=3)
+    labels = ["PPO", "ARS", "ME-Last", "TRPO"]
+    pop = Population(params=params, activation=["tanh"] * 4, labels=labels,
+                     objective=np.zeros(4), descriptors=np.empty((4, 0)))
+    grid = Grid(shape=(2, 3))
+    greedy = population_profiles(pop, grid, rollouts=3, seed=1)
+    sampled = population_profiles(pop, grid, rollouts=3, seed=1,
+                                  protocol=Protocol(rl_actions="sampled"))
+    assert np.array_equal(greedy[[1, 2]], sampled[[1, 2]])
+    assert not np.array_equal(greedy[[0, 3]], sampled[[0, 3]])
+    full = population_profiles(pop, grid, rollouts=3, seed=1,
+                               protocol=Protocol("full_stale", max_steps=50))
+    cells = grid.physics()
+    out = rollout(MLP_TANH, params, Physics(cells.gravity, cells.pole_length, "full_stale"),
+                  rollouts=3, seed=1, max_steps=50)
+    assert np.array_equal(full, out.returns.mean(axis=2).reshape(4, 2, 3))
+    import json
+    robustness.evaluate({"x": pop}, grid, tmp_path / "profiles", rollouts=1, progress=False,
+                        protocol=Protocol("full", "sampled", 300))
+    meta = json.loads((tmp_path / "profiles.json").read_text())
+    assert meta["protocol"] == dict(pole_length_mode="full", rl_actions="sampled",
+                                    max_steps=300)
+
+
 @pytest.mark.parametrize("call, match", [
+    (lambda: robustness.Protocol(rl_actions="greedy"), "rl_actions must be one of"),
+    (lambda: robustness.Protocol(pole_length_mode="x"), "pole_length_mode must be one of"),
+    (lambda: robustness.Protocol(max_steps=0), "max_steps"),
     (lambda: profiles(MLP_TANH, np.empty((0, 386)), Grid(), 10), "population is empty"),
     (lambda: Grid(shape=(0, 20)), "grid shape"),
     (lambda: Grid(gravity=(5, 5)), "gravity range"),
