@@ -14,8 +14,8 @@ notebooks:
                                 pole_length_range: [0, 10]}
   06_table1: {compare_profile: paper_fixed_horizon}
   # the seed study: steps 02, 03 and 05 again with each seed (seed 0: the main run)
-  07_seeds: {seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9], me_last: *me_last, cvt_sig: *cvt_sig, robustness: *robustness}
+  07_seeds: {seeds: &seeds [0, 1, 2, 3, 4, 5, 6, 7, 8, 9], me_last: *me_last, cvt_sig: *cvt_sig, robustness: *robustness}
   # issue 11: the protocol sweep; training variants at paper scale, one seed each
-  08_protocols: {robustness: *robustness, combine: true,
+  08_protocols: {robustness: *robustness, seeds: *seeds, combine: true,
                  training: [{max_steps: 1000}, {sig_time: seconds}, {sig_time: none},
                             {sig_basepoint: false}]}

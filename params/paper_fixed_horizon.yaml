@@ -17,4 +17,6 @@ notebooks:
   07_seeds: {seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9], me_last: *me_last, cvt_sig: *cvt_sig, robustness: *robustness}
   # issue 11: the protocol sweep (robustness side and the main archive; no training
   # variants here: each would cost a fixed-horizon QD run plus its profiles)
-  08_protocols: {robustness: *robustness, training: [], combine: true}
+  # and no seed study under the best variant (ME-Last's 625 and CVT-Sig's 420 agents of
+  # each of 10 seeds re-profiled at 500 steps: about 40 minutes here)
+  08_protocols: {robustness: *robustness, training: [], combine: true, seeds: []}

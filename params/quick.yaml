@@ -13,5 +13,5 @@ notebooks:
                                 pole_length_range: [0, 10]}
   06_table1: {}
   # the seed study: steps 02, 03 and 05 again with each seed (seed 0: the main run)
-  07_seeds: {seeds: [0, 1, 2], me_last: *me_last, cvt_sig: *cvt_sig, robustness: *robustness}
-  08_protocols: {robustness: *robustness, training: [{sig_time: none}], combine: true}
+  07_seeds: {seeds: &seeds [0, 1, 2], me_last: *me_last, cvt_sig: *cvt_sig, robustness: *robustness}
+  08_protocols: {robustness: *robustness, seeds: *seeds, training: [{sig_time: none}], combine: true}

@@ -92,8 +92,8 @@ STEPS = (
          computes=("study", "stats", "table", "parallel"), draws=("plots", "study_plots"),
          reads=(*POPULATION_STEPS, "05_robustness")),
     Step("08_protocols", (layout.PROTOCOLS, *figure("protocols")),
-         computes=("protocols", "robustness", "qd", "table"), draws=("plots",),
-         reads=(*POPULATION_STEPS, "05_robustness")),
+         computes=("protocols", "robustness", "qd", "table", "stats", "study"),
+         draws=("plots",), reads=(*POPULATION_STEPS, "05_robustness", "07_seeds")),
 )
 STEP_NAMES = tuple(s.name for s in STEPS)
 

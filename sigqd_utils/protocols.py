@@ -72,6 +72,12 @@ class Variant:
                                  f"{key!r}")
         object.__setattr__(self, "training", training)
 
+    @classmethod
+    def from_row(cls, row) -> "Variant":
+        """The variant of a variants.csv row."""
+        return cls(row["pole_length_mode"], row["rl_actions"], row["population"],
+                   tuple(json.loads(row["training"]).items()))
+
     @property
     def name(self) -> str:
         parts = [self.pole_length_mode, self.rl_actions, self.population]
@@ -221,17 +227,24 @@ class Sweep:
                 return pop, fits[key]
         path = self.out / "profiles" / (f"{key}-{source}-{protocol.pole_length_mode}-"
                                         f"{protocol.rl_actions}")
+        return pop, self.cached_profiles(pop, path, protocol, key, source)
+
+    def cached_profiles(self, pop: Population, path: Path, protocol: Protocol, key: str,
+                        source: str = "") -> np.ndarray:
+        """One job: ``pop``'s profiles under ``protocol`` at ``path`` (.npz, then .json),
+        loaded when made with these settings, else computed and saved."""
+        s = self.settings
         meta = dict(seed=s.seed, episode=s.episode, rollouts=s.rollouts,
                     protocol=protocol.record(), source=source, agents=len(pop),
                     parameters=pop.meta.get("parameters"))
         saved = read_json(path.with_suffix(".json"))
         if (saved == plain(dict(meta, populations=[key], grid=s.grid.record()))
                 and path.with_suffix(".npz").exists()):  # the JSON is written last
-            return pop, load_profiles(path)[0][key]
+            return load_profiles(path)[0][key]
         fit = population_profiles(pop, s.grid, rollouts=s.rollouts, seed=s.seed,
                                   episode=s.episode, protocol=protocol)
         save_profiles(path, {key: fit}, s.grid, plain(meta))
-        return pop, fit
+        return fit
 
     def evaluate(self, variant: Variant) -> dict:
         """A variant's Table 1 (its 15 numbers) and distances -> one row of variants.csv."""
@@ -329,3 +342,51 @@ def ranking_markdown(table: pd.DataFrame) -> str:
                 for p in ("ME-Last", "CVT-Sig")}}
     t = pd.concat([pd.DataFrame([paper]), t], ignore_index=True).fillna("")
     return markdown(t.set_index("rank")) + "\n"
+
+
+def seed_study(sweep: Sweep, variant: Variant, seeds, study_dir,
+               resamples: int = 2000) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The claims of the paper under ``variant`` (a robustness-side one: the result
+    archives, no training override) with the seed study's populations: every seed's
+    ME-Last and CVT-Sig profiled under the variant's protocol (cached jobs under
+    ``protocols/seeds/seed_<k>/``), RL-All stratified-bootstrapped -> (the seed table,
+    ``stats.claims``: the ratios' CIs and verdicts)."""
+    from . import stats, study
+    if variant.training or variant.population != "result":
+        raise ValueError(f"the seed study has result archives of today's training only: "
+                         f"variant {variant.name} needs new QD runs for every seed")
+    s = sweep.settings
+    rows = []
+    for seed in progress_bar(study.check_seeds(seeds), desc="seeds under the variant",
+                             unit="seed", disable=not sweep.progress):
+        pops, fits = {}, {}
+        for kind in study.KINDS:
+            if seed == s.seed:  # the main run: the sweep's own job
+                pops[kind], fits[kind] = sweep.profiles(kind, variant)
+                continue
+            folder = study.seed_dir(study_dir, seed)
+            if not (folder / layout.pair(kind)[0]).exists():
+                raise ValueError(f"{folder / kind}.npz is missing: run the seed study "
+                                 f"(step 07) first")
+            pops[kind] = Population.load(folder / kind)
+            fits[kind] = sweep.cached_profiles(
+                pops[kind], sweep.out / "seeds" / f"seed_{seed}" / f"{kind}-"
+                f"{variant.pole_length_mode}", Protocol(variant.pole_length_mode), kind)
+        rows.append(table1(pops, fits).reset_index().assign(seed=seed))
+    seed_rows = pd.concat(rows, ignore_index=True)
+    rl_pop, rl_fit = sweep.profiles("rl_all", variant)
+    rl_point = table1({"rl_all": rl_pop}, {"rl_all": rl_fit}).loc["RL-All"]
+    boot = stats.rl_bootstrap(rl_fit, rl_pop.labels, resamples=resamples)
+    claims = stats.claims(seed_rows, rl_point, boot)
+    out = sweep.out / "seeds"
+    write_text(out / "seed_table.csv", seed_rows.to_csv(index=False, float_format="%.6g"))
+    write_text(out / "claims.csv", claims.to_csv(index=False, float_format="%.6g"))
+    write_text(out / "claims.md", f"Under {variant.name}, {len(rows)} seeds:\n\n"
+               + markdown(claims.set_index("claim")) + "\n")
+    return seed_rows, claims
+
+
+def best_robustness_side(table: pd.DataFrame) -> Variant:
+    """The best-ranked variant that needs no new training (result archives, no overrides)."""
+    rows = table[(table["population"] == "result") & (table["training"] == "{}")]
+    return Variant.from_row(rows.sort_values("rank").iloc[0])
