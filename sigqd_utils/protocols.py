@@ -41,8 +41,8 @@ from . import layout, qd
 from .cartpole import POLE_LENGTH_MODES
 from .population import NAMES, Population
 from .progress import bar as progress_bar
-from .provenance import plain, read_json, record_run, write_text
-from .robustness import Grid, Protocol, load_profiles, population_profiles, save_profiles
+from .provenance import plain, read_json, record_run, write_json, write_npz_compressed, write_text
+from .robustness import Grid, Protocol, load_profiles, population_profiles
 from .rollout import ACTIONS
 from .table import CLAIMS, COLUMNS, PAPER, markdown, table1
 
@@ -243,7 +243,10 @@ class Sweep:
             return load_profiles(path)[0][key]
         fit = population_profiles(pop, s.grid, rollouts=s.rollouts, seed=s.seed,
                                   episode=s.episode, protocol=protocol)
-        save_profiles(path, {key: fit}, s.grid, plain(meta))
+        # as robustness.save_profiles writes them, compressed (many cells are 500 or 0)
+        write_npz_compressed(path.with_suffix(".npz"), **{key: fit}, **s.grid.arrays())
+        write_json(path.with_suffix(".json"), plain(dict(meta, populations=[key],
+                                                         grid=s.grid.record())))
         return fit
 
     def evaluate(self, variant: Variant) -> dict:
@@ -260,7 +263,7 @@ class Sweep:
         row["distance"] = distance(t)
         row["claims_distance"] = claims_distance(t)
         for c in ROBUSTNESS_CLAIMS:
-            row[f"ratio {c.numerator}/{c.denominator}"] = c.ratio(t)
+            row[f"ratio:{c.numerator}/{c.denominator}"] = c.ratio(t)
         return row
 
     # -- the sweep -----------------------------------------------------------------------
@@ -325,7 +328,7 @@ class Sweep:
 
 def ranking_markdown(table: pd.DataFrame) -> str:
     """The ranked variants: switches, distances, the claims' ratios, robustness scores."""
-    ratio_cols = [c for c in table.columns if c.startswith("ratio ")]
+    ratio_cols = [c for c in table.columns if c.startswith("ratio:")]
     cols = ["rank", "pole_length_mode", "rl_actions", "population", "training", "distance",
             "claims_distance", *ratio_cols,
             *(f"{p}:robustness_score" for p in PAPER.index),
@@ -334,9 +337,11 @@ def ranking_markdown(table: pd.DataFrame) -> str:
     t["training"] = [", ".join(f"{k}={v}" for k, v in json.loads(x).items()) or "-"
                      for x in t["training"]]
     t = t.rename(columns={c: c.replace(":robustness_score", " robustness")
-                          .replace(":number_of_solutions", " solutions") for c in t.columns})
+                          .replace(":number_of_solutions", " solutions")
+                          .replace("ratio:", "ratio ") for c in t.columns})
     paper = {"rank": "paper", "distance": 0.0, "claims_distance": 0.0,
-             **{c: r.ratio(PAPER) for c, r in zip(ratio_cols, ROBUSTNESS_CLAIMS)},
+             **{c.replace("ratio:", "ratio "): r.ratio(PAPER)
+                for c, r in zip(ratio_cols, ROBUSTNESS_CLAIMS)},
              **{f"{p} robustness": PAPER.loc[p, "robustness_score"] for p in PAPER.index},
              **{f"{p} solutions": PAPER.loc[p, "number_of_solutions"]
                 for p in ("ME-Last", "CVT-Sig")}}
