@@ -1,12 +1,13 @@
-"""Cost of the protocol sweep (issue 11), from its own run records.
+"""Cost of the protocol sweep (issue 11), from its jobs' own run records.
 
     python benchmarks/protocols.py [--profile paper]
 
-Reads ``data/<profile>/protocols/runs/sweep.json`` (the seconds of each phase of the last
-sweep in this checkout: the robustness side, the training side, the combination; a
-phase whose jobs were done before costs only their reading) and the run record of each
-training variant's QD run (``protocols/training/<variant>/runs/<kind>.json``), and writes
-``benchmarks/results/protocols_<profile>.md``.
+Every job of ``data/<profile>/protocols/`` records the seconds it took when it was
+computed in this checkout (a cached rerun does not touch them): the profiles of one
+population under one protocol (``profiles/runs/<job>.json``), a training variant's QD
+run (``training/<variant>/runs/<kind>.json``), a seed's profiles under the best
+robustness-side variant (``seeds/seed_<k>/runs/<job>.json``). Summed per part of the
+sweep into ``benchmarks/results/protocols_<profile>.md``.
 """
 
 from __future__ import annotations
@@ -14,7 +15,15 @@ from __future__ import annotations
 import argparse
 
 from sigqd_utils import layout, pipeline
-from sigqd_utils.provenance import ROOT, read_run, write_text
+from sigqd_utils.provenance import ROOT, RUNS, read_json, write_text
+
+
+def part(job: str) -> str:
+    """Which part of the sweep a profile job of ``profiles/`` belongs to."""
+    key, source, *_ = job.split("-")
+    if source in ("result", "main_run"):
+        return "robustness side (result archives and RL-All, 8 variants)"
+    return "the main archives" if source == "main" else "training variants' profiles"
 
 
 def main():
@@ -23,22 +32,27 @@ def main():
     profile = ap.parse_args().profile
     data_dir, _ = pipeline.dirs_for(profile, pipeline.load_profile(profile))
     out = data_dir / layout.PROTOCOLS
-    sweep = read_run(out, "sweep")
-    if sweep is None:
-        raise SystemExit(f"no sweep ran in this checkout ({out}): run step 08_protocols")
-    lines = [f"| phase of the {profile} sweep | seconds |", "|---|---:|"]
-    lines += [f"| {phase} | {s:,.1f} |" for phase, s in sweep["seconds"].items()]
-    lines += [f"| all ({sweep['variants']} variants) | {sum(sweep['seconds'].values()):,.1f} |"]
-    runs = sorted(p for p in (out / "training").glob("*") if p.is_dir())
-    if runs:
-        lines += ["", "| training variant | population | QD run, wall s |", "|---|---|---:|"]
-        for folder in runs:
-            for kind in ("me_last", "cvt_sig"):
-                record = read_run(folder, kind)
-                if record:
-                    lines.append(f"| {folder.name} | {kind} | {record['wall_seconds']:,.1f} |")
-    lines += ["", f"From the run records of `data/{profile}/protocols/` "
-              f"(`python benchmarks/protocols.py --profile {profile}`), {sweep.get('cpu', '')}."]
+    sums: dict[str, list[float]] = {}
+    cpu = ""
+    for record in sorted((out / "profiles" / RUNS).glob("*.json")):
+        facts = read_json(record) or {}
+        sums.setdefault(part(record.stem), []).append(facts.get("seconds", 0.0))
+        cpu = facts.get("cpu", cpu)
+    for record in sorted(out.glob(f"training/*/{RUNS}/*.json")):
+        facts = read_json(record) or {}
+        sums.setdefault("training variants' QD runs", []).append(facts.get("wall_seconds", 0))
+    for record in sorted(out.glob(f"seeds/seed_*/{RUNS}/*.json")):
+        facts = read_json(record) or {}
+        sums.setdefault("seed study under the best variant (profiles)", []).append(
+            facts.get("seconds", 0.0))
+    if not sums:
+        raise SystemExit(f"no sweep job ran in this checkout ({out}): run step 08_protocols")
+    lines = [f"| part of the {profile} sweep | jobs | seconds |", "|---|---:|---:|"]
+    lines += [f"| {name} | {len(v)} | {sum(v):,.1f} |" for name, v in sums.items()]
+    lines += [f"| all | {sum(len(v) for v in sums.values())} | "
+              f"{sum(sum(v) for v in sums.values()):,.1f} |", "",
+              f"From the jobs' run records in `data/{profile}/protocols/` "
+              f"(`python benchmarks/protocols.py --profile {profile}`), {cpu}."]
     path = ROOT / "benchmarks" / "results" / f"protocols_{profile}.md"
     write_text(path, "\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -23,7 +23,9 @@ Files under ``data/<profile>/protocols/``:
 
 Each job's file is written atomically and is its done marker (its JSON holds the settings
 it was made with): a killed sweep resumes, a finished job is never recomputed, a job made
-with other settings is redone. Jobs run one after another, each on both cores (numba).
+with other settings is redone. Each computed job leaves its seconds in a run record beside
+it (``runs/``, git-ignored; ``benchmarks/protocols.py`` sums them). Jobs run one after
+another, each on both cores (numba).
 """
 
 from __future__ import annotations
@@ -241,12 +243,14 @@ class Sweep:
         if (saved == plain(dict(meta, populations=[key], grid=s.grid.record()))
                 and path.with_suffix(".npz").exists()):  # the JSON is written last
             return load_profiles(path)[0][key]
+        t0 = time.perf_counter()
         fit = population_profiles(pop, s.grid, rollouts=s.rollouts, seed=s.seed,
                                   episode=s.episode, protocol=protocol)
         # as robustness.save_profiles writes them, compressed (many cells are 500 or 0)
         write_npz_compressed(path.with_suffix(".npz"), **{key: fit}, **s.grid.arrays())
         write_json(path.with_suffix(".json"), plain(dict(meta, populations=[key],
                                                          grid=s.grid.record())))
+        record_run(path.parent, path.name, seconds=time.perf_counter() - t0, agents=len(pop))
         return fit
 
     def evaluate(self, variant: Variant) -> dict:
@@ -271,16 +275,14 @@ class Sweep:
         """Every robustness-side variant, then each training variant (and the archive
         switch) under today's and the best robustness-side protocol, then the combination
         the single factors point to; ranked by distance -> variants.csv, ranking.md."""
-        rows, seen, seconds = [], set(), {}
+        rows, seen = [], set()
 
         def add(variants, desc):
-            t0 = time.perf_counter()
             for v in progress_bar(variants, desc=desc, unit="variant",
                                   disable=not self.progress):
                 if v.name not in seen:
                     seen.add(v.name)
                     rows.append(self.evaluate(v))
-            seconds[desc] = seconds.get(desc, 0.0) + time.perf_counter() - t0
 
         add(robustness_variants(), "robustness side")
         table = pd.DataFrame(rows)
@@ -293,9 +295,7 @@ class Sweep:
         add(singles, "training side")
         if self.settings.combine:
             add(self.combination(pd.DataFrame(rows), protocols[1]), "combination")
-        ranked = self.write(pd.DataFrame(rows))
-        record_run(self.out, "sweep", seconds=seconds, variants=len(rows))
-        return ranked
+        return self.write(pd.DataFrame(rows))
 
     def combination(self, table: pd.DataFrame, protocol: Variant) -> list[Variant]:
         """The training factors (archive, overrides) that each made the paper closer under
