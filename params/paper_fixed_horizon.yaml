@@ -15,8 +15,8 @@ notebooks:
   06_table1: {compare_profile: paper}
   # the seed study: steps 02, 03 and 05 again with each seed (seed 0: the main run)
   07_seeds: {seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9], me_last: *me_last, cvt_sig: *cvt_sig, robustness: *robustness}
-  # issue 11: the protocol sweep (robustness side and the main archive; no training
-  # variants here: each would cost a fixed-horizon QD run plus its profiles)
-  # and no seed study under the best variant (ME-Last's 625 and CVT-Sig's 420 agents of
-  # each of 10 seeds re-profiled at 500 steps: about 40 minutes here)
-  08_protocols: {robustness: *robustness, training: [], combine: true, seeds: []}
+  # issue 11: the protocol sweep; two training variants (each a fixed-horizon QD run plus
+  # its fixed-horizon profiles under two protocols, several minutes), and no seed study
+  # under the best variant (10 seeds' 1,045 agents re-profiled: about 40 minutes here)
+  08_protocols: {robustness: *robustness, combine: true, seeds: [],
+                 training: [{max_steps: 1000}, {sig_time: none}]}
