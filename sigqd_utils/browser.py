@@ -207,6 +207,20 @@ def canvases(page, selector: str = ".jupyter-matplotlib-canvas-div canvas") -> l
     })""")
 
 
+def drawn_canvases(page, at_least: int, timeout: float = 60) -> list[dict]:
+    """``canvases`` once at least ``at_least`` are drawn: each figure is scrolled into view
+    in turn (JupyterLab renders outputs lazily, out of view they may not be drawn yet)."""
+    t0 = time.perf_counter()
+    while True:
+        figures = page.locator(".jupyter-matplotlib-canvas-div")
+        for i in range(figures.count()):
+            figures.nth(i).scroll_into_view_if_needed()
+        drawn = [c for c in canvases(page) if c["drawn"]]
+        if len(drawn) >= at_least or time.perf_counter() - t0 > timeout:
+            return drawn
+        time.sleep(0.5)
+
+
 def click_figure(page, css_class: str, fx: float, fy: float):
     """Click the ipympl figure of widget class ``css_class`` at fractions (fx, fy) of its
     width and height from its top-left corner."""

@@ -62,7 +62,7 @@ def test_the_explorer_in_jupyterlab_runs_draws_and_answers_clicks(lab, page):
     root, url = lab
     browser.run_all_cells(page, *url("explore.ipynb"))
     assert browser.errors(root / "explore.ipynb") == []
-    drawn = [c for c in browser.canvases(page) if c["drawn"]]
+    drawn = browser.drawn_canvases(page, at_least=7)
     assert len(drawn) >= 7, drawn  # heat map, cell profiles, rollout, signature, PCA, grid,
     # history
     check_answers(page, "lab")
@@ -74,7 +74,7 @@ def test_the_explorer_as_a_voila_app(page):
         page.wait_for_selector(".sigqd-agent", state="attached", timeout=120_000)
         check_answers(page, "voila")
         assert "Traceback" not in page.inner_text("body")
-        assert len([c for c in browser.canvases(page) if c["drawn"]]) >= 7
+        assert len(browser.drawn_canvases(page, at_least=7)) >= 7
 
 
 def check_answers(page, name):
