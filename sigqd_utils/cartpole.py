@@ -16,7 +16,7 @@ import math
 import numba
 import numpy as np
 
-from .checks import check_int
+from .checks import check_choice, check_int
 
 GRAVITY = 9.8
 MASSCART = 1.0
@@ -40,8 +40,7 @@ POLE_LENGTH_MODES = ("half", "full", "half_stale", "full_stale")
 def pole_attributes(pole_length, mode: str = "half") -> tuple[np.ndarray, np.ndarray]:
     """Full pole lengths (E,) in m -> gymnasium's (length, polemass_length), each (E,),
     under ``mode`` (one of POLE_LENGTH_MODES)."""
-    if mode not in POLE_LENGTH_MODES:
-        raise ValueError(f"pole_length_mode must be one of {POLE_LENGTH_MODES}, got {mode!r}")
+    check_choice("pole_length_mode", mode, POLE_LENGTH_MODES)
     pole_length = np.asarray(pole_length, dtype=np.float64)
     length = 0.5 * pole_length if mode.startswith("half") else pole_length.copy()
     if mode.endswith("_stale"):

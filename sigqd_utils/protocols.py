@@ -41,6 +41,7 @@ import pandas as pd
 
 from . import layout, qd
 from .cartpole import POLE_LENGTH_MODES
+from .checks import check_choice
 from .population import NAMES, Population
 from .progress import bar as progress_bar
 from .provenance import plain, read_json, record_run, write_json, write_npz_compressed, write_text
@@ -64,14 +65,11 @@ class Variant:
     training: tuple = ()
 
     def __post_init__(self):
-        Protocol(self.pole_length_mode, self.rl_actions)  # one clear error each
-        if self.population not in ARCHIVES:
-            raise ValueError(f"population must be one of {ARCHIVES}, got {self.population!r}")
+        _ = self.protocol  # one clear error for each robustness switch
+        check_choice("population", self.population, ARCHIVES)
         training = tuple(sorted(dict(self.training).items()))
         for key, _ in training:
-            if key not in TRAINING_SWITCHES:
-                raise ValueError(f"training switch must be one of {TRAINING_SWITCHES}, got "
-                                 f"{key!r}")
+            check_choice("training switch", key, TRAINING_SWITCHES)
         object.__setattr__(self, "training", training)
 
     @classmethod
@@ -225,6 +223,7 @@ class Sweep:
             meta = read_json((self.data_dir / layout.PROFILES).with_suffix(".json")) or {}
             if (grid == s.grid and meta.get("rollouts") == s.rollouts
                     and meta.get("seed") == s.seed and meta.get("episode") == s.episode
+                    and meta.get("protocol") == Protocol().record()
                     and fits[key].shape[0] == len(pop)):
                 return pop, fits[key]
         path = self.out / "profiles" / (f"{key}-{source}-{protocol.pole_length_mode}-"

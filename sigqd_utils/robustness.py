@@ -20,7 +20,7 @@ from .policy import MLP
 from .population import Population
 from .progress import bar as progress_bar
 from .provenance import read_json, record_run, write_json, write_npz
-from .rollout import Physics, check_actions, check_episode, rollout
+from .rollout import ACTIONS, Physics, check_actions, check_episode, rollout
 
 
 @dataclass(frozen=True)
@@ -87,7 +87,7 @@ class Protocol:
 
     def __post_init__(self):
         Physics([1.0], [1.0], pole_length_mode=self.pole_length_mode)
-        check_choice("rl_actions", self.rl_actions, ("deterministic", "sampled"))
+        check_choice("rl_actions", self.rl_actions, ACTIONS)
         object.__setattr__(self, "max_steps", check_int("max_steps", self.max_steps))
 
     def record(self) -> dict:

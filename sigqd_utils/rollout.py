@@ -114,7 +114,7 @@ def _sample(logits, n_out, best, u):
 # error_model="numpy": no zero-division check before each division (none can be zero
 # here), which would stop the loops over hidden units from vectorising.
 @numba.njit(parallel=True, fastmath=False, cache=True, error_model="numpy")
-def _rollout_kernel(params, sizes, relu, gravity, half_length, polemass, init, fixed_horizon,
+def _rollout_kernel(params, sizes, relu, gravity, gym_length, polemass, init, fixed_horizon,
                     max_steps, keep_paths, sample, sample_seeds, returns, lengths, paths):
     n_agents, n_cells, n_rollouts = returns.shape
     shared_init = init.shape[0] == 1
@@ -134,10 +134,9 @@ def _rollout_kernel(params, sizes, relu, gravity, half_length, polemass, init, f
         buf_b = np.empty(width)
         for i in range(4):
             state[i] = init[ip, e, r, i]
-        length = half_length[e]
+        length = gym_length[e]  # gymnasium's ``length``: half the pole, or all of it
         polemass_length = polemass[e]
         g = gravity[e]
-        stream = sample_seeds[e, r]
         agent = params[p]
         if keep_paths:
             for i in range(4):
@@ -156,8 +155,8 @@ def _rollout_kernel(params, sizes, relu, gravity, half_length, polemass, init, f
             for j in range(1, n_out):
                 if y[j] > y[action] or (np.isnan(y[j]) and not np.isnan(y[action])):
                     action = j
-            if sample:
-                action = _sample(y, n_out, action, _uniform(stream, t))
+            if sample:  # sample_seeds is a (1, 1) placeholder otherwise: not read
+                action = _sample(y, n_out, action, _uniform(sample_seeds[e, r], t))
             x, x_dot, theta, theta_dot = cartpole.euler(
                 state[0], state[1], state[2], state[3], math.cos(state[2]), math.sin(state[2]),
                 action, g, length, polemass_length)
