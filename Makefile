@@ -38,13 +38,13 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check $(LINTED)
 
 reproduce: $(STAMP)
-	$(PY) -m sigqd_utils.pipeline --profile $(PROFILE) $(if $(SCHEDULER),--scheduler $(SCHEDULER))
+	$(VENV)/bin/sigqd reproduce --profile $(PROFILE) $(if $(SCHEDULER),--scheduler $(SCHEDULER))
 
 verify: $(STAMP)
-	$(PY) -m sigqd_utils.verify --profile $(PROFILE)
+	$(VENV)/bin/sigqd verify --profile $(PROFILE)
 
 book: $(STAMP)
-	$(PY) -m sigqd_utils.book --profile $(PROFILE)
+	$(VENV)/bin/sigqd book --profile $(PROFILE)
 
 # the browser tests need Chromium: Debian's package (as root; Playwright drives it, no download)
 chromium:
@@ -54,7 +54,7 @@ e2e: $(STAMP) chromium
 	$(PY) -m pytest -q tests/browser
 
 docs: $(STAMP)
-	$(PY) -m sigqd_utils.docs
+	$(VENV)/bin/sigqd docs
 
 bench: $(STAMP)
 	$(PY) benchmarks/engine.py

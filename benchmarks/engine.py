@@ -20,9 +20,9 @@ import gymnasium as gym
 import numba
 import numpy as np
 
-from sigqd_utils.policy import MLP
-from sigqd_utils.robustness import Grid
-from sigqd_utils.rollout import Physics, rollout
+from sigqd_utils.core.rollout import Physics, rollout
+from sigqd_utils.engine.policy import MLP
+from sigqd_utils.evaluation.robustness import Grid
 
 
 def numpy_policy(mlp: MLP, params: np.ndarray):

@@ -5,7 +5,7 @@
 For each of JupyterLab (run all cells of ``notebooks/explore.ipynb`` on the committed
 paper results on a new kernel, from the command to an idle kernel; and the explorer cell
 alone, as JupyterLab recorded it) and Voilà (from the page request to the explorer shown), then
-each interaction of ``sigqd_utils.browser.exercise_explorer`` (click a heat-map cell,
+each interaction of ``sigqd_utils.presentation.browser.exercise_explorer`` (click a heat-map cell,
 choose an agent in the list, click a CVT-Sig descriptor: from the click until the page
 shows the answer, the rollout figure redrawn), ``--repeats`` times: min, median, max.
 Writes ``benchmarks/results/explorer.json`` and ``.md``; ``--screenshot`` saves the
@@ -22,9 +22,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from sigqd_utils import browser, layout
-from sigqd_utils.provenance import ROOT, cpu_model, write_json, write_text
-from sigqd_utils.robustness import load_profiles
+from sigqd_utils.evaluation.robustness import load_profiles
+from sigqd_utils.plumbing import layout
+from sigqd_utils.plumbing.provenance import ROOT, cpu_model, write_json, write_text
+from sigqd_utils.presentation import browser
 
 OUT = ROOT / "benchmarks" / "results" / "explorer"
 

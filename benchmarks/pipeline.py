@@ -17,18 +17,21 @@ import time
 
 import pandas as pd
 
-from sigqd_utils import baselines, layout, pipeline, table
-from sigqd_utils.population import NAMES
-from sigqd_utils.provenance import ROOT, RUNS, read_json, read_run, write_json, write_text
+from sigqd_utils.core.population import NAMES
+from sigqd_utils.evaluation import table
+from sigqd_utils.methods import baselines
+from sigqd_utils.plumbing import layout
+from sigqd_utils.plumbing.provenance import ROOT, RUNS, read_json, read_run, write_json, write_text
+from sigqd_utils.workflow.steps import CHECKOUT
 
 RESULTS = ROOT / "benchmarks" / "results"
 
 
 def collect(profile: str) -> dict:
-    cfg = pipeline.load_profile(profile)
-    data_dir, _ = pipeline.dirs_for(profile, cfg)
+    cfg = CHECKOUT.load_profile(profile)
+    data_dir, _ = CHECKOUT.dirs_for(profile, cfg)
     stamps = {s.name: read_json(data_dir / layout.step_record(s.name))
-              for s in pipeline.STEPS}
+              for s in CHECKOUT.steps}
     missing = [name for name, stamp in stamps.items() if stamp is None]
     if missing:
         raise SystemExit(f"profile {profile}: no run records of {missing} in this checkout: "
@@ -98,7 +101,7 @@ def steps_table() -> str:
                                   "all": facts["total"],
                                   "seed jobs computed": facts["seed_jobs_run"],
                                   "CPU": facts["cpu"]}
-    order = [p for p in pipeline.profiles() if p in rows]
+    order = [p for p in CHECKOUT.profiles() if p in rows]
     frame = pd.DataFrame([rows[p] for p in order], index=order).rename_axis("profile")
     return ("# Seconds per step\n\n" + table.markdown(frame) + "\n\nWall clock of each step "
             "(kernel start included) as the pipeline measured it, from the run records of "

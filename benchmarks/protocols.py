@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import argparse
 
-from sigqd_utils import layout, pipeline
-from sigqd_utils.provenance import ROOT, RUNS, read_json, write_text
+from sigqd_utils.plumbing import layout
+from sigqd_utils.plumbing.provenance import ROOT, RUNS, read_json, write_text
+from sigqd_utils.workflow.steps import CHECKOUT
 
 
 def part(job: str) -> str:
@@ -30,7 +31,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--profile", default="paper")
     profile = ap.parse_args().profile
-    data_dir, _ = pipeline.dirs_for(profile, pipeline.load_profile(profile))
+    data_dir, _ = CHECKOUT.dirs_for(profile, CHECKOUT.load_profile(profile))
     out = data_dir / layout.PROTOCOLS
     sums: dict[str, list[float]] = {}
     cpu = ""

@@ -21,8 +21,9 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.evaluation import evaluate_policy
 
-from sigqd_utils import baselines, layout
-from sigqd_utils.provenance import ROOT, read_run, write_text
+from sigqd_utils.methods import baselines
+from sigqd_utils.plumbing import layout
+from sigqd_utils.plumbing.provenance import ROOT, read_run, write_text
 
 
 def main(args):
@@ -66,7 +67,7 @@ def main(args):
     print(f"\nsolve check, PPO seed {kept['seed']}, 100 episodes   seconds   x SB3")
     print(f"SB3 evaluate_policy on gymnasium          {t_sb3:9.3f}   {1:5.0f}  "
           f"(mean return {np.mean(theirs):.1f})")
-    print(f"engine (sigqd_utils.baselines.solve_check) {t_ours:8.4f}   {t_sb3 / t_ours:5.0f}  "
+    print(f"engine (baselines.solve_check)             {t_ours:8.4f}   {t_sb3 / t_ours:5.0f}  "
           f"(mean return {ours.mean():.1f})")
 
 

@@ -19,11 +19,11 @@ import numba
 import numpy as np
 from engine import naive_loop
 
-from sigqd_utils.policy import MLP
-from sigqd_utils.population import NAMES, Population
-from sigqd_utils.provenance import ROOT
-from sigqd_utils.robustness import Grid, population_profiles
-from sigqd_utils.rollout import rollout
+from sigqd_utils.core.population import NAMES, Population
+from sigqd_utils.core.rollout import rollout
+from sigqd_utils.engine.policy import MLP
+from sigqd_utils.evaluation.robustness import Grid, population_profiles
+from sigqd_utils.plumbing.provenance import ROOT
 
 
 def steps_of(pop, grid, episode):

@@ -3,7 +3,7 @@
     python benchmarks/signature.py [--generations 200]
 
 (1) iisignature's own batch throughput on 501-point depth-3 paths vs
-sigqd_utils.signature on a real training batch (30 agents x 3 rollouts, trimmed
+sigqd_utils.core.signature on a real training batch (30 agents x 3 rollouts, trimmed
 to the longest episode); (2) for ME-Last and CVT-Sig, the time per generation in
 rollouts, signatures and pyribs (ask + tell), measured on a short run.
 """
@@ -16,10 +16,10 @@ import time
 import iisignature
 import numpy as np
 
-from sigqd_utils import qd
-from sigqd_utils.policy import MLP
-from sigqd_utils.rollout import rollout
-from sigqd_utils.signature import augment, signature
+from sigqd_utils.core.rollout import rollout
+from sigqd_utils.core.signature import augment, signature
+from sigqd_utils.engine.policy import MLP
+from sigqd_utils.methods import qd
 
 
 def per_call(fn, repeat=20):

@@ -26,9 +26,9 @@ import numba
 import numpy as np
 from engine import engine
 
-from sigqd_utils import cartpole
-from sigqd_utils.policy import MLP, fast_tanh, forward_16x16
-from sigqd_utils.robustness import Grid
+from sigqd_utils.engine.policy import MLP, fast_tanh, forward_16x16
+from sigqd_utils.envs import cartpole
+from sigqd_utils.evaluation.robustness import Grid
 
 
 @numba.njit(fastmath=False, error_model="numpy")

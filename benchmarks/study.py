@@ -16,7 +16,10 @@ from __future__ import annotations
 import argparse
 import json
 
-from sigqd_utils import layout, pipeline, study
+from sigqd_utils.analysis import study
+from sigqd_utils.plumbing import layout
+from sigqd_utils.workflow import pipeline
+from sigqd_utils.workflow.steps import CHECKOUT
 
 PARTS = ("centroids", "evolution_rollouts", "evolution_descriptors", "evolution_pyribs",
          "robustness")
@@ -26,9 +29,9 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--profile", default="paper")
     profile = ap.parse_args().profile
-    cfg = pipeline.load_profile(profile)
-    data_dir, figures_dir = pipeline.dirs_for(profile, cfg)
-    p = pipeline.step_parameters(cfg, "07_seeds", profile, data_dir, figures_dir)
+    cfg = CHECKOUT.load_profile(profile)
+    data_dir, figures_dir = CHECKOUT.dirs_for(profile, cfg)
+    p = pipeline.Pipeline().step_parameters(cfg, "07_seeds", profile, data_dir, figures_dir)
     settings = study.StudySettings.from_parameters(p)
     t = study.timings(settings, p["seeds"], data_dir / layout.SEEDS)
     if t.empty:

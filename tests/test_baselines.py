@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 
-from sigqd_utils import baselines, parallel
-from sigqd_utils.baselines import TrainConfig
-from sigqd_utils.population import Population
+from sigqd_utils.core.population import Population
+from sigqd_utils.methods import baselines
+from sigqd_utils.methods.baselines import TrainConfig
+from sigqd_utils.plumbing import parallel
 
 TINY = TrainConfig(timestep_cap=300, chunk_timesteps=300, solve_episodes=100)
 
@@ -124,8 +125,8 @@ def test_sampled_actions_have_sb3s_predict_frequencies(method):
     ``predict(deterministic=False)`` takes them: 20,000 draws each, 5-sigma tolerance."""
     import torch
 
-    from sigqd_utils.policy import MLP
-    from sigqd_utils.rollout import _sample, _uniform
+    from sigqd_utils.engine.episode import sample, uniform
+    from sigqd_utils.engine.policy import MLP
     model = baselines.make_model(method, seed=5)
     with torch.no_grad():  # spread the logits so that both actions are likely, unequally
         model.policy.action_net.weight.mul_(100.0)
@@ -134,11 +135,11 @@ def test_sampled_actions_have_sb3s_predict_frequencies(method):
                    dtype=np.float32)
     n = 20_000
     logits = MLP(activation=activation).forward(params[None], obs[None])[0]
-    u = np.array([_uniform(np.uint64(99), t) for t in range(n)])
+    u = np.array([uniform(np.uint64(99), t) for t in range(n)])
     spread = []
     for o, z in zip(obs, logits):
         theirs = model.predict(np.repeat(o[None], n, axis=0), deterministic=False)[0].mean()
-        ours = np.mean([_sample(z, 2, int(z[1] > z[0]), x) for x in u])
+        ours = np.mean([sample(z, 2, int(z[1] > z[0]), x) for x in u])
         p = 1 / (1 + np.exp(z[0] - z[1]))
         probs = model.policy.get_distribution(torch.as_tensor(o[None])).distribution.probs
         assert abs(float(probs[0, 1]) - p) < 1e-6  # the exported logits are SB3's

@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 import torch.nn as nn
 
-from sigqd_utils import baselines, challenge
-from sigqd_utils.policy import MLP
-from sigqd_utils.robustness import Grid, profiles
+from sigqd_utils.engine.policy import MLP
+from sigqd_utils.evaluation.robustness import Grid, profiles
+from sigqd_utils.methods import baselines
+from sigqd_utils.presentation import challenge
 
 
 def saved(tmp_path, method="PPO", **policy_kwargs):
@@ -55,7 +56,7 @@ def test_the_cli_writes_profile_heat_map_and_score(tmp_path, capsys):
 
 def test_ranks_against_a_profile_with_the_same_settings(tmp_path):
     rng = np.random.default_rng(0)
-    from sigqd_utils.robustness import save_profiles
+    from sigqd_utils.evaluation.robustness import save_profiles
     grid = Grid(shape=(2, 2))
     save_profiles(tmp_path / "profiles", {"me_last": rng.uniform(0, 500, (3, 2, 2))}, grid,
                   dict(seed=0, episode="terminate", rollouts=10))

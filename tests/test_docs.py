@@ -2,8 +2,8 @@
 
 import pytest
 
-from sigqd_utils import docs
-from sigqd_utils.provenance import ROOT
+from sigqd_utils.plumbing.provenance import ROOT
+from sigqd_utils.presentation import docs
 
 
 @pytest.mark.parametrize("name", docs.FILES)

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 from oracle import gym_episode, numpy_mlp_actions
 
-from sigqd_utils import cartpole
-from sigqd_utils.policy import MLP
-from sigqd_utils.rollout import Physics, rollout
+from sigqd_utils.core.rollout import Physics, rollout
+from sigqd_utils.engine.policy import MLP
+from sigqd_utils.envs import cartpole
 
 MLP_TANH = MLP()
 MLP_RELU = MLP(activation="relu")
@@ -191,13 +191,13 @@ def test_sampled_actions_follow_the_softmax_of_the_outputs():
     """With all agents sharing one stream per episode, an agent whose two logits differ by
     d takes action 1 with probability 1 / (1 + e^-d) (here checked through the first step
     of many episodes: 4,000 starts, a 5-sigma tolerance)."""
-    from sigqd_utils.rollout import _sample, _uniform
+    from sigqd_utils.engine.episode import sample, uniform
     n = 200_000
-    u = np.array([_uniform(np.uint64(12345), t) for t in range(n)])
+    u = np.array([uniform(np.uint64(12345), t) for t in range(n)])
     assert 0 <= u.min() and u.max() < 1 and abs(u.mean() - 0.5) < 5 * np.sqrt(1 / 12 / n)
     for d in (-2.0, 0.0, 0.7, 3.0):
         logits = np.array([0.0, d])
-        ones = np.mean([_sample(logits, 2, int(d > 0), x) for x in u[:20_000]])
+        ones = np.mean([sample(logits, 2, int(d > 0), x) for x in u[:20_000]])
         p = 1 / (1 + np.exp(-d))
         assert abs(ones - p) < 5 * np.sqrt(p * (1 - p) / 20_000), (d, ones, p)
 

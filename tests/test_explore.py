@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 from matplotlib.backend_bases import MouseEvent
 
-from sigqd_utils import cartpole, explore
-from sigqd_utils.rollout import Physics, rollout
+from sigqd_utils.core.rollout import Physics, rollout
+from sigqd_utils.envs import cartpole
+from sigqd_utils.presentation import explore
 
 pytest.importorskip("ipywidgets")
 

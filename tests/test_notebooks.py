@@ -7,11 +7,12 @@ import papermill as pm
 import pytest
 import yaml
 
-from sigqd_utils import pipeline
-from sigqd_utils.population import NAMES, Population
-from sigqd_utils.qd import load_history
+from sigqd_utils.core.population import NAMES, Population
+from sigqd_utils.methods.qd import load_history
+from sigqd_utils.workflow import pipeline
+from sigqd_utils.workflow.steps import CHECKOUT
 
-SMOKE = yaml.safe_load(open(pipeline.PARAMS / "smoke.yaml"))
+SMOKE = yaml.safe_load(open(CHECKOUT.params / "smoke.yaml"))
 
 
 @pytest.fixture(scope="module")
@@ -24,14 +25,14 @@ def execute(step, out):
     so that every test also passes alone (``-k test_05``)."""
     for upstream in READS[step]:
         ensure(upstream, out)
-    params = pipeline.step_parameters(SMOKE, step, "smoke", out, out / "figures")
-    pm.execute_notebook(str(pipeline.NOTEBOOKS / f"{step}.ipynb"), str(out / f"{step}.ipynb"),
+    params = pipeline.Pipeline().step_parameters(SMOKE, step, "smoke", out, out / "figures")
+    pm.execute_notebook(str(CHECKOUT.notebooks / f"{step}.ipynb"), str(out / f"{step}.ipynb"),
                         parameters=params, kernel_name=pipeline.KERNEL,
-                        cwd=str(pipeline.NOTEBOOKS), progress_bar=False)
+                        cwd=str(CHECKOUT.notebooks), progress_bar=False)
     return params
 
 
-READS = {s.name: s.reads for s in pipeline.STEPS}
+READS = {s.name: s.reads for s in CHECKOUT.steps}
 
 
 def ensure(step, out):
@@ -101,7 +102,7 @@ def test_06_table1(out):
     assert np.allclose(t["average_reward"] * np.prod(SMOKE["notebooks"]["05_robustness"][
         "grid_shape"]), t["robustness_score"])
     # the table is Table 1 recomputed from the saved populations and profiles
-    from sigqd_utils import robustness, table
+    from sigqd_utils.evaluation import robustness, table
     fits, _ = robustness.load_profiles(out / "profiles")
     again = table.table1({k: Population.load(out / k) for k in NAMES}, fits)
     ours = table.read_csv(out / "table1.csv")
@@ -112,7 +113,7 @@ def test_06_table1(out):
 
 
 def test_notebooks_are_committed_without_outputs():
-    for nb in pipeline.NOTEBOOKS.glob("*.ipynb"):
+    for nb in CHECKOUT.notebooks.glob("*.ipynb"):
         cells = json.loads(nb.read_text())["cells"]
         assert all(not c.get("outputs") for c in cells if c["cell_type"] == "code"), nb.name
         assert any("parameters" in c.get("metadata", {}).get("tags", []) for c in cells), nb.name
@@ -123,7 +124,8 @@ def test_07_seeds(out):
     params = execute("07_seeds", out)
     import pandas as pd
 
-    from sigqd_utils import study, table
+    from sigqd_utils.analysis import study
+    from sigqd_utils.evaluation import table
     seeds = pd.read_csv(out / "seeds" / "table1_seeds.csv")
     assert seeds["seed"].tolist() == [s for s in params["seeds"] for _ in range(2)]
     main = pd.read_csv(out / "table1.csv").set_index("population")
@@ -152,14 +154,14 @@ def test_07_seeds(out):
 def test_a_notebook_run_by_hand_reads_the_profile_and_writes_to_scratch():
     """No data_dir (as in JupyterLab): 06 reads the committed quick results and writes its
     Table 1 to the git-ignored data/scratch/06_table1/, leaving data/quick as it was."""
-    from sigqd_utils import layout
+    from sigqd_utils.plumbing import layout
     quick = layout.profile_dir("quick")
     before = {p: p.stat().st_mtime_ns for p in quick.glob("*") if p.is_file()}
-    scratch = pipeline.ROOT / "data" / layout.SCRATCH / "06_table1"
+    scratch = CHECKOUT.root / "data" / layout.SCRATCH / "06_table1"
     scratch.mkdir(parents=True, exist_ok=True)
-    out = pm.execute_notebook(str(pipeline.NOTEBOOKS / "06_table1.ipynb"),
+    out = pm.execute_notebook(str(CHECKOUT.notebooks / "06_table1.ipynb"),
                               str(scratch / "executed.ipynb"), kernel_name=pipeline.KERNEL,
-                              cwd=str(pipeline.NOTEBOOKS), progress_bar=False)
+                              cwd=str(CHECKOUT.notebooks), progress_bar=False)
     said = "".join(o.get("text", "") for c in out["cells"] for o in c.get("outputs", []))
     assert "run by hand: reading data/quick/, writing to data/scratch/06_table1/" in said
     assert (scratch / layout.TABLE1_CSV).read_bytes() == (quick / layout.TABLE1_CSV).read_bytes()
@@ -171,7 +173,8 @@ def test_08_protocols(out):
     execute("08_protocols", out)
     import pandas as pd
 
-    from sigqd_utils import protocols, table
+    from sigqd_utils.analysis import protocols
+    from sigqd_utils.evaluation import table
     ranked = pd.read_csv(out / "protocols" / "variants.csv")
     assert ranked["rank"].tolist() == list(range(1, len(ranked) + 1))
     assert (ranked["distance"].diff().dropna() >= 0).all()

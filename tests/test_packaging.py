@@ -7,7 +7,7 @@ from importlib import metadata
 from packaging.requirements import Requirement
 from packaging.utils import canonicalize_name
 
-from sigqd_utils.provenance import ROOT
+from sigqd_utils.plumbing.provenance import ROOT
 
 BUILD = {"setuptools"}  # pinned for iisignature's build step (--no-build-isolation)
 

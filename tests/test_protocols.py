@@ -4,9 +4,11 @@ bad input. The sweep through papermill is in test_notebooks.py (test_08_protocol
 import numpy as np
 import pytest
 
-from sigqd_utils import pipeline, protocols
-from sigqd_utils.robustness import Grid
-from sigqd_utils.table import PAPER
+from sigqd_utils.analysis import protocols
+from sigqd_utils.evaluation.robustness import Grid
+from sigqd_utils.evaluation.table import PAPER
+from sigqd_utils.workflow import pipeline
+from sigqd_utils.workflow.steps import CHECKOUT
 
 
 def test_the_paper_is_at_distance_zero():
@@ -37,8 +39,8 @@ def test_a_folder_without_populations_is_one_clear_error(tmp_path):
 
 @pytest.fixture(scope="module")
 def smoke():
-    pipeline.run("smoke")  # skipped when current
-    data_dir, _ = pipeline.dirs_for("smoke", pipeline.load_profile("smoke"))
+    pipeline.Pipeline().run("smoke")  # skipped when current
+    data_dir, _ = CHECKOUT.dirs_for("smoke", CHECKOUT.load_profile("smoke"))
     return data_dir
 
 

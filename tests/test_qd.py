@@ -5,11 +5,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from sigqd_utils import layout, qd
-from sigqd_utils.policy import MLP
-from sigqd_utils.population import Population
-from sigqd_utils.provenance import read_run
-from sigqd_utils.rollout import rollout
+from sigqd_utils.core.population import Population
+from sigqd_utils.core.rollout import rollout
+from sigqd_utils.engine.policy import MLP
+from sigqd_utils.methods import qd
+from sigqd_utils.plumbing import layout
+from sigqd_utils.plumbing.provenance import read_run
 
 ME = qd.QDConfig(kind="me_last", generations=8, checkpoint_every=3, seed=3)
 CVT = qd.QDConfig(kind="cvt_sig", generations=6, checkpoint_every=2, seed=3, cvt_samples=2000)

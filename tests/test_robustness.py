@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from sigqd_utils import robustness, table
-from sigqd_utils.policy import MLP
-from sigqd_utils.population import NAMES, Population
-from sigqd_utils.robustness import Grid, population_profiles, profiles, summarize
-from sigqd_utils.rollout import rollout
+from sigqd_utils.core.population import NAMES, Population
+from sigqd_utils.core.rollout import rollout
+from sigqd_utils.engine.policy import MLP
+from sigqd_utils.evaluation import robustness, table
+from sigqd_utils.evaluation.robustness import Grid, population_profiles, profiles, summarize
 
 MLP_TANH = MLP()
 
@@ -82,8 +82,8 @@ def test_mixed_population_is_evaluated_per_activation():
 def test_the_protocol_samples_only_stochastic_rl_agents_and_sets_the_physics(tmp_path):
     """rl_actions="sampled" changes PPO, A2C and TRPO agents, never ARS or QD agents; the
     pole mode and horizon reach the engine; the protocol is in the saved metadata."""
-    from sigqd_utils.robustness import Protocol
-    from sigqd_utils.rollout import Physics
+    from sigqd_utils.core.rollout import Physics
+    from sigqd_utils.evaluation.robustness import Protocol
     params = random_params(4, seed=3)
     labels = ["PPO", "ARS", "ME-Last", "TRPO"]
     pop = Population(params=params, activation=["tanh"] * 4, labels=labels,

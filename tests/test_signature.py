@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from sigqd_utils.policy import MLP
-from sigqd_utils.rollout import rollout
-from sigqd_utils.signature import expected_signature, labels, sig_dim, signature
+from sigqd_utils.core.rollout import rollout
+from sigqd_utils.core.signature import expected_signature, labels, sig_dim, signature
+from sigqd_utils.engine.policy import MLP
 
 
 def tensor_product(a, b, depth, d):

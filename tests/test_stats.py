@@ -4,7 +4,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sigqd_utils import stats, table
+from sigqd_utils.analysis import stats
+from sigqd_utils.evaluation import table
 
 
 def test_ci_of_a_constant_sample_is_that_constant():

@@ -3,8 +3,10 @@
 import numpy as np
 import pytest
 
-from sigqd_utils import parallel, qd, study
-from sigqd_utils.population import Population
+from sigqd_utils.analysis import study
+from sigqd_utils.core.population import Population
+from sigqd_utils.methods import qd
+from sigqd_utils.plumbing import parallel
 
 SETTINGS = study.StudySettings(seed=0, me_last={"generations": 6, "checkpoint_every": 2},
                                cvt_sig={"generations": 4, "checkpoint_every": 2,

@@ -7,7 +7,8 @@ import subprocess
 import numpy as np
 import pytest
 
-from sigqd_utils import provenance, verify
+from sigqd_utils.plumbing import provenance
+from sigqd_utils.workflow import verify
 
 
 @pytest.fixture

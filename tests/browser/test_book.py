@@ -11,9 +11,11 @@ from urllib.request import urlopen
 
 import pytest
 
-from sigqd_utils import book, layout, pipeline
-from sigqd_utils.browser import CHROMIUM
-from sigqd_utils.provenance import ROOT
+from sigqd_utils.plumbing import layout
+from sigqd_utils.plumbing.provenance import ROOT
+from sigqd_utils.presentation.browser import CHROMIUM
+from sigqd_utils.workflow import book, pipeline
+from sigqd_utils.workflow.steps import CHECKOUT, PipelineError, Project
 
 ARTEFACTS = ROOT / "build" / "artifacts"  # screenshots of the test (git-ignored)
 
@@ -25,7 +27,7 @@ if not Path(CHROMIUM).exists():
 @pytest.fixture(scope="module")
 def site(tmp_path_factory):
     """The smoke profile's site, served on a free loopback port."""
-    pipeline.run("smoke")  # skipped when current
+    pipeline.Pipeline().run("smoke")  # skipped when current
     out = tmp_path_factory.mktemp("book") / "smoke"
     index = book.build("smoke", out)
     handler = partial(SimpleHTTPRequestHandler, directory=str(out))
@@ -80,12 +82,12 @@ def test_every_page_loads_with_its_images_and_links(site, browser):
     root, _ = site
     pages = crawl(browser, root)
     names = {urlparse(u).path.rsplit("/", 1)[-1] for u in pages}
-    assert {f"{s.name}.html" for s in pipeline.STEPS} <= names
+    assert {f"{s.name}.html" for s in CHECKOUT.steps} <= names
     for url, facts in pages.items():
         bad = [src for src, ok in facts["images"] if not ok]
         assert not bad, f"{url}: images that do not render: {bad}"
-    data_dir, _ = pipeline.dirs_for("smoke", pipeline.load_profile("smoke"))
-    for step in pipeline.STEPS:
+    data_dir, _ = CHECKOUT.dirs_for("smoke", CHECKOUT.load_profile("smoke"))
+    for step in CHECKOUT.steps:
         cells = json.loads((data_dir / layout.EXECUTED / f"{step.name}.ipynb").read_text())
         figures = sum("image/png" in o.get("data", {}) for c in cells["cells"]
                       for o in c.get("outputs", []))
@@ -109,7 +111,7 @@ def test_pages_say_what_produced_them_and_tables_are_html(site, browser):
 
 
 def test_an_unrun_profile_is_one_clear_error(monkeypatch, tmp_path):
-    monkeypatch.setattr(book, "dirs_for", lambda p, c: (tmp_path / p, tmp_path / "f"))
-    with pytest.raises(pipeline.PipelineError, match="has not been run in this checkout.*"
+    sandbox = Project(root=tmp_path, params=CHECKOUT.params)  # no results in it
+    with pytest.raises(PipelineError, match="has not been run in this checkout.*"
                        "make reproduce PROFILE=quick"):
-        book.build("quick", tmp_path / "out")
+        book.build("quick", tmp_path / "out", project=sandbox)

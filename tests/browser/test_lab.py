@@ -11,9 +11,10 @@ from pathlib import Path
 
 import pytest
 
-from sigqd_utils import browser, layout
-from sigqd_utils.provenance import ROOT
-from sigqd_utils.robustness import load_profiles
+from sigqd_utils.evaluation.robustness import load_profiles
+from sigqd_utils.plumbing import layout
+from sigqd_utils.plumbing.provenance import ROOT
+from sigqd_utils.presentation import browser
 
 ARTEFACTS = ROOT / "build" / "artifacts"
 

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]  # the checkout
 RUNS = "runs"  # the run records' folder inside a results folder (git-ignored)
 PACKAGES = ("numpy", "numba", "gymnasium", "ribs", "iisignature", "stable_baselines3",
             "sb3_contrib", "torch", "papermill")

@@ -26,15 +26,22 @@ from ribs.emitters import GaussianEmitter
 from ribs.schedulers import Scheduler
 from tqdm.auto import tqdm
 
-from . import layout
-from .cartpole import MAX_STEPS
-from .checks import check_choice, check_int
-from .policy import MLP
-from .population import NAMES, Population
-from .progress import bar as progress_bar
-from .provenance import atomic_write, plain, record_run, versions, write_npy, write_pickle
-from .rollout import check_episode, rollout
-from .signature import channels, check_depth, sig_dim, signature
+from sigqd_utils.core.population import NAMES, Population
+from sigqd_utils.core.rollout import check_episode, rollout
+from sigqd_utils.core.signature import channels, check_depth, sig_dim, signature
+from sigqd_utils.engine.policy import MLP
+from sigqd_utils.envs.cartpole import MAX_STEPS
+from sigqd_utils.plumbing import layout
+from sigqd_utils.plumbing.checks import check_choice, check_int
+from sigqd_utils.plumbing.progress import bar as progress_bar
+from sigqd_utils.plumbing.provenance import (
+    atomic_write,
+    plain,
+    record_run,
+    versions,
+    write_npy,
+    write_pickle,
+)
 
 KINDS = {k: NAMES[k] for k in ("me_last", "cvt_sig")}
 OBJECTIVES = ("mean", "sum")

@@ -12,9 +12,9 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from .population import NAMES, Population
-from .provenance import atomic_write
-from .robustness import summarize
+from sigqd_utils.core.population import NAMES, Population
+from sigqd_utils.evaluation.robustness import summarize
+from sigqd_utils.plumbing.provenance import atomic_write
 
 COLUMNS = ("population", "number_of_solutions", "contributing_solutions", "qd_score",
            "robustness_score", "average_reward")

@@ -19,13 +19,14 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from . import cartpole, layout
-from .population import NAMES, Population
-from .provenance import read_json
-from .qd import QDConfig, load_history
-from .robustness import Grid, load_profiles, population_profiles
-from .rollout import Physics, rollout
-from .signature import signature
+from sigqd_utils.core.population import NAMES, Population
+from sigqd_utils.core.rollout import Physics, rollout
+from sigqd_utils.core.signature import signature
+from sigqd_utils.envs import cartpole
+from sigqd_utils.evaluation.robustness import Grid, load_profiles, population_profiles
+from sigqd_utils.methods.qd import QDConfig, load_history
+from sigqd_utils.plumbing import layout
+from sigqd_utils.plumbing.provenance import read_json
 
 # where the heat map's axes sit in its figure (left, bottom, width, height), fixed so that a
 # browser test can click a cell: see ``cell_position``
@@ -194,7 +195,7 @@ class Results:
     def add_agent(self, source, activation: str = "tanh", hidden=(16, 16)) -> str:
         """Load an SB3 zip or a flat parameter file (``challenge.load_agent``), profile it on
         this profile's grid and settings, and add it as a population of one -> its key."""
-        from .challenge import load_agent
+        from sigqd_utils.presentation.challenge import load_agent
         pop = load_agent(source, activation, hidden)
         fit = population_profiles(pop, self.grid, rollouts=int(self.settings.get("rollouts", 10)),
                                   seed=int(self.settings.get("seed", 0)),

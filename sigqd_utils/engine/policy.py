@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from .checks import check_choice
+from sigqd_utils.plumbing.checks import check_choice
 
 ACTIVATIONS = ("tanh", "relu")
 

@@ -10,7 +10,8 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 
-from . import plots, table
+from sigqd_utils.evaluation import table
+from sigqd_utils.presentation import plots
 
 POPULATION_COLORS = {"ME-Last": "C0", "CVT-Sig": "C1", "RL-All": "C2"}
 

@@ -15,8 +15,8 @@ import itertools
 import iisignature
 import numpy as np
 
-from .cartpole import TAU
-from .checks import check_choice, check_int
+from sigqd_utils.envs.cartpole import TAU
+from sigqd_utils.plumbing.checks import check_choice, check_int
 
 CHANNELS = ("t", "x", "ẋ", "θ", "θ̇")
 # the time channel of the path (issue 11's switch): t = k / T (the paper's), t = k * tau in

@@ -35,14 +35,22 @@ import numba
 import numpy as np
 import pandas as pd
 
-from . import layout, qd
-from .checks import check_int
-from .parallel import scheduler_address
-from .population import NAMES, Population
-from .progress import bar as progress_bar
-from .provenance import plain, read_run, record_run, versions, write_json, write_npz_compressed
-from .robustness import Grid, load_profiles, population_profiles
-from .table import table1
+from sigqd_utils.core.population import NAMES, Population
+from sigqd_utils.evaluation.robustness import Grid, load_profiles, population_profiles
+from sigqd_utils.evaluation.table import table1
+from sigqd_utils.methods import qd
+from sigqd_utils.plumbing import layout
+from sigqd_utils.plumbing.checks import check_int
+from sigqd_utils.plumbing.parallel import scheduler_address
+from sigqd_utils.plumbing.progress import bar as progress_bar
+from sigqd_utils.plumbing.provenance import (
+    plain,
+    read_run,
+    record_run,
+    versions,
+    write_json,
+    write_npz_compressed,
+)
 
 KINDS = tuple(qd.KINDS)  # ("me_last", "cvt_sig")
 
@@ -100,7 +108,7 @@ class StudySettings:
     def job_record(self, kind: str, seed: int) -> dict:
         """What a job's result depends on (stored with it; a mismatch reruns the job)."""
         return dict(qd=plain(asdict(self.config(kind, seed))), rollouts=self.rollouts,
-                    grid=plain(asdict(self.grid)), robustness_seed=self.seed,
+                    grid=self.grid.record(), robustness_seed=self.seed,
                     episode=self.episode)
 
 

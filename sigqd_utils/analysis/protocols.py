@@ -39,15 +39,23 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import layout, qd
-from .cartpole import POLE_LENGTH_MODES
-from .checks import check_choice
-from .population import NAMES, Population
-from .progress import bar as progress_bar
-from .provenance import plain, read_json, record_run, write_json, write_npz_compressed, write_text
-from .robustness import Grid, Protocol, load_profiles, population_profiles
-from .rollout import ACTIONS
-from .table import CLAIMS, COLUMNS, PAPER, markdown, table1
+from sigqd_utils.core.population import NAMES, Population
+from sigqd_utils.core.rollout import ACTIONS
+from sigqd_utils.envs.cartpole import POLE_LENGTH_MODES
+from sigqd_utils.evaluation.robustness import Grid, Protocol, load_profiles, population_profiles
+from sigqd_utils.evaluation.table import CLAIMS, COLUMNS, PAPER, markdown, table1
+from sigqd_utils.methods import qd
+from sigqd_utils.plumbing import layout
+from sigqd_utils.plumbing.checks import check_choice
+from sigqd_utils.plumbing.progress import bar as progress_bar
+from sigqd_utils.plumbing.provenance import (
+    plain,
+    read_json,
+    record_run,
+    write_json,
+    write_npz_compressed,
+    write_text,
+)
 
 FOLDER = layout.PROTOCOLS
 ARCHIVES = qd.ARCHIVES
@@ -355,7 +363,7 @@ def seed_study(sweep: Sweep, variant: Variant, seeds, study_dir,
     ME-Last and CVT-Sig profiled under the variant's protocol (cached jobs under
     ``protocols/seeds/seed_<k>/``), RL-All stratified-bootstrapped -> (the seed table,
     ``stats.claims``: the ratios' CIs and verdicts)."""
-    from . import stats, study
+    from sigqd_utils.analysis import stats, study
     if variant.training or variant.population != "result":
         raise ValueError(f"the seed study has result archives of today's training only: "
                          f"variant {variant.name} needs new QD runs for every seed")

@@ -3,7 +3,7 @@
 ``executor()`` yields a ``concurrent.futures.Executor``: a process pool with
 one worker per core by default, or ``distributed.Client(address).get_executor()``
 when a scheduler address is given (argument, or the environment variable
-SIGQD_DASK_SCHEDULER, which ``python -m sigqd_utils.pipeline --scheduler``
+SIGQD_DASK_SCHEDULER, which ``sigqd reproduce --scheduler``
 sets). Jobs must be importable functions of picklable arguments, and must not
 depend on where they run: the same job gives the same result on either.
 """
@@ -15,7 +15,7 @@ import os
 from concurrent.futures import Executor, ProcessPoolExecutor
 from contextlib import contextmanager
 
-from .checks import check_int
+from sigqd_utils.plumbing.checks import check_int
 
 SCHEDULER_ENV = "SIGQD_DASK_SCHEDULER"
 

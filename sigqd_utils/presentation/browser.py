@@ -19,7 +19,7 @@ from pathlib import Path
 from urllib.error import URLError
 from urllib.request import urlopen
 
-from .provenance import ROOT
+from sigqd_utils.plumbing.provenance import ROOT
 
 CHROMIUM = "/usr/bin/chromium"
 BIN = Path(sys.executable).parent  # the venv's jupyter and voila
@@ -253,7 +253,7 @@ def exercise_explorer(page, grid, shots: Path | None = None) -> dict:
     {action: {"what", "seconds": until the page shows the answer, "before", "after": the
     watched texts}} for the actions ``click_cell`` (a heat-map cell), ``choose_agent``
     (another agent in the list) and ``click_pca`` (a point of CVT-Sig's PCA)."""
-    from .explore import cell_position
+    from sigqd_utils.presentation.explore import cell_position
     page.wait_for_selector(".sigqd-agent", state="attached")
     page.wait_for_function("() => document.querySelector('.sigqd-agent').innerText.length")
     out = {}

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .policy import MLP, check_activation
-from .provenance import write_json, write_npz
+from sigqd_utils.engine.policy import MLP, check_activation
+from sigqd_utils.plumbing.provenance import write_json, write_npz
 
 NAMES = {"me_last": "ME-Last", "cvt_sig": "CVT-Sig", "rl_all": "RL-All"}  # key: label
 

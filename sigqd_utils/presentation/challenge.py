@@ -1,7 +1,7 @@
 """Your own agent through the robustness challenge: its profile, heat map, score and rank.
 
-    python -m sigqd_utils.robustness MODEL [--grid 20x20] [--rollouts 10] [--seed 0]
-                                     [--episode terminate] [--against paper] [--out DIR]
+    sigqd robustness MODEL [--grid 20x20] [--rollouts 10] [--seed 0]
+                           [--episode terminate] [--against paper] [--out DIR]
 
 MODEL is an SB3 / sb3-contrib model zip (PPO, A2C, TRPO or ARS with an MLP
 policy of any widths, tanh or ReLU) or a flat parameter vector in the
@@ -12,8 +12,7 @@ of Figure 2) and ``<name>_score.json``, and prints how the agent's robustness
 score ranks among the agents of the committed populations of ``--against``
 (when that profile's grid, rollouts and protocol are the same).
 
-Here rather than in ``robustness`` so that the robustness step does not depend
-on drawing code (``pipeline.Step.draws``).
+A presentation module (it draws), so the robustness step does not depend on it.
 """
 
 from __future__ import annotations
@@ -24,10 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import layout
-from .population import NAMES, Population
-from .provenance import ROOT, read_json, write_json, write_npz
-from .robustness import Grid, load_profiles, population_profiles
+from sigqd_utils.core.population import NAMES, Population
+from sigqd_utils.evaluation.robustness import Grid, load_profiles, population_profiles
+from sigqd_utils.plumbing import layout
+from sigqd_utils.plumbing.provenance import ROOT, read_json, write_json, write_npz
 
 
 def load_agent(source, activation: str = "tanh", hidden=(16, 16)) -> Population:
@@ -40,7 +39,7 @@ def load_agent(source, activation: str = "tanh", hidden=(16, 16)) -> Population:
             raise ValueError(f"{path} does not exist")
         label = path.stem
         if path.suffix == ".zip":
-            from .baselines import export_mlp, load_model
+            from sigqd_utils.methods.baselines import export_mlp, load_model
             model, method = load_model(path)
             params, activation, hidden = export_mlp(model)
             return Population(params[None], [activation], [f"{method} ({label})"], [np.nan],
@@ -88,7 +87,7 @@ def ranks(score: float, against: Path, grid: Grid, rollouts: int, seed: int,
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m sigqd_utils.robustness",
+    ap = argparse.ArgumentParser(prog="sigqd robustness",
                                  description=__doc__.splitlines()[0])
     ap.add_argument("model", help="an SB3 model .zip, or a flat parameter .npy / .npz")
     ap.add_argument("--grid", default="20x20", help="gravity x pole-length cells (20x20)")
@@ -109,7 +108,7 @@ def main(argv=None) -> int:
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    from . import plots
+    from sigqd_utils.presentation import plots
     name, out = Path(args.model).stem, Path(args.out)
     score = float(fit.sum())
     write_npz(out / f"{name}_profile.npz", profile=fit, **grid.arrays())

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .provenance import ROOT, RUNS
+from sigqd_utils.plumbing.provenance import ROOT, RUNS
 
 SCRATCH = "scratch"  # data/scratch/<notebook>/: where notebooks run by hand write (git-ignored)
 FIGURES = "figures"

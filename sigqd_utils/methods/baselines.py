@@ -22,12 +22,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import cartpole, layout
-from .checks import check_choice, check_int
-from .policy import MLP
-from .population import Population
-from .progress import bar as progress_bar
-from .provenance import (
+from sigqd_utils.core.population import Population
+from sigqd_utils.core.rollout import rollout
+from sigqd_utils.engine.policy import MLP
+from sigqd_utils.envs import cartpole
+from sigqd_utils.plumbing import layout
+from sigqd_utils.plumbing.checks import check_choice, check_int
+from sigqd_utils.plumbing.progress import bar as progress_bar
+from sigqd_utils.plumbing.provenance import (
     ROOT,
     atomic_write,
     file_hash,
@@ -37,7 +39,6 @@ from .provenance import (
     versions,
     write_bytes,
 )
-from .rollout import rollout
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -287,7 +288,7 @@ def train_and_save(agents_per_method: int, config: TrainConfig, out_dir, seed: i
     """Step 04: train RL-All on local processes or Dask (``parallel.executor``) and
     ``save`` it with its wall time; ``reuse``: load the saved RL-All instead when it was
     made with these settings (the pipeline sets it when only figure code changed)."""
-    from . import parallel
+    from sigqd_utils.plumbing import parallel
     if reuse:
         pop = Population.saved(Path(out_dir) / name, seed=seed, parameters=parameters(
             agents_per_method, config, require_solved=require_solved))

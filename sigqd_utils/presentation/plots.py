@@ -10,8 +10,8 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from .provenance import atomic_write
-from .signature import CHANNELS, level_slices
+from sigqd_utils.core.signature import CHANNELS, level_slices
+from sigqd_utils.plumbing.provenance import atomic_write
 
 
 def save(fig, path) -> list[Path]:

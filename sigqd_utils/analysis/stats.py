@@ -25,8 +25,8 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
-from . import table
-from .robustness import summarize
+from sigqd_utils.evaluation import table
+from sigqd_utils.evaluation.robustness import summarize
 
 CONFIDENCE = 0.95
 RESAMPLES = 10_000  # bootstrap resamples over seeds

@@ -1,0 +1,182 @@
+"""Batched rollouts: P agents x E physics cells x R episodes in one numba call.
+
+Every episode is the environment's own (``envs``; CartPole-v1 by default) driven by
+an agent of ``engine.policy.MLP``, stepped by the environment's exact kernel
+(``engine.episode``). Episodes run in parallel on all cores; an episode that
+terminates early costs nothing more.
+
+``episode="terminate"`` stops at termination or after the horizon (500 steps for
+CartPole-v1). ``episode="fixed_horizon"`` always steps that often, with the
+rewards gymnasium gives when ``terminated`` is ignored (CartPole: 1 for each step
+whose state is in bounds and for the first out-of-bounds step, 0 for later ones).
+
+Episode (e, r) starts from ``env.initial_states(seeds[e, r])`` with
+``seeds = envs.base.episode_seeds(seed, (E, R))``, the state gymnasium's
+``reset(seed=seeds[e, r])`` gives; all agents share them, so an agent's
+returns do not depend on which population it is evaluated with.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sigqd_utils.engine.policy import MLP
+from sigqd_utils.envs import Environment, environment
+from sigqd_utils.envs.base import episode_seeds
+from sigqd_utils.plumbing.checks import check_choice, check_int
+
+EPISODES = ("terminate", "fixed_horizon")
+ACTIONS = ("deterministic", "sampled")
+
+
+class Physics:
+    """E cells of an environment: the value of each of its challenge axes per cell
+    (CartPole: gravity (E,) in m/s^2 and full pole length (E,) in m) and its options
+    (CartPole: ``pole_length_mode``, ``cartpole.POLE_LENGTH_MODES``). Axis values and
+    options are given by name, or in order (axes first); read them as attributes."""
+
+    def __init__(self, *args, env: str | Environment | None = None, **kwargs):
+        self.env = environment(env)
+        names = (*self.env.axis_names, *self.env.options)
+        if len(args) > len(names):
+            raise ValueError(f"Physics of {self.env.id} takes at most {len(names)} values "
+                             f"({', '.join(names)}), got {len(args)}")
+        for name, value in zip(names, args):
+            if name in kwargs:
+                raise ValueError(f"Physics got {name} twice")
+            kwargs[name] = value
+        self.options = self.env.check_options(
+            **{k: v for k, v in kwargs.items() if k not in self.env.axis_names})
+        self.values = self.env.check_values(
+            {k: v for k, v in kwargs.items() if k in self.env.axis_names})
+
+    def __getattr__(self, name):
+        for where in ("values", "options"):
+            found = self.__dict__.get(where, {})
+            if name in found:
+                return found[name]
+        raise AttributeError(f"Physics has no attribute {name!r}")
+
+    def attributes(self) -> dict:
+        """gymnasium's attributes per cell, each (E,): what a user sets on ``env.unwrapped``."""
+        return self.env.cell_attributes(self.values, self.options)
+
+    def cells(self) -> np.ndarray:
+        """The kernel's cells (E, len(env.attributes)) float64 (computed once)."""
+        if "_cells" not in self.__dict__:
+            self.__dict__["_cells"] = self.env.cells(self.values, **self.options)
+        return self.__dict__["_cells"]
+
+    @classmethod
+    def default(cls, env: str | Environment | None = None) -> "Physics":
+        """The environment as gymnasium makes it (CartPole-v1: g = 9.8, pole 1.0 m), one cell
+        (made once per environment: training calls it every generation)."""
+        env = environment(env)
+        if env.id not in _DEFAULTS:
+            _DEFAULTS[env.id] = cls(env=env, **{a.name: [a.default] for a in env.axes})
+        return _DEFAULTS[env.id]
+
+    def __len__(self) -> int:
+        return next(iter(self.values.values())).size
+
+    def __repr__(self) -> str:
+        return (f"Physics({self.env.id}, {len(self)} cells, "
+                f"{', '.join(f'{k}={v}' for k, v in self.options.items())})")
+
+
+_DEFAULTS: dict[str, Physics] = {}
+
+
+@dataclass(frozen=True)
+class Rollouts:
+    """Results of ``rollout``: returns, lengths (P, E, R); paths (P, E, R, T + 1, S)."""
+
+    returns: np.ndarray
+    lengths: np.ndarray
+    paths: np.ndarray | None
+    seeds: np.ndarray | None  # (E, R) gymnasium reset seeds, None if states were given
+    initial_states: np.ndarray  # (1 or P, E, R, S)
+
+
+def check_episode(episode: str) -> str:
+    return check_choice("episode", episode, EPISODES)
+
+
+def action_streams(seed: int, shape: tuple[int, ...]) -> np.ndarray:
+    """One uint64 stream seed per episode for sampled actions: a SeedSequence child of
+    the run's ``seed`` (spawn key 1), independent of the episodes' reset seeds."""
+    seed = check_int("seed", seed, minimum=0)
+    n = int(np.prod(shape, dtype=np.int64))
+    return np.random.SeedSequence(seed, spawn_key=(1,)).generate_state(
+        n, dtype=np.uint64).reshape(shape)
+
+
+def check_actions(actions: str) -> str:
+    return check_choice("actions", actions, ACTIONS)
+
+
+def rollout(mlp: MLP, params, physics: Physics | None = None, rollouts: int = 10, seed: int = 0,
+            keep_paths: bool = False, episode: str = "terminate",
+            initial_states=None, max_steps: int | None = None,
+            actions: str = "deterministic") -> Rollouts:
+    """Roll out every agent on every physics cell ``rollouts`` times.
+
+    params (P, n_params); physics with E cells of an environment (default: CartPole-v1
+    as gymnasium makes it); initial_states, if given, (P, E, R, S) or (E, R, S) float64
+    replaces the seeded ones; ``max_steps`` is the TimeLimit (default the environment's
+    horizon, CartPole-v1's 500).
+    ``actions="sampled"`` draws each action from the softmax of the MLP's outputs
+    (SB3's ``predict(deterministic=False)`` for PPO, A2C, TRPO), from a stream seeded
+    per episode by ``action_streams(seed, (E, R))`` and shared by all agents.
+    Returns ``Rollouts`` with returns and lengths (P, E, R) and, with
+    ``keep_paths``, the float64 states s_0..s_T padded with s_T to (P, E, R,
+    max_steps + 1, S).
+    """
+    if not isinstance(mlp, MLP):
+        raise ValueError(f"mlp must be a sigqd_utils.MLP, got {type(mlp).__name__}")
+    params = mlp.check_params(params)
+    physics = Physics.default() if physics is None else physics
+    if not isinstance(physics, Physics):
+        raise ValueError(f"physics must be a Physics, got {type(physics).__name__}")
+    env = physics.env
+    if mlp.sizes[0] != env.obs_dim or mlp.sizes[-1] != env.n_actions:
+        raise ValueError(f"{env.id} needs an MLP {env.obs_dim} -> ... -> {env.n_actions}, "
+                         f"got MLP{mlp.sizes}")
+    check_episode(episode)
+    check_actions(actions)
+    check_int("rollouts", rollouts)
+    steps = check_int("max_steps", env.horizon if max_steps is None else max_steps)
+    n_agents, n_cells = params.shape[0], len(physics)
+    seeds = None
+    if initial_states is None:
+        seeds = episode_seeds(seed, (n_cells, rollouts))
+        init = env.initial_states(seeds)[None]
+    else:
+        init = np.asarray(initial_states, dtype=np.float64)
+        if init.ndim == 3:
+            init = init[None]
+        s = env.state_dim
+        if init.ndim != 4 or init.shape[0] not in (1, n_agents) or init.shape[1:] != (
+                n_cells, rollouts, s):
+            raise ValueError(
+                f"initial_states must have shape (P={n_agents}, E={n_cells}, R={rollouts}, {s}) "
+                f"or (E, R, {s}), got {np.shape(initial_states)}")
+        if not np.isfinite(init).all():
+            raise ValueError("initial_states contain NaN or infinite values")
+    init = np.ascontiguousarray(init)
+    shape = (n_agents, n_cells, rollouts)
+    returns = np.empty(shape)
+    lengths = np.empty(shape, dtype=np.int64)
+    n_state = env.state_dim
+    paths = np.empty(shape + (steps + 1, n_state)) if keep_paths else np.empty(
+        (1, 1, 1, 1, n_state))
+    sampled = actions == "sampled"
+    streams = action_streams(seed, (n_cells, rollouts)) if sampled else np.zeros(
+        (1, 1), dtype=np.uint64)
+    env.kernel(params, np.array(mlp.sizes, dtype=np.int64), mlp.activation == "relu",
+               physics.cells(), init, episode == "fixed_horizon", steps, keep_paths, sampled,
+               streams, returns, lengths, paths)
+    return Rollouts(returns=returns, lengths=lengths, paths=paths if keep_paths else None,
+                    seeds=seeds, initial_states=init)

@@ -1,0 +1,125 @@
+"""One episode of one agent, the loop every environment's kernel runs (hand-written:
+no library steps an MLP agent through a gymnasium environment inside numba, per
+episode and in parallel, bit for bit as gymnasium).
+
+An environment's kernel (``envs/<env>.py``) is a ``numba.prange`` over the
+P x E x R episodes calling ``run_episode`` with its own ``step``, ``observe`` and
+``reward`` (see ``envs.base``); numba inlines them, so the loop is compiled once per
+environment, cached, and does what a hand-written loop would. Episode ``k`` is agent
+``k // (E * R)``, cell ``(k // R) % E``, rollout ``k % R``.
+
+``fixed_horizon`` steps ``max_steps`` times whatever happens, adding the rewards
+gymnasium gives when ``terminated`` is ignored; otherwise the episode ends at
+termination or after ``max_steps`` steps (the TimeLimit). ``sample`` draws each
+action from the softmax of the outputs with the episode's uniform stream
+(``streams[e, r]``), as SB3's ``predict(deterministic=False)`` does for PPO, A2C and
+TRPO; otherwise the action is the argmax (the first maximum; a NaN counts as one).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from sigqd_utils.engine.policy import forward_16x16, forward_into
+
+JIT = dict(fastmath=False, cache=True, error_model="numpy")
+
+
+@numba.njit(inline="always", cache=True)
+def uniform(stream, t):
+    """A uniform float in [0, 1) for step t of an episode's stream: splitmix64's output
+    function on stream + (t + 1) * golden gamma, the top 53 bits."""
+    z = stream + np.uint64(t + 1) * np.uint64(0x9E3779B97F4A7C15)
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    z = z ^ (z >> np.uint64(31))
+    return np.float64(z >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+
+
+@numba.njit(inline="always", cache=True, error_model="numpy")
+def sample(logits, n_out, best, u):
+    """An action drawn from softmax(logits) with the uniform u (the categorical
+    distribution of SB3's discrete policies); ``best`` (the argmax) for NaN logits."""
+    top = logits[best]
+    total = 0.0
+    for j in range(n_out):
+        total += math.exp(logits[j] - top)
+    if not total > 0.0 or np.isnan(total):
+        return best
+    target = u * total
+    acc = 0.0
+    for j in range(n_out):
+        acc += math.exp(logits[j] - top)
+        if target < acc:
+            return j
+    return n_out - 1
+
+
+@numba.njit(inline="always", **JIT)
+def argmax(y, n_out):
+    """np.argmax of y[:n_out]: the first maximum, a NaN counts as the maximum."""
+    action = 0
+    for j in range(1, n_out):
+        if y[j] > y[action] or (np.isnan(y[j]) and not np.isnan(y[action])):
+            action = j
+    return action
+
+
+@numba.njit(inline="always", **JIT)
+def run_episode(step, observe, reward, n_state, n_obs, k, params, sizes, relu, cells, init,
+                fixed_horizon, max_steps, keep_paths, sampled, streams, returns, lengths, paths):
+    """Episode ``k`` of the batch: writes returns[p, e, r], lengths[p, e, r] and, with
+    ``keep_paths``, paths[p, e, r] (the states s_0..s_T, padded with s_T). ``n_state``
+    and ``n_obs``, the sizes of the state and the observation, are constants of the
+    environment, so that the compiler knows them (a fifth faster with paths)."""
+    n_agents, n_cells, n_rollouts = returns.shape
+    per_agent = n_cells * n_rollouts
+    p = k // per_agent
+    e = (k % per_agent) // n_rollouts
+    r = k % n_rollouts
+    ip = 0 if init.shape[0] == 1 else p  # starts shared by all agents, or one per agent
+    width = sizes.max()
+    n_out = sizes[-1]
+    is_16x16 = sizes.shape[0] == 4 and sizes[0] == 4 and sizes[1] == 16 and sizes[2] == 16 \
+        and sizes[3] == 2
+    state = np.empty(n_state)
+    obs = np.empty(n_obs)
+    buf_a = np.empty(width)
+    buf_b = np.empty(width)
+    for i in range(n_state):
+        state[i] = init[ip, e, r, i]
+    cell = cells[e]
+    agent = params[p]
+    if keep_paths:
+        for i in range(n_state):
+            paths[p, e, r, 0, i] = state[i]
+    total = 0.0
+    done = False
+    t = 0
+    while t < max_steps:
+        observe(state, obs)
+        if is_16x16:
+            y = forward_16x16(agent, relu, obs, buf_a, buf_b)
+        else:
+            y = forward_into(agent, sizes, relu, obs, buf_a, buf_b)
+        action = argmax(y, n_out)
+        if sampled:  # streams is a (1, 1) placeholder otherwise: not read
+            action = sample(y, n_out, action, uniform(streams[e, r], t))
+        terminated = step(state, action, cell)
+        t += 1
+        if keep_paths:
+            for i in range(n_state):
+                paths[p, e, r, t, i] = state[i]
+        total += reward(terminated, done)
+        done = done or terminated
+        if terminated and not fixed_horizon:
+            break
+    returns[p, e, r] = total
+    lengths[p, e, r] = t
+    if keep_paths:
+        for s in range(t + 1, max_steps + 1):
+            for i in range(n_state):
+                paths[p, e, r, s, i] = state[i]

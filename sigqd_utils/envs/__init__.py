@@ -1,0 +1,22 @@
+"""The environments, by gymnasium id: each an ``envs.base.Environment`` built by its own
+module (``envs/cartpole.py``). Adding one is one module plus its oracle tests, and a
+line here."""
+
+from __future__ import annotations
+
+from sigqd_utils.envs.base import Environment
+from sigqd_utils.envs.cartpole import CARTPOLE
+
+ENVIRONMENTS = {env.id: env for env in (CARTPOLE,)}
+DEFAULT = CARTPOLE.id
+
+
+def environment(env: str | Environment | None = None) -> Environment:
+    """The Environment named ``env`` (a gymnasium id; None: CartPole-v1), or one error
+    listing those there are."""
+    if isinstance(env, Environment):
+        return env
+    env = DEFAULT if env is None else env
+    if env not in ENVIRONMENTS:
+        raise ValueError(f"unknown environment {env!r}; one of {', '.join(ENVIRONMENTS)}")
+    return ENVIRONMENTS[env]

@@ -1,0 +1,254 @@
+"""Robustness profiles and scores (paper, section 4; DESIGN.md, Table 1).
+
+An agent's robustness profile is its mean return on every cell of a grid of
+modified environments, gravity x pole length (full length). A population's
+joint profile is the cell-wise best over its agents; the robustness score is
+its sum over cells and the average reward its mean.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from sigqd_utils.core.population import Population
+from sigqd_utils.core.rollout import ACTIONS, Physics, check_actions, check_episode, rollout
+from sigqd_utils.engine.policy import MLP
+from sigqd_utils.envs import ENVIRONMENTS, Environment, environment
+from sigqd_utils.envs.cartpole import MAX_STEPS
+from sigqd_utils.plumbing.checks import check_choice, check_int
+from sigqd_utils.plumbing.progress import bar as progress_bar
+from sigqd_utils.plumbing.provenance import read_json, record_run, write_json, write_npz
+
+
+class Grid:
+    """Cell centres of a regular grid over an environment's two challenge axes (CartPole:
+    gravity in m/s^2 x full pole length in m; default ranges the paper's, [0, 100] x
+    [0, 10]). Ranges are given by axis name, ``shape`` is (cells along axis 0, along
+    axis 1). ``grid.gravity`` is a range, ``grid.gravity_centres`` its cell centres."""
+
+    def __init__(self, shape=(20, 20), env: str | Environment | None = None, **ranges):
+        self.env = environment(env)
+        unknown = sorted(set(ranges) - set(self.env.axis_names))
+        if unknown:
+            raise ValueError(f"{self.env.id}'s grid has the axes "
+                             f"{' and '.join(self.env.axis_names)}, not {unknown[0]!r}")
+        try:
+            shape = tuple(int(n) for n in shape)
+        except (TypeError, ValueError):
+            shape = ()
+        if len(shape) != 2 or min(shape) < 1:
+            raise ValueError(f"grid shape must be two integers >= 1, got {shape or ranges}")
+        self.shape = shape
+        self.ranges = {}
+        for axis in self.env.axes:
+            given = ranges.get(axis.name, axis.range)
+            try:
+                lo, hi = (float(v) for v in given)
+            except (TypeError, ValueError):
+                raise ValueError(f"grid {axis.name} range must be two numbers [low, high], "
+                                 f"got {given!r}") from None
+            if not lo < hi:
+                raise ValueError(f"grid {axis.name} range must have low < high, got {(lo, hi)}")
+            self.ranges[axis.name] = (lo, hi)
+
+    def __getattr__(self, name):
+        ranges = self.__dict__.get("ranges", {})
+        if name in ranges:
+            return ranges[name]
+        if name.endswith("_centres") and name[:-len("_centres")] in ranges:
+            return self.centres(name[:-len("_centres")])
+        raise AttributeError(f"Grid has no attribute {name!r}")
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, Grid) and self.record() == other.record() and \
+            self.env.id == other.env.id
+
+    def __hash__(self) -> int:
+        return hash((self.env.id, self.shape, tuple(self.ranges.items())))
+
+    def __repr__(self) -> str:
+        axes = ", ".join(f"{k}={v}" for k, v in self.ranges.items())
+        return f"Grid({axes}, shape={self.shape}, env={self.env.id!r})"
+
+    def centres(self, axis: str | int) -> np.ndarray:
+        """The cell centres along ``axis`` (a name or 0 / 1)."""
+        name = self.env.axis_names[axis] if isinstance(axis, int) else axis
+        lo, hi = self.ranges[name]
+        n = self.shape[self.env.axis_names.index(name)]
+        return lo + (np.arange(n) + 0.5) * (hi - lo) / n
+
+    def record(self) -> dict:
+        """The grid as JSON keeps it."""
+        return dict({k: list(v) for k, v in self.ranges.items()}, shape=list(self.shape))
+
+    def arrays(self) -> dict:
+        """The grid as arrays saved beside profiles (``load_profiles`` reads them back)."""
+        return dict({f"grid_{k}": np.array(v) for k, v in self.ranges.items()},
+                    grid_shape=np.array(self.shape))
+
+    @classmethod
+    def from_arrays(cls, arrays) -> "Grid":
+        """Inverse of ``arrays``: the environment is the one whose axes the arrays name."""
+        names = {k[len("grid_"):] for k in arrays if k.startswith("grid_") and k != "grid_shape"}
+        env = next((e for e in ENVIRONMENTS.values() if set(e.axis_names) == names), None)
+        if env is None:
+            raise ValueError(f"no environment has the grid axes {sorted(names)}")
+        return cls(tuple(arrays["grid_shape"]), env,
+                   **{k: tuple(arrays[f"grid_{k}"]) for k in names})
+
+    def physics(self, **options) -> Physics:
+        """All cells, axis-0-major: cell (i, j) is entry i * shape[1] + j; ``options`` are
+        the environment's (CartPole: ``pole_length_mode``)."""
+        a, b = np.meshgrid(self.centres(0), self.centres(1), indexing="ij")
+        first, second = self.env.axis_names
+        return Physics(env=self.env, **{first: a.ravel(), second: b.ravel()}, **options)
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """How the robustness rollouts are run (issue 11's switches; the defaults are today's):
+    ``pole_length_mode`` (``cartpole.POLE_LENGTH_MODES``), ``rl_actions`` ("deterministic"
+    or "sampled": RL-All's PPO, A2C and TRPO agents draw their actions, ARS never),
+    ``max_steps`` (the episodes' TimeLimit)."""
+
+    pole_length_mode: str = "half"
+    rl_actions: str = "deterministic"
+    max_steps: int = MAX_STEPS
+
+    def __post_init__(self):
+        Physics([1.0], [1.0], pole_length_mode=self.pole_length_mode)
+        check_choice("rl_actions", self.rl_actions, ACTIONS)
+        object.__setattr__(self, "max_steps", check_int("max_steps", self.max_steps))
+
+    def record(self) -> dict:
+        return asdict(self)
+
+    def actions(self, label: str) -> str:
+        """The actions of an agent labelled ``label`` (its method, for RL-All)."""
+        from sigqd_utils.methods.baselines import SAMPLING
+        return self.rl_actions if label in SAMPLING else "deterministic"
+
+
+def profiles(mlp: MLP, params, grid: Grid, rollouts: int = 10, seed: int = 0,
+             episode: str = "terminate", batch: int | None = None,
+             progress: bool = False, desc: str = "profiles",
+             protocol: Protocol = Protocol(), actions: str = "deterministic") -> np.ndarray:
+    """Mean return of every agent on every cell: params (P, n_params) -> (P, *grid.shape).
+
+    Every agent meets the same seeded starts, so ``batch`` (agents per engine
+    call, default all) only sets how often the progress bar moves. ``protocol`` sets
+    the physics' pole attributes and the horizon; ``actions`` these agents' actions.
+    """
+    check_episode(episode)
+    check_actions(actions)
+    if not isinstance(grid, Grid):
+        raise ValueError(f"grid must be a sigqd_utils.Grid, got {type(grid).__name__}")
+    params = np.asarray(params)
+    if params.ndim == 2 and params.shape[0] == 0:
+        raise ValueError("the population is empty: profiles need at least one agent")
+    params = mlp.check_params(params)
+    physics, n = grid.physics(pole_length_mode=protocol.pole_length_mode), params.shape[0]
+    step = n if batch is None else max(1, int(batch))
+    fit = np.empty((n, len(physics)))
+    with progress_bar(total=n, desc=desc, unit="agent", disable=not progress) as bar:
+        for lo in range(0, n, step):
+            out = rollout(mlp, params[lo:lo + step], physics, rollouts=rollouts, seed=seed,
+                          episode=episode, max_steps=protocol.max_steps, actions=actions)
+            fit[lo:lo + step] = out.returns.mean(axis=2)
+            bar.update(out.returns.shape[0])
+    return fit.reshape(n, *grid.shape)
+
+
+def population_profiles(pop: Population, grid: Grid, rollouts: int = 10, seed: int = 0,
+                        episode: str = "terminate", progress: bool = False,
+                        protocol: Protocol = Protocol()) -> np.ndarray:
+    """``profiles`` of a Population that may mix activations and ways of acting: one engine
+    call per activation and actions group (RL-All's ARS agents use ReLU and act greedily)
+    -> (P, *grid.shape)."""
+    if len(pop) == 0:
+        raise ValueError("the population is empty: profiles need at least one agent")
+    fit = np.empty((len(pop), *grid.shape))
+    actions = np.array([protocol.actions(label) for label in pop.labels])
+    for mlp, group in pop.groups():
+        for act in sorted(set(actions[group].tolist())):
+            idx = group[actions[group] == act]
+            fit[idx] = profiles(mlp, pop.params[idx], grid, rollouts, seed, episode,
+                                batch=16 if progress else None, progress=progress,
+                                desc=f"{pop.meta.get('kind', 'profiles')} ({mlp.activation})",
+                                protocol=protocol, actions=act)
+    return fit
+
+
+def evaluate(populations: dict, grid: Grid, out_path, rollouts: int = 10, seed: int = 0,
+             episode: str = "terminate", progress: bool = True,
+             reuse: bool = False, protocol: Protocol = Protocol()) -> dict:
+    """Profiles of every population ({key: Population}) -> {key: (P, n_g, n_l)}, saved at
+    ``out_path`` (.npz/.json, the protocol in its metadata) with the seconds per population
+    in its run record. ``reuse``: load the saved profiles if made with these settings."""
+    out_path = Path(out_path)
+    meta = dict(seed=seed, episode=episode, rollouts=rollouts, protocol=protocol.record())
+    saved = read_json(out_path.with_suffix(".json")) if reuse else None
+    if saved == dict(meta, populations=sorted(populations), grid=grid.record()):
+        return load_profiles(out_path)[0]
+    fits, seconds = {}, {}
+    for key, pop in populations.items():
+        t0 = time.perf_counter()
+        fits[key] = population_profiles(pop, grid, rollouts=rollouts, seed=seed,
+                                        episode=episode, progress=progress, protocol=protocol)
+        seconds[key] = time.perf_counter() - t0
+    save_profiles(out_path, fits, grid, meta)
+    record_run(out_path.parent, out_path.name, seconds=seconds)
+    return fits
+
+
+def contributing(fit: np.ndarray) -> np.ndarray:
+    """Indices of a smallest-by-greedy set of agents whose cell-wise max is the joint profile.
+
+    Repeatedly takes the agent attaining the joint maximum in most uncovered
+    cells (the lowest index on ties) until every cell is covered.
+    """
+    flat = fit.reshape(fit.shape[0], -1)
+    best = flat == flat.max(axis=0)
+    uncovered = np.ones(flat.shape[1], dtype=bool)
+    chosen = []
+    while uncovered.any():
+        gains = (best & uncovered).sum(axis=1)
+        agent = int(np.argmax(gains))
+        chosen.append(agent)
+        uncovered &= ~best[agent]
+    return np.array(chosen, dtype=np.int64)
+
+
+def summarize(fit) -> dict:
+    """fit (P, n_g, n_l) -> joint profile, robustness score, average reward, contributors."""
+    fit = np.asarray(fit, dtype=np.float64)
+    if fit.ndim != 3 or fit.shape[0] == 0 or fit.shape[1] * fit.shape[2] == 0:
+        raise ValueError(f"fit must have shape (P >= 1, n_g >= 1, n_l >= 1), got {fit.shape}")
+    joint = fit.max(axis=0)
+    return {"joint": joint, "robustness_score": float(joint.sum()),
+            "average_reward": float(joint.mean()), "contributing": contributing(fit)}
+
+
+def save_profiles(path, fits: dict, grid: Grid, meta: dict) -> None:
+    """``path``.npz ({name: (P, n_g, n_l)} plus the grid) and ``path``.json (meta), atomically."""
+    path = Path(path)
+    write_npz(path.with_suffix(".npz"), **fits, **grid.arrays())
+    write_json(path.with_suffix(".json"), dict(meta, populations=sorted(fits),
+                                               grid=grid.record()))
+
+
+def load_profiles(path) -> tuple[dict, Grid]:
+    """Inverse of ``save_profiles``: ({name: (P, n_g, n_l)}, Grid)."""
+    path = Path(path).with_suffix(".npz")
+    if not path.exists():
+        raise ValueError(f"robustness profiles {path} are missing: run 05_robustness first")
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    grid = Grid.from_arrays(arrays)
+    fits = {k: v for k, v in arrays.items() if not k.startswith("grid_")}
+    return fits, grid
+

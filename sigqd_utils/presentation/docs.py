@@ -1,0 +1,111 @@
+"""Keep the numbers and tables of README.md and BENCHMARKS.md equal to the files they come from.
+
+    sigqd docs [--check]
+
+A block in a Markdown file is written as
+
+    <!-- from: data/paper/seeds/summary.md -->
+    ... the file's text, its first heading dropped, the others two levels deeper ...
+    <!-- end -->
+
+and one number inside a sentence as
+
+    <!-- from: data/paper/table1.csv#RL-All.robustness_score -->183,962<!-- end -->
+
+(a CSV's row, named by its first column or as ``@<index>``, and column; or a JSON
+file's dotted key). ``sigqd docs`` rewrites every block and number from its file;
+``--check`` only says which are stale (exit 1), as the tests do.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import re
+import sys
+from pathlib import Path
+
+from sigqd_utils.plumbing.provenance import ROOT, write_text
+
+BLOCK = re.compile(r"(<!-- from: (?P<src>[^ #]+)(?:#(?P<key>[^ ]+))? -->\n?)(?P<body>.*?)"
+                   r"(<!-- end -->)", re.S)
+FILES = ("README.md", "BENCHMARKS.md")
+
+
+def value_text(src: Path, key: str) -> str:
+    """One number of a CSV (``row.column``, the row named by its first column) or a JSON
+    file (dotted keys), formatted for reading (``table.number``)."""
+    if not src.exists():
+        raise ValueError(f"{src} is missing: run the step that writes it (make reproduce)")
+    try:
+        if src.suffix == ".csv":
+            row, column = key.split(".", 1)
+            with open(src, newline="") as f:
+                records = list(csv.DictReader(f))
+            rows = {r[next(iter(r))]: r for r in records}
+            value = (records[int(row[1:])] if row.startswith("@") else rows[row])[column]
+        else:
+            value = json.loads(src.read_text())
+            for part in key.split("."):
+                value = value[int(part)] if isinstance(value, list) else value[part]
+    except (KeyError, IndexError, ValueError) as err:
+        raise ValueError(f"{src}#{key}: no such value ({err})") from None
+    from sigqd_utils.evaluation.table import number
+    try:
+        return number(float(value), whole=True)
+    except (TypeError, ValueError):
+        return str(value)
+
+
+def block_text(src: Path, demote: int = 2) -> str:
+    """A generated file's text as the README shows it: without its first # heading, the
+    other headings ``demote`` levels deeper (## -> ####), so they nest under the README's."""
+    if not src.exists():
+        raise ValueError(f"{src} is missing: run the step that writes it (make reproduce)")
+    lines = src.read_text().strip("\n").splitlines()
+    if lines and lines[0].startswith("# "):
+        lines = lines[1:]
+    lines = ["#" * demote + line if line.startswith("#") else line for line in lines]
+    return "\n".join(lines).strip("\n") + "\n"
+
+
+def render(text: str, root: Path = ROOT) -> tuple[str, list[str]]:
+    """``text`` with every block refilled from its file, and the sources that changed."""
+    stale = []
+
+    def fill(m):
+        src = root / m["src"]
+        body = value_text(src, m["key"]) if m["key"] else block_text(src)
+        if body != m["body"]:
+            stale.append(m["src"] + (f"#{m['key']}" if m["key"] else ""))
+        return m[1] + body + m[5]
+    return BLOCK.sub(fill, text), stale
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="sigqd docs", description=__doc__.split("\n")[0])
+    ap.add_argument("--check", action="store_true", help="only report stale blocks")
+    ap.add_argument("--file", action="append", help="a Markdown file (default: "
+                    + ", ".join(FILES) + ")")
+    args = ap.parse_args(argv)
+    any_stale = False
+    for path in map(Path, args.file or [ROOT / f for f in FILES]):
+        try:
+            new, stale = render(path.read_text())
+        except ValueError as err:
+            print(f"error: {path.name}: {err}", file=sys.stderr)
+            return 2
+        any_stale |= bool(stale)
+        if args.check:
+            for src in stale:
+                print(f"{path.name}: the block from {src} is stale: run make docs")
+            continue
+        if stale:
+            write_text(path, new)
+        print(f"{path.name}: {len(stale)} block(s) rewritten ({', '.join(stale) or 'none stale'})")
+    return 1 if args.check and any_stale else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

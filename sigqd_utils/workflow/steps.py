@@ -1,0 +1,174 @@
+"""The pipeline's steps and profiles: which notebook writes what, with which modules.
+
+A ``Step`` is a notebook of ``notebooks/``, the files it writes (relative to the
+profile's results folder; ``figures/...`` for its figures folder), the package's
+modules it computes and draws with ("methods.qd"; their imports follow), and the
+earlier steps whose outputs it reads. A profile is ``params/<profile>.yaml``.
+``Project`` says where all of these live: the checkout, or a test's sandbox.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from sigqd_utils.plumbing import layout
+from sigqd_utils.plumbing.layout import figure, pair
+from sigqd_utils.plumbing.modules import SOURCE
+from sigqd_utils.plumbing.provenance import ROOT
+
+
+class PipelineError(Exception):
+    """A message for the user; printed without a traceback."""
+
+
+@dataclass(frozen=True)
+class Step:
+    """A notebook, what it writes, the modules it computes and draws with, what it reads."""
+
+    name: str
+    outputs: tuple[str, ...]
+    computes: tuple[str, ...] = ()  # modules its results depend on ("methods.qd")
+    draws: tuple[str, ...] = ()  # modules that only make figures and tables
+    reads: tuple[str, ...] = ()  # earlier steps whose outputs this one reads
+    compares: tuple[str, ...] = ()  # files of params["compare_profile"] read when present
+
+
+QD = ("02_me_last", "03_cvt_sig")
+POPULATION_STEPS = (*QD, "04_rl_baselines")
+CONTRIBUTORS = ("me_last", "cvt_sig", "rl_all")
+STEPS = (
+    Step("01_signature_demo", (layout.FIG1, *figure("fig1_signatures")),
+         computes=("methods.qd", "core.rollout", "core.signature"),
+         draws=("presentation.plots",)),
+    Step("02_me_last", (*pair("me_last"), *pair(layout.main_archive("me_last")),
+                        layout.history("me_last"),
+                        *figure("me_last_archive"), *figure("me_last_history")),
+         computes=("methods.qd",), draws=("presentation.plots", "evaluation.table")),
+    Step("03_cvt_sig", (*pair("cvt_sig"), *pair(layout.main_archive("cvt_sig")),
+                        layout.history("cvt_sig"), layout.CENTROIDS,
+                        *figure("cvt_sig_descriptors"), *figure("cvt_sig_history")),
+         computes=("methods.qd", "core.signature"),
+         draws=("presentation.plots", "evaluation.table")),
+    Step("04_rl_baselines", (*pair(layout.RL), layout.rl_agents(), layout.rl_models(),
+                             layout.rl_summary(), *figure("rl_all_training")),
+         computes=("methods.baselines",), draws=("presentation.plots", "evaluation.table")),
+    Step("05_robustness", (*pair(layout.PROFILES),
+                           *(f for k in CONTRIBUTORS
+                             for f in (*figure(f"fig2_robustness_{k}"),
+                                       *figure(f"robustness_contributors_{k}")))),
+         computes=("evaluation.robustness", "core.population"),
+         draws=("presentation.plots",), reads=POPULATION_STEPS),
+    Step("06_table1", (layout.TABLE1_CSV, layout.TABLE1_MD,
+                       f"{layout.FIGURES}/{layout.TABLE1_MD}"),
+         computes=("evaluation.table", "evaluation.robustness"),
+         reads=(*POPULATION_STEPS, "05_robustness"), compares=(layout.TABLE1_CSV,)),
+    Step("07_seeds", (layout.SEEDS, *(f for name in ("table1", "claims", "robustness")
+                                      for f in figure(f"seeds_{name}"))),
+         computes=("analysis.study", "analysis.stats", "evaluation.table"),
+         draws=("presentation.plots", "presentation.study_plots"),
+         reads=(*POPULATION_STEPS, "05_robustness")),
+    Step("08_protocols", (layout.PROTOCOLS, *figure("protocols")),
+         computes=("analysis.protocols", "evaluation.robustness", "methods.qd",
+                   "evaluation.table", "analysis.stats", "analysis.study"),
+         draws=("presentation.plots",), reads=(*POPULATION_STEPS, "05_robustness", "07_seeds")),
+)
+
+
+@dataclass(frozen=True)
+class Project:
+    """Where the pipeline finds its notebooks, profiles and source, and writes results:
+    the checkout by default; tests pass a sandbox ``root`` and their own ``steps``."""
+
+    root: Path = ROOT
+    steps: tuple[Step, ...] = STEPS
+    source: Path = SOURCE  # the package whose modules the stamps hash
+    environment: Path = ROOT / "environment.txt"  # the pinned environment, in every stamp
+    notebooks: Path = field(default=None)
+    params: Path = field(default=None)
+
+    def __post_init__(self):
+        object.__setattr__(self, "root", Path(self.root))
+        for name in ("notebooks", "params"):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, self.root / name)
+
+    @property
+    def step_names(self) -> tuple[str, ...]:
+        return tuple(s.name for s in self.steps)
+
+    def step(self, name: str) -> Step:
+        for s in self.steps:
+            if s.name == name:
+                return s
+        raise PipelineError(f"unknown step {name!r}; valid steps: {', '.join(self.step_names)}")
+
+    def notebook(self, step: str) -> Path:
+        return self.notebooks / f"{step}.ipynb"
+
+    def profiles(self) -> list[str]:
+        return sorted(p.stem for p in self.params.glob("*.yaml"))
+
+    def load_profile(self, profile: str) -> dict:
+        """``params/<profile>.yaml`` as a mapping, or one PipelineError naming the problem."""
+        path = self.params / f"{profile}.yaml"
+        if not path.exists():
+            raise PipelineError(f"unknown profile {profile!r}; valid profiles: "
+                                f"{', '.join(self.profiles())} (files in params/)")
+        try:
+            with open(path) as f:
+                cfg = yaml.safe_load(f) or {}
+        except yaml.YAMLError as err:
+            mark = getattr(err, "problem_mark", None)
+            where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
+            problem = getattr(err, "problem", None) or str(err)
+            raise PipelineError(f"{path}: {where}{problem} (not valid YAML)") from None
+        if not isinstance(cfg, dict) or not all(isinstance(cfg.get(k, {}) or {}, dict)
+                                                for k in ("common", "notebooks")):
+            raise PipelineError(f"{path}: must be a mapping with 'common' and 'notebooks' "
+                                f"mappings (see params/quick.yaml)")
+        unknown = set(cfg.get("notebooks", {}) or {}) - set(self.step_names)
+        if unknown:
+            raise PipelineError(f"{path}: unknown notebooks {sorted(unknown)}; "
+                                f"valid: {', '.join(self.step_names)}")
+        return cfg
+
+    def dirs_for(self, profile: str, cfg: dict) -> tuple[Path, Path]:
+        """A profile's (results folder, figures folder)."""
+        data_dir = self.root / "data" / profile
+        figures_dir = self.root / cfg.get("figures_dir", f"data/{profile}/figures")
+        return data_dir, figures_dir
+
+    def result_files(self, profile: str) -> list[Path]:
+        """Every output file of the profile's steps (folders expanded)."""
+        data_dir, figures_dir = self.dirs_for(profile, self.load_profile(profile))
+        return expand(output_path(o, data_dir, figures_dir)
+                      for s in self.steps for o in s.outputs)
+
+
+def output_path(out: str, data_dir: Path, figures_dir: Path) -> Path:
+    """Where a step's output ``out`` (``figures/...`` or a results-folder name) lives."""
+    prefix = f"{layout.FIGURES}/"
+    return figures_dir / out[len(prefix):] if out.startswith(prefix) else data_dir / out
+
+
+def result_paths(step: Step, data_dir: Path, figures_dir: Path) -> list[Path]:
+    """A step's outputs other than figures: what the steps that read it depend on, so a
+    redrawn figure does not rerun its readers."""
+    return [output_path(o, data_dir, figures_dir) for o in step.outputs
+            if not o.startswith(f"{layout.FIGURES}/")]
+
+
+def expand(paths) -> list[Path]:
+    """Files of ``paths``, folders expanded (hidden files and temporaries skipped)."""
+    files = []
+    for p in map(Path, paths):
+        found = sorted(p.rglob("*")) if p.is_dir() else [p]
+        files += [f for f in found if (f.is_file() or not f.exists()) and
+                  not any(part.startswith(".") for part in f.relative_to(p.parent).parts)]
+    return files
+
+
+CHECKOUT = Project()
