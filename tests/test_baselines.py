@@ -110,7 +110,7 @@ def test_reuse_copies_rl_all_and_records_its_source(tmp_path):
     (src / "rl_all_models").mkdir()
     (src / "rl_all_models" / "PPO_seed0.zip").write_bytes(b"zip")
     (src / "rl_all_agents.csv").write_text("method,seed\nPPO,0\n")
-    copied = baselines.reuse(src, dst)
+    copied = baselines.copy_from(src, dst)
     again = Population.load(dst / "rl_all")
     assert np.array_equal(again.params, pop.params) and again.labels.tolist() == ["PPO", "ARS"]
     assert again.meta["copied_hash"] == copied.meta["copied_hash"] and "copied_from" in again.meta

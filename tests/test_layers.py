@@ -62,8 +62,17 @@ def test_a_cycle_or_an_upward_import_would_be_found():
 def test_the_public_api_imports_from_the_top_level():
     import sigqd_utils
     from sigqd_utils import (  # noqa: F401
-        MLP, Grid, Physics, Population, load_profiles, population_profiles, profiles, rollout,
-        signature, summarize)
+        MLP,
+        Grid,
+        Physics,
+        Population,
+        load_profiles,
+        population_profiles,
+        profiles,
+        rollout,
+        signature,
+        summarize,
+    )
     for name in sigqd_utils.__all__:
         assert getattr(sigqd_utils, name) is not None, name
     with pytest.raises(AttributeError):

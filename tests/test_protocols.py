@@ -6,18 +6,18 @@ import pytest
 
 from sigqd_utils.analysis import protocols
 from sigqd_utils.evaluation.robustness import Grid
-from sigqd_utils.evaluation.table import PAPER
+from sigqd_utils.evaluation.table import PAPER, distance_to_paper
 from sigqd_utils.workflow import pipeline
 from sigqd_utils.workflow.steps import CHECKOUT
 
 
 def test_the_paper_is_at_distance_zero():
-    assert protocols.distance(PAPER) == 0 and protocols.claims_distance(PAPER) == 0
+    assert distance_to_paper(PAPER) == 0 and protocols.claims_distance(PAPER) == 0
     off = PAPER.copy()
     off.loc["RL-All", "number_of_solutions"] = 10  # fixed by design: not counted
-    assert protocols.distance(off) == 0
+    assert distance_to_paper(off) == 0
     off.loc["ME-Last", "robustness_score"] *= 2  # one of 13 numbers 100% off
-    assert np.isclose(protocols.distance(off), 1 / 13)
+    assert np.isclose(distance_to_paper(off), 1 / 13)
     assert protocols.claims_distance(off) > 0
 
 

@@ -72,12 +72,12 @@ def test_max_steps_and_signature_paths_in_training():
     from test_engine import balancer
     config = qd.QDConfig(kind="cvt_sig", max_steps=1000)
     assert config.objective_bound == 1000.0
-    objective, _ = qd.evaluate(config, balancer(), seed=0)
+    objective, _ = qd.objectives_and_measures(config, balancer(), seed=0)
     assert objective[0] == 1000.0  # the balancer lasts to the longer limit
     for time, dim in (("fraction", 155), ("seconds", 155), ("none", 84)):
         c = qd.QDConfig(kind="cvt_sig", sig_time=time, sig_basepoint=time != "none")
         assert c.measure_dim == dim
-        _, measures = qd.evaluate(c, balancer(), seed=0)
+        _, measures = qd.objectives_and_measures(c, balancer(), seed=0)
         assert measures.shape == (1, dim)
 
 
@@ -136,8 +136,9 @@ def test_fixed_horizon_and_sum_objective(tmp_path):
     assert (np.abs(pop.descriptors[:, 0]) > 2.4 + 0.1).any()
     # sum: the objective is the sum of the three evaluations, three times their mean
     sols = pop.params[:5]
-    total, _ = qd.evaluate(config, sols, seed=11)
-    mean, _ = qd.evaluate(qd.QDConfig(kind="me_last", episode="fixed_horizon"), sols, seed=11)
+    total, _ = qd.objectives_and_measures(config, sols, seed=11)
+    fh = qd.QDConfig(kind="me_last", episode="fixed_horizon")
+    mean, _ = qd.objectives_and_measures(fh, sols, seed=11)
     returns = rollout(MLP(), sols, rollouts=3, seed=11, episode="fixed_horizon").returns[:, 0]
     assert np.array_equal(total, returns.sum(1)) and np.allclose(total, 3 * mean)
 

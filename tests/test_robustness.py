@@ -101,8 +101,8 @@ def test_the_protocol_samples_only_stochastic_rl_agents_and_sets_the_physics(tmp
                   rollouts=3, seed=1, max_steps=50)
     assert np.array_equal(full, out.returns.mean(axis=2).reshape(4, 2, 3))
     import json
-    robustness.evaluate({"x": pop}, grid, tmp_path / "profiles", rollouts=1, progress=False,
-                        protocol=Protocol("full", "sampled", 300))
+    robustness.profile_and_save({"x": pop}, grid, tmp_path / "profiles", rollouts=1,
+                                progress=False, protocol=Protocol("full", "sampled", 300))
     meta = json.loads((tmp_path / "profiles.json").read_text())
     assert meta["protocol"] == dict(pole_length_mode="full", rl_actions="sampled",
                                     max_steps=300)

@@ -42,15 +42,28 @@ import pandas as pd
 from sigqd_utils.core.population import NAMES, Population
 from sigqd_utils.core.rollout import ACTIONS
 from sigqd_utils.envs.cartpole import POLE_LENGTH_MODES
-from sigqd_utils.evaluation.robustness import Grid, Protocol, load_profiles, population_profiles
-from sigqd_utils.evaluation.table import CLAIMS, COLUMNS, PAPER, markdown, table1
+from sigqd_utils.evaluation.robustness import (
+    Grid,
+    ProfileSettings,
+    Protocol,
+    load_profiles,
+    population_profiles,
+)
+from sigqd_utils.evaluation.table import (
+    CLAIMS,
+    COLUMNS,
+    PAPER,
+    distance_to_paper,
+    markdown,
+    table1,
+    write_csv,
+)
 from sigqd_utils.methods import qd
 from sigqd_utils.plumbing import layout
 from sigqd_utils.plumbing.checks import check_choice
 from sigqd_utils.plumbing.progress import bar as progress_bar
 from sigqd_utils.plumbing.provenance import (
     plain,
-    read_json,
     record_run,
     write_json,
     write_npz_compressed,
@@ -96,6 +109,12 @@ class Variant:
     def protocol(self) -> Protocol:
         return Protocol(self.pole_length_mode, self.rl_actions)
 
+    @staticmethod
+    def training_name(overrides) -> str:
+        """A training variant's one name ("max_steps=1000,sig_time=none"): its folder under
+        ``protocols/training/`` and, with the archive, its populations' source."""
+        return ",".join(f"{k}={v}" for k, v in sorted(dict(overrides).items()))
+
     def record(self) -> dict:
         return dict(pole_length_mode=self.pole_length_mode, rl_actions=self.rl_actions,
                     population=self.population, training=dict(self.training))
@@ -122,6 +141,10 @@ class SweepSettings:
         object.__setattr__(self, "training", tuple(Variant(training=tuple(dict(t).items()))
                                                    .training for t in self.training))
 
+    def profile_settings(self, protocol: Protocol) -> ProfileSettings:
+        """The sweep's robustness settings under ``protocol``."""
+        return ProfileSettings(self.grid, self.rollouts, self.seed, self.episode, protocol)
+
     @classmethod
     def from_parameters(cls, params: dict) -> "SweepSettings":
         """The settings of step 08's parameters (as the pipeline injects them)."""
@@ -136,16 +159,6 @@ class SweepSettings:
 def robustness_variants() -> list[Variant]:
     """Every pole_length_mode x rl_actions, on the result archives."""
     return [Variant(m, a) for m, a in itertools.product(POLE_LENGTH_MODES, ACTIONS)]
-
-
-def distance(table: pd.DataFrame) -> float:
-    """Mean |ours - paper| / paper over the paper's 13 published numbers of Table 1 (every
-    number but RL-All's solutions, 48 by design)."""
-    cols = list(COLUMNS[1:])
-    ours, paper = table.loc[PAPER.index, cols].astype(float), PAPER[cols].astype(float)
-    rel = ((ours - paper).abs() / paper).to_numpy()
-    rel[list(PAPER.index).index("RL-All"), cols.index("number_of_solutions")] = np.nan
-    return float(np.nanmean(rel))
 
 
 def claims_distance(table: pd.DataFrame) -> float:
@@ -182,7 +195,7 @@ class Sweep:
             return Population.load(self.data_dir / key), "main_run"
         if variant.training:
             return self.train(key, dict(variant.training), variant.population), \
-                "+".join(f"{k}={v}" for k, v in variant.training) + f"+{variant.population}"
+                f"{Variant.training_name(variant.training)}+{variant.population}"
         path = self.data_dir / (key if variant.population == "result"
                                 else layout.main_archive(key))
         if not path.with_suffix(".npz").exists():
@@ -194,12 +207,9 @@ class Sweep:
         """The profile's QD settings of ``key`` (from its population's metadata) with the
         training overrides; a switch that does not touch ``key``'s run is dropped."""
         params = Population.load(self.data_dir / key).meta["parameters"]
-        fields = qd.QDConfig.__dataclass_fields__
-        base = {k: tuple(tuple(x) if isinstance(x, list) else x for x in v)
-                if isinstance(v, list) else v for k, v in params.items() if k in fields}
         if key == "me_last":
             overrides = {k: v for k, v in overrides.items() if not k.startswith("sig_")}
-        return qd.QDConfig(**dict(base, **overrides))
+        return qd.QDConfig.from_record(params, **overrides)
 
     def train(self, key: str, overrides: dict, archive: str) -> Population:
         """A training variant's QD run (resumable; skipped when done with these settings)."""
@@ -209,7 +219,7 @@ class Sweep:
         if not relevant:  # nothing changes this population's run: the main run's
             return Population.load(self.data_dir / (key if archive == "result"
                                                     else layout.main_archive(key)))
-        folder = self.out / "training" / ",".join(f"{k}={v}" for k, v in sorted(relevant.items()))
+        folder = self.out / "training" / Variant.training_name(relevant)
         done = Population.saved(folder / key, parameters=plain(asdict(config)))
         if done is None:
             centroids = (qd.cvt_centroids(config, folder / layout.CENTROIDS,
@@ -227,13 +237,11 @@ class Sweep:
         pop, source = self.population(key, variant)
         protocol = variant.protocol if key == "rl_all" else Protocol(variant.pole_length_mode)
         if protocol == Protocol() and source in ("main_run", "result"):
-            fits, grid = load_profiles(self.data_dir / layout.PROFILES)
-            meta = read_json((self.data_dir / layout.PROFILES).with_suffix(".json")) or {}
-            if (grid == s.grid and meta.get("rollouts") == s.rollouts
-                    and meta.get("seed") == s.seed and meta.get("episode") == s.episode
-                    and meta.get("protocol") == Protocol().record()
-                    and fits[key].shape[0] == len(pop)):
-                return pop, fits[key]
+            step05 = self.data_dir / layout.PROFILES
+            if s.profile_settings(protocol).made(step05):
+                fits, _ = load_profiles(step05)
+                if fits[key].shape[0] == len(pop):
+                    return pop, fits[key]
         path = self.out / "profiles" / (f"{key}-{source}-{protocol.pole_length_mode}-"
                                         f"{protocol.rl_actions}")
         return pop, self.cached_profiles(pop, path, protocol, key, source)
@@ -243,24 +251,20 @@ class Sweep:
         """One job: ``pop``'s profiles under ``protocol`` at ``path`` (.npz, then .json),
         loaded when made with these settings, else computed and saved."""
         s = self.settings
-        meta = dict(seed=s.seed, episode=s.episode, rollouts=s.rollouts,
-                    protocol=protocol.record(), source=source, agents=len(pop),
-                    parameters=pop.meta.get("parameters"))
-        saved = read_json(path.with_suffix(".json"))
-        if (saved == plain(dict(meta, populations=[key], grid=s.grid.record()))
-                and path.with_suffix(".npz").exists()):  # the JSON is written last
+        job = dict(source=source, agents=len(pop), parameters=pop.meta.get("parameters"),
+                   populations=[key])
+        if s.profile_settings(protocol).made(path, **job):  # the JSON is written last
             return load_profiles(path)[0][key]
         t0 = time.perf_counter()
         fit = population_profiles(pop, s.grid, rollouts=s.rollouts, seed=s.seed,
                                   episode=s.episode, protocol=protocol)
         # as robustness.save_profiles writes them, compressed (many cells are 500 or 0)
         write_npz_compressed(path.with_suffix(".npz"), **{key: fit}, **s.grid.arrays())
-        write_json(path.with_suffix(".json"), plain(dict(meta, populations=[key],
-                                                         grid=s.grid.record())))
+        write_json(path.with_suffix(".json"), s.profile_settings(protocol).record(**job))
         record_run(path.parent, path.name, seconds=time.perf_counter() - t0, agents=len(pop))
         return fit
 
-    def evaluate(self, variant: Variant) -> dict:
+    def variant_row(self, variant: Variant) -> dict:
         """A variant's Table 1 (its 15 numbers) and distances -> one row of variants.csv."""
         pops, fits = {}, {}
         for key in NAMES:
@@ -271,7 +275,7 @@ class Sweep:
         for pop_name in t.index:
             for col in COLUMNS[1:]:
                 row[f"{pop_name}:{col}"] = float(t.loc[pop_name, col])
-        row["distance"] = distance(t)
+        row["distance"] = distance_to_paper(t)
         row["claims_distance"] = claims_distance(t)
         for c in ROBUSTNESS_CLAIMS:
             row[f"ratio:{c.numerator}/{c.denominator}"] = c.ratio(t)
@@ -289,7 +293,7 @@ class Sweep:
                                   disable=not self.progress):
                 if v.name not in seen:
                     seen.add(v.name)
-                    rows.append(self.evaluate(v))
+                    rows.append(self.variant_row(v))
 
         add(robustness_variants(), "robustness side")
         table = pd.DataFrame(rows)
@@ -387,11 +391,9 @@ def seed_study(sweep: Sweep, variant: Variant, seeds, study_dir,
         rows.append(table1(pops, fits).reset_index().assign(seed=seed))
     seed_rows = pd.concat(rows, ignore_index=True)
     rl_pop, rl_fit = sweep.profiles("rl_all", variant)
-    rl_point = table1({"rl_all": rl_pop}, {"rl_all": rl_fit}).loc["RL-All"]
-    boot = stats.rl_bootstrap(rl_fit, rl_pop.labels, resamples=resamples)
-    claims = stats.claims(seed_rows, rl_point, boot)
+    claims = stats.judge(seed_rows, rl_pop, rl_fit, resamples, seed=s.seed).claims
     out = sweep.out / "seeds"
-    write_text(out / "seed_table.csv", seed_rows.to_csv(index=False, float_format="%.6g"))
+    write_csv(seed_rows.set_index("seed"), out / layout.SEED_TABLE)
     write_text(out / "claims.csv", claims.to_csv(index=False, float_format="%.6g"))
     write_text(out / "claims.md", f"Under {variant.name}, {len(rows)} seeds:\n\n"
                + markdown(claims.set_index("claim")) + "\n")

@@ -21,6 +21,8 @@ task and ten seeds, this same percentile bootstrap.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import pandas as pd
 from scipy import stats as sps
@@ -219,8 +221,33 @@ def cell_difference(a, b, confidence: float = CONFIDENCE, resamples: int = RESAM
     return d.mean(axis=0), np.reshape(lo, d.shape[1:]), np.reshape(hi, d.shape[1:])
 
 
-def _fmt(v: float) -> str:
-    return table.number(v, whole=True)
+@dataclass(frozen=True)
+class Judgement:
+    """A seed study's answer: RL-All's point value and stratified bootstrap, the summary of
+    every column with its CI, the claims with theirs and their verdicts, and the
+    probability that CVT-Sig is more robust than ME-Last (with its CI)."""
+
+    rl_point: pd.Series
+    rl_boot: pd.DataFrame
+    summary: pd.DataFrame
+    claims: pd.DataFrame
+    improvement: dict
+
+
+def judge(seed_table: pd.DataFrame, rl_pop, rl_fit, resamples: int = RL_RESAMPLES,
+          seed: int = 0) -> Judgement:
+    """The verdicts of a seed study: ``seed_table`` (Table 1 of ME-Last and CVT-Sig per
+    seed), RL-All's population and profiles (P, n_g, n_l), bootstrapped ``resamples``
+    times from ``seed``."""
+    rl_point = table.table1({"rl_all": rl_pop}, {"rl_all": rl_fit}).loc["RL-All"]
+    rl_boot = rl_bootstrap(rl_fit, rl_pop.labels, resamples, seed=seed)
+    robust = {p: g.sort_values("seed")["robustness_score"].to_numpy()
+              for p, g in seed_table.groupby("population")}
+    improvement = dict(p=probability_of_improvement(robust["CVT-Sig"], robust["ME-Last"]),
+                       ci=probability_of_improvement_ci(robust["CVT-Sig"], robust["ME-Last"]),
+                       basis=f"{len(robust['CVT-Sig'])} x {len(robust['ME-Last'])} seed pairs")
+    return Judgement(rl_point, rl_boot, summary(seed_table, rl_point, rl_boot),
+                     claims(seed_table, rl_point, rl_boot), improvement)
 
 
 def report(summary_table: pd.DataFrame, claims_table: pd.DataFrame, improvement: dict,
@@ -240,9 +267,11 @@ def report(summary_table: pd.DataFrame, claims_table: pd.DataFrame, improvement:
         cells = []
         for c in cols:
             r = g.loc[c]
+            n = {k: table.number(r[k], whole=True)
+                 for k in ("ci_low", "ci_high", "estimate", "paper")}
             ci = "" if r["ci_low"] == r["ci_high"] or not np.isfinite(r["ci_low"]) else \
-                f" [{_fmt(r['ci_low'])}, {_fmt(r['ci_high'])}]"
-            cells.append(f"{_fmt(r['estimate'])}{ci} ({_fmt(r['paper'])})")
+                f" [{n['ci_low']}, {n['ci_high']}]"
+            cells.append(f"{n['estimate']}{ci} ({n['paper']})")
         basis = ", ".join(dict.fromkeys(b for b in g["basis"] if b != "fixed"))
         lines.append(f"| {pop} | " + " | ".join(cells) + f" | {basis} |")
     lines += ["", "## The paper's claims", "",

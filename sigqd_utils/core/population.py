@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sigqd_utils.engine.policy import MLP, check_activation
+from sigqd_utils.engine.policy import HIDDEN, MLP, check_activation
 from sigqd_utils.plumbing.provenance import write_json, write_npz
 
 NAMES = {"me_last": "ME-Last", "cvt_sig": "CVT-Sig", "rl_all": "RL-All"}  # key: label
@@ -30,7 +30,7 @@ class Population:
     objective: np.ndarray
     descriptors: np.ndarray
     meta: dict = field(default_factory=dict)
-    hidden: tuple[int, ...] = (16, 16)
+    hidden: tuple[int, ...] = HIDDEN
 
     def __post_init__(self):
         self.params = np.asarray(self.params, dtype=np.float64)

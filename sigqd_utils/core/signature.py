@@ -1,7 +1,8 @@
 """The signature transform of rollouts (paper, section 3), via iisignature.
 
 A rollout s_0..s_T becomes the time-augmented, basepointed path
-X_k = (k / T, s_k - s_0), k = 0..T, in R^5; its truncated signature holds the
+X_k = (k / T, s_k - s_0), k = 0..T (in R^5 for CartPole's 4-d state; the channels are
+the environment's state labels after t, ``channel_labels``); its truncated signature holds the
 levels 1..depth concatenated (no leading 1), sig_dim(5, depth) coefficients in
 iisignature's order (level by level, words in lexicographic order). Paths
 padded with their last point, as ``rollout`` returns them, have the same
@@ -15,13 +16,21 @@ import itertools
 import iisignature
 import numpy as np
 
-from sigqd_utils.envs.cartpole import TAU
+from sigqd_utils.envs import Environment, environment
 from sigqd_utils.plumbing.checks import check_choice, check_int
 
-CHANNELS = ("t", "x", "ẋ", "θ", "θ̇")
-# the time channel of the path (issue 11's switch): t = k / T (the paper's), t = k * tau in
-# seconds (tau = 0.02 s, CartPole's step), or none (the states alone, 4 channels)
+# the time channel of the path (issue 11's switch): t = k / T (the paper's), t = k * dt in
+# seconds (dt = 0.02 s for CartPole), or none (the states alone)
 TIMES = ("fraction", "seconds", "none")
+
+
+def channel_labels(env: str | Environment | None = None, time: str = "fraction") -> tuple:
+    """The path's channels: "t" (unless ``time`` is "none"), then the state's labels."""
+    check_choice("signature time", time, TIMES)
+    return (("t",) if time != "none" else ()) + environment(env).state_labels
+
+
+CHANNELS = channel_labels()  # CartPole's: t, x, ẋ, θ, θ̇
 
 
 def sig_dim(channels: int, depth: int) -> int:
@@ -34,22 +43,25 @@ def check_depth(depth) -> int:
     return check_int("signature depth", depth)
 
 
-def channels(time: str = "fraction") -> int:
-    """Channels of the path: 5 with a time channel, 4 without."""
+def channels(time: str = "fraction", env: str | Environment | None = None) -> int:
+    """Channels of the path: the state's size, plus one with a time channel (CartPole: 5)."""
+    return len(channel_labels(env, time))
+
+
+def augment(paths, lengths, time: str = "fraction", basepoint: bool = True,
+            env: str | Environment | None = None) -> np.ndarray:
+    """(..., N, S) states, (...) steps T -> (..., N, S + 1) path (min(k/T, 1), s_k - s_0).
+
+    ``time="seconds"``: the first channel is min(k, T) * dt (the environment's step);
+    ``"none"``: no time channel, (..., N, S). ``basepoint=False``: s_k itself instead of
+    s_k - s_0."""
     check_choice("signature time", time, TIMES)
-    return len(CHANNELS) - (time == "none")
-
-
-def augment(paths, lengths, time: str = "fraction", basepoint: bool = True) -> np.ndarray:
-    """(..., N, 4) states, (...) steps T -> (..., N, 5) path (min(k/T, 1), s_k - s_0).
-
-    ``time="seconds"``: the first channel is min(k, T) * tau; ``"none"``: no time
-    channel, (..., N, 4). ``basepoint=False``: s_k itself instead of s_k - s_0."""
-    check_choice("signature time", time, TIMES)
+    env = environment(env)
     paths = np.asarray(paths, dtype=np.float64)
     lengths = np.asarray(lengths)
-    if paths.ndim < 2 or paths.shape[-1] != len(CHANNELS) - 1:
-        raise ValueError(f"paths must have shape (..., n_points, 4), got {paths.shape}")
+    if paths.ndim < 2 or paths.shape[-1] != env.state_dim:
+        raise ValueError(f"paths must have shape (..., n_points, {env.state_dim}) for "
+                         f"{env.id}, got {paths.shape}")
     if lengths.shape != paths.shape[:-2]:
         raise ValueError(f"lengths must have shape {paths.shape[:-2]} (one per path), "
                          f"got {lengths.shape}")
@@ -61,20 +73,20 @@ def augment(paths, lengths, time: str = "fraction", basepoint: bool = True) -> n
         return states
     k = np.arange(paths.shape[-2], dtype=np.float64)
     ends = lengths[..., None].astype(np.float64)
-    t = np.minimum(k / ends, 1.0) if time == "fraction" else np.minimum(k, ends) * TAU
+    t = np.minimum(k / ends, 1.0) if time == "fraction" else np.minimum(k, ends) * env.dt
     return np.concatenate([t[..., None], states], axis=-1)
 
 
 def signature(paths, lengths, depth: int = 3, time: str = "fraction",
-              basepoint: bool = True) -> np.ndarray:
-    """Signatures of rollouts: (..., N, 4), (...) -> (..., sig_dim(channels(time), depth))
+              basepoint: bool = True, env: str | Environment | None = None) -> np.ndarray:
+    """Signatures of rollouts: (..., N, S), (...) -> (..., sig_dim(channels(time), depth))
     of the path ``augment`` makes (the paper's: t = k / T, basepointed).
 
     Points past the longest episode are dropped first (they are padding), so
     a batch of short episodes costs less.
     """
     depth = check_depth(depth)
-    x = augment(paths, lengths, time, basepoint)
+    x = augment(paths, lengths, time, basepoint, env)
     lengths = np.asarray(lengths)
     if lengths.size:
         x = x[..., :int(lengths.max()) + 1, :]

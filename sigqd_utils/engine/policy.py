@@ -22,6 +22,7 @@ import numpy as np
 from sigqd_utils.plumbing.checks import check_choice
 
 ACTIVATIONS = ("tanh", "relu")
+HIDDEN = (16, 16)  # the paper's hidden widths, every population's default
 
 # Cephes' tanh and exp coefficients (relative error about 2e-16 in float64).
 _TANH_P = (-9.64399179425052238628e-1, -9.92877231001918586564e1, -1.61468768441708447952e3)
@@ -147,7 +148,7 @@ def check_activation(activation: str) -> str:
 class MLP:
     """A 4 -> hidden -> 2 MLP spec; parameters live outside, as (P, n_params)."""
 
-    hidden: tuple[int, ...] = (16, 16)
+    hidden: tuple[int, ...] = HIDDEN
     activation: str = "tanh"
     n_inputs: int = 4
     n_outputs: int = 2

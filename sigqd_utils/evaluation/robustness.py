@@ -1,4 +1,4 @@
-"""Robustness profiles and scores (paper, section 4; DESIGN.md, Table 1).
+"""Robustness profiles and scores (paper, section 4; docs/design.md, "Robustness").
 
 An agent's robustness profile is its mean return on every cell of a grid of
 modified environments, gravity x pole length (full length). A population's
@@ -21,7 +21,7 @@ from sigqd_utils.envs import ENVIRONMENTS, Environment, environment
 from sigqd_utils.envs.cartpole import MAX_STEPS
 from sigqd_utils.plumbing.checks import check_choice, check_int
 from sigqd_utils.plumbing.progress import bar as progress_bar
-from sigqd_utils.plumbing.provenance import read_json, record_run, write_json, write_npz
+from sigqd_utils.plumbing.provenance import plain, read_json, record_run, write_json, write_npz
 
 
 class Grid:
@@ -183,16 +183,48 @@ def population_profiles(pop: Population, grid: Grid, rollouts: int = 10, seed: i
     return fit
 
 
-def evaluate(populations: dict, grid: Grid, out_path, rollouts: int = 10, seed: int = 0,
-             episode: str = "terminate", progress: bool = True,
-             reuse: bool = False, protocol: Protocol = Protocol()) -> dict:
+@dataclass(frozen=True)
+class ProfileSettings:
+    """What a set of robustness profiles is made with: the grid, rollouts per cell, the
+    starts' seed, the episode mode and the protocol. ``record`` is what a profiles' JSON
+    holds (with the extra keys a caller adds); ``made`` is the one check of "were the
+    profiles at this path made with these settings"."""
+
+    grid: Grid
+    rollouts: int = 10
+    seed: int = 0
+    episode: str = "terminate"
+    protocol: Protocol = Protocol()
+
+    @classmethod
+    def of(cls, record: dict, grid: Grid) -> "ProfileSettings":
+        """The settings a profiles' JSON records (missing keys: the defaults)."""
+        return cls(grid, int(record.get("rollouts", 10)), int(record.get("seed", 0)),
+                   record.get("episode", "terminate"), Protocol(**record.get("protocol", {})))
+
+    def record(self, **extra) -> dict:
+        return plain(dict(seed=self.seed, episode=self.episode, rollouts=self.rollouts,
+                          protocol=self.protocol.record(), grid=self.grid.record(), **extra))
+
+    def made(self, path, **extra) -> bool:
+        """Whether the profiles at ``path`` (.npz, and its .json written last) were made with
+        these settings and ``extra`` (each a key of the JSON)."""
+        path = Path(path)
+        saved = read_json(path.with_suffix(".json"))
+        return (saved is not None and path.with_suffix(".npz").exists()
+                and all(saved.get(k) == v for k, v in self.record(**extra).items()))
+
+
+def profile_and_save(populations: dict, grid: Grid, out_path, rollouts: int = 10,
+                     seed: int = 0, episode: str = "terminate", progress: bool = True,
+                     reuse: bool = False, protocol: Protocol = Protocol()) -> dict:
     """Profiles of every population ({key: Population}) -> {key: (P, n_g, n_l)}, saved at
     ``out_path`` (.npz/.json, the protocol in its metadata) with the seconds per population
     in its run record. ``reuse``: load the saved profiles if made with these settings."""
     out_path = Path(out_path)
+    settings = ProfileSettings(grid, rollouts, seed, episode, protocol)
     meta = dict(seed=seed, episode=episode, rollouts=rollouts, protocol=protocol.record())
-    saved = read_json(out_path.with_suffix(".json")) if reuse else None
-    if saved == dict(meta, populations=sorted(populations), grid=grid.record()):
+    if reuse and settings.made(out_path, populations=sorted(populations)):
         return load_profiles(out_path)[0]
     fits, seconds = {}, {}
     for key, pop in populations.items():

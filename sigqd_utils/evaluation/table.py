@@ -1,6 +1,6 @@
 """Table 1: solutions, contributing solutions, QD score, robustness score, average reward.
 
-Definitions as in DESIGN.md: solutions = agents in the population (elites of
+Definitions as in docs/design.md ("Table 1"): solutions = agents in the population (elites of
 the result archive, or the RL agents); QD score = pyribs' ``qd_score`` of the
 result archive (RL-All: none); the rest from ``robustness.summarize``.
 """
@@ -122,10 +122,13 @@ def claims(table: pd.DataFrame, intervals=None) -> pd.DataFrame:
 
 
 def distance_to_paper(table: pd.DataFrame) -> float:
-    """Mean absolute relative difference to the paper over every number both report."""
-    ours, paper = table[list(COLUMNS[1:])], PAPER.loc[table.index, list(COLUMNS[1:])]
-    rel = (ours - paper).abs() / paper
-    return float(np.nanmean(rel.to_numpy(dtype=float)))
+    """The distance of a Table 1 to the paper's: the mean |ours - paper| / paper over the
+    paper's 13 published numbers (every number but RL-All's solutions, 48 by design)."""
+    cols = list(COLUMNS[1:])
+    ours, paper = table.loc[PAPER.index, cols].astype(float), PAPER[cols].astype(float)
+    rel = ((ours - paper).abs() / paper).to_numpy()
+    rel[list(PAPER.index).index("RL-All"), cols.index("number_of_solutions")] = np.nan
+    return float(np.nanmean(rel))
 
 
 SHORT = {"number_of_solutions": "solutions", "contributing_solutions": "contributing",
@@ -180,8 +183,9 @@ def paper_comparison(pop: Population, kind: str) -> str:
     return "\n".join(lines)
 
 
-def protocol(profile_dir) -> str:
-    """The episode protocol a profile's results were made with (from its ME-Last run)."""
+def episode_mode(profile_dir) -> str:
+    """The episode mode ("terminate" or "fixed_horizon") a profile's results were made with
+    (from its ME-Last run)."""
     return Population.load(f"{profile_dir}/me_last").meta["parameters"]["episode"]
 
 
@@ -202,7 +206,8 @@ def report(tables: dict[str, pd.DataFrame], title: str) -> str:
         parts.append(f"{name}: {len(held)} of {len(c)} claims reproduce"
                      + (f" (claim{'s' * (len(held) > 1)} {', '.join(held)})" if held else ""))
     lines += ["## Summary", "", "; ".join(parts) + ". "
-              + "Mean relative difference to the paper's numbers: "
+              + "Distance to the paper (mean relative difference over its 13 published "
+              "numbers): "
               + ", ".join(f"{n} {d:.0%}" for n, d in distance.items())
               + f"{closest}.", ""]
     return "\n".join(lines)

@@ -24,8 +24,8 @@ import numpy as np
 
 from sigqd_utils.core.population import Population
 from sigqd_utils.core.rollout import rollout
-from sigqd_utils.engine.policy import MLP
-from sigqd_utils.envs import cartpole
+from sigqd_utils.engine.policy import HIDDEN, MLP
+from sigqd_utils.envs import environment
 from sigqd_utils.plumbing import layout
 from sigqd_utils.plumbing.checks import check_choice, check_int
 from sigqd_utils.plumbing.progress import bar as progress_bar
@@ -46,8 +46,8 @@ if TYPE_CHECKING:
 METHODS = ("PPO", "A2C", "TRPO", "ARS")
 SAMPLING = ("PPO", "A2C", "TRPO")  # stochastic actors: predict() samples; ARS's acts greedily
 ACTIVATION = {"PPO": "tanh", "A2C": "tanh", "TRPO": "tanh", "ARS": "relu"}
-HIDDEN = (16, 16)
-ENV_ID = "CartPole-v1"
+ENV = environment()  # CartPole-v1
+ENV_ID = ENV.id
 VALIDATION_EPISODES = 1000  # a last, larger check of every trained agent
 
 
@@ -103,10 +103,11 @@ def export_mlp(model) -> tuple[np.ndarray, str, tuple[int, ...]]:
     acts = {type(m) for m in modules if not isinstance(m, nn.Linear)}
     activation = {nn.Tanh: "tanh", nn.ReLU: "relu"}.get(acts.pop()) if len(acts) == 1 else None
     sizes = tuple([linears[0].in_features] + [m.out_features for m in linears]) if linears else ()
-    if activation is None or len(sizes) < 3 or sizes[0] != 4 or sizes[-1] != 2 or any(
-            m.bias is None for m in linears):
+    if activation is None or len(sizes) < 3 or sizes[0] != ENV.obs_dim or \
+            sizes[-1] != ENV.n_actions or any(m.bias is None for m in linears):
         raise ValueError(f"cannot export {type(policy).__name__}: the engine runs MLPs "
-                         f"4 -> hidden... -> 2 with biases and one tanh or relu activation, "
+                         f"{ENV.obs_dim} -> hidden... -> {ENV.n_actions} with biases and one "
+                         f"tanh or relu activation, "
                          f"got {[type(m).__name__ for m in modules]} with sizes {sizes}")
     mlp = MLP(hidden=sizes[1:-1], activation=activation)
     layers = [(m.weight.detach().double().numpy().T[None], m.bias.detach().double().numpy()[None])
@@ -145,9 +146,8 @@ def algorithm(method: str):
 
 
 def random_observations(n: int, seed: int = 0) -> np.ndarray:
-    """(n, 4) float32 observations spread over and beyond CartPole's bounds."""
-    scale = np.array([3.0, 3.0, 0.3, 3.0])
-    return np.random.default_rng(seed).uniform(-1, 1, (n, 4)).__mul__(scale).astype(np.float32)
+    """(n, obs_dim) float32 observations spread over and beyond the environment's bounds."""
+    return ENV.probe_observations(n, seed)
 
 
 def export_agreement(model, method: str, params, activation: str, n: int = 10_000,
@@ -199,7 +199,7 @@ def train_agent(method: str, seed: int, config: TrainConfig = TrainConfig()) -> 
         t1 = time.perf_counter()
         params, activation = export_actor(model)
         returns = solve_check(params, activation, config.solve_episodes, check_seed(seed, chunk))
-        solved = bool((returns == cartpole.MAX_STEPS).all())
+        solved = bool((returns >= ENV.solved_return).all())
         train_s += t1 - t0
         check_s += time.perf_counter() - t1
     validation = solve_check(params, activation, VALIDATION_EPISODES, check_seed(seed, 0))
@@ -208,7 +208,7 @@ def train_agent(method: str, seed: int, config: TrainConfig = TrainConfig()) -> 
     return dict(method=method, seed=int(seed), solved=solved, timesteps=int(model.num_timesteps),
                 chunks=chunk, train_seconds=train_s, check_seconds=check_s,
                 check_return=float(returns.mean()),
-                validation_solved=float((validation == cartpole.MAX_STEPS).mean()),
+                validation_solved=float((validation >= ENV.solved_return).mean()),
                 params=params, activation=activation, model_zip=buf.getvalue())
 
 
@@ -381,7 +381,7 @@ def summary(agents) -> "pd.DataFrame":
     return pd.DataFrame(rows).set_index("method")
 
 
-def reuse(from_dir, out_dir, name: str = layout.RL) -> Population:
+def copy_from(from_dir, out_dir, name: str = layout.RL) -> Population:
     """Copy RL-All from another profile's ``from_dir`` (RL training does not depend on
     the episode protocol); the copy's meta records where it came from."""
     from_dir, out_dir = Path(from_dir), Path(out_dir)

@@ -29,8 +29,8 @@ from tqdm.auto import tqdm
 from sigqd_utils.core.population import NAMES, Population
 from sigqd_utils.core.rollout import check_episode, rollout
 from sigqd_utils.core.signature import channels, check_depth, sig_dim, signature
-from sigqd_utils.engine.policy import MLP
-from sigqd_utils.envs.cartpole import MAX_STEPS
+from sigqd_utils.engine.policy import HIDDEN, MLP
+from sigqd_utils.envs import environment
 from sigqd_utils.plumbing import layout
 from sigqd_utils.plumbing.checks import check_choice, check_int
 from sigqd_utils.plumbing.progress import bar as progress_bar
@@ -63,15 +63,15 @@ class QDConfig:
     episode: str = "terminate"
     objective: str = "mean"
     grid_dims: tuple[int, int] = (25, 25)
-    grid_ranges: tuple = ((-4.8, 4.8), (-0.42, 0.42))
+    grid_ranges: tuple = environment().descriptor.ranges  # ME-Last's (x_T, θ_T) bounds
     centroids: int = 625
     cvt_samples: int = 100_000
     cvt_range: tuple[float, float] = (-1.0, 1.0)
     depth: int = 3
     sig_time: str = "fraction"  # CVT-Sig's path: signature.TIMES
     sig_basepoint: bool = True  # CVT-Sig's path: s_k - s_0 (True) or s_k
-    max_steps: int = MAX_STEPS  # the episodes' TimeLimit in training
-    hidden: tuple[int, ...] = (16, 16)
+    max_steps: int = environment().horizon  # the episodes' TimeLimit in training
+    hidden: tuple[int, ...] = HIDDEN
     checkpoint_every: int = 250
     seed: int = 0
 
@@ -92,6 +92,16 @@ class QDConfig:
             raise ValueError(f"sigma must be > 0, got {self.sigma!r}")
         if not 0 < self.learning_rate <= 1:
             raise ValueError(f"learning_rate must lie in (0, 1], got {self.learning_rate!r}")
+
+    @classmethod
+    def from_record(cls, record: dict, **overrides) -> "QDConfig":
+        """The settings a population's metadata records (its ``parameters``, where JSON made
+        the tuples lists), with ``overrides``; keys that are not settings are ignored."""
+        def tuples(v):
+            return tuple(tuples(x) for x in v) if isinstance(v, list) else v
+        fields = cls.__dataclass_fields__
+        return cls(**dict({k: tuples(v) for k, v in record.items() if k in fields},
+                          **overrides))
 
     @property
     def label(self) -> str:
@@ -162,7 +172,8 @@ def make_scheduler(config: QDConfig, centroids=None) -> Scheduler:
     return Scheduler(main, [emitter], result_archive=result)
 
 
-def evaluate(config: QDConfig, solutions: np.ndarray, seed: int, timings: dict | None = None):
+def objectives_and_measures(config: QDConfig, solutions: np.ndarray, seed: int,
+                            timings: dict | None = None):
     """solutions (B, n_params) -> objective (B,), measures (B, measure_dim).
 
     ``timings``, if given, accumulates the seconds spent in "rollouts" and "descriptors".
@@ -191,7 +202,8 @@ def descriptors(config: QDConfig, out) -> np.ndarray:
     """Rollouts of B agents on one cell (with paths) -> (B, measure_dim) descriptors:
     mean final (x, theta) for ME-Last, mean signature for CVT-Sig."""
     if config.kind == "me_last":  # paths are padded with s_T: the last point is s_T
-        return out.paths[:, 0, :, -1][..., [0, 2]].mean(axis=1)
+        final = list(environment().descriptor.indices)  # CartPole: x and theta
+        return out.paths[:, 0, :, -1][..., final].mean(axis=1)
     return signature(out.paths[:, 0], out.lengths[:, 0], config.depth, config.sig_time,
                      config.sig_basepoint).mean(axis=1)
 
@@ -251,9 +263,8 @@ def run(config: QDConfig, out_dir, name: str | None = None, centroids=None,
         t_ask = time.perf_counter()
         sols = state.scheduler.ask()
         t_eval = time.perf_counter()
-        objective, measures = evaluate(config, sols, generation_seed(config.seed,
-                                                                     state.generation),
-                                       state.timings)
+        objective, measures = objectives_and_measures(
+            config, sols, generation_seed(config.seed, state.generation), state.timings)
         t_tell = time.perf_counter()
         state.scheduler.tell(objective, measures)
         state.timings["archive"] += (t_eval - t_ask) + (time.perf_counter() - t_tell)

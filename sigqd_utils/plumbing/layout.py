@@ -22,6 +22,7 @@ PROFILES = "profiles"  # .npz (arrays) and .json (grid, seeds)
 TABLE1_CSV = "table1.csv"
 TABLE1_MD = "table1.md"
 SEEDS = "seeds"  # the seed study's folder
+SEED_TABLE = "table1_seeds.csv"  # Table 1 of every seed, in a seed study's folder
 PROTOCOLS = "protocols"  # the protocol sweep's folder (issue 11)
 RL = "rl_all"
 

@@ -24,12 +24,19 @@ from pathlib import Path
 import numpy as np
 
 from sigqd_utils.core.population import NAMES, Population
-from sigqd_utils.evaluation.robustness import Grid, load_profiles, population_profiles
+from sigqd_utils.engine.policy import HIDDEN
+from sigqd_utils.evaluation.robustness import (
+    Grid,
+    ProfileSettings,
+    Protocol,
+    load_profiles,
+    population_profiles,
+)
 from sigqd_utils.plumbing import layout
-from sigqd_utils.plumbing.provenance import ROOT, read_json, write_json, write_npz
+from sigqd_utils.plumbing.provenance import ROOT, write_json, write_npz
 
 
-def load_agent(source, activation: str = "tanh", hidden=(16, 16)) -> Population:
+def load_agent(source, activation: str = "tanh", hidden=HIDDEN) -> Population:
     """One agent as a Population: an SB3 zip's exported actor, or a flat (n_params,) array
     (or a .npy / .npz file holding one) with ``activation`` and ``hidden``."""
     label = "own agent"
@@ -72,13 +79,10 @@ def ranks(score: float, against: Path, grid: Grid, rollouts: int, seed: int,
           episode: str) -> dict | None:
     """{population label: (rank of ``score`` among its agents' scores, agents)}, or None
     when ``against``'s profiles were made with another grid, rollouts, seed or protocol."""
-    meta = read_json((against / layout.PROFILES).with_suffix(".json"))
-    if meta is None:
+    if not ProfileSettings(grid, rollouts, seed, episode, Protocol()).made(
+            against / layout.PROFILES):
         return None
-    fits, their_grid = load_profiles(against / layout.PROFILES)
-    if (their_grid != grid or meta.get("rollouts") != rollouts or meta.get("seed") != seed
-            or meta.get("episode") != episode):
-        return None
+    fits, _ = load_profiles(against / layout.PROFILES)
     out = {}
     for key, fit in fits.items():
         scores = fit.reshape(fit.shape[0], -1).sum(axis=1)

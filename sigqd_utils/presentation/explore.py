@@ -22,8 +22,9 @@ import numpy as np
 from sigqd_utils.core.population import NAMES, Population
 from sigqd_utils.core.rollout import Physics, rollout
 from sigqd_utils.core.signature import signature
+from sigqd_utils.engine.policy import HIDDEN
 from sigqd_utils.envs import cartpole
-from sigqd_utils.evaluation.robustness import Grid, load_profiles, population_profiles
+from sigqd_utils.evaluation.robustness import Grid, Protocol, load_profiles, population_profiles
 from sigqd_utils.methods.qd import QDConfig, load_history
 from sigqd_utils.plumbing import layout
 from sigqd_utils.plumbing.provenance import read_json
@@ -74,12 +75,15 @@ class Results:
             if (folder / layout.history(key)).exists():
                 histories[key] = load_history(folder / layout.history(key))
             if key in pops:
-                params = dict(pops[key].meta.get("parameters", {}), kind=key)
-                configs[key] = QDConfig(**{k: tuple(map(_tuple, v)) if isinstance(v, list)
-                                           else v for k, v in params.items()
-                                           if k in QDConfig.__dataclass_fields__})
+                configs[key] = QDConfig.from_record(pops[key].meta.get("parameters", {}),
+                                                    kind=key)
         return cls(profile, pops, {k: fits[k] for k in pops}, grid, settings, histories,
                    configs)
+
+    @property
+    def protocol(self) -> Protocol:
+        """The protocol the profile's robustness profiles were made under (its JSON)."""
+        return Protocol(**self.settings.get("protocol", {}))
 
     # -- robustness --------------------------------------------------------------------
     def joint(self, key: str) -> np.ndarray:
@@ -122,14 +126,17 @@ class Results:
         seed = int(self.settings.get("seed", 0))
         rollouts = int(self.settings.get("rollouts", 10))
         episode = self.settings.get("episode", "terminate")
+        protocol = self.protocol
         if cell is None:
             g, length, index = cartpole.GRAVITY, cartpole.POLE_LENGTH, 0
         else:
             (g, length), index = self.physics(*cell), cell[0] * self.grid.shape[1] + cell[1]
         seeds = cartpole.episode_seeds(seed, (self.grid.shape[0] * self.grid.shape[1], rollouts))
         start = cartpole.initial_states(seeds[index, :1])[None]
-        out = rollout(mlp, params[None], Physics([g], [length]), rollouts=1, keep_paths=True,
-                      episode=episode, initial_states=start)
+        out = rollout(mlp, params[None],
+                      Physics([g], [length], pole_length_mode=protocol.pole_length_mode),
+                      rollouts=1, keep_paths=True, episode=episode, initial_states=start,
+                      max_steps=protocol.max_steps)
         steps = int(out.lengths[0, 0, 0])
         return dict(states=out.paths[0, 0, 0, :steps + 1], ret=float(out.returns[0, 0, 0]),
                     gravity=g, pole_length=length, steps=steps, episode=episode)
@@ -192,14 +199,15 @@ class Results:
         return np.clip(idx, 0, dims - 1)
 
     # -- your own agent ------------------------------------------------------------------
-    def add_agent(self, source, activation: str = "tanh", hidden=(16, 16)) -> str:
+    def add_agent(self, source, activation: str = "tanh", hidden=HIDDEN) -> str:
         """Load an SB3 zip or a flat parameter file (``challenge.load_agent``), profile it on
         this profile's grid and settings, and add it as a population of one -> its key."""
         from sigqd_utils.presentation.challenge import load_agent
         pop = load_agent(source, activation, hidden)
         fit = population_profiles(pop, self.grid, rollouts=int(self.settings.get("rollouts", 10)),
                                   seed=int(self.settings.get("seed", 0)),
-                                  episode=self.settings.get("episode", "terminate"))
+                                  episode=self.settings.get("episode", "terminate"),
+                                  protocol=self.protocol)
         key = f"own: {pop.labels[0]}"
         self.populations[key], self.fits[key] = pop, fit
         self.own.add(key)
@@ -208,9 +216,6 @@ class Results:
     def label(self, key: str) -> str:
         return NAMES.get(key, key)
 
-
-def _tuple(v):
-    return tuple(v) if isinstance(v, list) else v
 
 
 def cell_position(grid: Grid, i: int, j: int) -> tuple[float, float]:
@@ -493,7 +498,7 @@ class Explorer:
         self._redraw(self.history_fig)
         self._timed("generation", t0)
 
-    def add_agent(self, source, activation: str = "tanh", hidden=(16, 16)) -> str | None:
+    def add_agent(self, source, activation: str = "tanh", hidden=HIDDEN) -> str | None:
         """Profile your own agent (an SB3 zip or a parameter file) and select it."""
         t0 = time.perf_counter()
         try:
