@@ -59,7 +59,7 @@ from sigqd_utils.evaluation.table import (
     write_csv,
 )
 from sigqd_utils.methods import qd
-from sigqd_utils.plumbing import layout
+from sigqd_utils.plumbing import layout, lock
 from sigqd_utils.plumbing.checks import check_choice
 from sigqd_utils.plumbing.progress import bar as progress_bar
 from sigqd_utils.plumbing.provenance import (
@@ -285,7 +285,12 @@ class Sweep:
     def run(self) -> pd.DataFrame:
         """Every robustness-side variant, then each training variant (and the archive
         switch) under today's and the best robustness-side protocol, then the combination
-        the single factors point to; ranked by distance -> variants.csv, ranking.md."""
+        the single factors point to; ranked by distance -> variants.csv, ranking.md. Holds
+        the profile's lock (``plumbing.lock``)."""
+        with lock.holding(layout.lock_folder(self.out), "protocol sweep"):
+            return self._run()
+
+    def _run(self) -> pd.DataFrame:
         rows, seen = [], set()
 
         def add(variants, desc):

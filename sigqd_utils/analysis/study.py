@@ -39,7 +39,7 @@ from sigqd_utils.core.population import NAMES, Population
 from sigqd_utils.evaluation.robustness import Grid, load_profiles, population_profiles
 from sigqd_utils.evaluation.table import table1
 from sigqd_utils.methods import qd
-from sigqd_utils.plumbing import layout
+from sigqd_utils.plumbing import layout, lock
 from sigqd_utils.plumbing.checks import check_int
 from sigqd_utils.plumbing.parallel import scheduler_address
 from sigqd_utils.plumbing.progress import bar as progress_bar
@@ -206,8 +206,13 @@ def run(settings: StudySettings, seeds, study_dir, data_dir, executor=None,
     The profile's own seed comes from ``data_dir`` (checked, not recomputed).
     ``executor``: a concurrent.futures Executor (None: here, one job after another).
     Failed jobs are collected and reported together (StudyError) after the others
-    finish, so a rerun only redoes those.
+    finish, so a rerun only redoes those. Holds the profile's lock (``plumbing.lock``).
     """
+    with lock.holding(layout.lock_folder(study_dir), "seed study"):
+        return _run(settings, seeds, study_dir, data_dir, executor, threads, progress)
+
+
+def _run(settings, seeds, study_dir, data_dir, executor, threads, progress) -> list[dict]:
     seeds = check_seeds(seeds)
     if settings.seed in seeds:
         check_main_run(settings, data_dir)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from sigqd_utils.plumbing import lock
 from sigqd_utils.plumbing.provenance import ROOT, RUNS
 
 SCRATCH = "scratch"  # data/scratch/<notebook>/: where notebooks run by hand write (git-ignored)
@@ -85,10 +86,23 @@ def profile_dir(profile: str):
     return ROOT / "data" / profile
 
 
+def lock_folder(folder) -> Path:
+    """The folder whose lock guards ``folder`` (``lock``: one run at a time): the profile's
+    ``data/<profile>/`` for anything inside it, ``data/scratch/<notebook>/`` for a notebook
+    run by hand, else ``folder`` itself."""
+    folder, data = Path(folder).resolve(), (ROOT / "data").resolve()
+    if not folder.is_relative_to(data) or folder == data:
+        return folder
+    parts = folder.relative_to(data).parts
+    return data.joinpath(*parts[:2 if parts[0] == SCRATCH else 1])
+
+
 def folders(notebook: str, profile: str, data_dir=None, figures_dir=None):
     """A notebook's (inputs, data_dir, figures_dir). The pipeline passes both folders:
     the notebook reads and writes there. Run by hand (both None), it reads the profile's
-    results and writes to the git-ignored ``data/scratch/<notebook>/``, and says so."""
+    results and writes to the git-ignored ``data/scratch/<notebook>/``, and says so. The
+    kernel holds the lock of the folder it writes to (unless the pipeline holds it): a
+    second run into the same profile says which process has it and stops."""
     if data_dir is None:
         inputs, data_dir = profile_dir(profile), ROOT / "data" / SCRATCH / notebook
         print(f"run by hand: reading {inputs.relative_to(ROOT)}/, writing to "
@@ -97,4 +111,5 @@ def folders(notebook: str, profile: str, data_dir=None, figures_dir=None):
         inputs = data_dir = Path(data_dir)
     figures_dir = Path(figures_dir) if figures_dir is not None else Path(data_dir) / FIGURES
     Path(data_dir).mkdir(parents=True, exist_ok=True)
+    lock.hold(lock_folder(data_dir), f"notebook {notebook} (profile {profile})")
     return Path(inputs), Path(data_dir), figures_dir

@@ -32,6 +32,7 @@ from sigqd_utils.evaluation.robustness import (
     load_profiles,
     population_profiles,
 )
+from sigqd_utils.methods.sb3_files import read_zip
 from sigqd_utils.plumbing import layout
 from sigqd_utils.plumbing.provenance import ROOT, write_json, write_npz
 
@@ -45,13 +46,12 @@ def load_agent(source, activation: str = "tanh", hidden=HIDDEN) -> Population:
         if not path.exists():
             raise ValueError(f"{path} does not exist")
         label = path.stem
-        if path.suffix == ".zip":
-            from sigqd_utils.methods.baselines import export_mlp, load_model
-            model, method = load_model(path)
-            params, activation, hidden = export_mlp(model)
-            return Population(params[None], [activation], [f"{method} ({label})"], [np.nan],
-                              np.empty((1, 0)), meta=dict(source=str(path), method=method),
-                              hidden=hidden)
+        if path.suffix == ".zip":  # read as plain values: nothing in the file runs
+            agent = read_zip(path)
+            return Population(agent["params"][None], [agent["activation"]],
+                              [f"{agent['method']} ({label})"], [np.nan], np.empty((1, 0)),
+                              meta=dict(source=str(path), method=agent["method"]),
+                              hidden=agent["hidden"])
         try:
             loaded = np.load(path, allow_pickle=False)
             params = loaded["params"] if isinstance(loaded, np.lib.npyio.NpzFile) else loaded

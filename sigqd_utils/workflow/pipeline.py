@@ -34,6 +34,7 @@ from pathlib import Path
 from tqdm.auto import tqdm
 
 from sigqd_utils.plumbing import layout, modules
+from sigqd_utils.plumbing.lock import LockedError, holding
 from sigqd_utils.plumbing.parallel import SCHEDULER_ENV, scheduler_address
 from sigqd_utils.plumbing.progress import PROGRESS_ENV
 from sigqd_utils.plumbing.progress import read as read_progress
@@ -236,10 +237,13 @@ class Pipeline:
             d.mkdir(parents=True, exist_ok=True)
         steps = [s for s in project.steps if only in (None, s.name)]
         report = []
-        # the kernels inherit these; results do not depend on the scheduler, so not hashed
-        with environment(NUMBA_CACHE_DIR=os.environ.get("NUMBA_CACHE_DIR",
-                                                        str(project.root / ".numba_cache")),
-                         **{SCHEDULER_ENV: scheduler_address(scheduler) if scheduler else None}):
+        # one run per profile (its kernels inherit the lock); the kernels inherit these
+        # too; results do not depend on the scheduler, so it is not hashed
+        with holding(layout.lock_folder(data_dir), f"sigqd reproduce --profile {profile}"), \
+                environment(NUMBA_CACHE_DIR=os.environ.get("NUMBA_CACHE_DIR",
+                                                           str(project.root / ".numba_cache")),
+                            **{SCHEDULER_ENV: scheduler_address(scheduler) if scheduler
+                               else None}):
             bar = tqdm(steps, desc=f"sigqd {profile}", unit="step", mininterval=1.0)
             for step in bar:
                 bar.set_postfix_str(step.name)
@@ -348,7 +352,7 @@ def main(argv=None, pipeline: Pipeline | None = None) -> int:
         pipeline.run(args.profile, args.only, args.force, args.scheduler)
         print(f"profile {args.profile}: finished in {time.perf_counter() - t0:.1f} s")
         print(pipeline.verdict(args.profile).text())
-    except (PipelineError, ValueError) as err:
+    except (PipelineError, ValueError, LockedError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     return 0
