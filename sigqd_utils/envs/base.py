@@ -63,6 +63,7 @@ class Environment:
     obs_dim: int
     n_actions: int  # discrete actions (the agents' MLP has one output per action)
     state_labels: tuple[str, ...]  # the float64 state's entries, for paths and signatures
+    state_units: tuple[str, ...]  # their units, for figures
     dt: float  # seconds per step
     horizon: int  # the TimeLimit
     return_bounds: tuple[float, float]  # worst and best return of one episode
@@ -75,6 +76,7 @@ class Environment:
     initial_states: Callable  # reset seeds (...) uint64 -> states (..., state_dim)
     cell_attributes: Callable  # (axis values {name: (E,)}, options) -> {attribute: (E,)}
     sketch: Callable  # (state, axis values of one cell) -> [(xs, ys), ...] polylines
+    view: tuple  # the sketch's (x range, x positions marked: where an episode ends)
     options: dict = field(default_factory=dict)  # name -> (choices, default)
 
     @property

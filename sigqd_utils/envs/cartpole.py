@@ -144,7 +144,8 @@ def sketch(state, values: dict) -> list[tuple[list[float], list[float]]]:
 
 
 CARTPOLE = Environment(
-    id="CartPole-v1", obs_dim=4, n_actions=2, state_labels=STATE_LABELS, dt=TAU,
+    id="CartPole-v1", obs_dim=4, n_actions=2, state_labels=STATE_LABELS,
+    state_units=("m", "m/s", "rad", "rad/s"), dt=TAU,
     horizon=MAX_STEPS, return_bounds=(0.0, float(MAX_STEPS)), solved_return=float(MAX_STEPS),
     axes=(Axis("gravity", "gravity g (m/s²)", GRAVITY, (0.0, 100.0)),
           Axis("pole_length", "pole length l (m)", POLE_LENGTH, (0.0, 10.0), strict=True)),
@@ -153,4 +154,5 @@ CARTPOLE = Environment(
                                                   (-0.42, 0.42)), labels=("x_T", "θ_T")),
     probe_scale=(3.0, 3.0, 0.3, 3.0), kernel=kernel, initial_states=initial_states,
     cell_attributes=cell_attributes, sketch=sketch,
+    view=((-2 * X_THRESHOLD, 2 * X_THRESHOLD), (-X_THRESHOLD, X_THRESHOLD)),
     options={"pole_length_mode": (POLE_LENGTH_MODES, "half")})

@@ -23,7 +23,7 @@ from sigqd_utils.core.population import NAMES, Population
 from sigqd_utils.core.rollout import Physics, rollout
 from sigqd_utils.core.signature import signature
 from sigqd_utils.engine.policy import HIDDEN
-from sigqd_utils.envs import cartpole
+from sigqd_utils.envs.base import episode_seeds
 from sigqd_utils.evaluation.robustness import Grid, Protocol, load_profiles, population_profiles
 from sigqd_utils.methods.qd import QDConfig, load_history
 from sigqd_utils.plumbing import layout
@@ -127,12 +127,13 @@ class Results:
         rollouts = int(self.settings.get("rollouts", 10))
         episode = self.settings.get("episode", "terminate")
         protocol = self.protocol
+        env = self.grid.env
         if cell is None:
-            g, length, index = cartpole.GRAVITY, cartpole.POLE_LENGTH, 0
+            (g, length), index = (a.default for a in env.axes), 0
         else:
             (g, length), index = self.physics(*cell), cell[0] * self.grid.shape[1] + cell[1]
-        seeds = cartpole.episode_seeds(seed, (self.grid.shape[0] * self.grid.shape[1], rollouts))
-        start = cartpole.initial_states(seeds[index, :1])[None]
+        seeds = episode_seeds(seed, (self.grid.shape[0] * self.grid.shape[1], rollouts))
+        start = env.initial_states(seeds[index, :1])[None]
         out = rollout(mlp, params[None],
                       Physics([g], [length], pole_length_mode=protocol.pole_length_mode),
                       rollouts=1, keep_paths=True, episode=episode, initial_states=start,
@@ -472,10 +473,11 @@ class Explorer:
         if self._episode is None:
             return
         ep, t = self._episode, min(int(t), self._episode["steps"])
-        x, _, theta, _ = ep["states"][t]
-        self._cart.set_x(x - 0.25)
-        self._pole.set_data([x, x + ep["pole_length"] * np.sin(theta)],
-                            [0.05, 0.05 + ep["pole_length"] * np.cos(theta)])
+        env = self.results.grid.env
+        parts = env.sketch(ep["states"][t], dict(zip(env.axis_names,
+                                                    (ep["gravity"], ep["pole_length"]))))
+        for line, (xs, ys) in zip(self._sketch, parts):
+            line.set_data(xs, ys)
         for line in self._cursors:
             line.set_xdata([t, t])
         self._frame_text.set_text(f"step {t}")
@@ -547,14 +549,16 @@ class Explorer:
         fig.clear()
         ax = self._heat_ax = fig.add_axes(HEATMAP_AXES)
         cax = fig.add_axes((0.8, 0.12, 0.035, 0.78))
-        (g0, g1), (l0, l1) = r.grid.gravity, r.grid.pole_length
+        env = r.grid.env
+        (g0, g1), (l0, l1) = (r.grid.ranges[a] for a in env.axis_names)
+        lo, hi = env.return_bounds
         im = ax.imshow(r.joint(self.key), extent=(l0, l1, g1, g0), aspect="auto",
-                       cmap="viridis", vmin=0, vmax=cartpole.MAX_STEPS, interpolation="nearest")
+                       cmap="viridis", vmin=lo, vmax=hi, interpolation="nearest")
         fig.colorbar(im, cax=cax, label="mean return")
-        ax.plot(cartpole.POLE_LENGTH, cartpole.GRAVITY, marker="*", color="red", ms=12,
+        ax.plot(env.axes[1].default, env.axes[0].default, marker="*", color="red", ms=12,
                 mec="white")
-        ax.set_xlabel("pole length l (m)")
-        ax.set_ylabel("gravity g (m/s²)")
+        ax.set_xlabel(env.axes[1].label)
+        ax.set_ylabel(env.axes[0].label)
         ax.set_title(f"{r.label(self.key)}: joint profile", fontsize=10)
         self._cell_box = ax.add_patch(plt.Rectangle((0, 0), 0, 0, fill=False, ec="red", lw=2))
         self._draw_cell_marker()
@@ -563,10 +567,9 @@ class Explorer:
         if self.cell is None or not hasattr(self, "_cell_box"):
             return
         r, (i, j) = self.results, self.cell
-        dg = (r.grid.gravity[1] - r.grid.gravity[0]) / r.grid.shape[0]
-        dl = (r.grid.pole_length[1] - r.grid.pole_length[0]) / r.grid.shape[1]
-        self._cell_box.set_bounds(r.grid.pole_length[0] + j * dl, r.grid.gravity[0] + i * dg,
-                                  dl, dg)
+        (g0, g1), (l0, l1) = (r.grid.ranges[a] for a in r.grid.env.axis_names)
+        dg, dl = (g1 - g0) / r.grid.shape[0], (l1 - l0) / r.grid.shape[1]
+        self._cell_box.set_bounds(l0 + j * dl, g0 + i * dg, dl, dg)
         self._redraw(self.heat_fig)
 
     def _build_cell_profiles(self):
@@ -577,10 +580,10 @@ class Explorer:
         for ax in fig.subplots(1, SHOWN_PROFILES, squeeze=False)[0]:
             ax.set_xticks([])
             ax.set_yticks([])
+            lo, hi = self.results.grid.env.return_bounds
             self._cell_images.append(ax.imshow(np.zeros(self.results.grid.shape),
-                                               cmap="viridis", vmin=0,
-                                               vmax=cartpole.MAX_STEPS, aspect="auto",
-                                               interpolation="nearest"))
+                                               cmap="viridis", vmin=lo, vmax=hi,
+                                               aspect="auto", interpolation="nearest"))
             self._cell_boxes.append(ax.add_patch(plt.Rectangle((0, 0), 1, 1, fill=False,
                                                                ec="red", lw=1.5)))
 
@@ -602,17 +605,22 @@ class Explorer:
         """The rollout figure's artists, made once and moved on every agent and frame."""
         fig = self.rollout_fig
         ax = self._pole_ax = fig.add_axes((0.04, 0.15, 0.3, 0.75))
-        ax.set_xlim(-cartpole.X_THRESHOLD * 2, cartpole.X_THRESHOLD * 2)
+        env = self.results.grid.env
+        (x0, x1), ends = env.view
+        ax.set_xlim(x0, x1)
         ax.axhline(0, color="k", lw=1)
-        for edge in (-cartpole.X_THRESHOLD, cartpole.X_THRESHOLD):
+        for edge in ends:
             ax.axvline(edge, color="gray", ls=":", lw=1)
         ax.set_yticks([])
         ax.set_xlabel("x (m); dotted: where the episode ends")
-        self._cart = ax.add_patch(plt.Rectangle((-0.25, -0.05), 0.5, 0.1, color="C0"))
-        (self._pole,) = ax.plot([0, 0], [0, 0], color="C1", lw=3)
+        # the environment's sketch of a state (CartPole: cart, then pole), one line each
+        parts = env.sketch(np.zeros(env.state_dim), {a.name: a.default for a in env.axes})
+        self._sketch = [ax.plot(*part, color=f"C{n}", lw=3 if n else 2)[0]
+                        for n, part in enumerate(parts)]
         self._frame_text = ax.text(0.02, 0.95, "", transform=ax.transAxes, va="top")
         self._traces, self._cursors = [], []
-        for c, name in enumerate(("x (m)", "ẋ (m/s)", "θ (rad)", "θ̇ (rad/s)")):
+        for c, name in enumerate(f"{s} ({u})" for s, u in zip(env.state_labels,
+                                                               env.state_units)):
             ax = fig.add_axes((0.42 + (c % 2) * 0.29, 0.57 - (c // 2) * 0.45, 0.25, 0.33))
             self._traces.append(ax.plot([0], [0], lw=1)[0])
             ax.set_title(name, fontsize=8)
