@@ -40,7 +40,7 @@ import numpy as np
 import pandas as pd
 
 from sigqd_utils.core.population import NAMES, Population
-from sigqd_utils.core.rollout import ACTIONS
+from sigqd_utils.core.rollout import ACTIONS, check_episode
 from sigqd_utils.envs.cartpole import POLE_LENGTH_MODES
 from sigqd_utils.evaluation.robustness import (
     Grid,
@@ -60,7 +60,7 @@ from sigqd_utils.evaluation.table import (
 )
 from sigqd_utils.methods import qd
 from sigqd_utils.plumbing import layout, lock
-from sigqd_utils.plumbing.checks import check_choice
+from sigqd_utils.plumbing.checks import check_choice, check_int
 from sigqd_utils.plumbing.progress import bar as progress_bar
 from sigqd_utils.plumbing.provenance import (
     plain,
@@ -148,12 +148,18 @@ class SweepSettings:
     @classmethod
     def from_parameters(cls, params: dict) -> "SweepSettings":
         """The settings of step 08's parameters (as the pipeline injects them)."""
-        r = params["robustness"]
+        from sigqd_utils.analysis.study import robustness_settings
+        r = robustness_settings(params["robustness"])
         grid = Grid(gravity=r["gravity_range"], pole_length=r["pole_length_range"],
                     shape=r["grid_shape"])
-        return cls(seed=params["seed"], episode=params["episode"], rollouts=r["rollouts"],
-                   grid=grid, training=tuple(params.get("training") or ()),
-                   combine=bool(params.get("combine", True)))
+        training = params.get("training") or ()
+        if not isinstance(training, (list, tuple)):
+            raise ValueError(f"training must be a list of mappings of QDConfig overrides, "
+                             f"e.g. [{{max_steps: 1000}}], got {training!r}")
+        return cls(seed=check_int("seed", params["seed"], minimum=0),
+                   episode=check_episode(params["episode"]),
+                   rollouts=check_int("rollouts", r["rollouts"]), grid=grid,
+                   training=tuple(training), combine=bool(params.get("combine", True)))
 
 
 def robustness_variants() -> list[Variant]:

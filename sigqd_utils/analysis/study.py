@@ -59,6 +59,19 @@ class StudyError(Exception):
     """Jobs that failed, each with its seed, population and traceback."""
 
 
+ROBUSTNESS_KEYS = ("rollouts", "grid_shape", "gravity_range", "pole_length_range")
+
+
+def robustness_settings(robustness) -> dict:
+    """Step 05's settings as a params file gives them (``robustness:``), checked: a mapping
+    of ROBUSTNESS_KEYS; those missing take StudySettings' defaults."""
+    if not isinstance(robustness, dict) or set(robustness) - set(ROBUSTNESS_KEYS):
+        raise ValueError(f"robustness must be a mapping of {', '.join(ROBUSTNESS_KEYS)}, "
+                         f"got {robustness!r}")
+    fields = StudySettings.__dataclass_fields__
+    return {k: robustness.get(k, fields[k].default) for k in ROBUSTNESS_KEYS}
+
+
 @dataclass(frozen=True)
 class StudySettings:
     """What every seed shares: the QD settings of steps 02/03 (``QDConfig`` fields other
@@ -77,8 +90,12 @@ class StudySettings:
     def __post_init__(self):
         check_int("seed", self.seed, minimum=0)
         check_int("rollouts", self.rollouts)
-        object.__setattr__(self, "grid_shape", tuple(self.grid_shape))
+        if isinstance(self.grid_shape, list):
+            object.__setattr__(self, "grid_shape", tuple(self.grid_shape))
         for kind in KINDS:
+            if not isinstance(getattr(self, kind), dict):
+                raise ValueError(f"study settings for {kind} must be a mapping of QD "
+                                 f"settings, got {getattr(self, kind)!r}")
             self.config(kind, self.seed)  # one clear error for a bad QD setting
         _ = self.grid  # and for a bad grid
 
@@ -87,11 +104,11 @@ class StudySettings:
         """The settings of step 07's parameters (as the pipeline injects them)."""
         return cls(seed=params["seed"], episode=params["episode"],
                    objective=params["objective"], me_last=params["me_last"],
-                   cvt_sig=params["cvt_sig"], **params["robustness"])
+                   cvt_sig=params["cvt_sig"], **robustness_settings(params["robustness"]))
 
     @property
     def grid(self) -> Grid:
-        return Grid(gravity=tuple(self.gravity_range), pole_length=tuple(self.pole_length_range),
+        return Grid(gravity=self.gravity_range, pole_length=self.pole_length_range,
                     shape=self.grid_shape)
 
     def config(self, kind: str, seed: int) -> qd.QDConfig:

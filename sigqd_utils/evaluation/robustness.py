@@ -37,22 +37,25 @@ class Grid:
             raise ValueError(f"{self.env.id}'s grid has the axes "
                              f"{' and '.join(self.env.axis_names)}, not {unknown[0]!r}")
         try:
-            shape = tuple(int(n) for n in shape)
-        except (TypeError, ValueError):
-            shape = ()
-        if len(shape) != 2 or min(shape) < 1:
-            raise ValueError(f"grid shape must be two integers >= 1, got {shape or ranges}")
+            given, shape = shape, tuple(int(n) for n in shape if int(n) == n)
+        except (TypeError, ValueError, OverflowError):
+            given, shape = shape, ()
+        if len(shape) != 2 or min(shape) < 1 or isinstance(given, (str, dict)):
+            raise ValueError(f"grid shape must be two integers >= 1, got {given!r}")
         self.shape = shape
         self.ranges = {}
         for axis in self.env.axes:
             given = ranges.get(axis.name, axis.range)
             try:
+                if isinstance(given, (str, dict)):
+                    raise TypeError
                 lo, hi = (float(v) for v in given)
             except (TypeError, ValueError):
                 raise ValueError(f"grid {axis.name} range must be two numbers [low, high], "
                                  f"got {given!r}") from None
-            if not lo < hi:
-                raise ValueError(f"grid {axis.name} range must have low < high, got {(lo, hi)}")
+            if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+                raise ValueError(f"grid {axis.name} range must be finite with low < high, got "
+                                 f"{(lo, hi)}")
             self.ranges[axis.name] = (lo, hi)
 
     def __getattr__(self, name):

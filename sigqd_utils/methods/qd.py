@@ -32,7 +32,7 @@ from sigqd_utils.core.signature import channels, check_depth, sig_dim, signature
 from sigqd_utils.engine.policy import HIDDEN, MLP
 from sigqd_utils.envs import environment
 from sigqd_utils.plumbing import layout
-from sigqd_utils.plumbing.checks import check_choice, check_int
+from sigqd_utils.plumbing.checks import check_choice, check_int, check_number, check_pairs
 from sigqd_utils.plumbing.progress import bar as progress_bar
 from sigqd_utils.plumbing.provenance import (
     atomic_write,
@@ -76,10 +76,8 @@ class QDConfig:
     seed: int = 0
 
     def __post_init__(self):
-        if self.kind not in KINDS:
-            raise ValueError(f"archive kind must be one of {tuple(KINDS)}, got {self.kind!r}")
-        if self.objective not in OBJECTIVES:
-            raise ValueError(f"objective must be one of {OBJECTIVES}, got {self.objective!r}")
+        check_choice("archive kind", self.kind, tuple(KINDS))
+        check_choice("objective", self.objective, OBJECTIVES)
         check_episode(self.episode)
         check_depth(self.depth)
         channels(self.sig_time)  # one clear error for an unknown time channel
@@ -88,10 +86,15 @@ class QDConfig:
         for name in ("generations", "batch_size", "evaluations", "checkpoint_every",
                      "centroids", "cvt_samples", "max_steps"):
             check_int(name, getattr(self, name))
-        if not self.sigma > 0:
-            raise ValueError(f"sigma must be > 0, got {self.sigma!r}")
-        if not 0 < self.learning_rate <= 1:
-            raise ValueError(f"learning_rate must lie in (0, 1], got {self.learning_rate!r}")
+        check_int("seed", self.seed, minimum=0)
+        check_number("sigma", self.sigma, 0, low_open=True)
+        check_number("learning_rate", self.learning_rate, 0, 1, low_open=True)
+        check_number("threshold_min", self.threshold_min)
+        check_pairs("grid_dims", self.grid_dims, 2, integer=True)
+        check_pairs("grid_ranges", self.grid_ranges, 2)
+        check_pairs("cvt_range", (self.cvt_range,), 1)
+        check_pairs("hidden", self.hidden, len(self.hidden) if isinstance(
+            self.hidden, (tuple, list)) and self.hidden else -1, integer=True)
 
     @classmethod
     def from_record(cls, record: dict, **overrides) -> "QDConfig":

@@ -123,7 +123,7 @@ class Project:
         except yaml.YAMLError as err:
             mark = getattr(err, "problem_mark", None)
             where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
-            problem = getattr(err, "problem", None) or str(err)
+            problem = " ".join(str(getattr(err, "problem", None) or err).split())  # one line
             raise PipelineError(f"{path}: {where}{problem} (not valid YAML)") from None
         if not isinstance(cfg, dict) or not all(isinstance(cfg.get(k, {}) or {}, dict)
                                                 for k in ("common", "notebooks")):
