@@ -225,14 +225,14 @@ def run(settings: StudySettings, seeds, study_dir, data_dir, executor=None,
     Failed jobs are collected and reported together (StudyError) after the others
     finish, so a rerun only redoes those. Holds the profile's lock (``plumbing.lock``).
     """
+    seeds = check_seeds(seeds)  # bad input: one error, and nothing written, not even a lock
+    if settings.seed in seeds:
+        check_main_run(settings, data_dir)
     with lock.holding(layout.lock_folder(study_dir), "seed study"):
         return _run(settings, seeds, study_dir, data_dir, executor, threads, progress)
 
 
 def _run(settings, seeds, study_dir, data_dir, executor, threads, progress) -> list[dict]:
-    seeds = check_seeds(seeds)
-    if settings.seed in seeds:
-        check_main_run(settings, data_dir)
     jobs = [(s, k) for s in seeds if s != settings.seed for k in KINDS]
     todo = [(s, k) for s, k in jobs if not is_done(settings, study_dir, s, k)]
     done, failures = [], []
