@@ -305,3 +305,36 @@ def test_the_pipeline_shows_the_latest_progress_line_while_a_step_runs(tmp_path)
     watcher.join()
     assert shown == ["04_rl: RL-All:  25%| 12/48 [PPO seed 3: solved]"]
     assert progress.read(tmp_path / "none") == ""
+
+
+def test_status_after_edits_of_each_kind(tmp_path):
+    """On a run of step 01: a plumbing or docs edit leaves it current, a drawing module or a
+    Markdown cell makes it "redraw", an engine edit makes it stale."""
+    import shutil
+    src = tmp_path / "sigqd_utils"
+    shutil.copytree(pipeline.modules.SOURCE, src, ignore=shutil.ignore_patterns("__pycache__"))
+    (tmp_path / "notebooks").mkdir()
+    nb = tmp_path / "notebooks" / "01_signature_demo.ipynb"
+    nb.write_bytes(CHECKOUT.notebook("01_signature_demo").read_bytes())
+    (tmp_path / "params").mkdir()
+    (tmp_path / "params" / "t.yaml").write_text(
+        "common: {seed: 0}\nnotebooks:\n  01_signature_demo: {generations: 2, rollouts: 2}\n")
+    pipe = pipeline.Pipeline(Project(root=tmp_path, steps=STEPS[:1], source=src))
+    pipe.run("t")
+
+    def state():
+        return pipe.status("t")[0]["state"]
+
+    assert state() == "current"
+    for module in ("plumbing/progress.py", "plumbing/provenance.py", "presentation/docs.py"):
+        append(src / module, "\n# an edit\n")
+        assert state() == "current", module
+    cells = json.loads(nb.read_text())
+    next(c for c in cells["cells"] if c["cell_type"] == "markdown")["source"].append("\nEdited.")
+    nb.write_text(json.dumps(cells))
+    assert state() == "redraw"
+    pipe.run("t")  # redrawn from its saved results
+    append(src / "presentation" / "plots.py", "\n# a figure change\n")
+    assert state() == "redraw"
+    append(src / "engine" / "episode.py", "\n# an engine change\n")
+    assert state() == "stale"

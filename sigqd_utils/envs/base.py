@@ -40,6 +40,7 @@ class Axis:
 
     name: str  # the keyword of Physics and Grid ("gravity")
     label: str  # for figures ("gravity g (m/s²)")
+    symbol: str  # for short labels ("g")
     default: float
     range: tuple[float, float]
     minimum: float = 0.0  # values below are refused
@@ -66,7 +67,7 @@ class Environment:
     state_units: tuple[str, ...]  # their units, for figures
     dt: float  # seconds per step
     horizon: int  # the TimeLimit
-    return_bounds: tuple[float, float]  # worst and best return of one episode
+    return_bounds: tuple[float, float]  # worst and best return of one episode (colour scales)
     solved_return: float  # an episode with this return (or more) is solved
     axes: tuple[Axis, Axis]
     attributes: tuple[str, ...]  # the env.unwrapped attributes a cell sets, kernel order

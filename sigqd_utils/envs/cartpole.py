@@ -146,9 +146,9 @@ def sketch(state, values: dict) -> list[tuple[list[float], list[float]]]:
 CARTPOLE = Environment(
     id="CartPole-v1", obs_dim=4, n_actions=2, state_labels=STATE_LABELS,
     state_units=("m", "m/s", "rad", "rad/s"), dt=TAU,
-    horizon=MAX_STEPS, return_bounds=(0.0, float(MAX_STEPS)), solved_return=float(MAX_STEPS),
-    axes=(Axis("gravity", "gravity g (m/s²)", GRAVITY, (0.0, 100.0)),
-          Axis("pole_length", "pole length l (m)", POLE_LENGTH, (0.0, 10.0), strict=True)),
+    horizon=MAX_STEPS, return_bounds=(0, MAX_STEPS), solved_return=float(MAX_STEPS),
+    axes=(Axis("gravity", "gravity g (m/s²)", "g", GRAVITY, (0.0, 100.0)),
+          Axis("pole_length", "pole length l (m)", "l", POLE_LENGTH, (0.0, 10.0), strict=True)),
     attributes=ATTRIBUTES,
     descriptor=Descriptor(indices=(0, 2), ranges=((-2 * X_THRESHOLD, 2 * X_THRESHOLD),
                                                   (-0.42, 0.42)), labels=("x_T", "θ_T")),

@@ -95,28 +95,32 @@ def descriptor_projection(descriptors: np.ndarray, objective: np.ndarray, title:
     return fig
 
 
-def robustness_heatmap(profile: np.ndarray, grid, title: str, ax=None, default=(9.8, 1.0),
+def robustness_heatmap(profile: np.ndarray, grid, title: str, ax=None, default=None,
                        cbar: bool = True, ticks: bool = True):
-    """Figure 2: a (n_g, n_l) profile, gravity down, pole length across, colour 0..500."""
+    """Figure 2: a (n_0, n_1) profile over the grid's two axes, the first down (CartPole:
+    gravity), the second across (pole length), coloured over the environment's returns;
+    a star at ``default`` (the environment as gymnasium makes it)."""
     import seaborn as sns
     if ax is None:
         fig, ax = plt.subplots(figsize=(6.4, 5.2))
     else:
         fig = ax.figure
-    g, length = grid.gravity_centres, grid.pole_length_centres
-    sns.heatmap(profile, ax=ax, vmin=0, vmax=500, cmap="viridis", square=False, cbar=cbar,
-                xticklabels=[f"{v:g}" for v in length] if ticks else False,
-                yticklabels=[f"{v:g}" for v in g] if ticks else False,
+    env, (lo, hi) = grid.env, grid.env.return_bounds
+    first, second = env.axes
+    default = (first.default, second.default) if default is None else default
+    sns.heatmap(profile, ax=ax, vmin=lo, vmax=hi, cmap="viridis", square=False, cbar=cbar,
+                xticklabels=[f"{v:g}" for v in grid.centres(1)] if ticks else False,
+                yticklabels=[f"{v:g}" for v in grid.centres(0)] if ticks else False,
                 cbar_kws={"label": "mean return"} if cbar else None)
-    dg = (grid.gravity[1] - grid.gravity[0]) / grid.shape[0]
-    dl = (grid.pole_length[1] - grid.pole_length[0]) / grid.shape[1]
-    ax.plot((default[1] - grid.pole_length[0]) / dl, (default[0] - grid.gravity[0]) / dg,
+    (r0, s0), (r1, s1) = (grid.ranges[a.name] for a in env.axes)
+    d0, d1 = (s0 - r0) / grid.shape[0], (s1 - r1) / grid.shape[1]
+    ax.plot((default[1] - r1) / d1, (default[0] - r0) / d0,
             marker="*", color="red", ms=14 if ticks else 7, mec="white",
-            label="CartPole-v1 (g 9.8, l 1)")
+            label=f"{env.id} ({first.symbol} {default[0]:g}, {second.symbol} {default[1]:g})")
     if ticks:
         ax.legend(loc="lower right", fontsize=8)
-        ax.set_xlabel("pole length l (m)")
-        ax.set_ylabel("gravity g (m/s²)")
+        ax.set_xlabel(second.label)
+        ax.set_ylabel(first.label)
     ax.set_title(title, fontsize=10 if ticks else 8)
     return fig
 
@@ -132,8 +136,10 @@ def contributor_profiles(fit: np.ndarray, agents, grid, title: str, labels=None,
         name = f"#{i}" if labels is None else f"{labels[i]} #{i}"
         robustness_heatmap(fit[i], grid, f"{name}: {fit[i].sum():,.0f}", ax=ax, cbar=False,
                            ticks=False)
-    fig.suptitle(f"{title}: the {len(agents)} contributing agents (gravity down, pole length "
-                 f"across, 0..500; title: robustness score)", fontsize=10)
+    (first, second), (lo, hi) = grid.env.axes, grid.env.return_bounds
+    fig.suptitle(f"{title}: the {len(agents)} contributing agents "
+                 f"({first.name.replace('_', ' ')} down, {second.name.replace('_', ' ')} "
+                 f"across, {lo:g}..{hi:g}; title: robustness score)", fontsize=10)
     fig.tight_layout()
     return fig
 

@@ -110,15 +110,15 @@ def robustness_maps(mean_joints: dict, rl_joint, difference, grid, n_seeds: int)
     ax = axes[-1]
     lim = max(float(np.abs(mean).max()), 1.0)
     sns.heatmap(mean, ax=ax, cmap="RdBu", center=0, vmin=-lim, vmax=lim,
-                xticklabels=[f"{v:g}" for v in grid.pole_length_centres],
-                yticklabels=[f"{v:g}" for v in grid.gravity_centres],
+                xticklabels=[f"{v:g}" for v in grid.centres(1)],
+                yticklabels=[f"{v:g}" for v in grid.centres(0)],
                 cbar_kws={"label": "mean return difference"})
     sig = (lo > 0) | (hi < 0)
     ii, jj = np.nonzero(sig)
     ax.scatter(jj + 0.5, ii + 0.5, s=6, color="k", label="95% CI excludes 0")
     ax.legend(loc="lower right", fontsize=7)
-    ax.set_xlabel("pole length l (m)")
-    ax.set_ylabel("gravity g (m/s²)")
+    ax.set_xlabel(grid.env.axes[1].label)
+    ax.set_ylabel(grid.env.axes[0].label)
     ax.set_title(f"CVT-Sig − ME-Last per cell ({n_seeds} paired seeds): of {sig.size} cells\n"
                  f"CVT-Sig better in {int((lo > 0).sum())}, worse in {int((hi < 0).sum())}")
     fig.tight_layout()
