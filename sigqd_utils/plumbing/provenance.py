@@ -8,6 +8,7 @@ which git ignores (``record_run``, ``read_run``).
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import os
@@ -34,19 +35,33 @@ def _file_mode() -> int:
     return 0o666 & ~mask
 
 
+class DiskFullError(OSError):
+    """The disk filled up while a result was written; nothing was replaced."""
+
+    def __str__(self) -> str:
+        return str(self.strerror)
+
+
 def atomic_write(path, write) -> Path:
-    """Call ``write(tmp_path)`` and rename the result onto ``path``: never half a file."""
+    """Call ``write(tmp_path)`` and rename the result onto ``path``: never half a file. A
+    full disk is one DiskFullError naming the file (the old file, if any, is left as it
+    was, and the temporary one removed)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
+    tmp = None
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        os.close(fd)
         write(tmp)
         os.chmod(tmp, _file_mode())
         os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
+    except BaseException as err:
+        if tmp is not None and os.path.exists(tmp):
             os.remove(tmp)
+        if isinstance(err, OSError) and err.errno == errno.ENOSPC:
+            raise DiskFullError(errno.ENOSPC, f"no space left on the device of {path.parent} "
+                                f"while writing {path.name}: nothing was replaced; free some "
+                                f"space and rerun") from None
         raise
     return path
 

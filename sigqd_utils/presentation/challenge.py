@@ -90,6 +90,21 @@ def ranks(score: float, against: Path, grid: Grid, rollouts: int, seed: int,
     return out
 
 
+def write_outputs(files, fit, grid, pop, score: float, rank, args) -> None:
+    """The profile (.npz), heat map (.png, .pdf) and score (.json), each atomically."""
+    from sigqd_utils.presentation import plots
+    write_npz(files[0], profile=fit, **grid.arrays())
+    fig = plots.robustness_heatmap(fit, grid, f"{pop.labels[0]}: robustness {score:,.0f} "
+                                              f"(average {fit.mean():.1f})")
+    plots.save(fig, files[1].with_suffix(""))
+    write_json(files[3], dict(
+        agent=pop.labels[0], robustness_score=score, average_reward=float(fit.mean()),
+        grid=grid.record(), rollouts=args.rollouts, seed=args.seed, episode=args.episode,
+        hidden=list(pop.hidden), activation=str(pop.activation[0]),
+        ranks={k: dict(rank=r, agents=n) for k, (r, n) in (rank or {}).items()},
+        against=args.against))
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="sigqd robustness",
                                  description=__doc__.splitlines()[0])
@@ -112,22 +127,24 @@ def main(argv=None) -> int:
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    from sigqd_utils.presentation import plots
     name, out = Path(args.model).stem, Path(args.out)
     score = float(fit.sum())
-    write_npz(out / f"{name}_profile.npz", profile=fit, **grid.arrays())
-    fig = plots.robustness_heatmap(fit, grid, f"{pop.labels[0]}: robustness {score:,.0f} "
-                                              f"(average {fit.mean():.1f})")
-    plots.save(fig, out / f"{name}_robustness")
     against = ROOT / "data" / args.against
     rank = ranks(score, against, grid, args.rollouts, args.seed, args.episode)
-    write_json(out / f"{name}_score.json", dict(
-        agent=pop.labels[0], robustness_score=score, average_reward=float(fit.mean()),
-        grid=grid.record(), rollouts=args.rollouts, seed=args.seed, episode=args.episode,
-        hidden=list(pop.hidden), activation=str(pop.activation[0]),
-        ranks={k: dict(rank=r, agents=n) for k, (r, n) in (rank or {}).items()},
-        against=args.against))
-    best = grid.shape[0] * grid.shape[1] * 500
+    files = [out / f"{name}{end}" for end in ("_profile.npz", "_robustness.png",
+                                              "_robustness.pdf", "_score.json")]
+    def stamp(f):
+        return f.stat().st_mtime_ns if f.exists() else None
+    before = {f: stamp(f) for f in files}
+    try:
+        write_outputs(files, fit, grid, pop, score, rank, args)
+    except OSError as err:  # a full disk, a folder that cannot be written: no partial set
+        for f in files:
+            if stamp(f) != before[f]:  # written by this run: taken back
+                f.unlink()
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    best = grid.shape[0] * grid.shape[1] * grid.env.return_bounds[1]
     print(f"{pop.labels[0]}: robustness score {score:,.0f} of {best:,}"
           f" (average return {fit.mean():.1f}) on a {grid.shape[0]}x{grid.shape[1]} grid, "
           f"{args.rollouts} rollouts per cell, episode={args.episode}")

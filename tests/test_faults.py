@@ -1,0 +1,83 @@
+"""Faults: a disk that fills up mid-write (a small tmpfs: one clear line, no truncated result
+left in place, an older result kept), corrupted checkpoints, arrays and JSON (named, and
+refused or discarded, never used)."""
+
+import os
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from sigqd_utils import Population
+from sigqd_utils.methods import qd
+from sigqd_utils.plumbing.provenance import DiskFullError, write_json, write_npz
+from sigqd_utils.presentation import challenge
+
+
+@pytest.fixture
+def tiny_disk(tmp_path):
+    """A 96 KiB tmpfs (root only: CI and this machine run as root)."""
+    where = tmp_path / "tiny"
+    where.mkdir()
+    if os.geteuid() != 0 or not shutil.which("mount"):
+        pytest.skip("mounting a tmpfs needs root")
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=96k", "tmpfs", str(where)],
+                      capture_output=True).returncode:
+        pytest.skip("this machine does not let the tests mount a tmpfs")
+    yield where
+    subprocess.run(["umount", str(where)], check=True)
+
+
+def test_a_full_disk_is_one_clear_error_and_the_old_file_stays(tiny_disk):
+    old = np.arange(10.0)
+    write_npz(tiny_disk / "r.npz", a=old)
+    with pytest.raises(DiskFullError, match=r"no space left on the device of .* while writing "
+                                            r"r\.npz: nothing was replaced"):
+        write_npz(tiny_disk / "r.npz", a=np.zeros(200_000))
+    with np.load(tiny_disk / "r.npz") as z:
+        assert np.array_equal(z["a"], old)  # the old result, intact
+    assert sorted(p.name for p in tiny_disk.iterdir()) == ["r.npz"]  # no temporary left
+
+
+def test_a_full_disk_under_the_cli_leaves_no_partial_set(tiny_disk, tmp_path, capsys):
+    np.save(tmp_path / "agent.npy", np.random.default_rng(0).normal(0, 0.3, 386))
+    (tiny_disk / "filler").write_bytes(bytes(60_000))  # room for the profile, not the figures
+    code = challenge.main([str(tmp_path / "agent.npy"), "--grid", "4x4", "--rollouts", "1",
+                           "--out", str(tiny_disk)])
+    err = capsys.readouterr().err
+    assert code == 2 and "no space left" in err and len(err.strip().splitlines()) == 1
+    assert sorted(p.name for p in tiny_disk.iterdir()) == ["filler"]
+
+
+def test_a_corrupt_checkpoint_is_named_and_refused(tmp_path):
+    config = qd.QDConfig(kind="me_last", generations=4, checkpoint_every=2, seed=1)
+    (tmp_path / "me_last_checkpoint.pkl").write_bytes(b"\x80\x05not a pickle")
+    with pytest.raises(ValueError, match="checkpoint .*me_last_checkpoint.pkl is corrupt"):
+        qd.run(config, tmp_path, progress=False)
+    assert not (tmp_path / "me_last.npz").exists()
+
+
+@pytest.mark.parametrize("damage", ["truncate", "garbage"])
+def test_a_corrupt_population_is_named_and_refused(tmp_path, damage):
+    pop = Population(np.zeros((2, 386)), ["tanh"] * 2, ["x"] * 2, [1.0, 2.0], np.zeros((2, 0)))
+    pop.save(tmp_path / "p")
+    npz = tmp_path / "p.npz"
+    npz.write_bytes(npz.read_bytes()[:100] if damage == "truncate" else b"garbage")
+    with pytest.raises(ValueError, match=r"population .*p is corrupt"):
+        Population.load(tmp_path / "p")
+    assert Population.saved(tmp_path / "p") is None  # a step's reuse: discarded, recomputed
+
+
+def test_corrupt_profile_json_is_discarded_not_used(tmp_path):
+    from sigqd_utils import Grid
+    from sigqd_utils.evaluation.robustness import ProfileSettings, save_profiles
+    grid = Grid(shape=(2, 2))
+    settings = ProfileSettings(grid)
+    save_profiles(tmp_path / "profiles", {"x": np.zeros((1, 2, 2))}, grid,
+                  settings.record() | {})
+    assert settings.made(tmp_path / "profiles")
+    (tmp_path / "profiles.json").write_text("{not json")
+    assert not settings.made(tmp_path / "profiles")  # recomputed by the step that reuses it
+    write_json(tmp_path / "profiles.json", {"seed": 1})
+    assert not settings.made(tmp_path / "profiles")
