@@ -1,0 +1,142 @@
+"""Kill -9 at random moments of each long step; the rerun must give the same files.
+
+    python benchmarks/faults.py [--kills 3] [--seed 0] [--steps qd,cvt,robustness,study,rl]
+
+Each step runs on the quick profile's settings (the committed ``data/quick`` populations as
+its inputs) in a fresh process writing to a temporary folder: twice uninterrupted (the
+second, with numba's cache warm, is the reference and is timed), then ``--kills`` times
+killed with SIGKILL at a moment drawn uniformly from 10-90% of the reference's wall time,
+and rerun to the end in a new process. A trial
+counts as *reproduced* when every file the reference wrote is there, byte for byte, and
+nothing else (run records and lock files aside: they hold times and pids). Writes
+benchmarks/results/faults.json and faults.md (the README's table in *Trust and failure*).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sigqd_utils.plumbing.provenance import ROOT, cpu_model, file_hash, write_json, write_text
+
+QUICK = ROOT / "data" / "quick"
+# each step: what the child process runs (argv[1] is its output folder)
+STEPS = {
+    "qd": ("ME-Last, 300 generations (02)", """
+from sigqd_utils.methods import qd
+qd.run(qd.QDConfig(kind="me_last", generations=300, checkpoint_every=25), OUT, progress=False)
+"""),
+    "cvt": ("CVT-Sig, 300 generations (03)", """
+import numpy as np
+from sigqd_utils.methods import qd
+c = np.load(QUICK / "cvt_centroids.npy")
+qd.run(qd.QDConfig(kind="cvt_sig", generations=300, checkpoint_every=25, cvt_samples=20000),
+       OUT, centroids=c, progress=False)
+"""),
+    "robustness": ("robustness profiles of the three populations (05)", """
+from sigqd_utils import Grid, Population
+from sigqd_utils.evaluation import robustness
+pops = {k: Population.load(QUICK / k) for k in ("me_last", "cvt_sig", "rl_all")}
+robustness.profile_and_save(pops, Grid(), OUT / "profiles", progress=False)
+"""),
+    "study": ("seed study, seeds 1 and 2 (07)", """
+from sigqd_utils.analysis import study
+s = study.StudySettings(me_last=dict(generations=300, checkpoint_every=100),
+                        cvt_sig=dict(generations=300, checkpoint_every=100, cvt_samples=20000))
+study.run(s, [1, 2], OUT / "seeds", QUICK, progress=False)
+"""),
+    "rl": ("RL-All, one agent per method (04)", """
+from sigqd_utils.methods import baselines
+baselines.train_and_save(1, baselines.TrainConfig(timestep_cap=30000), OUT, workers=2,
+                         require_solved=False)
+"""),
+}
+IGNORED = ("runs", "lock", "rl_all_models")  # run records, locks, SB3 zips: not results
+
+
+def results(folder: Path) -> dict[str, str]:
+    """{relative path: hash} of the result files under ``folder``."""
+    return {str(f.relative_to(folder)): file_hash(f) for f in sorted(folder.rglob("*"))
+            if f.is_file() and not any(p in IGNORED for p in f.relative_to(folder).parts)}
+
+
+def child(step: str, out: Path) -> subprocess.Popen:
+    code = f"from pathlib import Path\nQUICK = Path({str(QUICK)!r})\nOUT = Path({str(out)!r})\n"
+    return subprocess.Popen([sys.executable, "-c", code + STEPS[step][1]],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+
+def finish(step: str, out: Path) -> float:
+    t0 = time.perf_counter()
+    proc = child(step, out)
+    _, err = proc.communicate()
+    if proc.returncode:
+        raise SystemExit(f"{step} failed:\n{err}")
+    return time.perf_counter() - t0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--kills", type=int, default=3)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--steps", default=",".join(STEPS))
+    args = ap.parse_args(argv)
+    rng = np.random.default_rng(args.seed)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for step in args.steps.split(","):
+            finish(step, Path(tmp) / f"{step}_warm")  # compiles and caches numba's kernels
+            ref_dir = Path(tmp) / f"{step}_reference"
+            seconds = finish(step, ref_dir)  # the time a kill is drawn within
+            reference = results(ref_dir)
+            assert results(Path(tmp) / f"{step}_warm") == reference  # deterministic
+            trials = []
+            for k in range(args.kills):
+                out = Path(tmp) / f"{step}_kill{k}"
+                at = float(rng.uniform(0.1, 0.9) * seconds)
+                proc = child(step, out)
+                try:
+                    proc.wait(timeout=at)
+                    killed = False  # it finished before the kill
+                except subprocess.TimeoutExpired:
+                    proc.send_signal(signal.SIGKILL)
+                    proc.wait()
+                    killed = True
+                left = sorted(str(f.relative_to(out)) for f in out.rglob("*") if f.is_file()) \
+                    if out.exists() else []
+                rerun = finish(step, out)
+                same = results(out) == reference
+                trials.append(dict(kill_after_s=round(at, 2), killed=killed,
+                                   files_after_kill=len(left), rerun_s=round(rerun, 1),
+                                   reproduced=same))
+                print(f"{step:10s} killed at {at:6.1f} s of {seconds:.1f}: {len(left)} files "
+                      f"left; rerun {rerun:.1f} s; reproduced: {same}", flush=True)
+                shutil.rmtree(out)
+            rows.append(dict(step=step, what=STEPS[step][0], reference_s=round(seconds, 1),
+                             files=len(reference), trials=trials))
+    write_json(ROOT / "benchmarks" / "results" / "faults.json",
+               dict(cpu=cpu_model(), seed=args.seed, rows=rows))
+    lines = ["# Kill -9 at random moments", "",
+             f"`python benchmarks/faults.py --kills {args.kills}` on {cpu_model()}.", "",
+             "| step | uninterrupted (s) | result files | killed | reproduced after rerun |",
+             "|---|---|---|---|---|"]
+    for r in rows:
+        n_killed = sum(t["killed"] for t in r["trials"])
+        n_same = sum(t["reproduced"] for t in r["trials"])
+        lines.append(f"| {r['what']} | {r['reference_s']} | {r['files']} | "
+                     f"{n_killed} of {len(r['trials'])} | {n_same} of {len(r['trials'])} |")
+    write_text(ROOT / "benchmarks" / "results" / "faults.md", "\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0 if all(t["reproduced"] for r in rows for t in r["trials"]) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
