@@ -1,4 +1,4 @@
-# paper: the paper's settings (DESIGN.md, "The experiment, in numbers"), protocol as its text.
+# paper: the paper's settings (docs/design.md), protocol as its text.
 figures_dir: figures
 common:
   seed: 0
