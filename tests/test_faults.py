@@ -81,3 +81,45 @@ def test_corrupt_profile_json_is_discarded_not_used(tmp_path):
     assert not settings.made(tmp_path / "profiles")  # recomputed by the step that reuses it
     write_json(tmp_path / "profiles.json", {"seed": 1})
     assert not settings.made(tmp_path / "profiles")
+
+
+def test_a_dask_worker_killed_mid_study_reruns_its_job_with_the_same_result(tmp_path):
+    """Two Dask workers; one is killed with SIGKILL while the seed study's jobs run on
+    them: the scheduler reruns its job elsewhere, and every file equals an undisturbed run's."""
+    import signal
+    import threading
+    import time
+
+    from distributed import Client, LocalCluster
+
+    from sigqd_utils.analysis import study
+    from sigqd_utils.plumbing import parallel
+    settings = study.StudySettings(seed=0, me_last={"generations": 30, "checkpoint_every": 10},
+                                   cvt_sig={"generations": 20, "checkpoint_every": 10,
+                                            "cvt_samples": 1000},
+                                   rollouts=2, grid_shape=(3, 4))
+    study.run(settings, [1], tmp_path / "calm", tmp_path, progress=False)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        pids = list(client.run(os.getpid).values())
+        killed = []
+
+        def kill_one():
+            time.sleep(3.0)  # the jobs are running (each takes longer in a fresh worker)
+            os.kill(pids[0], signal.SIGKILL)
+            killed.append(pids[0])
+        killer = threading.Thread(target=kill_one)
+        killer.start()
+        t0 = time.perf_counter()
+        with parallel.executor(scheduler=cluster.scheduler_address) as pool:
+            study.run(settings, [1], tmp_path / "killed", tmp_path, executor=pool,
+                      progress=False)
+        seconds = time.perf_counter() - t0
+        killer.join()
+    assert killed and seconds > 4.0, seconds  # the kill came while jobs ran
+    calm = sorted((tmp_path / "calm").rglob("*.npz"))
+    assert calm and [f.relative_to(tmp_path / "calm") for f in calm] == [
+        f.relative_to(tmp_path / "killed") for f in sorted((tmp_path / "killed").rglob("*.npz"))]
+    for a in calm:
+        b = tmp_path / "killed" / a.relative_to(tmp_path / "calm")
+        assert a.read_bytes() == b.read_bytes(), a.name
