@@ -1,6 +1,6 @@
 """Kill -9 at random moments of each long step; the rerun must give the same files.
 
-    python benchmarks/faults.py [--kills 3] [--seed 0] [--steps qd,cvt,robustness,study,rl]
+    python benchmarks/faults.py [--kills 3] [--seed 0] [--steps qd,cvt,robustness,study,sweep,rl]
 
 Each step runs on the quick profile's settings (the committed ``data/quick`` populations as
 its inputs) in a fresh process writing to a temporary folder: twice uninterrupted (the
@@ -52,6 +52,12 @@ from sigqd_utils.analysis import study
 s = study.StudySettings(me_last=dict(generations=300, checkpoint_every=100),
                         cvt_sig=dict(generations=300, checkpoint_every=100, cvt_samples=20000))
 study.run(s, [1, 2], OUT / "seeds", QUICK, progress=False)
+"""),
+    "sweep": ("protocol sweep, with one training variant (08)", """
+from sigqd_utils import Grid
+from sigqd_utils.analysis import protocols
+s = protocols.SweepSettings(grid=Grid(), training=({"sig_time": "none"},), combine=False)
+protocols.Sweep(s, QUICK, OUT, progress=False).run()
 """),
     "rl": ("RL-All, one agent per method (04)", """
 from sigqd_utils.methods import baselines
