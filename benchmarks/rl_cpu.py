@@ -9,12 +9,15 @@ by CPU (``MKL_CBWR=COMPATIBLE`` asks for reproducible results across CPUs). This
 each method's seed-0 agent for ``--timesteps`` (``baselines.train_agent``, as step 04 does)
 in a fresh process under every combination, and compares the exported weights: identical,
 or the largest difference. A setting under which the three capabilities agree is the one
-that could make RL-All the same on any CPU kind. Writes benchmarks/results/rl_cpu.json.
+that could make RL-All the same on any CPU kind. Writes benchmarks/results/rl_cpu.json,
+with each setting's weights' sha256: the same command on another CPU kind says whether any
+setting gives the same agents there.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import itertools
 import os
 import subprocess
@@ -75,6 +78,7 @@ def main(argv=None) -> int:
         for (cap, cbwr), p in params.items():
             diff = float(np.abs(p - ref).max())
             rows.append(dict(method=method, capability=cap, mkl_cbwr=cbwr or "",
+                             weights_sha256=hashlib.sha256(p.tobytes()).hexdigest(),
                              identical_to_default=bool(np.array_equal(p, ref)),
                              weights_differing=int((p != ref).sum()), n_weights=int(p.size),
                              max_abs_difference=diff))
