@@ -5,7 +5,8 @@
 Each step runs on the quick profile's settings (the committed ``data/quick`` populations as
 its inputs) in a fresh process writing to a temporary folder: twice uninterrupted (the
 second, with numba's cache warm, is the reference and is timed), then ``--kills`` times
-killed with SIGKILL at a moment drawn uniformly from 10-90% of the reference's wall time,
+killed with SIGKILL at a moment drawn uniformly from 10-90% of the reference's work
+(its time after the imports: the child says when it is ready),
 and rerun to the end in a new process. A trial
 counts as *reproduced* when every file the reference wrote is there, byte for byte, and
 nothing else (run records and lock files aside: they hold times and pids). Writes
@@ -32,12 +33,14 @@ QUICK = ROOT / "data" / "quick"
 STEPS = {
     "qd": ("ME-Last, 300 generations (02)", """
 from sigqd_utils.methods import qd
+READY()
 qd.run(qd.QDConfig(kind="me_last", generations=300, checkpoint_every=25), OUT, progress=False)
 """),
     "cvt": ("CVT-Sig, 300 generations (03)", """
 import numpy as np
 from sigqd_utils.methods import qd
 c = np.load(QUICK / "cvt_centroids.npy")
+READY()
 qd.run(qd.QDConfig(kind="cvt_sig", generations=300, checkpoint_every=25, cvt_samples=20000),
        OUT, centroids=c, progress=False)
 """),
@@ -45,22 +48,26 @@ qd.run(qd.QDConfig(kind="cvt_sig", generations=300, checkpoint_every=25, cvt_sam
 from sigqd_utils import Grid, Population
 from sigqd_utils.evaluation import robustness
 pops = {k: Population.load(QUICK / k) for k in ("me_last", "cvt_sig", "rl_all")}
+READY()
 robustness.profile_and_save(pops, Grid(), OUT / "profiles", progress=False)
 """),
     "study": ("seed study, seeds 1 and 2 (07)", """
 from sigqd_utils.analysis import study
 s = study.StudySettings(me_last=dict(generations=300, checkpoint_every=100),
                         cvt_sig=dict(generations=300, checkpoint_every=100, cvt_samples=20000))
+READY()
 study.run(s, [1, 2], OUT / "seeds", QUICK, progress=False)
 """),
     "sweep": ("protocol sweep, with one training variant (08)", """
 from sigqd_utils import Grid
 from sigqd_utils.analysis import protocols
 s = protocols.SweepSettings(grid=Grid(), training=({"sig_time": "none"},), combine=False)
+READY()
 protocols.Sweep(s, QUICK, OUT, progress=False).run()
 """),
     "rl": ("RL-All, one agent per method (04)", """
 from sigqd_utils.methods import baselines
+READY()
 baselines.train_and_save(1, baselines.TrainConfig(timestep_cap=30000), OUT, workers=2,
                          require_solved=False)
 """),
@@ -74,19 +81,28 @@ def results(folder: Path) -> dict[str, str]:
             if f.is_file() and not any(p in IGNORED for p in f.relative_to(folder).parts)}
 
 
-def child(step: str, out: Path) -> subprocess.Popen:
-    code = f"from pathlib import Path\nQUICK = Path({str(QUICK)!r})\nOUT = Path({str(out)!r})\n"
-    return subprocess.Popen([sys.executable, "-c", code + STEPS[step][1]],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-
-
-def finish(step: str, out: Path) -> float:
+def child(step: str, out: Path) -> tuple[subprocess.Popen, float]:
+    """The step in a new process, and the seconds it took to import what it needs (it
+    prints "ready" then, so that kills land in the work, not in the imports)."""
+    code = (f"from pathlib import Path\nQUICK = Path({str(QUICK)!r})\nOUT = Path({str(out)!r})"
+            f"\ndef READY():\n    print('ready', flush=True)\n")
     t0 = time.perf_counter()
-    proc = child(step, out)
+    proc = subprocess.Popen([sys.executable, "-c", code + STEPS[step][1]],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    if proc.stdout.readline().strip() != "ready":
+        raise SystemExit(f"{step} failed before its work:\n{proc.communicate()[1]}")
+    return proc, time.perf_counter() - t0
+
+
+def finish(step: str, out: Path) -> tuple[float, float]:
+    """Run the step to its end -> (its seconds of work, its seconds in all)."""
+    t0 = time.perf_counter()
+    proc, ready = child(step, out)
     _, err = proc.communicate()
     if proc.returncode:
         raise SystemExit(f"{step} failed:\n{err}")
-    return time.perf_counter() - t0
+    total = time.perf_counter() - t0
+    return total - ready, total
 
 
 def main(argv=None) -> int:
@@ -101,14 +117,14 @@ def main(argv=None) -> int:
         for step in args.steps.split(","):
             finish(step, Path(tmp) / f"{step}_warm")  # compiles and caches numba's kernels
             ref_dir = Path(tmp) / f"{step}_reference"
-            seconds = finish(step, ref_dir)  # the time a kill is drawn within
+            work, seconds = finish(step, ref_dir)  # a kill lands within the work
             reference = results(ref_dir)
             assert results(Path(tmp) / f"{step}_warm") == reference  # deterministic
             trials = []
             for k in range(args.kills):
                 out = Path(tmp) / f"{step}_kill{k}"
-                at = float(rng.uniform(0.1, 0.9) * seconds)
-                proc = child(step, out)
+                at = float(rng.uniform(0.1, 0.9) * work)
+                proc, _ = child(step, out)
                 try:
                     proc.wait(timeout=at)
                     killed = False  # it finished before the kill
@@ -118,27 +134,31 @@ def main(argv=None) -> int:
                     killed = True
                 left = sorted(str(f.relative_to(out)) for f in out.rglob("*") if f.is_file()) \
                     if out.exists() else []
-                rerun = finish(step, out)
+                rerun = finish(step, out)[1]
                 same = results(out) == reference
                 trials.append(dict(kill_after_s=round(at, 2), killed=killed,
                                    files_after_kill=len(left), rerun_s=round(rerun, 1),
                                    reproduced=same))
-                print(f"{step:10s} killed at {at:6.1f} s of {seconds:.1f}: {len(left)} files "
+                print(f"{step:10s} killed {at:6.1f} s into {work:.1f} s of work: {len(left)} files "
                       f"left; rerun {rerun:.1f} s; reproduced: {same}", flush=True)
                 shutil.rmtree(out)
             rows.append(dict(step=step, what=STEPS[step][0], reference_s=round(seconds, 1),
+                             work_s=round(work, 1),
                              files=len(reference), trials=trials))
     write_json(ROOT / "benchmarks" / "results" / "faults.json",
                dict(cpu=cpu_model(), seed=args.seed, rows=rows))
     lines = ["# Kill -9 at random moments", "",
              f"`python benchmarks/faults.py --kills {args.kills}` on {cpu_model()}.", "",
-             "| step | uninterrupted (s) | result files | killed | reproduced after rerun |",
-             "|---|---|---|---|---|"]
+             "| step | uninterrupted (s) | of it work (s) | result files | killed "
+             "| files left by the kills | reproduced after rerun |",
+             "|---|---|---|---|---|---|---|"]
     for r in rows:
         n_killed = sum(t["killed"] for t in r["trials"])
         n_same = sum(t["reproduced"] for t in r["trials"])
-        lines.append(f"| {r['what']} | {r['reference_s']} | {r['files']} | "
-                     f"{n_killed} of {len(r['trials'])} | {n_same} of {len(r['trials'])} |")
+        left = ", ".join(str(t["files_after_kill"]) for t in r["trials"])
+        lines.append(f"| {r['what']} | {r['reference_s']} | {r['work_s']} | {r['files']} | "
+                     f"{n_killed} of {len(r['trials'])} | {left} | "
+                     f"{n_same} of {len(r['trials'])} |")
     write_text(ROOT / "benchmarks" / "results" / "faults.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0 if all(t["reproduced"] for r in rows for t in r["trials"]) else 1
