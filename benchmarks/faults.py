@@ -10,12 +10,14 @@ killed with SIGKILL at a moment drawn uniformly from 10-90% of the reference's w
 and rerun to the end in a new process. A trial
 counts as *reproduced* when every file the reference wrote is there, byte for byte, and
 nothing else (run records and lock files aside: they hold times and pids). Writes
-benchmarks/results/faults.json and faults.md (the README's table in *Trust and failure*).
+benchmarks/results/faults.json and faults.md (the README's table in *Trust and failure*);
+``--steps`` reruns some steps and keeps the other steps' rows.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 import signal
 import subprocess
@@ -145,8 +147,12 @@ def main(argv=None) -> int:
             rows.append(dict(step=step, what=STEPS[step][0], reference_s=round(seconds, 1),
                              work_s=round(work, 1),
                              files=len(reference), trials=trials))
-    write_json(ROOT / "benchmarks" / "results" / "faults.json",
-               dict(cpu=cpu_model(), seed=args.seed, rows=rows))
+    path = ROOT / "benchmarks" / "results" / "faults.json"
+    if path.exists():  # steps not run now keep their rows (--steps runs some of them again)
+        ran = {r["step"] for r in rows}
+        kept = [r for r in json.loads(path.read_text())["rows"] if r["step"] not in ran]
+        rows = sorted(kept + rows, key=lambda r: list(STEPS).index(r["step"]))
+    write_json(path, dict(cpu=cpu_model(), seed=args.seed, rows=rows))
     lines = ["# Kill -9 at random moments", "",
              f"`python benchmarks/faults.py --kills {args.kills}` on {cpu_model()}.", "",
              "| step | uninterrupted (s) | of it work (s) | result files | killed "
