@@ -102,9 +102,10 @@ def test_any_cli_arguments(tmp_path_factory, capsys, grid, rollouts, episode, hi
     if g and np.prod(g) > 16:
         return  # a valid but large grid: slow, and the small ones show the same code
     out = work / "out"
-    code = challenge.main([str(work / "agent.npy"), "--grid", grid, "--rollouts",
-                           str(rollouts), "--episode", episode, "--hidden", hidden,
-                           "--seed", str(seed), "--out", str(out)])
+    # --opt=value: a value starting with "-" is then the option's, as a shell user writes it
+    code = challenge.main([str(work / "agent.npy"), f"--grid={grid}", f"--rollouts={rollouts}",
+                           f"--episode={episode}", f"--hidden={hidden}", f"--seed={seed}",
+                           f"--out={out}"])
     err = capsys.readouterr().err
     assert code in (0, 2)
     if code == 2:

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from sigqd_utils.engine.policy import MLP
+from sigqd_utils.plumbing.checks import shown
 
 MAX_DATA_BYTES = 4 << 20  # the JSON of ``data``
 MAX_WEIGHTS_BYTES = 64 << 20  # ``policy.pth``, uncompressed
@@ -99,32 +100,32 @@ def read_zip(path, obs_dim: int = 4, n_actions: int = 2) -> dict:
     """The deterministic actor of the SB3 zip at ``path`` -> dict(method, hidden,
     activation, params (n_params,) float64 in the engine's flat layout), or
     AgentFileError. ``obs_dim`` and ``n_actions``: the environment's (CartPole's 4, 2)."""
-    path = Path(path)
+    path, where = Path(path), shown(path)  # messages show ``where``: one line
     try:
         with zipfile.ZipFile(path) as z:
             bad = [i.filename for i in z.infolist() if i.filename.startswith("/")
                    or ".." in Path(i.filename).parts or "\\" in i.filename]
             if bad:
-                raise AgentFileError(f"{path}: member {bad[0]!r} points outside the archive: "
+                raise AgentFileError(f"{where}: member {bad[0]!r} points outside the archive: "
                                      f"refused")
-            raw = _member(z, path, "data", MAX_DATA_BYTES)
-            blob = _member(z, path, "policy.pth", MAX_WEIGHTS_BYTES)
+            raw = _member(z, where, "data", MAX_DATA_BYTES)
+            blob = _member(z, where, "policy.pth", MAX_WEIGHTS_BYTES)
     except (zipfile.BadZipFile, EOFError, OSError) as err:
-        raise AgentFileError(f"{path} is not a model saved by stable-baselines3 (not a "
+        raise AgentFileError(f"{where} is not a model saved by stable-baselines3 (not a "
                              f"readable zip: {err})") from None
     try:
         data = json.loads(raw)
     except (UnicodeDecodeError, ValueError):
-        raise AgentFileError(f"{path}: its 'data' is not JSON: not a model saved by "
+        raise AgentFileError(f"{where}: its 'data' is not JSON: not a model saved by "
                              f"stable-baselines3") from None
     if not isinstance(data, dict):
-        raise AgentFileError(f"{path}: its 'data' is not a JSON mapping")
+        raise AgentFileError(f"{where}: its 'data' is not a JSON mapping")
     method = _method(data)
-    activation = _activation(path, data, method)
-    layers = _layers(path, _weights(path, blob), method)
+    activation = _activation(where, data, method)
+    layers = _layers(where, _weights(where, blob), method)
     sizes = (layers[0][0].shape[1], *(w.shape[0] for w, _ in layers))
     if sizes[0] != obs_dim or sizes[-1] != n_actions:
-        raise AgentFileError(f"{path}: an MLP {' -> '.join(map(str, sizes))}; the engine runs "
+        raise AgentFileError(f"{where}: an MLP {' -> '.join(map(str, sizes))}; the engine runs "
                              f"{obs_dim} -> ... -> {n_actions}")
     mlp = MLP(hidden=sizes[1:-1], activation=activation, n_inputs=obs_dim,
               n_outputs=n_actions)

@@ -57,3 +57,10 @@ def check_choice(name: str, value, choices: tuple) -> str:
     if value not in choices:
         raise ValueError(f"{name} must be one of {choices}, got {value!r}")
     return value
+
+
+def shown(path) -> str:
+    """A path as an error message shows it: as is, or quoted when it holds characters that
+    would break the message's one line (a newline, a control character)."""
+    text = str(path)
+    return text if text.isprintable() else repr(text)

@@ -34,6 +34,7 @@ from sigqd_utils.evaluation.robustness import (
 )
 from sigqd_utils.methods.sb3_files import read_zip
 from sigqd_utils.plumbing import layout
+from sigqd_utils.plumbing.checks import shown
 from sigqd_utils.plumbing.provenance import ROOT, write_json, write_npz
 
 
@@ -44,7 +45,7 @@ def load_agent(source, activation: str = "tanh", hidden=HIDDEN) -> Population:
     if isinstance(source, (str, Path)):
         path = Path(source)
         if not path.exists():
-            raise ValueError(f"{path} does not exist")
+            raise ValueError(f"{shown(path)} does not exist")
         label = path.stem
         if path.suffix == ".zip":  # read as plain values: nothing in the file runs
             agent = read_zip(path)
@@ -56,7 +57,7 @@ def load_agent(source, activation: str = "tanh", hidden=HIDDEN) -> Population:
             loaded = np.load(path, allow_pickle=False)
             params = loaded["params"] if isinstance(loaded, np.lib.npyio.NpzFile) else loaded
         except (OSError, KeyError, ValueError) as err:
-            raise ValueError(f"{path}: expected an SB3 .zip, a .npy array or an .npz with "
+            raise ValueError(f"{shown(path)}: expected an SB3 .zip, a .npy array or an .npz with "
                              f"'params' ({err})") from None
     else:
         params = source
