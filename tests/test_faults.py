@@ -84,8 +84,9 @@ def test_corrupt_profile_json_is_discarded_not_used(tmp_path):
 
 
 def test_a_dask_worker_killed_mid_study_reruns_its_job_with_the_same_result(tmp_path):
-    """Two Dask workers; one is killed with SIGKILL while the seed study's jobs run on
-    them: the scheduler reruns its job elsewhere, and every file equals an undisturbed run's."""
+    """Two Dask workers, each running one of the seed study's two jobs; one worker is killed
+    with SIGKILL as soon as a job has written its first checkpoint (so both are in flight):
+    the scheduler reruns its job, and every file equals an undisturbed run's."""
     import signal
     import threading
     import time
@@ -94,32 +95,34 @@ def test_a_dask_worker_killed_mid_study_reruns_its_job_with_the_same_result(tmp_
 
     from sigqd_utils.analysis import study
     from sigqd_utils.plumbing import parallel
-    settings = study.StudySettings(seed=0, me_last={"generations": 30, "checkpoint_every": 10},
-                                   cvt_sig={"generations": 20, "checkpoint_every": 10,
+    settings = study.StudySettings(seed=0, me_last={"generations": 60, "checkpoint_every": 5},
+                                   cvt_sig={"generations": 40, "checkpoint_every": 5,
                                             "cvt_samples": 1000},
                                    rollouts=2, grid_shape=(3, 4))
     study.run(settings, [1], tmp_path / "calm", tmp_path, progress=False)
+    killed_dir = tmp_path / "killed"
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster, Client(cluster) as client:
-        pids = list(client.run(os.getpid).values())
-        killed = []
+        pid = list(client.run(os.getpid).values())[0]
+        kill_at = []
 
-        def kill_one():
-            time.sleep(3.0)  # the jobs are running (each takes longer in a fresh worker)
-            os.kill(pids[0], signal.SIGKILL)
-            killed.append(pids[0])
-        killer = threading.Thread(target=kill_one)
+        def kill_when_running():
+            deadline = time.monotonic() + 120
+            while not list(killed_dir.rglob("*_checkpoint.pkl")):
+                if time.monotonic() > deadline:
+                    return
+                time.sleep(0.02)
+            os.kill(pid, signal.SIGKILL)
+            kill_at.append(time.monotonic())
+        killer = threading.Thread(target=kill_when_running)
         killer.start()
-        t0 = time.perf_counter()
         with parallel.executor(scheduler=cluster.scheduler_address) as pool:
-            study.run(settings, [1], tmp_path / "killed", tmp_path, executor=pool,
-                      progress=False)
-        seconds = time.perf_counter() - t0
+            study.run(settings, [1], killed_dir, tmp_path, executor=pool, progress=False)
+        done_at = time.monotonic()
         killer.join()
-    assert killed and seconds > 4.0, seconds  # the kill came while jobs ran
+    assert kill_at and kill_at[0] < done_at  # the worker died while the study ran
     calm = sorted((tmp_path / "calm").rglob("*.npz"))
     assert calm and [f.relative_to(tmp_path / "calm") for f in calm] == [
-        f.relative_to(tmp_path / "killed") for f in sorted((tmp_path / "killed").rglob("*.npz"))]
+        f.relative_to(killed_dir) for f in sorted(killed_dir.rglob("*.npz"))]
     for a in calm:
-        b = tmp_path / "killed" / a.relative_to(tmp_path / "calm")
-        assert a.read_bytes() == b.read_bytes(), a.name
+        assert a.read_bytes() == (killed_dir / a.relative_to(tmp_path / "calm")).read_bytes()
