@@ -64,9 +64,12 @@ class Physics:
         return self.env.cell_attributes(self.values, self.options)
 
     def cells(self) -> np.ndarray:
-        """The kernel's cells (E, len(env.attributes)) float64 (computed once)."""
+        """The kernel's cells (E, len(env.attributes)) float64: the attributes' values in
+        the kernel's order (computed once)."""
         if "_cells" not in self.__dict__:
-            self.__dict__["_cells"] = self.env.cells(self.values, **self.options)
+            attrs = self.attributes()
+            self.__dict__["_cells"] = np.ascontiguousarray(
+                np.stack([attrs[a] for a in self.env.attributes], axis=1))
         return self.__dict__["_cells"]
 
     @classmethod

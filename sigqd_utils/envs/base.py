@@ -126,11 +126,6 @@ class Environment:
                                  f"got {a[bad][0]!r}")
         return arrays
 
-    def cells(self, values: dict, **options) -> np.ndarray:
-        """The kernel's cells (E, len(attributes)) float64 for these axis values."""
-        attrs = self.cell_attributes(self.check_values(values), self.check_options(**options))
-        return np.ascontiguousarray(np.stack([attrs[a] for a in self.attributes], axis=1))
-
     def oracle(self, values: dict, max_steps: int | None = None, **options):
         """gymnasium's environment set up for one cell (each axis a number) as a user
         would: ``gym.make(id)``, then the cell's attributes set on ``env.unwrapped``."""

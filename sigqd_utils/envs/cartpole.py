@@ -94,7 +94,7 @@ def step(state, action, cell):
 @numba.njit(inline="always", **JIT)
 def observe(state, obs):
     """The observation: the state's float32 copy (held as float64)."""
-    for i in range(4):
+    for i in range(STATE_DIM):
         obs[i] = np.float64(np.float32(state[i]))
 
 

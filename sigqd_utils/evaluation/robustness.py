@@ -77,6 +77,12 @@ class Grid:
         axes = ", ".join(f"{k}={v}" for k, v in self.ranges.items())
         return f"Grid({axes}, shape={self.shape}, env={self.env.id!r})"
 
+    def cell_size(self, axis: str | int) -> float:
+        """The width of a cell along ``axis`` (a name or 0 / 1), in the axis's unit."""
+        name = self.env.axis_names[axis] if isinstance(axis, int) else axis
+        lo, hi = self.ranges[name]
+        return (hi - lo) / self.shape[self.env.axis_names.index(name)]
+
     def centres(self, axis: str | int) -> np.ndarray:
         """The cell centres along ``axis`` (a name or 0 / 1)."""
         name = self.env.axis_names[axis] if isinstance(axis, int) else axis
@@ -226,7 +232,6 @@ def profile_and_save(populations: dict, grid: Grid, out_path, rollouts: int = 10
     in its run record. ``reuse``: load the saved profiles if made with these settings."""
     out_path = Path(out_path)
     settings = ProfileSettings(grid, rollouts, seed, episode, protocol)
-    meta = dict(seed=seed, episode=episode, rollouts=rollouts, protocol=protocol.record())
     if reuse and settings.made(out_path, populations=sorted(populations)):
         return load_profiles(out_path)[0]
     fits, seconds = {}, {}
@@ -235,7 +240,7 @@ def profile_and_save(populations: dict, grid: Grid, out_path, rollouts: int = 10
         fits[key] = population_profiles(pop, grid, rollouts=rollouts, seed=seed,
                                         episode=episode, progress=progress, protocol=protocol)
         seconds[key] = time.perf_counter() - t0
-    save_profiles(out_path, fits, grid, meta)
+    save_profiles(out_path, fits, grid, settings.record())
     record_run(out_path.parent, out_path.name, seconds=seconds)
     return fits
 

@@ -115,26 +115,6 @@ def export_mlp(model) -> tuple[np.ndarray, str, tuple[int, ...]]:
     return mlp.flatten(layers)[0], activation, sizes[1:-1]
 
 
-def load_model(path):
-    """An SB3 / sb3-contrib model saved as a zip -> (model, method): ARS by its policy's
-    module, PPO / A2C / TRPO by their hyperparameters (all three load as ActorCriticPolicy)."""
-    import json
-    import zipfile
-    try:
-        with zipfile.ZipFile(path) as z:
-            data = json.loads(z.read("data"))
-    except (OSError, KeyError, ValueError, zipfile.BadZipFile) as err:
-        raise ValueError(f"{path} is not a model saved by stable-baselines3 ({err})") from None
-    module = str((data.get("policy_class") or {}).get("__module__", ""))
-    method = ("ARS" if ".ars." in module else "TRPO" if "cg_max_steps" in data
-              else "PPO" if "clip_range" in data else "A2C")
-    try:
-        return algorithm(method).load(path, device="cpu"), method
-    except Exception as err:  # noqa: BLE001 (SB3 raises many kinds; one line for the user)
-        raise ValueError(f"{path}: stable-baselines3 could not load it as {method} "
-                         f"({type(err).__name__}: {err})") from None
-
-
 def algorithm(method: str):
     """The SB3 / sb3-contrib class of ``method``."""
     check_method(method)

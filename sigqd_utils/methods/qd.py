@@ -32,7 +32,13 @@ from sigqd_utils.core.signature import channels, check_depth, sig_dim, signature
 from sigqd_utils.engine.policy import HIDDEN, MLP
 from sigqd_utils.envs import environment
 from sigqd_utils.plumbing import layout
-from sigqd_utils.plumbing.checks import check_choice, check_int, check_number, check_pairs
+from sigqd_utils.plumbing.checks import (
+    check_choice,
+    check_counts,
+    check_int,
+    check_number,
+    check_ranges,
+)
 from sigqd_utils.plumbing.progress import bar as progress_bar
 from sigqd_utils.plumbing.provenance import (
     atomic_write,
@@ -90,11 +96,10 @@ class QDConfig:
         check_number("sigma", self.sigma, 0, low_open=True)
         check_number("learning_rate", self.learning_rate, 0, 1, low_open=True)
         check_number("threshold_min", self.threshold_min)
-        check_pairs("grid_dims", self.grid_dims, 2, integer=True)
-        check_pairs("grid_ranges", self.grid_ranges, 2)
-        check_pairs("cvt_range", (self.cvt_range,), 1)
-        check_pairs("hidden", self.hidden, len(self.hidden) if isinstance(
-            self.hidden, (tuple, list)) and self.hidden else -1, integer=True)
+        check_counts("grid_dims", self.grid_dims, 2)
+        check_ranges("grid_ranges", self.grid_ranges, 2)
+        check_ranges("cvt_range", (self.cvt_range,), 1)
+        check_counts("hidden", self.hidden)
 
     @classmethod
     def from_record(cls, record: dict, **overrides) -> "QDConfig":

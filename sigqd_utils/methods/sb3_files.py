@@ -57,7 +57,8 @@ def _member(z: zipfile.ZipFile, path: Path, name: str, limit: int) -> bytes:
 
 
 def _method(data: dict) -> str:
-    """PPO, A2C, TRPO or ARS from the plain values of ``data`` (as ``load_model``)."""
+    """PPO, A2C, TRPO or ARS from the plain values of ``data``: ARS by its policy's module,
+    PPO / A2C / TRPO by their hyperparameters (all three have an ActorCriticPolicy)."""
     module = str((data.get("policy_class") or {}).get("__module__", ""))
     return ("ARS" if ".ars." in module else "TRPO" if "cg_max_steps" in data
             else "PPO" if "clip_range" in data else "A2C")

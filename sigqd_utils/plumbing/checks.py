@@ -14,14 +14,17 @@ def check_int(name: str, value, minimum: int = 1) -> int:
     return int(value)
 
 
+def _number(v) -> bool:
+    """Whether ``v`` is a finite real number (not a bool)."""
+    return isinstance(v, (int, float, np.integer, np.floating)) and \
+        not isinstance(v, (bool, np.bool_)) and bool(np.isfinite(v))
+
+
 def check_number(name: str, value, low: float | None = None, high: float | None = None,
                  low_open: bool = False) -> float:
     """``value`` if it is a finite real number (not a bool) in [low, high] (``low_open``:
     (low, high]), else ValueError."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer,
-                                                                     np.floating)) \
-            or not np.isfinite(value) or (low is not None and (
-                value <= low if low_open else value < low)) \
+    if not _number(value) or (low is not None and (value <= low if low_open else value < low)) \
             or (high is not None and value > high):
         where = "" if low is None and high is None else (
             f" in {'(' if low_open else '['}{low}, {high}]" if high is not None
@@ -30,24 +33,36 @@ def check_number(name: str, value, low: float | None = None, high: float | None 
     return value
 
 
-def check_pairs(name: str, value, n: int, integer: bool = False) -> tuple:
-    """``value`` if it is ``n`` pairs (low, high) of numbers with low < high (``integer``:
-    instead ``n`` integers >= 1), else ValueError."""
+def _items(value) -> tuple | None:
+    """``value`` as a tuple if it is a sequence (not a string or a mapping), else None."""
+    if isinstance(value, (str, dict)):
+        return None
     try:
-        items = tuple(value)
+        return tuple(value)
     except TypeError:
-        items = ()
-    if len(items) != n or isinstance(value, (str, dict)):
-        ok = False
-    elif integer:
-        ok = all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 1
-                 for v in items)
-    else:
-        ok = all(isinstance(p, (tuple, list)) and len(p) == 2 and all(
-            isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
-            and np.isfinite(v) for v in p) and p[0] < p[1] for p in items)
-    if not ok:
-        what = f"{n} integers >= 1" if integer else f"{n} ranges [low, high] with low < high"
+        return None
+
+
+def check_ranges(name: str, value, n: int) -> tuple:
+    """``value`` if it is ``n`` ranges (low, high) of finite numbers with low < high, else
+    ValueError."""
+    items = _items(value)
+    if items is None or len(items) != n or not all(
+            _items(p) is not None and len(p) == 2 and all(map(_number, p)) and p[0] < p[1]
+            for p in items):
+        raise ValueError(f"{name} must be {n} ranges [low, high] with low < high, "
+                         f"got {value!r}")
+    return value
+
+
+def check_counts(name: str, value, n: int | None = None) -> tuple:
+    """``value`` if it is ``n`` integers >= 1 (None: any number of them but none), else
+    ValueError."""
+    items = _items(value)
+    if items is None or not items or (n is not None and len(items) != n) or not all(
+            isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) and v >= 1
+            for v in items):
+        what = "integers >= 1" if n is None else f"{n} integers >= 1"
         raise ValueError(f"{name} must be {what}, got {value!r}")
     return value
 

@@ -24,7 +24,12 @@ from sigqd_utils.core.rollout import Physics, rollout
 from sigqd_utils.core.signature import signature
 from sigqd_utils.engine.policy import HIDDEN
 from sigqd_utils.envs.base import episode_seeds
-from sigqd_utils.evaluation.robustness import Grid, Protocol, load_profiles, population_profiles
+from sigqd_utils.evaluation.robustness import (
+    Grid,
+    ProfileSettings,
+    load_profiles,
+    population_profiles,
+)
 from sigqd_utils.methods.qd import QDConfig, load_history
 from sigqd_utils.plumbing import layout
 from sigqd_utils.plumbing.provenance import read_json
@@ -81,9 +86,10 @@ class Results:
                    configs)
 
     @property
-    def protocol(self) -> Protocol:
-        """The protocol the profile's robustness profiles were made under (its JSON)."""
-        return Protocol(**self.settings.get("protocol", {}))
+    def profile_settings(self) -> ProfileSettings:
+        """What the profile's robustness profiles were made with (its JSON): rollouts,
+        seed, episode mode, protocol."""
+        return ProfileSettings.of(self.settings, self.grid)
 
     # -- robustness --------------------------------------------------------------------
     def joint(self, key: str) -> np.ndarray:
@@ -102,8 +108,9 @@ class Results:
 
     def cell(self, gravity: float, pole_length: float) -> tuple[int, int] | None:
         """The grid cell (i, j) holding (gravity, pole_length), or None outside the grid."""
-        (g0, g1), (l0, l1), (ng, nl) = self.grid.gravity, self.grid.pole_length, self.grid.shape
-        i, j = int((gravity - g0) // ((g1 - g0) / ng)), int((pole_length - l0) // ((l1 - l0) / nl))
+        (g0, _), (l0, _), (ng, nl) = self.grid.gravity, self.grid.pole_length, self.grid.shape
+        i = int((gravity - g0) // self.grid.cell_size(0))
+        j = int((pole_length - l0) // self.grid.cell_size(1))
         return (i, j) if 0 <= i < ng and 0 <= j < nl else None
 
     def physics(self, i: int, j: int) -> tuple[float, float]:
@@ -123,24 +130,22 @@ class Results:
         """Agent k's first episode of the robustness profile at ``cell`` (None: CartPole-v1
         from the profile's first start): states (T + 1, 4), return, gravity, pole length."""
         mlp, params = self.agent(key, k)
-        seed = int(self.settings.get("seed", 0))
-        rollouts = int(self.settings.get("rollouts", 10))
-        episode = self.settings.get("episode", "terminate")
-        protocol = self.protocol
+        s = self.profile_settings
+        protocol = s.protocol
         env = self.grid.env
         if cell is None:
             (g, length), index = (a.default for a in env.axes), 0
         else:
             (g, length), index = self.physics(*cell), cell[0] * self.grid.shape[1] + cell[1]
-        seeds = episode_seeds(seed, (self.grid.shape[0] * self.grid.shape[1], rollouts))
+        seeds = episode_seeds(s.seed, (self.grid.shape[0] * self.grid.shape[1], s.rollouts))
         start = env.initial_states(seeds[index, :1])[None]
         out = rollout(mlp, params[None],
                       Physics([g], [length], pole_length_mode=protocol.pole_length_mode),
-                      rollouts=1, keep_paths=True, episode=episode, initial_states=start,
+                      rollouts=1, keep_paths=True, episode=s.episode, initial_states=start,
                       max_steps=protocol.max_steps)
         steps = int(out.lengths[0, 0, 0])
         return dict(states=out.paths[0, 0, 0, :steps + 1], ret=float(out.returns[0, 0, 0]),
-                    gravity=g, pole_length=length, steps=steps, episode=episode)
+                    gravity=g, pole_length=length, steps=steps, episode=s.episode)
 
     def signature(self, key: str, k: int) -> np.ndarray:
         """Agent k's expected depth-3 signature (155,): CVT-Sig's descriptor, as archived for
@@ -205,10 +210,9 @@ class Results:
         this profile's grid and settings, and add it as a population of one -> its key."""
         from sigqd_utils.presentation.challenge import load_agent
         pop = load_agent(source, activation, hidden)
-        fit = population_profiles(pop, self.grid, rollouts=int(self.settings.get("rollouts", 10)),
-                                  seed=int(self.settings.get("seed", 0)),
-                                  episode=self.settings.get("episode", "terminate"),
-                                  protocol=self.protocol)
+        s = self.profile_settings
+        fit = population_profiles(pop, self.grid, rollouts=s.rollouts, seed=s.seed,
+                                  episode=s.episode, protocol=s.protocol)
         key = f"own: {pop.labels[0]}"
         self.populations[key], self.fits[key] = pop, fit
         self.own.add(key)
@@ -567,8 +571,8 @@ class Explorer:
         if self.cell is None or not hasattr(self, "_cell_box"):
             return
         r, (i, j) = self.results, self.cell
-        (g0, g1), (l0, l1) = (r.grid.ranges[a] for a in r.grid.env.axis_names)
-        dg, dl = (g1 - g0) / r.grid.shape[0], (l1 - l0) / r.grid.shape[1]
+        (g0, _), (l0, _) = (r.grid.ranges[a] for a in r.grid.env.axis_names)
+        dg, dl = r.grid.cell_size(0), r.grid.cell_size(1)
         self._cell_box.set_bounds(l0 + j * dl, g0 + i * dg, dl, dg)
         self._redraw(self.heat_fig)
 

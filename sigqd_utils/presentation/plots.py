@@ -112,9 +112,8 @@ def robustness_heatmap(profile: np.ndarray, grid, title: str, ax=None, default=N
                 xticklabels=[f"{v:g}" for v in grid.centres(1)] if ticks else False,
                 yticklabels=[f"{v:g}" for v in grid.centres(0)] if ticks else False,
                 cbar_kws={"label": "mean return"} if cbar else None)
-    (r0, s0), (r1, s1) = (grid.ranges[a.name] for a in env.axes)
-    d0, d1 = (s0 - r0) / grid.shape[0], (s1 - r1) / grid.shape[1]
-    ax.plot((default[1] - r1) / d1, (default[0] - r0) / d0,
+    (r0, _), (r1, _) = (grid.ranges[a.name] for a in env.axes)
+    ax.plot((default[1] - r1) / grid.cell_size(1), (default[0] - r0) / grid.cell_size(0),
             marker="*", color="red", ms=14 if ticks else 7, mec="white",
             label=f"{env.id} ({first.symbol} {default[0]:g}, {second.symbol} {default[1]:g})")
     if ticks:
