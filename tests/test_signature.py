@@ -1,12 +1,14 @@
-"""Signatures against an independent reference: Chen's identity in numpy."""
+"""Signatures against independent references: Chen's identity in numpy, and iisignature
+(the engine's kernel must give its 64 bits in every coefficient)."""
 
 import math
 
+import iisignature
 import numpy as np
 import pytest
 
 from sigqd_utils.core.rollout import rollout
-from sigqd_utils.core.signature import expected_signature, labels, sig_dim, signature
+from sigqd_utils.core.signature import augment, expected_signature, labels, sig_dim, signature
 from sigqd_utils.engine.policy import MLP
 
 
@@ -106,3 +108,36 @@ def test_time_words_and_sizes(rollouts):
 def test_bad_input(rollouts, call, match):
     with pytest.raises(ValueError, match=match):
         call(rollouts.paths[:, 0], rollouts.lengths[:, 0])
+
+
+def _bits(a):
+    return np.ascontiguousarray(a).view(np.uint64)
+
+
+@pytest.mark.parametrize("depth", [1, 2, 3, 4])
+@pytest.mark.parametrize("time", ["fraction", "seconds", "none"])
+@pytest.mark.parametrize("basepoint", [True, False])
+def test_kernel_is_iisignature_bit_for_bit(depth, time, basepoint):
+    """The engine's signature kernel against iisignature.sig of the augmented, trimmed
+    paths: the same 64 bits in every coefficient, for batches that fill the SIMD lanes
+    partly (13 paths: one full chunk of 8 and one of 5), one-step episodes included."""
+    rng = np.random.default_rng(depth * 10 + len(time) + basepoint)
+    out = rollout(MLP(), rng.normal(0, 0.5, (13, MLP().n_params)), rollouts=2, seed=depth,
+                  keep_paths=True)
+    paths, lengths = out.paths[:, 0], out.lengths[:, 0].copy()
+    lengths[0, 0] = 1  # a path of two points
+    x = augment(paths, lengths, time, basepoint)[..., :int(lengths.max()) + 1, :]
+    expected = iisignature.sig(np.ascontiguousarray(x), depth)
+    np.testing.assert_array_equal(_bits(signature(paths, lengths, depth, time, basepoint)),
+                                  _bits(expected))
+
+
+def test_kernel_is_iisignature_on_long_random_walks():
+    """Rough 500-step paths with large increments (every level far from zero)."""
+    rng = np.random.default_rng(7)
+    paths = np.cumsum(rng.normal(0, 0.3, (9, 501, 4)), axis=1)
+    lengths = rng.integers(1, 501, 9)
+    lengths[3] = 500
+    x = augment(paths, lengths)[..., :int(lengths.max()) + 1, :]
+    np.testing.assert_array_equal(_bits(signature(paths, lengths, 3)),
+                                  _bits(iisignature.sig(np.ascontiguousarray(x), 3)))

@@ -1,4 +1,4 @@
-"""The signature transform of rollouts (paper, section 3), via iisignature.
+"""The signature transform of rollouts (paper, section 3), bit for bit as iisignature.
 
 A rollout s_0..s_T becomes the time-augmented, basepointed path
 X_k = (k / T, s_k - s_0), k = 0..T (in R^5 for CartPole's 4-d state; the channels are
@@ -6,7 +6,9 @@ the environment's state labels after t, ``channel_labels``); its truncated signa
 levels 1..depth concatenated (no leading 1), sig_dim(5, depth) coefficients in
 iisignature's order (level by level, words in lexicographic order). Paths
 padded with their last point, as ``rollout`` returns them, have the same
-signature: a constant segment contributes nothing.
+signature: a constant segment contributes nothing. ``signature`` computes them with
+``engine.signature_kernel`` (iisignature's arithmetic, paths in parallel, the
+augmentation on the way); the tests hold it to ``iisignature.sig`` of ``augment``.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import itertools
 import iisignature
 import numpy as np
 
+from sigqd_utils.engine.signature_kernel import TIME_CODES, level_offsets, signature_batch
 from sigqd_utils.envs import Environment, environment
 from sigqd_utils.plumbing.checks import check_choice, check_int
 
@@ -48,15 +51,9 @@ def channels(time: str = "fraction", env: str | Environment | None = None) -> in
     return len(channel_labels(env, time))
 
 
-def augment(paths, lengths, time: str = "fraction", basepoint: bool = True,
-            env: str | Environment | None = None) -> np.ndarray:
-    """(..., N, S) states, (...) steps T -> (..., N, S + 1) path (min(k/T, 1), s_k - s_0).
-
-    ``time="seconds"``: the first channel is min(k, T) * dt (the environment's step);
-    ``"none"``: no time channel, (..., N, S). ``basepoint=False``: s_k itself instead of
-    s_k - s_0."""
-    check_choice("signature time", time, TIMES)
-    env = environment(env)
+def check_paths(paths, lengths, env: Environment) -> tuple[np.ndarray, np.ndarray]:
+    """Rollouts' states (..., N, S) and their steps (...) as float64 and integer arrays, or
+    one error naming what is wrong."""
     paths = np.asarray(paths, dtype=np.float64)
     lengths = np.asarray(lengths)
     if paths.ndim < 2 or paths.shape[-1] != env.state_dim:
@@ -68,6 +65,19 @@ def augment(paths, lengths, time: str = "fraction", basepoint: bool = True,
     if lengths.size and (lengths.min() < 1 or lengths.max() > paths.shape[-2] - 1):
         raise ValueError(f"lengths must lie in [1, {paths.shape[-2] - 1}] for paths of "
                          f"{paths.shape[-2]} points, got [{lengths.min()}, {lengths.max()}]")
+    return paths, lengths.astype(np.int64)
+
+
+def augment(paths, lengths, time: str = "fraction", basepoint: bool = True,
+            env: str | Environment | None = None) -> np.ndarray:
+    """(..., N, S) states, (...) steps T -> (..., N, S + 1) path (min(k/T, 1), s_k - s_0).
+
+    ``time="seconds"``: the first channel is min(k, T) * dt (the environment's step);
+    ``"none"``: no time channel, (..., N, S). ``basepoint=False``: s_k itself instead of
+    s_k - s_0."""
+    check_choice("signature time", time, TIMES)
+    env = environment(env)
+    paths, lengths = check_paths(paths, lengths, env)
     states = paths - paths[..., :1, :] if basepoint else paths
     if time == "none":
         return states
@@ -86,11 +96,17 @@ def signature(paths, lengths, depth: int = 3, time: str = "fraction",
     a batch of short episodes costs less.
     """
     depth = check_depth(depth)
-    x = augment(paths, lengths, time, basepoint, env)
-    lengths = np.asarray(lengths)
-    if lengths.size:
-        x = x[..., :int(lengths.max()) + 1, :]
-    return iisignature.sig(np.ascontiguousarray(x), depth)
+    check_choice("signature time", time, TIMES)
+    env = environment(env)
+    paths, lengths = check_paths(paths, lengths, env)
+    offsets = level_offsets(channels(time, env), depth)
+    batch = paths.shape[:-2]
+    flat = np.ascontiguousarray(paths.reshape(-1, *paths.shape[-2:]))
+    out = np.empty((flat.shape[0], int(offsets[-1])))
+    n_points = int(lengths.max()) + 1 if lengths.size else 0
+    signature_batch(flat, lengths.reshape(-1), n_points, depth,
+                    TIME_CODES[time], basepoint, float(env.dt), offsets, out)
+    return out.reshape(*batch, out.shape[-1])
 
 
 def expected_signature(paths, lengths, depth: int = 3, axis: int = -1) -> np.ndarray:
