@@ -1,5 +1,6 @@
 # sigqd: make test | make reproduce [PROFILE=quick] [SCHEDULER=tcp://HOST:8786] | make verify
 #        | make book [PROFILE=paper] | make e2e | make docs | make bench | make lab | make app
+#        | make peers [QUICK=1]
 PROFILE ?= paper
 PYTHON ?= python3.11
 VENV := .venv
@@ -11,7 +12,7 @@ export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
 # (matplotlib picks Agg by itself without a display; the pipeline's kernels use inline)
 LINTED := sigqd_utils tests benchmarks notebooks
 
-.PHONY: venv test lint reproduce verify book e2e chromium docs bench lab app clean
+.PHONY: venv test lint reproduce verify book e2e chromium docs bench peers lab app clean
 
 venv: $(STAMP)
 
@@ -65,6 +66,28 @@ bench: $(STAMP)
 	$(PY) benchmarks/study.py --profile $(PROFILE)
 	$(PY) benchmarks/explorer.py
 
+# The peers (gymnax, QDax, pysiglib, roughpy, esig) in a virtual environment of their own:
+# their pins clash with the project's (gymnax needs gymnasium < 1.4). Built like .venv, from
+# benchmarks/peers.txt; this package goes in too, so that both sides run in one process tree.
+PEERS := .venv-peers
+PEERS_PIP := $(PEERS)/bin/python -m pip
+PEERS_STAMP := $(PEERS)/.installed
+
+$(PEERS_STAMP): benchmarks/peers.txt pyproject.toml
+	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found; run with PYTHON=/path/to/python3.11"; exit 1; }
+	rm -rf $(PEERS)
+	$(PYTHON) -m venv $(PEERS)
+	$(PEERS_PIP) install -q --upgrade pip
+	$(PEERS_PIP) install -q $$(grep -E '^(torch|setuptools)==' benchmarks/peers.txt)
+	grep -vE '^(iisignature)==' benchmarks/peers.txt > $(PEERS)/requirements-main.txt
+	$(PEERS_PIP) install -q -r $(PEERS)/requirements-main.txt
+	$(PEERS_PIP) install -q --no-build-isolation $$(grep -E '^iisignature==' benchmarks/peers.txt)
+	$(PEERS_PIP) install -q --no-deps --no-build-isolation -e .
+	touch $(PEERS_STAMP)
+
+peers: $(PEERS_STAMP)
+	$(PEERS)/bin/python benchmarks/peers.py $(if $(QUICK),--quick)
+
 lab: $(STAMP)
 	$(VENV)/bin/jupyter lab notebooks $(if $(filter 0,$(shell id -u)),--allow-root)
 
@@ -73,4 +96,4 @@ app: $(STAMP)
 	$(VENV)/bin/voila notebooks/explore.ipynb --no-browser --port=8866 --Voila.ip=127.0.0.1
 
 clean:
-	rm -rf $(VENV) .numba_cache
+	rm -rf $(VENV) $(PEERS) .numba_cache

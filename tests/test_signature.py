@@ -141,3 +141,23 @@ def test_kernel_is_iisignature_on_long_random_walks():
     x = augment(paths, lengths)[..., :int(lengths.max()) + 1, :]
     np.testing.assert_array_equal(_bits(signature(paths, lengths, 3)),
                                   _bits(iisignature.sig(np.ascontiguousarray(x), 3)))
+
+
+def test_backends(rollouts):
+    """iisignature as the backend gives the kernel's bits; pysiglib (not a project pin) is
+    within 1e-12 where installed, one clear error where not; an unknown backend is one
+    error too."""
+    paths, lengths = rollouts.paths[:, 0], rollouts.lengths[:, 0]
+    ours = signature(paths, lengths, 3)
+    np.testing.assert_array_equal(_bits(signature(paths, lengths, 3, backend="iisignature")),
+                                  _bits(ours))
+    try:
+        import pysiglib  # noqa: F401
+    except ImportError:
+        with pytest.raises(ValueError, match=r"pip install pysiglib==4\.0\.0"):
+            signature(paths, lengths, 3, backend="pysiglib")
+    else:
+        np.testing.assert_allclose(signature(paths, lengths, 3, backend="pysiglib"), ours,
+                                   rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="signature backend"):
+        signature(paths, lengths, 3, backend="esig")

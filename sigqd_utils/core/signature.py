@@ -18,13 +18,18 @@ import itertools
 import iisignature
 import numpy as np
 
-from sigqd_utils.engine.signature_kernel import TIME_CODES, level_offsets, signature_batch
+from sigqd_utils.engine.signature_kernel import TIME_CODES, level_offsets, signatures
 from sigqd_utils.envs import Environment, environment
 from sigqd_utils.plumbing.checks import check_choice, check_int
 
 # the time channel of the path (issue 11's switch): t = k / T (the paper's), t = k * dt in
 # seconds (dt = 0.02 s for CartPole), or none (the states alone)
 TIMES = ("fraction", "seconds", "none")
+# who computes the signatures: this engine's kernel (iisignature's arithmetic, bit for bit,
+# in parallel: the default), iisignature itself (one path after another), or pysiglib 4
+# (faster, Horner's scheme: equal to iisignature within 1e-14, not in every bit, so the
+# archives it builds differ; ``pip install pysiglib==4.0.0``; benchmarks/peers.py)
+BACKENDS = ("sigqd", "iisignature", "pysiglib")
 
 
 def channel_labels(env: str | Environment | None = None, time: str = "fraction") -> tuple:
@@ -88,25 +93,41 @@ def augment(paths, lengths, time: str = "fraction", basepoint: bool = True,
 
 
 def signature(paths, lengths, depth: int = 3, time: str = "fraction",
-              basepoint: bool = True, env: str | Environment | None = None) -> np.ndarray:
+              basepoint: bool = True, env: str | Environment | None = None,
+              backend: str = "sigqd") -> np.ndarray:
     """Signatures of rollouts: (..., N, S), (...) -> (..., sig_dim(channels(time), depth))
-    of the path ``augment`` makes (the paper's: t = k / T, basepointed).
+    of the path ``augment`` makes (the paper's: t = k / T, basepointed), computed by
+    ``backend`` (one of BACKENDS).
 
     Points past the longest episode are dropped first (they are padding), so
     a batch of short episodes costs less.
     """
     depth = check_depth(depth)
     check_choice("signature time", time, TIMES)
+    check_choice("signature backend", backend, BACKENDS)
     env = environment(env)
     paths, lengths = check_paths(paths, lengths, env)
     offsets = level_offsets(channels(time, env), depth)
-    batch = paths.shape[:-2]
     flat = np.ascontiguousarray(paths.reshape(-1, *paths.shape[-2:]))
-    out = np.empty((flat.shape[0], int(offsets[-1])))
     n_points = int(lengths.max()) + 1 if lengths.size else 0
-    signature_batch(flat, lengths.reshape(-1), n_points, depth,
-                    TIME_CODES[time], basepoint, float(env.dt), offsets, out)
-    return out.reshape(*batch, out.shape[-1])
+    if backend == "sigqd":
+        out = signatures(flat, lengths.reshape(-1), n_points, depth, TIME_CODES[time],
+                         basepoint, float(env.dt), offsets)
+    else:
+        x = np.ascontiguousarray(
+            augment(flat, lengths.reshape(-1), time, basepoint, env)[:, :max(n_points, 1)])
+        out = iisignature.sig(x, depth) if backend == "iisignature" else _pysiglib(x, depth)
+    return out.reshape(*paths.shape[:-2], out.shape[-1])
+
+
+def _pysiglib(x, depth: int) -> np.ndarray:
+    try:
+        import pysiglib
+    except ImportError:
+        raise ValueError("the pysiglib signature backend needs pysiglib: "
+                         "pip install pysiglib==4.0.0") from None
+    import numba
+    return np.asarray(pysiglib.sig(x, depth, n_jobs=numba.get_num_threads()), dtype=np.float64)
 
 
 def expected_signature(paths, lengths, depth: int = 3, axis: int = -1) -> np.ndarray:

@@ -29,11 +29,11 @@ LANES = 8  # paths computed side by side, one per SIMD lane (8 float64 in AVX-51
 
 
 @numba.njit(inline="always", **JIT)
-def _point(paths, b0, k, lengths, time, basepoint, dt, out):
-    """Point k of paths b0.. b0 + LANES as ``augment`` makes it, out (d, LANES):
-    (min(k/T, 1) | min(k, T) dt | -, s_k - s_0); lanes past the batch repeat its last path."""
+def _point(paths, lane_paths, k, lengths, time, basepoint, dt, out):
+    """Point k of the paths ``lane_paths`` (LANES,) as ``augment`` makes it, into out
+    (d, LANES): (min(k/T, 1) | min(k, T) dt | -, s_k - s_0)."""
     for lane in range(LANES):
-        b = min(b0 + lane, paths.shape[0] - 1)
+        b = lane_paths[lane]
         c = 0
         if time == 0:
             out[0, lane] = min(np.float64(k) / np.float64(lengths[b]), 1.0)
@@ -43,6 +43,31 @@ def _point(paths, b0, k, lengths, time, basepoint, dt, out):
             c = 1
         for i in range(paths.shape[2]):
             out[c + i, lane] = paths[b, k, i] - paths[b, 0, i] if basepoint else paths[b, k, i]
+
+
+@numba.njit(**JIT)
+def moving_ends(paths, bits, lengths, n_points):
+    """Per path (B,), the last point that can change its signature: past max(T, the last
+    point whose state differs in any bit from the one before), every segment is zero (the
+    padding ``rollout`` writes). A path whose constant tail is not finite ends at
+    n_points - 1 (no shortcut)."""
+    ends = np.empty(paths.shape[0], dtype=np.int64)
+    for b in range(paths.shape[0]):
+        k = n_points - 1
+        while k > lengths[b]:
+            same = True
+            for i in range(paths.shape[2]):
+                if bits[b, k, i] != bits[b, k - 1, i]:
+                    same = False
+            if not same:
+                break
+            k -= 1
+        finite = True
+        for i in range(paths.shape[2]):
+            if not np.isfinite(paths[b, k, i]):
+                finite = False
+        ends[b] = k if finite else n_points - 1
+    return ends
 
 
 @numba.njit(inline="always", **JIT)
@@ -83,33 +108,74 @@ def _concatenate(sig, seg, depth, offsets):
 
 
 @numba.njit(parallel=True, **JIT)
-def signature_batch(paths, lengths, n_points, depth, time, basepoint, dt, offsets, out):
-    """Signatures of paths (B, N, S) float64 with lengths (B,), over their first
-    ``n_points`` points, into out (B, offsets[depth]) float64; the channels are the time
-    code's (``TIME_CODES``) plus the S states. Each thread takes LANES paths at a time;
-    every lane does the scalar arithmetic of iisignature for its own path."""
+def signature_batch(paths, bits, lengths, n_points, depth, time, basepoint, dt, offsets,
+                    order, ends, out):
+    """Signatures of paths (B, N, S) float64 (``bits``: the same array viewed as int64) with
+    lengths (B,), as iisignature computes them over their first ``n_points`` points, into
+    out (B, offsets[depth]) float64; the channels are the time code's (``TIME_CODES``) plus
+    the S states.
+
+    Each thread takes LANES paths at a time, in ``order`` (longest ``ends`` first, so that
+    a chunk's lanes end together), every lane doing iisignature's scalar arithmetic for its
+    own path. A chunk stops one segment after its last moving end: past a path's end every
+    segment is zero, and a zero segment leaves a finite signature as it is (bar a -0.0
+    coefficient, which the first one turns into +0.0), so iisignature's remaining ones
+    would change no bit; if a coefficient is not finite the chunk goes on to n_points."""
     d = paths.shape[2] + (0 if time == 2 else 1)
     n = offsets[depth]
-    for chunk in numba.prange((paths.shape[0] + LANES - 1) // LANES):
-        b0 = chunk * LANES
+    n_paths = paths.shape[0]
+    for chunk in numba.prange((n_paths + LANES - 1) // LANES):
+        lane_paths = np.empty(LANES, dtype=np.int64)
+        last = 0
+        for lane in range(LANES):  # lanes past the batch repeat its last path
+            lane_paths[lane] = order[min(chunk * LANES + lane, n_paths - 1)]
+            last = max(last, ends[lane_paths[lane]])
+        stop = min(last + 1, n_points - 1)
         prev = np.empty((d, LANES))
         point = np.empty((d, LANES))
         delta = np.empty((d, LANES))
         seg = np.empty((n, LANES))
         sig = np.zeros((n, LANES))
-        _point(paths, b0, 0, lengths, time, basepoint, dt, prev)
-        for k in range(1, n_points):
-            _point(paths, b0, k, lengths, time, basepoint, dt, point)
+        _point(paths, lane_paths, 0, lengths, time, basepoint, dt, prev)
+        k = 1
+        while k < n_points:
+            _point(paths, lane_paths, k, lengths, time, basepoint, dt, point)
             for i in range(d):
                 for lane in range(LANES):
                     delta[i, lane] = point[i, lane] - prev[i, lane]
                     prev[i, lane] = point[i, lane]
-            _segment(delta, d, depth, offsets, sig if k == 1 else seg)
-            if k > 1:
+            if k == 1:  # iisignature swaps the first segment's signature in
+                _segment(delta, d, depth, offsets, sig)
+            else:
+                _segment(delta, d, depth, offsets, seg)
                 _concatenate(sig, seg, depth, offsets)
-        for lane in range(min(LANES, paths.shape[0] - b0)):
+            if k == stop and not np.isfinite(sig).all():
+                stop = n_points - 1
+            if k >= stop:
+                break
+            k += 1
+        for lane in range(min(LANES, n_paths - chunk * LANES)):
             for i in range(n):
-                out[b0 + lane, i] = sig[i, lane]
+                out[lane_paths[lane], i] = sig[i, lane]
+
+
+def signatures(paths, lengths, n_points: int, depth: int, time: int, basepoint: bool,
+               dt: float, offsets) -> np.ndarray:
+    """``signature_batch`` of paths (B, N, S) float64 C-contiguous and lengths (B,) int64
+    -> (B, offsets[depth]); chunks go to the threads one at a time (their costs differ)."""
+    out = np.empty((paths.shape[0], int(offsets[-1])))
+    if paths.shape[0] == 0:
+        return out
+    ends = moving_ends(paths, paths.view(np.int64), lengths, n_points)
+    order = np.argsort(-ends, kind="stable").astype(np.int64)
+    chunksize = numba.get_parallel_chunksize()
+    numba.set_parallel_chunksize(1)
+    try:
+        signature_batch(paths, paths.view(np.int64), lengths, n_points, depth, time,
+                        basepoint, dt, offsets, order, ends, out)
+    finally:
+        numba.set_parallel_chunksize(chunksize)
+    return out
 
 
 def level_offsets(channels: int, depth: int) -> np.ndarray:

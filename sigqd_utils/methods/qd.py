@@ -181,10 +181,11 @@ def make_scheduler(config: QDConfig, centroids=None) -> Scheduler:
 
 
 def objectives_and_measures(config: QDConfig, solutions: np.ndarray, seed: int,
-                            timings: dict | None = None):
+                            timings: dict | None = None, backend: str = "sigqd"):
     """solutions (B, n_params) -> objective (B,), measures (B, measure_dim).
 
-    ``timings``, if given, accumulates the seconds spent in "rollouts" and "descriptors".
+    ``timings``, if given, accumulates the seconds spent in "rollouts" and "descriptors";
+    ``backend`` computes CVT-Sig's signatures (``core.signature.BACKENDS``).
     """
     t0 = time.perf_counter()
     out = rollout(MLP(hidden=config.hidden), solutions, rollouts=config.evaluations,
@@ -192,7 +193,7 @@ def objectives_and_measures(config: QDConfig, solutions: np.ndarray, seed: int,
                   max_steps=config.max_steps)
     objective = aggregate(out.returns[:, 0], config.objective)
     t1 = time.perf_counter()
-    measures = descriptors(config, out)
+    measures = descriptors(config, out, backend)
     if timings is not None:
         timings["rollouts"] += t1 - t0
         timings["descriptors"] += time.perf_counter() - t1
@@ -206,14 +207,14 @@ def aggregate(returns: np.ndarray, objective: str) -> np.ndarray:
     return returns.mean(1) if objective == "mean" else returns.sum(1)
 
 
-def descriptors(config: QDConfig, out) -> np.ndarray:
+def descriptors(config: QDConfig, out, backend: str = "sigqd") -> np.ndarray:
     """Rollouts of B agents on one cell (with paths) -> (B, measure_dim) descriptors:
-    mean final (x, theta) for ME-Last, mean signature for CVT-Sig."""
+    mean final (x, theta) for ME-Last, mean signature for CVT-Sig (by ``backend``)."""
     if config.kind == "me_last":  # paths are padded with s_T: the last point is s_T
         final = list(environment().descriptor.indices)  # CartPole: x and theta
         return out.paths[:, 0, :, -1][..., final].mean(axis=1)
     return signature(out.paths[:, 0], out.lengths[:, 0], config.depth, config.sig_time,
-                     config.sig_basepoint).mean(axis=1)
+                     config.sig_basepoint, backend=backend).mean(axis=1)
 
 
 @dataclass

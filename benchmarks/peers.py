@@ -1,0 +1,602 @@
+"""Against the peers: this project side by side with the tools a user would pick instead.
+
+    make peers                                    # builds .venv-peers, runs the full set
+    .venv-peers/bin/python benchmarks/peers.py --quick [--tasks robustness,qd,descriptor]
+
+Four tasks, each contestant in a process of its own (JAX's x64 switch is per process),
+pinned to the same 2 cores with every thread pool set to 2 (numba, XLA, OpenMP, torch):
+
+- robustness: the committed CVT-Sig population of ``paper`` through the 20 x 20 grid, 10
+  episodes per cell, terminate. sigqd's engine against gymnax's CartPole-v1 under
+  ``jit(vmap)`` over agents x cells x episodes (float32; x64; x64 without FMA), and
+  gymnasium's vectorised CartPoleVectorEnv (all episodes in one, its attributes per env).
+  XLA contracts ``a * b + c`` into one FMA where the CPU has it, so gymnax's x64 CartPole
+  is not gymnasium's in the last bit; the lengths say how often that changes an episode.
+  Initial states are sigqd's (gymnasium's reset states), ``length`` is half the pole
+  and ``polemass_length`` follows it. Every episode length is compared with ours.
+- qd: ME-Last at the paper's settings: sigqd (pyribs and the engine) against QDax's
+  MAP-Elites with a gymnax scoring function (25 x 25 grid over final (x, theta), batch 30,
+  Gaussian mutation sigma 0.1 of uniformly chosen elites, 3 episodes per offspring).
+- cvt_sig: CVT-Sig at the paper's settings with each signature backend (sigqd's kernel,
+  iisignature, pysiglib): its time, and whether its archive and that archive's robustness
+  are sigqd's.
+- descriptor: the depth-3 signatures of one CVT-Sig generation's rollouts (30 agents x 3,
+  paths of up to 501 points, 5 channels): sigqd's kernel, iisignature, pysiglib (1 and 2
+  threads), roughpy and esig, each compared with iisignature in float64.
+
+Compile time (numba with an empty cache, XLA's lower + compile; ``--quick`` shares one
+numba cache over the run) is reported apart from run time; every output is checked
+before it is timed. Writes
+``benchmarks/results/peers.json`` and the table as ``peers.md`` (``--quick``:
+``peers_quick.json``, ``peers_quick.md``; BENCHMARKS.md shows both).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+THREADS = 2
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results"
+POPULATION = ROOT / "data" / "paper" / "cvt_sig.npz"
+PROFILES = ROOT / "data" / "paper" / "profiles.npz"
+SIZES = {  # what --quick and the full run compute
+    "quick": dict(agents=8, generations=200, repeats=21),
+    "full": dict(agents=None, generations=3000, repeats=51),
+    "test": dict(agents=2, generations=3, repeats=1),  # tests/test_peers.py
+}
+CONTESTANTS = {
+    "robustness": ("sigqd", "gymnax_f32", "gymnax_x64", "gymnax_x64_nofma", "gymnasium_vector"),
+    "qd": ("sigqd", "qdax_f32", "qdax_x64"),
+    "descriptor": ("sigqd", "iisignature", "pysiglib_1", "pysiglib_2", "roughpy", "esig"),
+    "cvt_sig": ("sigqd", "sigqd_iisignature", "sigqd_pysiglib"),
+}
+PACKAGES = ("numpy", "numba", "ribs", "iisignature", "gymnasium", "jax", "gymnax", "qdax",
+            "pysiglib", "roughpy", "esig")  # versions recorded with the results
+REFERENCE = {"robustness": "sigqd", "qd": "sigqd", "descriptor": "iisignature",
+             "cvt_sig": "sigqd"}
+CENTROIDS = ROOT / "data" / "paper" / "cvt_centroids.npy"
+ROLLOUTS, SEED = 10, 0  # the paper profile's robustness settings
+
+
+def limit_threads(contestant: str = "") -> None:
+    """Every contestant on the same THREADS cores (the process's affinity: XLA sizes its
+    pool by the cores it may use), numba's and the BLAS pools THREADS wide. XLA
+    contracts a * b + c into one FMA on CPUs that have it (numpy, numba and gymnasium do
+    not); a ``nofma`` contestant limits XLA to AVX, which has none."""
+    no_fma = " --xla_cpu_max_isa=AVX" if "nofma" in contestant else ""
+    os.environ.update(NUMBA_NUM_THREADS=str(THREADS), OMP_NUM_THREADS=str(THREADS),
+                      MKL_NUM_THREADS=str(THREADS), OPENBLAS_NUM_THREADS=str(THREADS),
+                      XLA_FLAGS="--xla_cpu_multi_thread_eigen=true" + no_fma)
+    cpus = sorted(os.sched_getaffinity(0))[:THREADS]
+    os.sched_setaffinity(0, cpus)
+
+
+class Clock:
+    """Wall and CPU seconds of a block (CPU over wall: the cores it kept busy)."""
+
+    def __enter__(self):
+        self.wall, self.cpu = time.perf_counter(), time.process_time()
+        return self
+
+    def __exit__(self, *exc):
+        self.wall = time.perf_counter() - self.wall
+        self.cpu = time.process_time() - self.cpu
+
+
+# ---------------------------------------------------------------- robustness
+
+def robustness_inputs(size: str):
+    """params (P, 386), cells (E, 3) as gymnasium's (gravity, length, polemass_length),
+    initial states (E, R, 4) float64, the Physics and the committed mean returns (P, E)."""
+    import numpy as np
+
+    from sigqd_utils.core.population import Population
+    from sigqd_utils.envs import environment
+    from sigqd_utils.envs.base import episode_seeds
+    from sigqd_utils.evaluation.robustness import load_profiles
+
+    pop = Population.load(POPULATION)
+    fits, grid = load_profiles(PROFILES)
+    n = SIZES[size]["agents"] or len(pop)
+    physics = grid.physics()
+    cells = physics.cells()
+    init = environment().initial_states(episode_seeds(SEED, (len(physics), ROLLOUTS)))
+    committed = fits["cvt_sig"].reshape(len(pop), -1)[:n]
+    return pop.params[:n], cells, init, physics, np.asarray(committed)
+
+
+def robustness_sigqd(size):
+    from sigqd_utils.core.rollout import rollout
+    from sigqd_utils.engine.policy import MLP
+
+    params, cells, init, physics, committed = robustness_inputs(size)
+    mlp = MLP()
+    with Clock() as compile_clock:
+        rollout(mlp, params[:1], physics, rollouts=1, seed=SEED)
+    with Clock() as clock:
+        out = rollout(mlp, params, physics, rollouts=ROLLOUTS, seed=SEED)
+    same = bool((out.returns.mean(axis=2) == committed).all())
+    return clock, compile_clock, dict(lengths=out.lengths), dict(
+        precision="float64", computed_steps=int(out.lengths.sum()),
+        note="mean returns equal the committed profiles" if same else
+        "MEAN RETURNS DIFFER FROM THE COMMITTED PROFILES")
+
+
+def jax_policy(dtype):
+    """An agent's action from gymnax's observation as a JAX user writes it: the float32
+    observation gymnasium gives (gymnax's is the state itself), then ``h @ W + b`` and
+    ``jnp.tanh`` through the MLP 4-16-16-2, the argmax."""
+    import jax.numpy as jnp
+
+    def act(layers, obs):
+        h = obs.astype(jnp.float32).astype(dtype)
+        for i, (w, b) in enumerate(layers):
+            h = h @ w + b
+            if i < len(layers) - 1:
+                h = jnp.tanh(h)
+        return jnp.argmax(h).astype(jnp.int32)
+    return act
+
+
+def gymnax_params(dtype):
+    """gymnax's default CartPole-v1 EnvParams as arrays (jit arguments, not constants)."""
+    import jax
+    import jax.numpy as jnp
+    from gymnax.environments.classic_control.cartpole import EnvParams
+    return jax.tree_util.tree_map(
+        lambda v: jnp.asarray(v, jnp.int32 if isinstance(v, int) else dtype), EnvParams())
+
+
+def gymnax_episode(act, dtype, horizon=500):
+    """One CartPole-v1 episode in gymnax from a given state: (return, final state)."""
+    import jax
+    import jax.numpy as jnp
+    from gymnax.environments.classic_control.cartpole import CartPole, EnvState
+
+    env = CartPole()
+    key = jax.random.key(0)  # gymnax's CartPole step draws nothing
+
+    def episode(layers, defaults, cell, s0):
+        # the parameters are traced arguments, as in gymnax's own examples: constants would
+        # let XLA turn x / total_mass into x * (1 / total_mass), a different rounding
+        params = defaults.replace(gravity=cell[0], length=cell[1], polemass_length=cell[2])
+        state = EnvState(x=s0[0], x_dot=s0[1], theta=s0[2], theta_dot=s0[3], time=0)
+
+        def running(carry):
+            state, done, _ = carry
+            return (~done) & (state.time < horizon)
+
+        def step(carry):
+            state, _, ret = carry
+            _, state, reward, done, _ = env.step_env(
+                key, state, act(layers, env.get_obs(state)), params)
+            return state, done, ret + reward
+
+        state, _, ret = jax.lax.while_loop(running, step, (state, jnp.array(False),
+                                                           jnp.array(0.0, dtype)))
+        return ret, jnp.stack([state.x, state.x_dot, state.theta, state.theta_dot])
+    return episode
+
+
+def jax_setup(x64: bool):
+    import jax
+    jax.config.update("jax_enable_x64", x64)
+    import jax.numpy as jnp
+    return jax, jnp, (jnp.float64 if x64 else jnp.float32)
+
+
+def robustness_gymnax(size, x64: bool):
+    import numpy as np
+    jax, jnp, dtype = jax_setup(x64)
+
+    from sigqd_utils.engine.policy import MLP
+    params, cells, init, _, _ = robustness_inputs(size)
+    layers = [(jnp.asarray(w, dtype), jnp.asarray(b, dtype))
+              for w, b in MLP().unflatten(params)]
+    episode = gymnax_episode(jax_policy(dtype), dtype)
+    lengths_of = jax.vmap(jax.vmap(jax.vmap(episode, (None, None, None, 0)),
+                                   (None, None, 0, 0)), (0, None, None, None))
+    args = (layers, gymnax_params(dtype), jnp.asarray(cells, dtype), jnp.asarray(init, dtype))
+    with Clock() as compile_clock:
+        run = jax.jit(lambda *a: lengths_of(*a)[0]).lower(*args).compile()
+    with Clock() as clock:
+        ret = np.asarray(run(*args).block_until_ready())
+    lengths = ret.astype(np.int64)
+    # one while loop over the whole vmapped batch: it steps every lane until the last ends
+    return clock, compile_clock, dict(lengths=lengths), dict(
+        precision="float64" if x64 else "float32",
+        computed_steps=int(lengths.max()) * lengths.size)
+
+
+def robustness_gymnasium(size):
+    """gymnasium's own vectorised CartPole (``CartPoleVectorEnv``, numpy over its envs): one
+    vector env holds every agent x cell x episode, its gravity, length and polemass_length
+    set to per-env arrays (its step is elementwise); sigqd's MLP.forward picks the actions."""
+    import gymnasium as gym
+    import numpy as np
+
+    from sigqd_utils.engine.policy import MLP
+    params, cells, init, _, _ = robustness_inputs(size)
+    mlp, (n_agents, n_cells) = MLP(), (params.shape[0], cells.shape[0])
+    n = n_agents * n_cells * ROLLOUTS  # env (p, e, r) is number (p * E + e) * R + r
+    mlp.forward(params[:1], np.zeros((1, 1, 4), np.float32))  # compile sigqd's MLP
+    with Clock() as clock:
+        envs = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
+        base = envs.unwrapped
+        envs.reset(seed=SEED)
+        per_env = np.tile(np.repeat(cells, ROLLOUTS, axis=0), (n_agents, 1))  # (n, 3)
+        base.gravity, base.length, base.polemass_length = (per_env[:, i].copy()
+                                                           for i in range(3))
+        base.state = np.tile(init.reshape(-1, 4), (n_agents, 1)).T.copy()  # (4, n)
+        obs = base.state.T.astype(np.float32)
+        done = np.zeros(n, dtype=bool)
+        lengths = np.zeros(n, dtype=np.int64)
+        computed = 0
+        while not done.all():
+            act = mlp.forward(params, obs.reshape(n_agents, -1, 4)).argmax(-1)
+            obs, _, terminated, truncated, _ = envs.step(act.reshape(-1))
+            lengths += ~done
+            done |= terminated | truncated
+            computed += n
+        envs.close()
+    return clock, None, dict(lengths=lengths.reshape(n_agents, n_cells, ROLLOUTS)), dict(
+        precision="float64", computed_steps=computed)
+
+
+# ---------------------------------------------------------------- QD (ME-Last)
+
+def qd_sigqd(size):
+    from sigqd_utils.methods import qd
+
+    config = qd.QDConfig(kind="me_last", generations=SIZES[size]["generations"])
+    with Clock() as compile_clock:  # one generation on a scheduler thrown away: numba
+        scheduler = qd.make_scheduler(config)  # compiles the engine, pyribs' tell its own
+        solutions = scheduler.ask()
+        scheduler.tell(*qd.objectives_and_measures(config, solutions, 0))
+    scheduler = qd.make_scheduler(config)
+    with Clock() as clock:
+        for g in range(config.generations):
+            solutions = scheduler.ask()
+            objective, measures = qd.objectives_and_measures(
+                config, solutions, qd.generation_seed(config.seed, g))
+            scheduler.tell(objective, measures)
+    stats = scheduler.result_archive.stats
+    return clock, compile_clock, {}, dict(
+        precision="float64", qd_score=float(stats.qd_score),
+        coverage=float(stats.coverage), generations=config.generations)
+
+
+def qd_qdax(size, x64: bool):
+    import functools
+
+    import numpy as np
+    jax, jnp, dtype = jax_setup(x64)
+    from qdax.core.containers.mapelites_repertoire import compute_euclidean_centroids
+    from qdax.core.emitters.standard_emitters import MixingEmitter
+    from qdax.core.map_elites import MAPElites
+    from qdax.utils.metrics import default_qd_metrics
+
+    from sigqd_utils.engine.policy import MLP
+    from sigqd_utils.methods import qd
+    config = qd.QDConfig(kind="me_last", generations=SIZES[size]["generations"])
+    mlp = MLP()
+    episode = gymnax_episode(jax_policy(dtype), dtype, config.max_steps)
+
+    def unflatten(genotype):
+        layers, off = [], 0
+        for n_in, n_out in zip(mlp.sizes[:-1], mlp.sizes[1:]):
+            w = genotype[off:off + n_in * n_out].reshape(n_in, n_out)
+            off += n_in * n_out
+            layers.append((w, genotype[off:off + n_out]))
+            off += n_out
+        return layers
+
+    defaults = gymnax_params(dtype)
+    cell = jnp.stack([defaults.gravity, defaults.length, defaults.polemass_length])
+
+    def scoring(genotypes, key):  # (B, 386) -> fitness (B,), final (x, theta) (B, 2)
+        starts = jax.random.uniform(key, (genotypes.shape[0], config.evaluations, 4), dtype,
+                                    -0.05, 0.05)
+        one = jax.vmap(lambda g, s: episode(unflatten(g), defaults, cell, s), (None, 0))
+        returns, finals = jax.vmap(one)(genotypes, starts)
+        return returns.mean(1), finals[..., jnp.array([0, 2])].mean(1), {}
+
+    emitter = MixingEmitter(
+        mutation_fn=lambda x, key: x + config.sigma * jax.random.normal(key, x.shape, dtype),
+        variation_fn=None, variation_percentage=0.0, batch_size=config.batch_size)
+    (lo_x, hi_x), (lo_t, hi_t) = config.grid_ranges
+    centroids = compute_euclidean_centroids(config.grid_dims, [lo_x, lo_t], [hi_x, hi_t])
+    algo = MAPElites(scoring, emitter, functools.partial(default_qd_metrics, qd_offset=0.0))
+    key = jax.random.key(config.seed)
+    k0, k1 = jax.random.split(key)
+    x0 = config.sigma * jax.random.normal(k0, (config.batch_size, mlp.n_params), dtype)
+
+    def evolve(x0, key):
+        repertoire, state, _ = algo.init(x0, centroids, key)
+        (repertoire, _, _), metrics = jax.lax.scan(
+            algo.scan_update, (repertoire, state, key), None, length=config.generations - 1)
+        return repertoire.fitnesses, metrics["qd_score"][-1], metrics["coverage"][-1]
+    with Clock() as compile_clock:
+        run = jax.jit(evolve).lower(x0, k1).compile()
+    with Clock() as clock:
+        fitnesses, qd_score, coverage = jax.block_until_ready(run(x0, k1))
+    return clock, compile_clock, {}, dict(
+        precision="float64" if x64 else "float32", qd_score=float(qd_score),
+        coverage=float(coverage) / 100.0, generations=config.generations,
+        elites=int(np.isfinite(np.asarray(fitnesses)).sum()))
+
+
+# ---------------------------------------------------------------- descriptor
+
+def descriptor_inputs():
+    """One CVT-Sig generation's rollouts (30 agents of the committed population x 3, default
+    physics, with paths) and their augmented paths trimmed to the longest episode
+    (90, N, 5)."""
+    import numpy as np
+
+    from sigqd_utils.core.population import Population
+    from sigqd_utils.core.rollout import rollout
+    from sigqd_utils.core.signature import augment
+    from sigqd_utils.engine.policy import MLP
+
+    out = rollout(MLP(), Population.load(POPULATION).params[:30], rollouts=3, seed=1,
+                  keep_paths=True)
+    paths, lengths = out.paths[:, 0], out.lengths[:, 0]
+    x = augment(paths, lengths)[..., :int(lengths.max()) + 1, :]
+    return paths, lengths, np.ascontiguousarray(x.reshape(-1, *x.shape[-2:]))
+
+
+def descriptor(size, contestant):
+    import numpy as np
+    paths, lengths, x = descriptor_inputs()
+    if contestant == "sigqd":
+        from sigqd_utils.core.signature import signature
+
+        def compute():
+            return signature(paths, lengths, 3).reshape(x.shape[0], -1)
+    elif contestant == "iisignature":
+        import iisignature
+
+        def compute():
+            return iisignature.sig(x, 3)
+    elif contestant.startswith("pysiglib"):
+        import pysiglib
+        jobs = int(contestant.split("_")[1])
+
+        def compute():
+            return pysiglib.sig(x, 3, n_jobs=jobs)
+    elif contestant == "roughpy":
+        import roughpy as rp
+        context = rp.get_context(width=x.shape[-1], depth=3, coeffs=rp.DPReal)
+
+        def compute():
+            return np.array([np.array(rp.LieIncrementStream.from_increments(
+                np.diff(p, axis=0), ctx=context).signature())[1:] for p in x])
+    else:
+        import esig
+
+        def compute():
+            return np.array([esig.stream2sig(p, 3)[1:] for p in x])
+    with Clock() as compile_clock:
+        result = compute()
+    clocks = []
+    for _ in range(SIZES[size]["repeats"]):
+        with Clock() as clock:
+            compute()
+        clocks.append(clock)
+    clock = sorted(clocks, key=lambda c: c.wall)[len(clocks) // 2]  # the median call
+    return clock, compile_clock, dict(signatures=result), dict(
+        precision="float64", paths=x.shape[0], points=x.shape[1],
+        mean_length=float(lengths.mean()))
+
+
+# ---------------------------------------------------------------- CVT-Sig by backend
+
+def cvt_sig(size, backend):
+    """CVT-Sig at the paper's settings (its committed centroids) with the signatures of one
+    of core.signature.BACKENDS: the run's time and split, its result archive and that
+    archive's robustness on the paper grid (the verdict on a backend that is not exact)."""
+    import numpy as np
+
+    from sigqd_utils.engine.policy import MLP
+    from sigqd_utils.evaluation.robustness import load_profiles, profiles, summarize
+    from sigqd_utils.methods import qd
+
+    config = qd.QDConfig(kind="cvt_sig", generations=SIZES[size]["generations"])
+    centroids = np.load(CENTROIDS)
+    with Clock() as compile_clock:
+        scheduler = qd.make_scheduler(config, centroids)
+        solutions = scheduler.ask()
+        scheduler.tell(*qd.objectives_and_measures(config, solutions, 0, backend=backend))
+    scheduler = qd.make_scheduler(config, centroids)
+    timings = dict(rollouts=0.0, descriptors=0.0)
+    with Clock() as clock:
+        for g in range(config.generations):
+            solutions = scheduler.ask()
+            scheduler.tell(*qd.objectives_and_measures(
+                config, solutions, qd.generation_seed(config.seed, g), timings, backend))
+    data = scheduler.result_archive.data()
+    order = np.argsort(data["index"])
+    _, grid = load_profiles(PROFILES)
+    fit = profiles(MLP(), data["solution"][order], grid, rollouts=ROLLOUTS, seed=SEED)
+    summary = summarize(fit)
+    stats = scheduler.result_archive.stats
+    return clock, compile_clock, dict(
+        index=data["index"][order], objective=data["objective"][order],
+        solution=data["solution"][order]), dict(
+        precision="float64", generations=config.generations,
+        descriptor_seconds=round(timings["descriptors"], 3),
+        rollout_seconds=round(timings["rollouts"], 3), qd_score=float(stats.qd_score),
+        coverage=float(stats.coverage), elites=int(len(order)),
+        robustness_score=summary["robustness_score"],
+        contributing=int(len(summary["contributing"])))
+
+
+# ---------------------------------------------------------------- the run
+
+def work(task, contestant, size):
+    if task == "robustness":
+        if contestant == "sigqd":
+            return robustness_sigqd(size)
+        if contestant == "gymnasium_vector":
+            return robustness_gymnasium(size)
+        return robustness_gymnax(size, x64="x64" in contestant)
+    if task == "qd":
+        return qd_sigqd(size) if contestant == "sigqd" else qd_qdax(size, "x64" in contestant)
+    if task == "cvt_sig":
+        return cvt_sig(size, "sigqd" if contestant == "sigqd" else contestant.split("_")[1])
+    return descriptor(size, contestant)
+
+
+def worker(task, contestant, size, out_path):
+    """Run one contestant in this process; its arrays to out_path, its row as JSON."""
+    import numpy as np
+    clock, compile_clock, arrays, extra = work(task, contestant, size)
+    np.savez(out_path, **arrays)
+    row = dict(task=task, contestant=contestant, seconds=round(clock.wall, 4),
+               cores_busy=round(clock.cpu / clock.wall, 2) if clock.wall else None,
+               compile_seconds=None if compile_clock is None else round(compile_clock.wall, 3),
+               **extra)
+    print(json.dumps(row))
+
+
+def agreement(task, row, mine, ours) -> str:
+    """What was compared with the task's reference (REFERENCE), and the result."""
+    import numpy as np
+    if task == "robustness":
+        a, b = mine["lengths"], ours["lengths"]
+        same = int((a == b).sum())
+        cells = int((a != b).any(axis=(0, 2)).sum())
+        text = f"episode lengths: {same:,} of {a.size:,} equal"
+        return text + ("" if same == a.size else f" ({a.size - same:,} differ, in {cells} "
+                       f"of {a.shape[1]} cells)")
+    if task == "qd":
+        return f"QD score {row['qd_score']:.0f}, coverage {row['coverage']:.3f}"
+    if task == "cvt_sig":
+        same = all(np.array_equal(mine[k], ours[k]) for k in ("index", "objective", "solution"))
+        return ((f"the archive of sigqd's kernel, bit for bit ({row['elites']} elites)" if same
+                 else f"ARCHIVE DIFFERS from sigqd's kernel ({row['elites']} elites against "
+                      f"{len(ours['index'])})")
+                + f"; QD score {row['qd_score']:.0f}, robustness score "
+                  f"{row['robustness_score']:.0f}, {row['contributing']} contributing")
+    a, b = mine["signatures"], ours["signatures"]
+    if a.shape != b.shape:
+        return f"shape {a.shape} against {b.shape}"
+    bits = float((a.view(np.uint64) == b.view(np.uint64)).mean())
+    scale = float(np.abs(b).max())
+    return (f"max |diff| {float(np.abs(a - b).max()):.1e} (coefficients up to {scale:.1f}), "
+            f"{bits:.0%} of coefficients bit-identical to iisignature")
+
+
+def run_contestant(task, contestant, size, scratch):
+    """One contestant in a process of its own -> (its row, its arrays), or a row saying
+    why it failed. numba's cache starts empty for each contestant of the full run (its
+    compile seconds are a first compilation); ``--quick`` shares one cache over the run,
+    so only the first contestant to need a function compiles it."""
+    out = Path(scratch) / f"{task}_{contestant}.npz"
+    cache = Path(scratch) / ("numba" if size == "quick" else f"numba_{task}_{contestant}")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache), PYTHONPATH=str(ROOT))
+    proc = subprocess.run([sys.executable, __file__, "--worker", task, contestant,
+                           "--size", size, "--out", str(out)], capture_output=True,
+                          text=True, env=env)
+    if proc.returncode:
+        tail = proc.stderr.strip().splitlines()[-1:] or ["(no output)"]
+        print(f"  {task}/{contestant} failed: {tail[0]}", file=sys.stderr)
+        return dict(task=task, contestant=contestant, failed=tail[0]), None
+    import numpy as np
+    with np.load(out) as z:
+        return json.loads(proc.stdout.strip().splitlines()[-1]), {k: z[k] for k in z.files}
+
+
+def machine() -> dict:
+    model = next((line.split(":", 1)[1].strip() for line in
+                  Path("/proc/cpuinfo").read_text().splitlines()
+                  if line.startswith("model name")), platform.processor())
+    from importlib.metadata import PackageNotFoundError, version
+
+    def installed(name):
+        try:
+            return version(name)
+        except PackageNotFoundError:
+            return None
+    return dict(cpu=model, cores=os.cpu_count(), threads=THREADS,
+                python=platform.python_version(),
+                **{name: installed(name) for name in PACKAGES})
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true",
+                    help=f"{SIZES['quick']['agents']} agents, {SIZES['quick']['generations']} "
+                         "generations (<= 3 min)")
+    ap.add_argument("--tasks", default=",".join(CONTESTANTS),
+                    help="comma-separated, of " + ", ".join(CONTESTANTS))
+    ap.add_argument("--worker", nargs=2, metavar=("TASK", "CONTESTANT"), help=argparse.SUPPRESS)
+    ap.add_argument("--size", default="full", help=argparse.SUPPRESS)
+    ap.add_argument("--out", help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    limit_threads(args.worker[1] if args.worker else "")
+    if args.worker:
+        return worker(*args.worker, args.size, args.out)
+    size = "quick" if args.quick else "full"
+    tasks = [t.strip() for t in args.tasks.split(",") if t.strip()]
+    unknown = sorted(set(tasks) - set(CONTESTANTS))
+    if unknown:
+        ap.error(f"unknown task(s) {', '.join(unknown)}; choose from {', '.join(CONTESTANTS)}")
+    rows, started = [], time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="sigqd-peers-") as scratch:
+        for task in tasks:
+            runs = {}
+            for contestant in CONTESTANTS[task]:
+                print(f"{task}: {contestant} ...", file=sys.stderr, flush=True)
+                runs[contestant] = run_contestant(task, contestant, size, scratch)
+            ours_row, ours = runs["sigqd"]
+            reference = runs[REFERENCE[task]][1]
+            for row, mine in runs.values():
+                if mine is not None and reference is not None:
+                    row["agrees"] = agreement(task, row, mine, reference)
+                if "failed" not in row and "failed" not in ours_row:
+                    row["ours_seconds"] = ours_row["seconds"]
+                    row["speedup_of_ours"] = round(row["seconds"] / ours_row["seconds"], 2)
+                rows.append(row)
+    result = dict(size=size, machine=machine(), wall_seconds=round(time.perf_counter() - started),
+                  command="python benchmarks/peers.py" + (" --quick" if args.quick else ""),
+                  rows=rows)
+    path = RESULTS / ("peers_quick.json" if args.quick else "peers.json")
+    from sigqd_utils.plumbing.provenance import write_json, write_text
+    write_json(path, result)
+    m = result["machine"]
+    text = (f"`{result['command']}` on {m['cpu']}, {m['threads']} threads, "
+            f"{result['wall_seconds']} s in all:\n\n{table(result)}\n")
+    write_text(path.with_suffix(".md"), text)
+    print(text)
+    print(f"wrote {path.relative_to(ROOT)} and its .md")
+
+
+def table(result) -> str:
+    """The rows as a Markdown table."""
+    lines = ["| task | contestant | precision | seconds | compile s | cores busy | ours s | "
+             "ours faster | agrees |", "|" + " --- |" * 9]
+    for r in result["rows"]:
+        if "failed" in r:
+            lines.append(f"| {r['task']} | {r['contestant']} | | failed: {r['failed']} |"
+                         " | | | | |")
+            continue
+        lines.append(f"| {r['task']} | {r['contestant']} | {r['precision']} | {r['seconds']:.3f}"
+                     f" | {'-' if r['compile_seconds'] is None else r['compile_seconds']}"
+                     f" | {r['cores_busy']} | {r.get('ours_seconds', '')} | "
+                     f"{r.get('speedup_of_ours', '')}× | {r.get('agrees', '')} |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    main()
