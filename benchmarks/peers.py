@@ -64,7 +64,8 @@ PACKAGES = ("numpy", "numba", "ribs", "iisignature", "gymnasium", "jax", "gymnax
 REFERENCE = {"robustness": "sigqd", "qd": "sigqd", "descriptor": "iisignature",
              "cvt_sig": "sigqd"}
 CENTROIDS = ROOT / "data" / "paper" / "cvt_centroids.npy"
-ROLLOUTS, SEED = 10, 0  # the paper profile's robustness settings
+PAPER = json.loads(PROFILES.with_suffix(".json").read_text())  # the profiles' settings
+ROLLOUTS, SEED = PAPER["rollouts"], PAPER["seed"]
 
 
 def limit_threads(contestant: str = "") -> None:
