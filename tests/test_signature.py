@@ -104,6 +104,7 @@ def test_time_words_and_sizes(rollouts):
     (lambda p, n: signature(p[..., :3], n, 3), "paths"),
     (lambda p, n: signature(p, n[:, :1], 3), "lengths"),
     (lambda p, n: signature(p, n, 3, time="minutes"), "signature time must be one of"),
+    (lambda p, n: signature(p, n - 0.5, 3), "whole numbers of steps"),
 ])
 def test_bad_input(rollouts, call, match):
     with pytest.raises(ValueError, match=match):

@@ -67,6 +67,9 @@ def check_paths(paths, lengths, env: Environment) -> tuple[np.ndarray, np.ndarra
     if lengths.shape != paths.shape[:-2]:
         raise ValueError(f"lengths must have shape {paths.shape[:-2]} (one per path), "
                          f"got {lengths.shape}")
+    if lengths.size and not np.array_equal(lengths, np.round(lengths)):
+        raise ValueError("lengths must be whole numbers of steps, got "
+                         f"{lengths[lengths != np.round(lengths)].ravel()[0]!r}")
     if lengths.size and (lengths.min() < 1 or lengths.max() > paths.shape[-2] - 1):
         raise ValueError(f"lengths must lie in [1, {paths.shape[-2] - 1}] for paths of "
                          f"{paths.shape[-2]} points, got [{lengths.min()}, {lengths.max()}]")
