@@ -162,3 +162,27 @@ def test_backends(rollouts):
                                    rtol=0, atol=1e-12)
     with pytest.raises(ValueError, match="signature backend"):
         signature(paths, lengths, 3, backend="esig")
+
+
+def test_kernel_early_stop_keeps_every_bit():
+    """Padded paths whose signatures hold exact zeros of both signs (a channel that never
+    moves, one that only falls), and a path whose constant tail is infinite (no early stop):
+    iisignature's bits, or its NaNs, wherever they are."""
+    rng = np.random.default_rng(11)
+    n, lengths = 60, np.array([3, 7, 20, 59, 1, 30, 12, 45, 8, 2, 33])
+    paths = np.zeros((len(lengths), n, 4))
+    for b, T in enumerate(lengths):
+        paths[b, :T + 1, 1] = -np.cumsum(rng.random(T + 1))  # only falls
+        paths[b, :T + 1, 2] = rng.normal(size=T + 1)
+        paths[b, T + 1:] = paths[b, T]  # rollout's padding
+    paths[4, 2:, 3] = np.inf  # a constant tail that is not finite
+    for time in ("fraction", "none"):
+        x = augment(paths, lengths, time)[..., :int(lengths.max()) + 1, :]
+        with np.errstate(invalid="ignore"):
+            expected = iisignature.sig(np.ascontiguousarray(x), 3)
+            ours = signature(paths, lengths, 3, time)
+        assert np.isnan(ours[4]).any()
+        finite = ~np.isnan(expected)
+        np.testing.assert_array_equal(np.isnan(ours), ~finite)
+        np.testing.assert_array_equal(_bits(ours[finite]), _bits(expected[finite]))
+        assert (_bits(expected) == _bits(np.array([-0.0]))).any() or time == "none"
