@@ -5,12 +5,16 @@ benchmarks/xla_bits.py``; ``XLA_FLAGS=--xla_cpu_max_isa=AVX`` for XLA without FM
 Prints, over 100,000 random float64 inputs, the share of results equal to numpy's:
 ``a * b + c`` (XLA contracts it into an FMA where the CPU has one), ``a / t`` for a
 scalar t at the top level of a jitted function and inside a ``while_loop`` (XLA divides
-by a broadcast value as a multiplication by its reciprocal at the top level), and tanh.
+by a broadcast value as a multiplication by its reciprocal), and tanh; then whole gymnax
+episodes (peers.py's, 2 agents of the robustness batch, 4,000 episodes each): how many
+end with the engine's length and in the engine's final state, bit for bit.
 """
 
 from __future__ import annotations
 
 import os
+import sys
+from pathlib import Path
 
 import jax
 import numpy as np
@@ -38,6 +42,30 @@ def main():
     print(f"jax {jax.__version__}, XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
     for what, share in rows.items():
         print(f"{what:32s} equal to numpy's in {share:7.2%} of 100,000 inputs")
+    lengths, finals = episodes()
+    print(f"gymnax episodes: {lengths:.2%} end with the engine's length, {finals:.2%} in its "
+          "final state, bit for bit")
+
+
+def episodes() -> tuple[float, float]:
+    """Shares of peers.py's gymnax x64 episodes (its 'test' size) with the engine's length
+    and final state."""
+    sys.path.insert(0, str(Path(__file__).parent))
+    import peers
+
+    from sigqd_utils.core.rollout import rollout
+    from sigqd_utils.engine.policy import MLP
+    params, cells, init, physics, _ = peers.robustness_inputs("test")
+    out = rollout(MLP(), params, physics, rollouts=peers.ROLLOUTS, seed=peers.SEED,
+                  keep_paths=True)
+    layers = [(jnp.asarray(w), jnp.asarray(b)) for w, b in MLP().unflatten(params)]
+    episode = peers.gymnax_episode(peers.jax_policy(jnp.float64), jnp.float64)
+    run = jax.jit(jax.vmap(jax.vmap(jax.vmap(episode, (None, None, None, 0)),
+                                    (None, None, 0, 0)), (0, None, None, None)))
+    ret, final = run(layers, peers.gymnax_params(jnp.float64), jnp.asarray(cells),
+                     jnp.asarray(init))
+    return (float((np.asarray(ret).astype(np.int64) == out.lengths).mean()),
+            float((np.asarray(final) == out.paths[..., -1, :]).all(-1).mean()))
 
 
 if __name__ == "__main__":
