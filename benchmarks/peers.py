@@ -65,7 +65,7 @@ REFERENCE = {"robustness": "sigqd", "qd": "sigqd", "descriptor": "iisignature",
              "cvt_sig": "sigqd"}
 CENTROIDS = ROOT / "data" / "paper" / "cvt_centroids.npy"
 PAPER = json.loads(PROFILES.with_suffix(".json").read_text())  # the profiles' settings
-ROLLOUTS, SEED = PAPER["rollouts"], PAPER["seed"]
+ROLLOUTS, SEED, HORIZON = PAPER["rollouts"], PAPER["seed"], PAPER["protocol"]["max_steps"]
 
 
 def limit_threads(contestant: str = "") -> None:
@@ -157,8 +157,9 @@ def gymnax_params(dtype):
         lambda v: jnp.asarray(v, jnp.int32 if isinstance(v, int) else dtype), EnvParams())
 
 
-def gymnax_episode(act, dtype, horizon=500):
-    """One CartPole-v1 episode in gymnax from a given state: (return, final state)."""
+def gymnax_episode(act, dtype, horizon: int):
+    """One CartPole-v1 episode in gymnax from a given state, at most ``horizon`` steps:
+    (return, final state)."""
     import jax
     import jax.numpy as jnp
     from gymnax.environments.classic_control.cartpole import CartPole, EnvState
@@ -167,8 +168,7 @@ def gymnax_episode(act, dtype, horizon=500):
     key = jax.random.key(0)  # gymnax's CartPole step draws nothing
 
     def episode(layers, defaults, cell, s0):
-        # the parameters are traced arguments, as in gymnax's own examples: constants would
-        # let XLA turn x / total_mass into x * (1 / total_mass), a different rounding
+        # the parameters are traced arguments (gymnax_params), as in gymnax's own examples
         params = defaults.replace(gravity=cell[0], length=cell[1], polemass_length=cell[2])
         state = EnvState(x=s0[0], x_dot=s0[1], theta=s0[2], theta_dot=s0[3], time=0)
 
@@ -188,6 +188,14 @@ def gymnax_episode(act, dtype, horizon=500):
     return episode
 
 
+def batched(episode):
+    """``episode`` over agents x cells x episodes: layers (P, ...), one EnvParams, cells
+    (E, 3), starts (E, R, 4) -> (returns, final states) (P, E, R[, 4])."""
+    import jax
+    return jax.vmap(jax.vmap(jax.vmap(episode, (None, None, None, 0)), (None, None, 0, 0)),
+                    (0, None, None, None))
+
+
 def jax_setup(x64: bool):
     import jax
     jax.config.update("jax_enable_x64", x64)
@@ -203,9 +211,7 @@ def robustness_gymnax(size, x64: bool):
     params, cells, init, _, _ = robustness_inputs(size)
     layers = [(jnp.asarray(w, dtype), jnp.asarray(b, dtype))
               for w, b in MLP().unflatten(params)]
-    episode = gymnax_episode(jax_policy(dtype), dtype)
-    lengths_of = jax.vmap(jax.vmap(jax.vmap(episode, (None, None, None, 0)),
-                                   (None, None, 0, 0)), (0, None, None, None))
+    lengths_of = batched(gymnax_episode(jax_policy(dtype), dtype, HORIZON))
     args = (layers, gymnax_params(dtype), jnp.asarray(cells, dtype), jnp.asarray(init, dtype))
     with Clock() as compile_clock:
         run = jax.jit(lambda *a: lengths_of(*a)[0]).lower(*args).compile()
@@ -255,21 +261,32 @@ def robustness_gymnasium(size):
 
 # ---------------------------------------------------------------- QD (ME-Last)
 
+def evolve(config, centroids=None, backend: str = "sigqd"):
+    """``config``'s run in memory, as ``methods.qd.run`` evolves it (without its files and
+    checkpoints) -> (its Clock, the compile Clock, the scheduler, the rollouts' and
+    descriptors' seconds). Compiling is one generation on a scheduler thrown away: numba
+    compiles the engine, pyribs' tell its own."""
+    from sigqd_utils.methods import qd
+
+    with Clock() as compile_clock:
+        scheduler = qd.make_scheduler(config, centroids)
+        solutions = scheduler.ask()
+        scheduler.tell(*qd.objectives_and_measures(config, solutions, 0, backend=backend))
+    scheduler = qd.make_scheduler(config, centroids)
+    timings = dict(rollouts=0.0, descriptors=0.0)
+    with Clock() as clock:
+        for g in range(config.generations):
+            solutions = scheduler.ask()
+            scheduler.tell(*qd.objectives_and_measures(
+                config, solutions, qd.generation_seed(config.seed, g), timings, backend))
+    return clock, compile_clock, scheduler, timings
+
+
 def qd_sigqd(size):
     from sigqd_utils.methods import qd
 
     config = qd.QDConfig(kind="me_last", generations=SIZES[size]["generations"])
-    with Clock() as compile_clock:  # one generation on a scheduler thrown away: numba
-        scheduler = qd.make_scheduler(config)  # compiles the engine, pyribs' tell its own
-        solutions = scheduler.ask()
-        scheduler.tell(*qd.objectives_and_measures(config, solutions, 0))
-    scheduler = qd.make_scheduler(config)
-    with Clock() as clock:
-        for g in range(config.generations):
-            solutions = scheduler.ask()
-            objective, measures = qd.objectives_and_measures(
-                config, solutions, qd.generation_seed(config.seed, g))
-            scheduler.tell(objective, measures)
+    clock, compile_clock, scheduler, _ = evolve(config)
     stats = scheduler.result_archive.stats
     return clock, compile_clock, {}, dict(
         precision="float64", qd_score=float(stats.qd_score),
@@ -413,18 +430,7 @@ def cvt_sig(size, backend):
     from sigqd_utils.methods import qd
 
     config = qd.QDConfig(kind="cvt_sig", generations=SIZES[size]["generations"])
-    centroids = np.load(CENTROIDS)
-    with Clock() as compile_clock:
-        scheduler = qd.make_scheduler(config, centroids)
-        solutions = scheduler.ask()
-        scheduler.tell(*qd.objectives_and_measures(config, solutions, 0, backend=backend))
-    scheduler = qd.make_scheduler(config, centroids)
-    timings = dict(rollouts=0.0, descriptors=0.0)
-    with Clock() as clock:
-        for g in range(config.generations):
-            solutions = scheduler.ask()
-            scheduler.tell(*qd.objectives_and_measures(
-                config, solutions, qd.generation_seed(config.seed, g), timings, backend))
+    clock, compile_clock, scheduler, timings = evolve(config, np.load(CENTROIDS), backend)
     data = scheduler.result_archive.data()
     order = np.argsort(data["index"])
     _, grid = load_profiles(PROFILES)

@@ -59,9 +59,8 @@ def episodes() -> tuple[float, float]:
     out = rollout(MLP(), params, physics, rollouts=peers.ROLLOUTS, seed=peers.SEED,
                   keep_paths=True)
     layers = [(jnp.asarray(w), jnp.asarray(b)) for w, b in MLP().unflatten(params)]
-    episode = peers.gymnax_episode(peers.jax_policy(jnp.float64), jnp.float64)
-    run = jax.jit(jax.vmap(jax.vmap(jax.vmap(episode, (None, None, None, 0)),
-                                    (None, None, 0, 0)), (0, None, None, None)))
+    run = jax.jit(peers.batched(peers.gymnax_episode(peers.jax_policy(jnp.float64),
+                                                     jnp.float64, peers.HORIZON)))
     ret, final = run(layers, peers.gymnax_params(jnp.float64), jnp.asarray(cells),
                      jnp.asarray(init))
     return (float((np.asarray(ret).astype(np.int64) == out.lengths).mean()),

@@ -18,13 +18,12 @@ import itertools
 import iisignature
 import numpy as np
 
-from sigqd_utils.engine.signature_kernel import TIME_CODES, level_offsets, signatures
+from sigqd_utils.engine.signature_kernel import TIMES, level_offsets, signatures
 from sigqd_utils.envs import Environment, environment
 from sigqd_utils.plumbing.checks import check_choice, check_int
 
-# the time channel of the path (issue 11's switch): t = k / T (the paper's), t = k * dt in
-# seconds (dt = 0.02 s for CartPole), or none (the states alone)
-TIMES = ("fraction", "seconds", "none")
+# TIMES: the path's time channel, t = k / T (the paper's), t = k * dt in seconds (dt = 0.02 s
+# for CartPole) or none (engine.signature_kernel, whose kernel takes a time by its index)
 # who computes the signatures: this engine's kernel (iisignature's arithmetic, bit for bit,
 # in parallel: the default), iisignature itself (one path after another), or pysiglib 4
 # (faster, Horner's scheme: equal to iisignature within 1e-14, not in every bit, so the
@@ -43,8 +42,7 @@ CHANNELS = channel_labels()  # CartPole's: t, x, ẋ, θ, θ̇
 
 def sig_dim(channels: int, depth: int) -> int:
     """Number of coefficients of levels 1..depth: sum of channels**k."""
-    check_depth(depth)
-    return int(iisignature.siglength(int(channels), int(depth)))
+    return int(level_offsets(int(channels), check_depth(depth))[-1])
 
 
 def check_depth(depth) -> int:
@@ -110,12 +108,11 @@ def signature(paths, lengths, depth: int = 3, time: str = "fraction",
     check_choice("signature backend", backend, BACKENDS)
     env = environment(env)
     paths, lengths = check_paths(paths, lengths, env)
-    offsets = level_offsets(channels(time, env), depth)
     flat = np.ascontiguousarray(paths.reshape(-1, *paths.shape[-2:]))
     n_points = int(lengths.max()) + 1 if lengths.size else 0
     if backend == "sigqd":
-        out = signatures(flat, lengths.reshape(-1), n_points, depth, TIME_CODES[time],
-                         basepoint, float(env.dt), offsets)
+        out = signatures(flat, lengths.reshape(-1), n_points, depth, TIMES.index(time),
+                         basepoint, float(env.dt), level_offsets(channels(time, env), depth))
     else:
         x = np.ascontiguousarray(
             augment(flat, lengths.reshape(-1), time, basepoint, env)[:, :max(n_points, 1)])
@@ -147,12 +144,8 @@ def labels(depth: int, channels=CHANNELS) -> list[str]:
 
 def level_slices(depth: int, channels: int = len(CHANNELS)) -> list[slice]:
     """slice of each level 1..depth in the flat signature."""
-    check_depth(depth)
-    out, start = [], 0
-    for n in range(1, depth + 1):
-        out.append(slice(start, start + channels ** n))
-        start += channels ** n
-    return out
+    offsets = level_offsets(channels, check_depth(depth))
+    return [slice(int(a), int(b)) for a, b in zip(offsets[:-1], offsets[1:])]
 
 
 def time_words(depth: int, channels: int = len(CHANNELS)) -> list[int]:

@@ -7,9 +7,10 @@ CVT-Sig archives built on them would not reproduce (``benchmarks/peers.py``). Th
 kernel performs iisignature's own arithmetic (``src/calcSignature.hpp``:
 ``sigOfSegment`` then ``concatenateWith`` for each segment, the same products and
 sums in the same order; iisignature is built without FMA contraction and numba with
-fastmath off contracts none either), eight paths side by side in the SIMD lanes of one
-thread (each lane doing one path's scalar arithmetic), and augments the states on the
-way (``core.signature.augment``'s arithmetic) instead of writing the path first.
+fastmath off contracts none either), eight paths side by side in one thread (each lane
+one path's scalar arithmetic: independent chains the CPU overlaps; LLVM does not turn
+them into SIMD), and augments the states on the way (``core.signature.augment``'s
+arithmetic) instead of writing the path first.
 
 Levels 1..depth are stored flat, level k at ``offsets[k - 1]`` with channels**k words
 in lexicographic order, as iisignature returns them.
@@ -22,10 +23,10 @@ import numpy as np
 
 from sigqd_utils.engine.episode import JIT
 
-TIME_CODES = {"fraction": 0, "seconds": 1, "none": 2}  # core.signature.TIMES
-
-
-LANES = 8  # paths computed side by side, one per SIMD lane (8 float64 in AVX-512)
+# the path's time channel (issue 11's switch): t = k / T (the paper's), t = k * dt in
+# seconds, or none (the states alone); the kernel takes a time's index in TIMES
+TIMES = ("fraction", "seconds", "none")
+LANES = 8  # paths computed side by side in one thread (4 and 16 measured slower)
 
 
 @numba.njit(inline="always", **JIT)
@@ -108,12 +109,11 @@ def _concatenate(sig, seg, depth, offsets):
 
 
 @numba.njit(parallel=True, **JIT)
-def signature_batch(paths, bits, lengths, n_points, depth, time, basepoint, dt, offsets,
-                    order, ends, out):
-    """Signatures of paths (B, N, S) float64 (``bits``: the same array viewed as int64) with
-    lengths (B,), as iisignature computes them over their first ``n_points`` points, into
-    out (B, offsets[depth]) float64; the channels are the time code's (``TIME_CODES``) plus
-    the S states.
+def signature_batch(paths, lengths, n_points, depth, time, basepoint, dt, offsets, order,
+                    ends, out):
+    """Signatures of paths (B, N, S) float64 with lengths (B,), as iisignature computes them
+    over their first ``n_points`` points, into out (B, offsets[depth]) float64; the
+    channels are the time's (its index in TIMES) plus the S states.
 
     Each thread takes LANES paths at a time, in ``order`` (longest ``ends`` first, so that
     a chunk's lanes end together), every lane doing iisignature's scalar arithmetic for its
@@ -171,8 +171,8 @@ def signatures(paths, lengths, n_points: int, depth: int, time: int, basepoint: 
     chunksize = numba.get_parallel_chunksize()
     numba.set_parallel_chunksize(1)
     try:
-        signature_batch(paths, paths.view(np.int64), lengths, n_points, depth, time,
-                        basepoint, dt, offsets, order, ends, out)
+        signature_batch(paths, lengths, n_points, depth, time, basepoint, dt, offsets, order,
+                        ends, out)
     finally:
         numba.set_parallel_chunksize(chunksize)
     return out
