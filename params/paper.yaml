@@ -19,3 +19,8 @@ notebooks:
   08_protocols: {robustness: *robustness, seeds: *seeds, combine: true,
                  training: [{max_steps: 1000}, {sig_time: seconds}, {sig_time: none},
                             {sig_basepoint: false}]}
+  # issue 22: robust populations; teams and single agents over every seed, the PPO parts
+  # on three seeds (about 15 min of PPO fine-tuning and 5 of robustness-aware QD here)
+  09_populations: {seeds: *seeds, me_last: *me_last, cvt_sig: *cvt_sig, robustness: *robustness,
+                   stepping: {seeds: [0, 1, 2], timesteps: 10240},
+                   randomised: {seeds: [0, 1, 2], ppo_agents: 4, ppo_timesteps: 100000}}

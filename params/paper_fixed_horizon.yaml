@@ -20,3 +20,8 @@ notebooks:
   # under the best variant (10 seeds' 1,045 agents re-profiled: about 40 minutes here)
   08_protocols: {robustness: *robustness, combine: true, seeds: [],
                  training: [{max_steps: 1000}, {sig_time: none}]}
+  # issue 22: robust populations; the PPO parts on the main seed only (fixed-horizon
+  # profiles cost ten times the terminating ones)
+  09_populations: {seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9], me_last: *me_last, cvt_sig: *cvt_sig,
+                   robustness: *robustness, stepping: {seeds: [0], timesteps: 10240},
+                   randomised: {seeds: [0], ppo_agents: 4, ppo_timesteps: 100000}}

@@ -15,3 +15,6 @@ notebooks:
   # the seed study: steps 02, 03 and 05 again with each seed (seed 0: the main run)
   07_seeds: {seeds: &seeds [0, 1, 2], me_last: *me_last, cvt_sig: *cvt_sig, robustness: *robustness}
   08_protocols: {robustness: *robustness, seeds: *seeds, training: [{sig_time: none}], combine: true}
+  09_populations: {seeds: *seeds, me_last: *me_last, cvt_sig: *cvt_sig, robustness: *robustness,
+                   stepping: {seeds: [0, 1, 2], timesteps: 4096},
+                   randomised: {seeds: [0, 1, 2], ppo_agents: 2, ppo_timesteps: 20000}}

@@ -33,7 +33,7 @@ from __future__ import annotations
 import itertools
 import json
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -63,7 +63,6 @@ from sigqd_utils.plumbing import layout, lock
 from sigqd_utils.plumbing.checks import check_choice, check_int
 from sigqd_utils.plumbing.progress import bar as progress_bar
 from sigqd_utils.plumbing.provenance import (
-    plain,
     record_run,
     write_json,
     write_npz_compressed,
@@ -226,7 +225,7 @@ class Sweep:
             return Population.load(self.data_dir / (key if archive == "result"
                                                     else layout.main_archive(key)))
         folder = self.out / "training" / Variant.training_name(relevant)
-        done = Population.saved(folder / key, parameters=plain(asdict(config)))
+        done = Population.saved(folder / key, parameters=config.record())
         if done is None:
             centroids = (qd.cvt_centroids(config, folder / layout.CENTROIDS,
                                           progress=self.progress)

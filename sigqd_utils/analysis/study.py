@@ -28,7 +28,7 @@ import os
 import time
 import traceback
 from concurrent.futures import Future, as_completed
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numba
@@ -124,7 +124,7 @@ class StudySettings:
 
     def job_record(self, kind: str, seed: int) -> dict:
         """What a job's result depends on (stored with it; a mismatch reruns the job)."""
-        return dict(qd=plain(asdict(self.config(kind, seed))), rollouts=self.rollouts,
+        return dict(qd=self.config(kind, seed).record(), rollouts=self.rollouts,
                     grid=self.grid.record(), robustness_seed=self.seed,
                     episode=self.episode)
 
@@ -204,7 +204,7 @@ def check_main_run(settings: StudySettings, data_dir) -> None:
     for kind in KINDS:
         pop = Population.load(data_dir / kind)  # a clear error when missing or corrupt
         made = plain(pop.meta.get("parameters", {}))
-        want = plain(asdict(settings.config(kind, settings.seed)))
+        want = settings.config(kind, settings.seed).record()
         diff = sorted(k for k in set(made) | set(want) if made.get(k) != want.get(k))
         if diff:
             raise ValueError(f"{data_dir / kind}.json was made with other settings than the "

@@ -27,7 +27,7 @@ from ribs.schedulers import Scheduler
 from tqdm.auto import tqdm
 
 from sigqd_utils.core.population import NAMES, Population
-from sigqd_utils.core.rollout import check_episode, rollout
+from sigqd_utils.core.rollout import Physics, check_episode, rollout
 from sigqd_utils.core.signature import channels, check_depth, sig_dim, signature
 from sigqd_utils.engine.policy import HIDDEN, MLP
 from sigqd_utils.envs import environment
@@ -50,6 +50,7 @@ from sigqd_utils.plumbing.provenance import (
 )
 
 KINDS = {k: NAMES[k] for k in ("me_last", "cvt_sig")}
+EXTENSIONS = ("randomise", "max_env_steps")  # recorded only when not their defaults
 OBJECTIVES = ("mean", "sum")
 HISTORY_COLUMNS = ("generation", "coverage", "num_elites", "qd_score", "objective_max",
                    "objective_mean")
@@ -80,6 +81,10 @@ class QDConfig:
     hidden: tuple[int, ...] = HIDDEN
     checkpoint_every: int = 250
     seed: int = 0
+    # robustness-aware search (issue 22): the objective's episodes run on physics drawn
+    # uniformly from these ranges, one (low, high) per challenge axis; () = default physics
+    randomise: tuple = ()
+    max_env_steps: int = 0  # stop after the generation that reaches these steps; 0 = none
 
     def __post_init__(self):
         check_choice("archive kind", self.kind, tuple(KINDS))
@@ -100,6 +105,19 @@ class QDConfig:
         check_ranges("grid_ranges", self.grid_ranges, 2)
         check_ranges("cvt_range", (self.cvt_range,), 1)
         check_counts("hidden", self.hidden)
+        if self.randomise != ():
+            check_ranges("randomise", self.randomise, len(environment().axes))
+        check_int("max_env_steps", self.max_env_steps, minimum=0)
+
+    def record(self) -> dict:
+        """The settings as a population's metadata records them (``parameters``). The
+        robustness-aware search's settings appear only when set, so that the records of
+        runs made before they existed stay what they were."""
+        record = plain(asdict(self))
+        for name in EXTENSIONS:
+            if getattr(self, name) == QDConfig.__dataclass_fields__[name].default:
+                del record[name]
+        return record
 
     @classmethod
     def from_record(cls, record: dict, **overrides) -> "QDConfig":
@@ -184,20 +202,41 @@ def objectives_and_measures(config: QDConfig, solutions: np.ndarray, seed: int,
                             timings: dict | None = None, backend: str = "sigqd"):
     """solutions (B, n_params) -> objective (B,), measures (B, measure_dim).
 
-    ``timings``, if given, accumulates the seconds spent in "rollouts" and "descriptors";
-    ``backend`` computes CVT-Sig's signatures (``core.signature.BACKENDS``).
+    ``timings``, if given, accumulates the seconds spent in "rollouts" and "descriptors"
+    and, under "env_steps", the environment steps taken; ``backend`` computes CVT-Sig's
+    signatures (``core.signature.BACKENDS``). With ``config.randomise`` the objective is
+    the mean return over ``evaluations`` episodes on ``randomised_physics(config, seed)``
+    (one cell per episode), the descriptors still those of default CartPole.
     """
     t0 = time.perf_counter()
-    out = rollout(MLP(hidden=config.hidden), solutions, rollouts=config.evaluations,
-                  seed=seed, keep_paths=True, episode=config.episode,
-                  max_steps=config.max_steps)
-    objective = aggregate(out.returns[:, 0], config.objective)
+    mlp = MLP(hidden=config.hidden)
+    out = rollout(mlp, solutions, rollouts=config.evaluations, seed=seed, keep_paths=True,
+                  episode=config.episode, max_steps=config.max_steps)
+    steps = int(out.lengths.sum())
+    if config.randomise:
+        drawn = rollout(mlp, solutions, randomised_physics(config, seed), rollouts=1,
+                        seed=seed, episode=config.episode, max_steps=config.max_steps)
+        objective, steps = aggregate(drawn.returns[:, :, 0], config.objective), \
+            steps + int(drawn.lengths.sum())
+    else:
+        objective = aggregate(out.returns[:, 0], config.objective)
     t1 = time.perf_counter()
     measures = descriptors(config, out, backend)
     if timings is not None:
         timings["rollouts"] += t1 - t0
         timings["descriptors"] += time.perf_counter() - t1
+        timings["env_steps"] = timings.get("env_steps", 0) + steps
     return objective, measures
+
+
+def randomised_physics(config: QDConfig, seed: int) -> Physics:
+    """The ``evaluations`` physics cells of one generation of a robustness-aware run: each
+    axis uniform on its ``config.randomise`` range, drawn from the generation's ``seed``
+    (every offspring meets the same cells)."""
+    env = environment()
+    rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(2,)))
+    return Physics(env=env, **{axis.name: rng.uniform(lo, hi, config.evaluations)
+                               for axis, (lo, hi) in zip(env.axes, config.randomise)})
 
 
 def aggregate(returns: np.ndarray, objective: str) -> np.ndarray:
@@ -245,7 +284,7 @@ def run(config: QDConfig, out_dir, name: str | None = None, centroids=None,
     out_dir = Path(out_dir)
     name = name or config.kind
     if reuse:
-        pop = Population.saved(out_dir / name, parameters=plain(asdict(config)))
+        pop = Population.saved(out_dir / name, parameters=config.record())
         if pop is not None:
             return pop
     ckpt = out_dir / layout.checkpoint(name)
@@ -268,7 +307,8 @@ def run(config: QDConfig, out_dir, name: str | None = None, centroids=None,
     bar = progress_bar(total=config.generations, initial=state.generation, desc=config.label,
                        disable=not progress, mininterval=1.0)
     t0 = time.perf_counter() - state.seconds
-    while state.generation < config.generations:
+    while state.generation < config.generations and not (
+            config.max_env_steps and state.timings.get("env_steps", 0) >= config.max_env_steps):
         t_ask = time.perf_counter()
         sols = state.scheduler.ask()
         t_eval = time.perf_counter()
@@ -297,7 +337,9 @@ def run(config: QDConfig, out_dir, name: str | None = None, centroids=None,
     if keep_main:
         result_population(config, state, "main").save(out_dir / layout.main_archive(name))
     write_history(out_dir / layout.history(name), state.history)
-    record_run(out_dir, name, wall_seconds=state.seconds, seconds_split=dict(state.timings))
+    split = {k: v for k, v in state.timings.items() if k != "env_steps"}
+    record_run(out_dir, name, wall_seconds=state.seconds, seconds_split=split,
+               env_steps=int(state.timings.get("env_steps", 0)))
     ckpt.unlink(missing_ok=True)
     return pop
 
@@ -316,10 +358,12 @@ def result_population(config: QDConfig, state: RunState, archive: str = "result"
         params=data["solution"], activation=np.full(n, "tanh"),
         labels=np.full(n, config.label), objective=data["objective"],
         descriptors=data["measures"],
-        meta=dict(kind=config.kind, seed=config.seed, parameters=asdict(config),
+        meta=dict(kind=config.kind, seed=config.seed, parameters=config.record(),
                   versions=versions(), generations=state.generation,
                   qd_score=float(arch.stats.qd_score), coverage=float(arch.stats.coverage),
-                  **({} if archive == "result" else dict(archive=archive))),
+                  **({} if archive == "result" else dict(archive=archive)),
+                  **({} if not config.randomise and not config.max_env_steps else
+                     dict(env_steps=int(state.timings.get("env_steps", 0))))),
         hidden=config.hidden)
 
 

@@ -26,6 +26,12 @@ SEEDS = "seeds"  # the seed study's folder
 SEED_TABLE = "table1_seeds.csv"  # Table 1 of every seed, in a seed study's folder
 PROTOCOLS = "protocols"  # the protocol sweep's folder (issue 11)
 RL = "rl_all"
+# step 09's folders (issue 22), one per question, and its report
+TEAMS = "teams"  # teams.csv, needed.csv, versus.csv
+SINGLE_AGENTS = "single_agents"  # agents.csv, best.csv, correlations.csv, terms.csv
+STEPPING_STONES = "stepping_stones"  # fine-tuned teams and their profiles, stepping.csv
+RANDOMISED = "randomised"  # robustness-aware runs, the PPO-DR pool, randomised.csv
+ROBUST_REPORT = "robust_populations.md"
 
 
 def step_record(step: str) -> str:

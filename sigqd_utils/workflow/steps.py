@@ -74,6 +74,15 @@ STEPS = (
          computes=("analysis.protocols", "evaluation.robustness", "methods.qd",
                    "evaluation.table", "analysis.stats", "analysis.study"),
          draws=("presentation.plots",), reads=(*POPULATION_STEPS, "05_robustness", "07_seeds")),
+    Step("09_populations", (layout.TEAMS, layout.SINGLE_AGENTS, layout.STEPPING_STONES,
+                            layout.RANDOMISED, layout.ROBUST_REPORT,
+                            *(f for name in ("teams", "single_agents", "descriptor_terms",
+                                             "stepping_stones", "randomised",
+                                             "randomised_answers")
+                              for f in figure(name))),
+         computes=("analysis.robust_populations",),
+         draws=("presentation.population_plots",),
+         reads=(*POPULATION_STEPS, "05_robustness", "07_seeds")),
 )
 
 

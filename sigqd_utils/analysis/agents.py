@@ -1,0 +1,75 @@
+"""Single agents: who is robust, and what goes with it (issue 22).
+
+An agent's robustness score is the sum of its own profile (P, n_g, n_l) over the grid,
+as a team of one. ``rank_correlation`` is Spearman's rho between two per-agent
+quantities with a percentile-bootstrap CI over agents (``scipy.stats``): does the
+training objective predict robustness, does a descriptor term go with it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import stats as sps
+
+from sigqd_utils.analysis.stats import CONFIDENCE, RESAMPLES, _rng
+from sigqd_utils.core.signature import channel_labels, sig_dim
+from sigqd_utils.envs import environment
+
+CORRELATION_RESAMPLES = RESAMPLES // 5  # each resample ranks the agents anew
+
+
+def robustness_scores(fit) -> np.ndarray:
+    """(P, n_g, n_l) profiles -> (P,) each agent's own robustness score."""
+    fit = np.asarray(fit, dtype=np.float64)
+    return fit.reshape(fit.shape[0], -1).sum(axis=1)
+
+
+def rank_correlation(x, y, confidence: float = CONFIDENCE,
+                     resamples: int = CORRELATION_RESAMPLES, seed: int = 0) -> tuple:
+    """Spearman's rho of (x_i, y_i) and its percentile-bootstrap CI, agents resampled in
+    pairs -> (rho, ci_low, ci_high); NaN when either is constant or fewer than 3 agents."""
+    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    if len(x) < 3 or np.ptp(x) == 0 or np.ptp(y) == 0:
+        return np.nan, np.nan, np.nan
+    rho = float(sps.spearmanr(x, y).statistic)
+
+    def statistic(a, b, axis=-1):
+        ra, rb = sps.rankdata(a, axis=axis), sps.rankdata(b, axis=axis)
+        ra = ra - ra.mean(axis=axis, keepdims=True)
+        rb = rb - rb.mean(axis=axis, keepdims=True)
+        den = np.sqrt((ra ** 2).sum(axis=axis) * (rb ** 2).sum(axis=axis))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return (ra * rb).sum(axis=axis) / den
+
+    res = sps.bootstrap((x, y), statistic, paired=True, confidence_level=confidence,
+                        n_resamples=resamples, method="percentile", rng=_rng(seed))
+    lo, hi = res.confidence_interval
+    return rho, float(lo), float(hi)
+
+
+def term_names(kind: str, parameters: dict) -> list[str]:
+    """Names of a population's descriptor terms: ME-Last's final-state entries
+    ("x_T"), CVT-Sig's signature words ("S(t,θ)": the channels in order)."""
+    env = environment()
+    if kind == "me_last":
+        return [f"{env.state_labels[i]}_T" for i in env.descriptor.indices]
+    names = channel_labels(env, parameters.get("sig_time", "fraction"))
+    depth = int(parameters.get("depth", 3))
+    words = []
+    for level in range(1, depth + 1):  # iisignature's order: the first letter varies slowest
+        words += ["S(" + ",".join(names[d] for d in np.unravel_index(i, (len(names),) * level))
+                  + ")" for i in range(len(names) ** level)]
+    if len(words) != sig_dim(len(names), depth):
+        raise ValueError(f"{len(words)} words for a signature of {sig_dim(len(names), depth)}")
+    return words
+
+
+def term_rhos(descriptors, scores) -> np.ndarray:
+    """Spearman's rho of every descriptor term (P, d) with the agents' robustness scores
+    (P,) -> (d,); NaN for a constant term."""
+    ranks = sps.rankdata(np.asarray(descriptors, dtype=np.float64), axis=0)
+    target = sps.rankdata(np.asarray(scores, dtype=np.float64))
+    ranks, target = ranks - ranks.mean(axis=0), target - target.mean()
+    den = np.sqrt((ranks ** 2).sum(axis=0) * (target ** 2).sum())
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(den > 0, ranks.T @ target / np.where(den > 0, den, 1), np.nan)

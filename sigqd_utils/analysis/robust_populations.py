@@ -1,0 +1,602 @@
+"""Robust populations (issue 22): the paper's section-6 questions, answered per profile.
+
+Four parts, each over seeds, each answer a verdict from intervals (``verdict``):
+
+- **teams** (every study seed): each population's best team of k agents
+  (``analysis.teams``: greedy, and exact for k <= 3), the agents needed for 90% and 99%
+  of its joint robustness, and CVT-Sig's team of k against RL-All's, per k.
+- **single agents** (every study seed): the most robust agent of each population
+  against RL-All's, whether the training objective predicts an agent's robustness, and
+  which descriptor terms go with it (``analysis.agents``).
+- **stepping stones** (``stepping_seeds``): the contributors of ME-Last and CVT-Sig, as
+  many randomly chosen agents of each, and RL-All's PPO agents, each fine-tuned by PPO
+  from its own weights for ``finetune_timesteps`` (``methods.ppo``), then profiled.
+- **robustness-aware search** (``randomised_seeds``): ME-Last and CVT-Sig whose objective
+  is the mean return on physics drawn from the grid's ranges (``QDConfig.randomise``),
+  at the profile's generations and again stopped at the environment steps of a PPO pool
+  trained with the same randomisation (``ppo_agents`` x ``ppo_timesteps``, which PPO rounds
+  up to whole rollouts of 2048 steps).
+
+Every job's result is saved as it finishes (populations and their profiles, atomically)
+with what it was made from; a rerun skips what is done, so an interrupted run resumes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from sigqd_utils.analysis import agents, stats, study, teams
+from sigqd_utils.core.population import NAMES, Population
+from sigqd_utils.core.rollout import rollout
+from sigqd_utils.engine.policy import MLP
+from sigqd_utils.evaluation.robustness import population_profiles, summarize
+from sigqd_utils.methods import ppo, qd
+from sigqd_utils.plumbing import layout
+from sigqd_utils.plumbing.checks import check_int
+from sigqd_utils.plumbing.progress import bar as progress_bar
+from sigqd_utils.plumbing.provenance import (
+    plain,
+    read_json,
+    record_run,
+    write_json,
+    write_npz_compressed,
+)
+
+QD_KINDS = study.KINDS  # ("me_last", "cvt_sig")
+TEAMS = ("contributors", "random")  # the stepping stones' teams of a QD population
+DEFAULT_EPISODES = 100  # episodes of default CartPole-v1 per agent: its own return
+REGION = (1.0, np.inf)  # a ratio question's claim: "A beats B" (A / B > 1)
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Step 09's settings: the seed study's (``study``), its seeds, and the parts' own."""
+
+    study: study.StudySettings
+    seeds: tuple[int, ...]
+    stepping_seeds: tuple[int, ...]
+    finetune_timesteps: int = 10_240
+    team_limit: int | None = None  # at most this many agents per stepping-stone team
+    randomised_seeds: tuple[int, ...] = (0,)
+    ppo_agents: int = 4
+    ppo_timesteps: int = 100_000
+    rl_resamples: int = stats.RL_RESAMPLES
+
+    def __post_init__(self):
+        for name in ("seeds", "stepping_seeds", "randomised_seeds"):
+            object.__setattr__(self, name, tuple(study.check_seeds(getattr(self, name))))
+            if not set(getattr(self, name)) <= set(self.seeds) and name != "seeds":
+                raise ValueError(f"{name} must be among the seed study's seeds {self.seeds}")
+        for name in ("finetune_timesteps", "ppo_agents", "ppo_timesteps", "rl_resamples"):
+            check_int(name, getattr(self, name))
+        if self.team_limit is not None:
+            check_int("team_limit", self.team_limit)
+
+    @classmethod
+    def from_parameters(cls, params: dict) -> "Settings":
+        """The settings of step 09's parameters (as the pipeline injects them)."""
+        s = study.StudySettings.from_parameters(params)
+        step, rand = params.get("stepping", {}), params.get("randomised", {})
+        return cls(s, params["seeds"], step.get("seeds", [s.seed]),
+                   step.get("timesteps", 10_240), step.get("team_limit"),
+                   rand.get("seeds", [s.seed]), rand.get("ppo_agents", 4),
+                   rand.get("ppo_timesteps", 100_000),
+                   params.get("rl_resamples", stats.RL_RESAMPLES))
+
+    @property
+    def ranges(self) -> tuple:
+        """The grid's ranges, one (low, high) per axis: where randomised physics are drawn."""
+        return tuple(self.study.grid.ranges[a] for a in self.study.grid.env.axis_names)
+
+
+def verdict(ci, region=REGION) -> str:
+    """*supported*: the CI lies in ``region``; *contradicted*: it lies wholly outside;
+    *inconclusive*: it reaches both (or there is no CI)."""
+    lo, hi = ci
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        return "inconclusive"
+    if region[0] < lo and hi <= region[1]:
+        return "supported"
+    if hi <= region[0] or lo > region[1]:
+        return "contradicted"
+    return "inconclusive"
+
+
+def question(text: str, estimate: float, ci, basis: str) -> dict:
+    """One row of a part's answers: the question, our ratio, its CI, basis and verdict."""
+    return dict(question=text, estimate=float(estimate), ci_low=float(ci[0]),
+                ci_high=float(ci[1]), basis=basis, verdict=verdict(ci))
+
+
+def seed_ratio(x, y, confidence: float = stats.CONFIDENCE) -> tuple:
+    """mean(x) / mean(y) of seeds paired by index, with its paired-bootstrap CI."""
+    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    return float(x.mean() / y.mean()), stats.paired_ci(x, y, stats.ratio_of_means, confidence)
+
+
+def versus_pool(x, pool_samples, seed: int = 0) -> tuple:
+    """mean over seeds of ``x`` / a pool's value: the b-th bootstrap mean of the seeds over
+    the pool's b-th resample (``pool_samples`` (B,)) -> percentile CI."""
+    pool_samples = np.asarray(pool_samples, dtype=np.float64)
+    means = stats.bootstrap_means(x, len(pool_samples), seed) if len(x) > 1 else \
+        np.full(len(pool_samples), float(np.mean(x)))
+    return stats.percentile_ci(means / pool_samples)
+
+
+# ---- teams -------------------------------------------------------------------------------
+
+def team_table(runs: dict, rl_pop: Population, rl_fit) -> pd.DataFrame:
+    """teams.csv: per population and seed, k = 1 .. max(contributing, greedy's covering
+    team) -> columns population, seed, k, robustness_score, method, team.
+    ``runs``: {seed: {kind: (Population, profiles)}} of the study's seeds."""
+    frames = []
+    rl_seed = int(rl_pop.meta.get("seed", 0))
+    for seed, label, fit in [(s, NAMES[k], f) for s, r in runs.items()
+                             for k, (_, f) in r.items()] + [(rl_seed, "RL-All", rl_fit)]:
+        order, _ = teams.greedy(fit)
+        k_max = max(len(summarize(fit)["contributing"]), len(order))
+        frames.append(teams.curve(fit, k_max).assign(population=label, seed=seed))
+    out = pd.concat(frames, ignore_index=True)
+    return out[["population", "seed", "k", "robustness_score", "method", "team"]]
+
+
+def greedy_matrix(table: pd.DataFrame, population: str, k_max: int) -> np.ndarray:
+    """(n_seeds, k_max) greedy scores of ``population`` (a covering team's score carried
+    on to larger k)."""
+    rows = []
+    for _, g in table[(table.population == population) & (table.method == "greedy")].groupby(
+            "seed"):
+        s = g.sort_values("k")["robustness_score"].to_numpy()
+        rows.append(np.concatenate([s[:k_max], np.full(max(0, k_max - len(s)), s[-1])]))
+    return np.array(rows)
+
+
+def team_answers(table: pd.DataFrame, rl_pop: Population, rl_fit, settings: Settings):
+    """(needed, versus, answers): agents needed per share; CVT-Sig's team of k / RL-All's
+    and / ME-Last's per k with CIs; the questions' rows."""
+    k_max = int(table["k"].max())
+    greedy = {p: greedy_matrix(table, p, k_max) for p in ("ME-Last", "CVT-Sig", "RL-All")}
+    boot = teams.rl_bootstrap(rl_fit, rl_pop.labels, k_max, settings.rl_resamples,
+                              seed=settings.study.seed)
+    needed = []
+    for p, g in greedy.items():
+        for share in teams.SHARES:
+            n = np.array([teams.needed(row, row[-1], share) for row in g], dtype=np.float64)
+            if p == "RL-All":
+                ci = stats.percentile_ci([teams.needed(b, b[-1], share) for b in boot])
+                basis = f"{len(boot)} stratified resamples"
+            else:
+                ci, basis = stats.mean_ci(n), f"{len(n)} seeds"
+            needed.append(dict(population=p, share=share, agents=float(n.mean()),
+                               ci_low=ci[0], ci_high=ci[1], basis=basis))
+    versus = []
+    for k in range(1, k_max + 1):
+        cvt, me = greedy["CVT-Sig"][:, k - 1], greedy["ME-Last"][:, k - 1]
+        rl = float(greedy["RL-All"][0, k - 1])
+        vs_rl = versus_pool(cvt, boot[:, k - 1], settings.study.seed)
+        est_me, vs_me = seed_ratio(cvt, me)
+        versus.append(dict(k=k, cvt_sig=cvt.mean(), me_last=me.mean(), rl_all=rl,
+                           cvt_sig_over_rl_all=cvt.mean() / rl, ci_low=vs_rl[0],
+                           ci_high=vs_rl[1], verdict=verdict(vs_rl),
+                           cvt_sig_over_me_last=est_me, me_ci_low=vs_me[0],
+                           me_ci_high=vs_me[1], me_verdict=verdict(vs_me)))
+    versus = pd.DataFrame(versus)
+    beats = versus[versus.verdict == "supported"]["k"].tolist()
+    loses = versus[versus.verdict == "contradicted"]["k"].tolist()
+    answers = [question(f"A team of {k} CVT-Sig agents is more robust than a team of {k} "
+                        f"RL-All agents", r.cvt_sig_over_rl_all, (r.ci_low, r.ci_high),
+                        f"{len(greedy['CVT-Sig'])} seeds x {len(boot)} RL-All resamples")
+               for k, r in zip(versus.k, versus.itertuples()) if k in (1, 2, 3, 5, 10)]
+    return pd.DataFrame(needed), versus, pd.DataFrame(answers), dict(beats=beats, loses=loses)
+
+
+# ---- single agents -----------------------------------------------------------------------
+
+def agent_table(runs: dict, rl_pop: Population, rl_fit) -> pd.DataFrame:
+    """agents.csv: every agent of every seed's populations and RL-All -> population, seed,
+    agent, objective, robustness_score."""
+    frames = []
+    items = [(s, NAMES[k], p, f) for s, r in runs.items() for k, (p, f) in r.items()]
+    for seed, label, pop, fit in items + [(int(rl_pop.meta.get("seed", 0)), "RL-All", rl_pop,
+                                           rl_fit)]:
+        frames.append(pd.DataFrame(dict(population=label, seed=seed, agent=np.arange(len(pop)),
+                                        objective=pop.objective,
+                                        robustness_score=agents.robustness_scores(fit))))
+    return pd.concat(frames, ignore_index=True)
+
+
+def single_answers(table: pd.DataFrame, runs: dict, rl_pop: Population, rl_fit,
+                   settings: Settings):
+    """(best, correlations, terms, answers): the most robust agent per population and seed
+    against RL-All's best; Spearman's rho of objective and robustness per seed, mean with a
+    CI over seeds; rho of every descriptor term per seed, mean with a CI over seeds."""
+    rl_scores = agents.robustness_scores(rl_fit)
+    boot_best = rl_best_bootstrap(rl_scores, rl_pop.labels, settings.rl_resamples,
+                                  settings.study.seed)
+    best, corr, answers = [], [], []
+    for label in ("ME-Last", "CVT-Sig"):
+        g = table[table.population == label]
+        tops = g.groupby("seed")["robustness_score"].max().to_numpy()
+        ci = stats.mean_ci(tops)
+        best.append(dict(population=label, best_agent=tops.mean(), ci_low=ci[0], ci_high=ci[1],
+                         basis=f"{len(tops)} seeds"))
+        ratio = versus_pool(tops, boot_best, settings.study.seed)
+        answers.append(question(f"{label}'s most robust agent is more robust than RL-All's",
+                                tops.mean() / rl_scores.max(), ratio,
+                                f"{len(tops)} seeds x {len(boot_best)} RL-All resamples"))
+        rhos = np.array([agents.rank_correlation(s.objective, s.robustness_score,
+                                                 resamples=2)[0]
+                         for _, s in g.groupby("seed")])
+        ci = stats.mean_ci(rhos[np.isfinite(rhos)])
+        corr.append(dict(population=label, rho=np.nanmean(rhos), ci_low=ci[0], ci_high=ci[1],
+                         basis=f"{np.isfinite(rhos).sum()} seeds"))
+        answers.append(dict(question(f"{label}: training objective and robustness go together "
+                                     f"(Spearman rho > 0)", np.nanmean(rhos), ci,
+                                     f"{np.isfinite(rhos).sum()} seeds"),
+                            verdict=verdict(ci, (0.0, 1.0))))
+    lo, hi = stats.percentile_ci(boot_best)
+    best.append(dict(population="RL-All", best_agent=rl_scores.max(), ci_low=lo, ci_high=hi,
+                     basis=f"{len(boot_best)} stratified resamples"))
+    terms = []
+    for kind in QD_KINDS:
+        names = None
+        rhos = []
+        for r in runs.values():
+            pop, fit = r[kind]
+            names = names or agents.term_names(kind, pop.meta.get("parameters", {}))
+            rhos.append(agents.term_rhos(pop.descriptors, agents.robustness_scores(fit)))
+        rhos = np.array(rhos)
+        lo, hi = stats.mean_ci(rhos) if len(rhos) > 1 else (rhos[0], rhos[0])
+        terms.append(pd.DataFrame(dict(population=NAMES[kind], term=names,
+                                       rho=np.nanmean(rhos, axis=0), ci_low=lo, ci_high=hi)))
+    terms = pd.concat(terms, ignore_index=True)
+    terms["clear"] = (terms.ci_low > 0) | (terms.ci_high < 0)
+    return pd.DataFrame(best), pd.DataFrame(corr), terms, pd.DataFrame(answers)
+
+
+def rl_best_bootstrap(scores, labels, resamples: int, seed: int = 0) -> np.ndarray:
+    """RL-All's most robust agent over stratified resamples of its agents -> (resamples,)."""
+    labels = np.asarray(labels)
+    groups = [np.flatnonzero(labels == m) for m in dict.fromkeys(labels.tolist())]
+    rng = np.random.default_rng(seed)
+    return np.array([scores[np.concatenate([rng.choice(g, len(g)) for g in groups])].max()
+                     for _ in range(resamples)])
+
+
+# ---- stepping stones -----------------------------------------------------------------------
+
+def team_members(pop: Population, fit, team: str, n: int, seed: int) -> np.ndarray:
+    """The agents of a stepping-stone team: the contributors (Table 1's), or ``n`` agents
+    drawn without replacement from the population (seeded by ``seed``)."""
+    if team == "contributors":
+        return summarize(fit)["contributing"][:n]
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 22]))
+    return np.sort(rng.choice(len(pop), size=min(n, len(pop)), replace=False))
+
+
+def stepping_jobs(runs: dict, rl_pop: Population, rl_fit, settings: Settings) -> dict:
+    """{(seed, population, team): (source Population, member indices)} of every team to
+    fine-tune: per stepping seed, each QD population's contributors and as many random
+    agents; RL-All's PPO agents once (seed: RL-All's)."""
+    jobs = {}
+    for s in settings.stepping_seeds:
+        for kind in QD_KINDS:
+            pop, fit = runs[s][kind]
+            n = len(summarize(fit)["contributing"])
+            n = min(n, settings.team_limit or n)
+            for team in TEAMS:
+                jobs[(s, NAMES[kind], team)] = (pop, team_members(pop, fit, team, n, s))
+    ppo_idx = np.flatnonzero(rl_pop.labels == "PPO")[:settings.team_limit or None]
+    jobs[(int(rl_pop.meta.get("seed", 0)), "RL-All", "PPO")] = (rl_pop, ppo_idx)
+    return jobs
+
+
+def finetune_seed(seed: int, index: int) -> int:
+    """PPO's seed for fine-tuning agent ``index`` of a team from study seed ``seed``."""
+    return int(np.random.SeedSequence([seed, index, 22]).generate_state(1)[0] % 2**31)
+
+
+def run_stepping(runs: dict, rl_pop: Population, rl_fit, settings: Settings, out_dir,
+                 executor=None, progress: bool = True) -> pd.DataFrame:
+    """Fine-tune every team of ``stepping_jobs`` (PPO per agent, on ``executor``), profile
+    it, save each as ``<out_dir>/seed_<s>/<population>_<team>`` (Population and
+    ``_profiles``) -> stepping.csv rows: seed, population, team, agents, timesteps,
+    original (the team's joint robustness), finetuned, population_robustness."""
+    out_dir = Path(out_dir)
+    jobs = stepping_jobs(runs, rl_pop, rl_fit, settings)
+    made = dict(finetune_timesteps=settings.finetune_timesteps, grid=settings.study.grid.record(),
+                rollouts=settings.study.rollouts, robustness_seed=settings.study.seed)
+    todo = {key: v for key, v in jobs.items()
+            if not _saved(_team_path(out_dir, key), made, v[1])}
+    pending = [(key, i) for key, (_, members) in todo.items() for i in members]
+    bar = progress_bar(total=len(pending), desc="stepping stones (PPO fine-tuning)",
+                       unit="agent", disable=not progress)
+    results = {}
+    args = [(settings.finetune_timesteps, finetune_seed(key[0], int(i)),
+             jobs[key][0].params[i]) for key, i in pending]
+    if executor is None:
+        outs = (ppo.train(*a) for a in args)
+    else:
+        futures = [executor.submit(ppo.train, *a) for a in args]
+        outs = (f.result() for f in futures)
+    for (key, _), out in zip(pending, outs):
+        results.setdefault(key, []).append(out)
+        bar.update(1)
+        if len(results[key]) == len(todo[key][1]):
+            _save_team(out_dir, key, todo[key], results.pop(key), made, settings)
+    bar.close()
+    rows = []
+    for key, (_, members) in jobs.items():
+        seed, label, team = key
+        saved, fit = _load_team(_team_path(out_dir, key))
+        source_fit = rl_fit if label == "RL-All" else runs[seed][_kind(label)][1]
+        rows.append(dict(seed=seed, population=label, team=team, agents=len(members),
+                         timesteps_per_agent=int(np.max(saved.meta["timesteps"])),
+                         original=teams.score(source_fit, members),
+                         finetuned=float(fit.reshape(len(fit), -1).max(axis=0).sum()),
+                         population_robustness=float(source_fit.max(axis=0).sum())))
+    return pd.DataFrame(rows)
+
+
+def _kind(label: str) -> str:
+    return {v: k for k, v in NAMES.items()}[label]
+
+
+def _team_path(out_dir, key) -> Path:
+    seed, label, team = key
+    return Path(out_dir) / f"seed_{seed}" / f"{_kind(label)}_{team.lower()}"
+
+
+def _saved(path: Path, made: dict, members) -> bool:
+    meta = read_json(path.with_suffix(".json")) or {}
+    return meta.get("made") == plain(made) and meta.get("members") == [int(i) for i in members] \
+        and Path(f"{path}_profiles.npz").exists()
+
+
+def _save_team(out_dir, key, job, outs, made, settings: Settings) -> None:
+    pop, members = job
+    path = _team_path(out_dir, key)
+    tuned = Population(params=np.stack([o["params"] for o in outs]),
+                       activation=[o["activation"] for o in outs],
+                       labels=np.full(len(outs), f"{key[1]}+PPO"),
+                       objective=default_returns(np.stack([o["params"] for o in outs])),
+                       descriptors=np.empty((len(outs), 0)),
+                       meta=dict(kind="finetuned", source=key[1], team=key[2], seed=key[0],
+                                 members=[int(i) for i in members], made=plain(made),
+                                 timesteps=[o["timesteps"] for o in outs]))
+    record_run(path.parent, path.name, seconds=[o["seconds"] for o in outs])
+    fit = population_profiles(tuned, settings.study.grid, settings.study.rollouts,
+                              seed=settings.study.seed, episode=settings.study.episode)
+    write_npz_compressed(Path(f"{path}_profiles.npz"), fit=fit)
+    tuned.save(path)  # its .json last: the done marker
+
+
+def _load_team(path: Path):
+    with np.load(f"{path}_profiles.npz", allow_pickle=False) as z:
+        return Population.load(path), z["fit"]
+
+
+def default_returns(params, activation: str = "tanh", episodes: int = DEFAULT_EPISODES,
+                    seed: int = 0) -> np.ndarray:
+    """(P,) each agent's mean return on CartPole-v1 as gymnasium makes it."""
+    return rollout(MLP(activation=activation), params, rollouts=episodes,
+                   seed=seed).returns[:, 0].mean(axis=1)
+
+
+def stepping_answers(rows: pd.DataFrame, rl_pop: Population, rl_fit,
+                     settings: Settings) -> pd.DataFrame:
+    """The stepping stones' questions, each a ratio of joint robustness with its CI."""
+    boot = stats.rl_bootstrap(rl_fit, rl_pop.labels, settings.rl_resamples,
+                              seed=settings.study.seed)["robustness_score"].to_numpy()
+    answers = []
+    for label in ("CVT-Sig", "ME-Last"):
+        c = rows[(rows.population == label) & (rows.team == "contributors")].sort_values("seed")
+        r = rows[(rows.population == label) & (rows.team == "random")].sort_values("seed")
+        n = f"{len(c)} paired seeds"
+        est, ci = seed_ratio(c.finetuned, c.population_robustness)
+        answers.append(question(f"{label}'s contributors fine-tuned by PPO are more robust "
+                                f"than {label} itself (diversity alone)", est, ci, n))
+        rl = float(rl_fit.max(axis=0).sum())
+        answers.append(question(f"{label}'s contributors fine-tuned by PPO are more robust "
+                                f"than RL-All (gradients alone)", c.finetuned.mean() / rl,
+                                versus_pool(c.finetuned, boot, settings.study.seed),
+                                f"{len(c)} seeds x {len(boot)} RL-All resamples"))
+        est, ci = seed_ratio(c.finetuned, r.finetuned)
+        answers.append(question(f"{label}'s contributors make better stepping stones than as "
+                                f"many random {label} agents", est, ci, n))
+    return pd.DataFrame(answers)
+
+
+# ---- robustness-aware search ----------------------------------------------------------------
+
+def randomised_config(settings: Settings, kind: str, seed: int,
+                      max_env_steps: int = 0) -> qd.QDConfig:
+    """The robustness-aware ``QDConfig`` of ``kind`` and study seed ``seed``: the study's
+    settings with physics drawn from the grid's ranges, stopped after ``max_env_steps``
+    environment steps (0: the profile's generations)."""
+    base = settings.study.config(kind, seed)
+    return qd.QDConfig(**dict(asdict(base), randomise=settings.ranges,
+                              max_env_steps=max_env_steps))
+
+
+RANDOMISED = {False: "{label}-DR", True: "{label}-DR (PPO's steps)"}
+
+
+def run_randomised(runs: dict, rl_pop: Population, rl_fit, settings: Settings, data_dir,
+                   out_dir, executor=None, progress: bool = True) -> pd.DataFrame:
+    """The robustness-aware runs of every ``randomised_seeds`` seed and the PPO-DR pool,
+    with profiles and CartPole-v1's own return -> randomised.csv rows: seed, population,
+    agents, env_steps, robustness_score, contributing, default_return_mean,
+    default_return_best."""
+    out_dir, data_dir = Path(out_dir), Path(data_dir)
+    rows = []
+    s = settings.study
+    jobs = [(seed, kind, eq) for seed in settings.randomised_seeds for kind in QD_KINDS
+            for eq in (False, True)]
+    bar = progress_bar(total=len(jobs) + 1, desc="robustness-aware search", unit="run",
+                       disable=not progress)
+    pool = ppo_pool(settings, out_dir / "ppo_dr", executor)
+    pool_steps = int(sum(pool.meta["timesteps"]))  # PPO rounds up to whole rollouts
+    rows.append(_row(s.seed, "PPO-DR", pool, _profiles(pool, out_dir / "ppo_dr_profiles",
+                                                       settings), pool_steps))
+    bar.update(1)
+    for seed, kind, eq in jobs:
+        folder = out_dir / f"seed_{seed}"
+        config = randomised_config(settings, kind, seed, pool_steps if eq else 0)
+        name = f"{kind}_dr" + ("_equal_steps" if eq else "")
+        centroids = None
+        if kind == "cvt_sig":
+            where = data_dir if seed == s.seed else study.seed_dir(data_dir / layout.SEEDS, seed)
+            centroids = qd.cvt_centroids(config, where / layout.CENTROIDS, progress=False)
+        pop = qd.run(config, folder, name=name, centroids=centroids, progress=False,
+                     reuse=True, keep_main=False)
+        fit = _profiles(pop, folder / f"{name}_profiles", settings)
+        rows.append(_row(seed, RANDOMISED[eq].format(label=NAMES[kind]), pop, fit,
+                         pop.meta.get("env_steps")))
+        base_pop, base_fit = runs[seed][kind]
+        if not eq:
+            rows.append(_row(seed, NAMES[kind], base_pop, base_fit, None))
+        bar.update(1)
+    ppo_idx = np.flatnonzero(rl_pop.labels == "PPO")
+    rl_steps = sum(a["timesteps"] for a in rl_pop.meta.get("agents", [])
+                   if a["method"] == "PPO" and a["seed"] in rl_pop.meta["seeds"]["PPO"])
+    sub = Population(rl_pop.params[ppo_idx], rl_pop.activation[ppo_idx], rl_pop.labels[ppo_idx],
+                     rl_pop.objective[ppo_idx], rl_pop.descriptors[ppo_idx])
+    rows.append(_row(s.seed, "RL-All's PPO", sub, rl_fit[ppo_idx], rl_steps))
+    bar.close()
+    return pd.DataFrame(rows)
+
+
+def ppo_pool(settings: Settings, path: Path, executor=None) -> Population:
+    """``ppo_agents`` PPO agents trained from scratch with randomised physics, saved at
+    ``path`` (reused when made with these settings)."""
+    made = plain(dict(agents=settings.ppo_agents, timesteps=settings.ppo_timesteps,
+                      randomise=settings.ranges))
+    pop = Population.saved(path, made=made)
+    if pop is not None:
+        return pop
+    args = [(settings.ppo_timesteps, i, None, settings.ranges) for i in range(settings.ppo_agents)]
+    outs = [ppo.train(*a) for a in args] if executor is None else \
+        [f.result() for f in [executor.submit(ppo.train, *a) for a in args]]
+    params = np.stack([o["params"] for o in outs])
+    pop = Population(params, [o["activation"] for o in outs], np.full(len(outs), "PPO-DR"),
+                     default_returns(params), np.empty((len(outs), 0)),
+                     meta=dict(kind="ppo_dr", made=made, timesteps=[o["timesteps"] for o in outs]))
+    pop.save(path)
+    record_run(path.parent, path.name, seconds=[o["seconds"] for o in outs])
+    return pop
+
+
+def load_pool_profiles(out_dir) -> np.ndarray:
+    """The PPO-DR pool's profiles (P, n_g, n_l) saved by ``run_randomised``."""
+    with np.load(Path(out_dir) / "ppo_dr_profiles.npz", allow_pickle=False) as z:
+        return z["fit"]
+
+
+def _profiles(pop: Population, path: Path, settings: Settings) -> np.ndarray:
+    """The profiles of ``pop`` at ``path`` (.npz), computed unless saved for this pop."""
+    marker = dict(agents=len(pop), params_sum=float(pop.params.sum()),
+                  grid=settings.study.grid.record(), rollouts=settings.study.rollouts)
+    saved = read_json(path.with_suffix(".json"))
+    if saved == plain(marker) and path.with_suffix(".npz").exists():
+        with np.load(path.with_suffix(".npz"), allow_pickle=False) as z:
+            return z["fit"]
+    fit = population_profiles(pop, settings.study.grid, settings.study.rollouts,
+                              seed=settings.study.seed, episode=settings.study.episode)
+    write_npz_compressed(path.with_suffix(".npz"), fit=fit)
+    write_json(path.with_suffix(".json"), marker)
+    return fit
+
+
+def _row(seed, label, pop: Population, fit, env_steps) -> dict:
+    own = default_returns(pop.params, pop.activation[0]) if len(set(pop.activation)) == 1 \
+        else np.concatenate([default_returns(pop.params[g], mlp.activation)
+                             for mlp, g in pop.groups()])
+    s = summarize(fit)
+    return dict(seed=seed, population=label, agents=len(pop),
+                env_steps=np.nan if env_steps is None else int(env_steps),
+                robustness_score=s["robustness_score"], contributing=len(s["contributing"]),
+                default_return_mean=float(own.mean()), default_return_best=float(own.max()))
+
+
+def randomised_answers(rows: pd.DataFrame, settings: Settings, pool_fit) -> pd.DataFrame:
+    """The robustness-aware search's questions: DR against plain QD (paired seeds), the
+    cost in CartPole-v1's return, DR QD against PPO-DR (bootstrap over PPO-DR's agents)."""
+    answers = []
+    pool_boot = pool_bootstrap(pool_fit, settings.rl_resamples, settings.study.seed)
+    for label in ("CVT-Sig", "ME-Last"):
+        dr = rows[rows.population == f"{label}-DR"].sort_values("seed")
+        base = rows[rows.population == label].sort_values("seed")
+        eq = rows[rows.population == f"{label}-DR (PPO's steps)"].sort_values("seed")
+        n = f"{len(dr)} paired seeds"
+        est, ci = seed_ratio(dr.robustness_score, base.robustness_score)
+        answers.append(question(f"{label}-DR is more robust than {label}", est, ci, n))
+        est, ci = seed_ratio(dr.default_return_mean, base.default_return_mean)
+        answers.append(question(f"{label}-DR's agents return more on CartPole-v1 than "
+                                f"{label}'s (mean over agents)", est, ci, n))
+        for rows_, text in ((dr, f"{label}-DR (all generations)"),
+                            (eq, f"{label}-DR at PPO-DR's environment steps")):
+            pool = float(pool_fit.max(axis=0).sum())
+            answers.append(question(f"{text} is more robust than PPO-DR",
+                                    rows_.robustness_score.mean() / pool,
+                                    versus_pool(rows_.robustness_score, pool_boot,
+                                                settings.study.seed),
+                                    f"{len(rows_)} seeds x {len(pool_boot)} resamples of "
+                                    f"PPO-DR's {len(pool_fit)} agents"))
+    return pd.DataFrame(answers)
+
+
+def pool_bootstrap(fit, resamples: int, seed: int = 0) -> np.ndarray:
+    """Joint robustness of a pool's agents resampled with replacement -> (resamples,)."""
+    return stats.rl_bootstrap(fit, np.zeros(len(fit), dtype=int), resamples,
+                              seed)["robustness_score"].to_numpy()
+
+
+# ---- the report ---------------------------------------------------------------------------
+
+def answers_markdown(title: str, answers: pd.DataFrame) -> list[str]:
+    lines = [f"## {title}", "", "| question | ours | 95% CI | basis | verdict |",
+             "|---|---|---|---|---|"]
+    lines += [f"| {r.question} | {r.estimate:.2f} | [{r.ci_low:.2f}, {r.ci_high:.2f}] | "
+              f"{r.basis} | **{r.verdict}** |" for r in answers.itertuples()]
+    return lines + [""]
+
+
+@dataclass
+class Answers:
+    """Every part's tables and questions (the notebook fills them part by part)."""
+
+    parts: dict = field(default_factory=dict)  # title -> answers DataFrame
+
+    def markdown(self, title: str, plain_words: list[str]) -> str:
+        lines = [f"# {title}", "", "In plain words:", ""] + [f"- {p}" for p in plain_words]
+        lines += ["", "Verdicts: **supported** when the 95% CI of the ratio (or of rho) lies "
+                  "above 1 (above 0), **contradicted** when it lies wholly below, "
+                  "**inconclusive** when it reaches both.", ""]
+        for name, answers in self.parts.items():
+            lines += answers_markdown(name, answers)
+        return "\n".join(lines)
+
+
+def plain_words(answers: Answers, needed: pd.DataFrame, extent: dict,
+                settings: Settings) -> list[str]:
+    """The report's opening sentences: the agents each population needs, where CVT-Sig's
+    teams beat or lose to RL-All's, then every question's verdict in one line."""
+    need = needed.set_index(["population", "share"])
+    words = ["Agents needed for 90% / 99% of the joint robustness (greedy teams): " + "; ".join(
+        f"{p} {need.loc[(p, 0.9), 'agents']:.1f} / {need.loc[(p, 0.99), 'agents']:.1f}"
+        for p in ("ME-Last", "CVT-Sig", "RL-All")) + "."]
+    def ks(v):
+        return ", ".join(map(str, v)) if v else "no k"
+    words.append(f"A team of k CVT-Sig agents is more robust than one of k RL-All agents "
+                 f"(CI above 1) for {ks(extent['beats'])}, less robust (CI below 1) for "
+                 f"{ks(extent['loses'])}.")
+    for part, rows in answers.parts.items():
+        for r in rows.itertuples():
+            words.append(f"{part}: *{r.question}*: **{r.verdict}** ({r.estimate:.2f} "
+                         f"[{r.ci_low:.2f}, {r.ci_high:.2f}], {r.basis}).")
+    return words
