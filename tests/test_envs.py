@@ -52,7 +52,8 @@ def test_the_engine_matches_an_episode_in_the_oracle():
 
 
 def test_the_interface_describes_cartpole():
-    assert ENVIRONMENTS == {"CartPole-v1": ENV}
+    assert ENVIRONMENTS["CartPole-v1"] is ENV and set(ENVIRONMENTS) == {
+        "CartPole-v1", "MountainCar-v0", "Acrobot-v1", "Pendulum-v1"}
     assert (ENV.obs_dim, ENV.n_actions, ENV.state_dim, ENV.horizon) == (4, 2, 4, 500)
     assert ENV.return_bounds == (0.0, 500.0) and ENV.solved_return == 500.0
     assert ENV.axis_names == ("gravity", "pole_length") and ENV.dt == 0.02

@@ -155,3 +155,20 @@ def test_your_own_agent_joins_as_a_population_of_one(ex, tmp_path):
 def test_a_profile_without_results_is_one_clear_error(tmp_path):
     with pytest.raises(ValueError, match="has no results.*make reproduce PROFILE=nothing"):
         explore.Results.load("nothing", tmp_path)
+
+
+def test_the_team_view_shows_the_greedy_team_and_its_share(ex):
+    from sigqd_utils.analysis import teams
+    r = ex.results
+    ex.select_population("cvt_sig")
+    order, scores = teams.greedy(r.fits[ex.key])
+    first = ex.team_size.value  # opens at the smallest team with 90% of the joint robustness
+    assert first == teams.needed(scores, scores[-1], 0.9)
+    ex.team_size.value = 2
+    members, joint = r.team(ex.key, 2)
+    assert list(members) == list(order[:2])
+    assert np.array_equal(joint, r.fits[ex.key][order[:2]].max(axis=0))
+    assert ex.team_label.value.startswith("the greedy team of <b>2</b>")
+    assert f"{joint.sum():,.0f}" in ex.team_label.value
+    ex.select_population("me_last")
+    assert list(ex.team_size.options) == list(range(1, len(r.team_order("me_last")) + 1))

@@ -189,3 +189,41 @@ def test_08_protocols(out):
                        equal_nan=True)
     assert (out / "figures" / "protocols.png").exists()
     assert "| paper |" in (out / "protocols" / "ranking.md").read_text()
+
+
+def test_09_populations(out):
+    params = execute("09_populations", out)
+    import pandas as pd
+
+    from sigqd_utils.analysis import robust_populations as rp
+    from sigqd_utils.analysis import study, teams
+    teams_csv = pd.read_csv(out / "teams" / "teams.csv")
+    assert {"population", "seed", "k", "robustness_score", "method"} <= set(teams_csv.columns)
+    assert set(teams_csv["method"]) == {"greedy", "exact"}
+    # teams.csv recomputes from the profiles it was made from
+    settings = rp.Settings.from_parameters(params)
+    runs = {s: study.load_seed(settings.study, s, out / "seeds", out) for s in params["seeds"]}
+    for s, r in runs.items():
+        _, fit = r["cvt_sig"]
+        got = teams_csv[(teams_csv.population == "CVT-Sig") & (teams_csv.seed == s)
+                        & (teams_csv.method == "greedy")].sort_values("k")
+        _, scores = teams.greedy(fit)
+        assert np.allclose(got["robustness_score"].to_numpy()[:len(scores)], scores)
+        exact = teams_csv[(teams_csv.population == "CVT-Sig") & (teams_csv.seed == s)
+                          & (teams_csv.method == "exact")].set_index("k")["robustness_score"]
+        for k, v in exact.items():  # exact is the optimum: at least greedy's team of k
+            assert v >= got.set_index("k").loc[k, "robustness_score"] - 1e-9
+    stepping = pd.read_csv(out / "stepping_stones" / "stepping.csv")
+    assert set(stepping["team"]) == {"contributors", "random", "PPO"}
+    assert (stepping["agents"] <= params["stepping"]["team_limit"]).all()
+    randomised = pd.read_csv(out / "randomised" / "randomised.csv")
+    assert {"CVT-Sig-DR", "ME-Last-DR", "PPO-DR", "CVT-Sig"} <= set(randomised["population"])
+    eq = randomised[randomised.population.str.contains("PPO's steps")]
+    ppo_steps = randomised.loc[randomised.population == "PPO-DR", "env_steps"].iloc[0]
+    assert (eq["env_steps"] >= ppo_steps).all()  # stopped after the generation reaching it
+    report = (out / "robust_populations.md").read_text()
+    assert "In plain words" in report and "## Stepping stones" in report
+    assert all(v in report for v in ("supported", "inconclusive")) or "contradicted" in report
+    for name in ("teams", "single_agents", "descriptor_terms", "stepping_stones",
+                 "randomised", "randomised_answers"):
+        assert (out / "figures" / f"{name}.png").stat().st_size > 10_000

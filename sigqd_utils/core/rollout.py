@@ -149,6 +149,8 @@ def rollout(mlp: MLP, params, physics: Physics | None = None, rollouts: int = 10
                          f"got MLP{mlp.sizes}")
     check_episode(episode)
     check_actions(actions)
+    if actions == "sampled" and env.continuous:
+        raise ValueError(f"{env.id}'s action is continuous: only deterministic actions")
     check_int("rollouts", rollouts)
     steps = check_int("max_steps", env.horizon if max_steps is None else max_steps)
     n_agents, n_cells = params.shape[0], len(physics)
@@ -168,7 +170,7 @@ def rollout(mlp: MLP, params, physics: Physics | None = None, rollouts: int = 10
                 f"or (E, R, {s}), got {np.shape(initial_states)}")
         if not np.isfinite(init).all():
             raise ValueError("initial_states contain NaN or infinite values")
-    init = np.ascontiguousarray(init)
+    starts = np.ascontiguousarray(env.starts(init))
     shape = (n_agents, n_cells, rollouts)
     returns = np.empty(shape)
     lengths = np.empty(shape, dtype=np.int64)
@@ -179,7 +181,7 @@ def rollout(mlp: MLP, params, physics: Physics | None = None, rollouts: int = 10
     streams = action_streams(seed, (n_cells, rollouts)) if sampled else np.zeros(
         (1, 1), dtype=np.uint64)
     env.kernel(params, np.array(mlp.sizes, dtype=np.int64), mlp.activation == "relu",
-               physics.cells(), init, episode == "fixed_horizon", steps, keep_paths, sampled,
+               physics.cells(), starts, episode == "fixed_horizon", steps, keep_paths, sampled,
                streams, returns, lengths, paths)
     return Rollouts(returns=returns, lengths=lengths, paths=paths if keep_paths else None,
                     seeds=seeds, initial_states=init)

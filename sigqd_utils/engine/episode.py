@@ -3,9 +3,9 @@ no library steps an MLP agent through a gymnasium environment inside numba, per
 episode and in parallel, bit for bit as gymnasium).
 
 An environment's kernel (``envs/<env>.py``) is a ``numba.prange`` over the
-P x E x R episodes calling ``run_episode`` with its own ``step``, ``observe`` and
-``reward`` (see ``envs.base``); numba inlines them, so the loop is compiled once per
-environment, cached, and does what a hand-written loop would. Episode ``k`` is agent
+P x E x R episodes calling ``run_episode`` with its own ``step``, ``observe``,
+``reward`` and ``act`` (see ``envs.base``); numba inlines them, so the loop is compiled
+once per environment, cached, and does what a hand-written loop would. Episode ``k`` is agent
 ``k // (E * R)``, cell ``(k // R) % E``, rollout ``k % R``.
 
 ``fixed_horizon`` steps ``max_steps`` times whatever happens, adding the rewards
@@ -13,7 +13,9 @@ gymnasium gives when ``terminated`` is ignored; otherwise the episode ends at
 termination or after ``max_steps`` steps (the TimeLimit). ``sample`` draws each
 action from the softmax of the outputs with the episode's uniform stream
 (``streams[e, r]``), as SB3's ``predict(deterministic=False)`` does for PPO, A2C and
-TRPO; otherwise the action is the argmax (the first maximum; a NaN counts as one).
+TRPO; otherwise the action is the argmax (the first maximum; a NaN counts as one):
+``discrete_action``, the ``act`` of discrete environments. A continuous environment
+brings its own (Pendulum: its torque from the output).
 """
 
 from __future__ import annotations
@@ -69,12 +71,26 @@ def argmax(y, n_out):
 
 
 @numba.njit(inline="always", **JIT)
-def run_episode(step, observe, reward, n_state, n_obs, k, params, sizes, relu, cells, init,
-                fixed_horizon, max_steps, keep_paths, sampled, streams, returns, lengths, paths):
+def discrete_action(y, n_out, sampled, stream, t):
+    """The action of outputs y[:n_out]: their argmax, or with ``sampled`` a draw from their
+    softmax with the episode's ``stream`` at step t."""
+    action = argmax(y, n_out)
+    if sampled:
+        action = sample(y, n_out, action, uniform(stream, t))
+    return action
+
+
+@numba.njit(inline="always", **JIT)
+def run_episode(step, observe, reward, act, n_state, n_obs, n_work, k, params, sizes, relu,
+                cells, init, fixed_horizon, max_steps, keep_paths, sampled, streams, returns,
+                lengths, paths):
     """Episode ``k`` of the batch: writes returns[p, e, r], lengths[p, e, r] and, with
-    ``keep_paths``, paths[p, e, r] (the states s_0..s_T, padded with s_T). ``n_state``
+    ``keep_paths``, paths[p, e, r] (the states s_0..s_T, padded with s_T); ``init``
+    (1 or P, E, R, <= n_work) holds the starts (``Environment.starts``). ``n_state``
     and ``n_obs``, the sizes of the state and the observation, are constants of the
-    environment, so that the compiler knows them (a fifth faster with paths)."""
+    environment, so that the compiler knows them (a fifth faster with paths); ``n_work``
+    >= n_state is the size of the array ``step`` works on (its entries past n_state
+    are the environment's scratch, e.g. the step's cost for ``reward``)."""
     n_agents, n_cells, n_rollouts = returns.shape
     per_agent = n_cells * n_rollouts
     p = k // per_agent
@@ -85,11 +101,11 @@ def run_episode(step, observe, reward, n_state, n_obs, k, params, sizes, relu, c
     n_out = sizes[-1]
     is_16x16 = sizes.shape[0] == 4 and sizes[0] == 4 and sizes[1] == 16 and sizes[2] == 16 \
         and sizes[3] == 2
-    state = np.empty(n_state)
+    state = np.zeros(n_work)
     obs = np.empty(n_obs)
     buf_a = np.empty(width)
     buf_b = np.empty(width)
-    for i in range(n_state):
+    for i in range(init.shape[3]):  # the state and, past it, the environment's own start
         state[i] = init[ip, e, r, i]
     cell = cells[e]
     agent = params[p]
@@ -105,15 +121,14 @@ def run_episode(step, observe, reward, n_state, n_obs, k, params, sizes, relu, c
             y = forward_16x16(agent, relu, obs, buf_a, buf_b)
         else:
             y = forward_into(agent, sizes, relu, obs, buf_a, buf_b)
-        action = argmax(y, n_out)
-        if sampled:  # streams is a (1, 1) placeholder otherwise: not read
-            action = sample(y, n_out, action, uniform(streams[e, r], t))
+        # streams is a (1, 1) placeholder unless sampled: not read then
+        action = act(y, n_out, sampled, streams[e, r] if sampled else streams[0, 0], t)
         terminated = step(state, action, cell)
         t += 1
         if keep_paths:
             for i in range(n_state):
                 paths[p, e, r, t, i] = state[i]
-        total += reward(terminated, done)
+        total += reward(state, terminated, done)
         done = done or terminated
         if terminated and not fixed_horizon:
             break

@@ -1,13 +1,16 @@
 """The environments, by gymnasium id: each an ``envs.base.Environment`` built by its own
-module (``envs/cartpole.py``). Adding one is one module plus its oracle tests, and a
-line here."""
+module (``envs/cartpole.py``, ``mountain_car.py``, ``acrobot.py``, ``pendulum.py``).
+Adding one is one module plus its oracle tests, and a line here."""
 
 from __future__ import annotations
 
+from sigqd_utils.envs.acrobot import ACROBOT
 from sigqd_utils.envs.base import Environment
 from sigqd_utils.envs.cartpole import CARTPOLE
+from sigqd_utils.envs.mountain_car import MOUNTAIN_CAR
+from sigqd_utils.envs.pendulum import PENDULUM
 
-ENVIRONMENTS = {env.id: env for env in (CARTPOLE,)}
+ENVIRONMENTS = {env.id: env for env in (CARTPOLE, MOUNTAIN_CAR, ACROBOT, PENDULUM)}
 DEFAULT = CARTPOLE.id
 
 

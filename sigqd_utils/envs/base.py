@@ -10,10 +10,13 @@ lists them by gymnasium id.
 
 The kernel's contract (``engine.episode.run_episode`` runs one episode of it):
 a cell is a row of ``cells`` (E, len(attributes)) float64, the attributes'
-values in ``attributes`` order; ``step(state, action, cell) -> terminated`` updates
-the float64 state in place as gymnasium's ``step`` does; ``observe(state, obs)``
-writes the observation the agent sees; ``reward(terminated, done_before)`` is
-gymnasium's reward for that step.
+values in ``attributes`` order; ``act(y, n_out, sampled, stream, t)`` turns the
+agent's outputs into gymnasium's action (``episode.discrete_action`` for discrete
+actions); ``step(state, action, cell) -> terminated`` updates the float64 state in
+place as gymnasium's ``step`` does; ``observe(state, obs)`` writes the observation
+the agent sees; ``reward(state, terminated, done_before)`` is gymnasium's reward for
+that step (from the state ``step`` left, whose entries past the state's own may hold
+what the reward needs, such as Pendulum's cost).
 """
 
 from __future__ import annotations
@@ -79,10 +82,23 @@ class Environment:
     sketch: Callable  # (state, axis values of one cell) -> [(xs, ys), ...] polylines
     view: tuple  # the sketch's (x range, x positions marked: where an episode ends)
     options: dict = field(default_factory=dict)  # name -> (choices, default)
+    continuous: bool = False  # one continuous action (the MLP's n_actions outputs give it)
+    work_dim: int | None = None  # the kernel's working array (default: the state's size)
+    initial_work: Callable | None = None  # states (..., S) -> kernel starts (..., work_dim)
 
     @property
     def state_dim(self) -> int:
         return len(self.state_labels)
+
+    @property
+    def work_size(self) -> int:
+        """The size of the kernel's working array: the state and the environment's scratch."""
+        return self.work_dim or self.state_dim
+
+    def starts(self, states: np.ndarray) -> np.ndarray:
+        """States (..., state_dim) -> the kernel's starts (..., work_size) float64."""
+        states = np.asarray(states, dtype=np.float64)
+        return states if self.initial_work is None else self.initial_work(states)
 
     @property
     def axis_names(self) -> tuple[str, str]:

@@ -18,7 +18,7 @@ import math
 import numba
 import numpy as np
 
-from sigqd_utils.engine.episode import JIT, run_episode
+from sigqd_utils.engine.episode import JIT, discrete_action, run_episode
 from sigqd_utils.envs.base import Axis, Descriptor, Environment, episode_seeds  # noqa: F401
 from sigqd_utils.plumbing.checks import check_choice
 
@@ -99,7 +99,7 @@ def observe(state, obs):
 
 
 @numba.njit(inline="always", **JIT)
-def reward(terminated, done_before):
+def reward(state, terminated, done_before):
     """1 for every step in bounds and for the first out of bounds, 0 after it (gymnasium's
     ``steps_beyond_terminated``)."""
     return 1.0 if not terminated or not done_before else 0.0
@@ -110,9 +110,9 @@ def kernel(params, sizes, relu, cells, init, fixed_horizon, max_steps, keep_path
            streams, returns, lengths, paths):
     """Every episode of the batch (``engine.episode.run_episode``), in parallel."""
     for k in numba.prange(returns.size):
-        run_episode(step, observe, reward, STATE_DIM, STATE_DIM, k, params, sizes, relu, cells,
-                    init, fixed_horizon, max_steps, keep_paths, sampled, streams, returns,
-                    lengths, paths)
+        run_episode(step, observe, reward, discrete_action, STATE_DIM, STATE_DIM, STATE_DIM, k,
+                    params, sizes, relu, cells, init, fixed_horizon, max_steps, keep_paths,
+                    sampled, streams, returns, lengths, paths)
 
 
 def initial_state(seed: int) -> np.ndarray:

@@ -252,7 +252,8 @@ def exercise_explorer(page, grid, shots: Path | None = None) -> dict:
     """What a reader does in the explorer, in an open page (JupyterLab or Voilà) ->
     {action: {"what", "seconds": until the page shows the answer, "before", "after": the
     watched texts}} for the actions ``click_cell`` (a heat-map cell), ``choose_agent``
-    (another agent in the list) and ``click_pca`` (a point of CVT-Sig's PCA)."""
+    (another agent in the list), ``click_pca`` (a point of CVT-Sig's PCA) and ``choose_team``
+    (a team of one in the team view)."""
     from sigqd_utils.presentation.explore import cell_position
     page.wait_for_selector(".sigqd-agent", state="attached")
     page.wait_for_function("() => document.querySelector('.sigqd-agent').innerText.length")
@@ -282,4 +283,7 @@ def exercise_explorer(page, grid, shots: Path | None = None) -> dict:
         [".sigqd-agent"])
     act("click_pca", "click a CVT-Sig descriptor",
         lambda: click_figure(page, "sigqd-pca", 0.3, 0.8), [".sigqd-agent"])
+    act("choose_team", "choose a team size",
+        lambda: page.locator(".sigqd-team-size select").select_option(index=0),
+        [".sigqd-team"], canvas=".sigqd-team")
     return out

@@ -19,6 +19,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
+from sigqd_utils.analysis import teams
 from sigqd_utils.core.population import NAMES, Population
 from sigqd_utils.core.rollout import Physics, rollout
 from sigqd_utils.core.signature import signature
@@ -40,6 +41,7 @@ HEATMAP_AXES = (0.13, 0.12, 0.62, 0.78)
 SIGNATURE_EPISODES = 3  # as CVT-Sig's descriptor: the mean over 3 episodes of CartPole-v1
 NEIGHBOURS = 3
 SHOWN_PROFILES = 8  # agents at a cell whose own profiles are drawn
+TEAM_SHARE = 0.9  # the team shown first: the smallest with this share of the joint robustness
 
 
 def available_profiles() -> list[str]:
@@ -221,6 +223,27 @@ class Results:
     def label(self, key: str) -> str:
         return NAMES.get(key, key)
 
+    # -- teams ---------------------------------------------------------------------------
+    def team_order(self, key: str) -> np.ndarray:
+        """The greedy team order of population ``key`` (``analysis.teams.greedy``): the team
+        of k is its first k agents; it ends where the team covers the joint profile."""
+        return self._greedy(key)[0]
+
+    def team_scores(self, key: str) -> np.ndarray:
+        """The greedy teams' joint robustness scores, k = 1, 2, ..."""
+        return self._greedy(key)[1]
+
+    def _greedy(self, key: str):
+        if ("team", key, 0) not in self._computed:
+            self._computed["team", key, 0] = teams.greedy(self.fits[key])
+        return self._computed["team", key, 0]
+
+    def team(self, key: str, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """(members (k,), joint profile (n_g, n_l)) of the greedy team of ``k`` agents."""
+        order = self.team_order(key)
+        members = order[:max(1, min(int(k), len(order)))]
+        return members, self.fits[key][members].max(axis=0)
+
 
 
 def cell_position(grid: Grid, i: int, j: int) -> tuple[float, float]:
@@ -290,6 +313,9 @@ class Explorer:
         self.cell_label = w.HTML().add_class("sigqd-cell")
         self.agent_label = w.HTML().add_class("sigqd-agent")
         self.heat_fig = _figure("heatmap", 5.2, 4.2)
+        self.team_fig = _figure("team", 5.2, 4.2)
+        self.team_size = w.Dropdown(description="team size k").add_class("sigqd-team-size")
+        self.team_label = w.HTML().add_class("sigqd-team")
         self.cells_fig = _figure("cells", 10, 2.4)
         self.rollout_fig = _figure("rollout", 10, 3.4)
         self.signature_fig = _figure("signature", 10, 2.8)
@@ -321,6 +347,7 @@ class Explorer:
         self.frame.observe(lambda c: self.set_frame(c["new"]), names="value")
         self.generation.observe(lambda c: self.set_generation(c["new"]), names="value")
         self.colour_menu.observe(lambda c: self._draw_descriptors(), names="value")
+        self.team_size.observe(lambda c: self._chosen(self.set_team, c["new"]), names="value")
         self.own_button.on_click(lambda _: self.add_agent(self.own_path.value.strip()))
         self.heat_fig.canvas.mpl_connect("button_press_event", self._on_heat_click)
         self.pca_fig.canvas.mpl_connect("button_press_event", self._on_pca_click)
@@ -335,6 +362,10 @@ class Explorer:
                        w.HBox([self._view(self.heat_fig),
                                w.VBox([self.cell_label, self.agent_list])]),
                        self._view(self.cells_fig)])
+
+    def team_panel(self):
+        w = self.w
+        return w.VBox([self.team_size, w.HBox([self._view(self.team_fig), self.team_label])])
 
     def agent_panel(self):
         w = self.w
@@ -357,10 +388,10 @@ class Explorer:
     def app(self):
         """Every panel in one page (``make app``)."""
         w = self.w
-        titles = ["Robustness: click a cell", "The selected agent", "Descriptors: click an agent",
-                  "QD history", "Your own agent"]
-        panels = [self.robustness_panel(), self.agent_panel(), self.descriptor_panel(),
-                  self.history_panel(), self.own_agent_panel()]
+        titles = ["Robustness: click a cell", "Teams: the best k agents", "The selected agent",
+                  "Descriptors: click an agent", "QD history", "Your own agent"]
+        panels = [self.robustness_panel(), self.team_panel(), self.agent_panel(),
+                  self.descriptor_panel(), self.history_panel(), self.own_agent_panel()]
         return w.VBox([x for t, p in zip(titles, panels) for x in (w.HTML(f"<h3>{t}</h3>"), p)])
 
     def _redraw(self, *figs):
@@ -423,6 +454,9 @@ class Explorer:
                              f"({r.settings.get('rollouts')} episodes per cell, "
                              f"{r.settings.get('episode')}, seed {r.settings.get('seed')})")
         self._draw_heatmap()
+        k = teams.needed(r.team_scores(key), joint.sum(), TEAM_SHARE)  # shown first
+        self._set(self.team_size, options=list(range(1, len(r.team_order(key)) + 1)), value=k)
+        self.set_team(k)
         if not hasattr(self, "_marks"):
             self._draw_descriptors()
         best = tuple(int(v) for v in np.unravel_index(np.argmax(joint), joint.shape))
@@ -471,6 +505,23 @@ class Explorer:
         self._draw_signature(key, k)
         self._highlight()
         self._timed("agent", t0)
+
+    def set_team(self, k: int):
+        """Draw the joint profile of population's greedy team of ``k`` agents and say how much
+        of the population's joint robustness it holds."""
+        t0 = time.perf_counter()
+        r = self.results
+        members, joint = r.team(self.key, k)
+        whole = r.joint(self.key).sum()
+        self._heat(self.team_fig, joint, f"{r.label(self.key)}: team of {len(members)}")
+        labels = r.populations[self.key].labels
+        self.team_label.value = (
+            f"the greedy team of <b>{len(members)}</b> {r.label(self.key)} agents: robustness "
+            f"<b>{joint.sum():,.0f}</b>, {joint.sum() / whole:.1%} of the population's "
+            f"{whole:,.0f} ({len(r.team_order(self.key))} agents cover it all)<br>members: "
+            + ", ".join(f"{labels[m]} #{m}" for m in members))
+        self._redraw(self.team_fig)
+        self._timed("team", t0)
 
     def set_frame(self, t: int):
         """Move the cart-pole drawing and the traces' cursor to step t of the rollout."""
@@ -548,22 +599,29 @@ class Explorer:
                 self.select_population("me_last", agent=int(hit[0]))
 
     # -- drawing -------------------------------------------------------------------------
-    def _draw_heatmap(self):
-        r, fig = self.results, self.heat_fig
+    def _heat(self, fig, values, title: str):
+        """A joint profile (n_g, n_l) as a heat map filling ``fig`` (axes at HEATMAP_AXES)."""
+        r = self.results
         fig.clear()
-        ax = self._heat_ax = fig.add_axes(HEATMAP_AXES)
+        ax = fig.add_axes(HEATMAP_AXES)
         cax = fig.add_axes((0.8, 0.12, 0.035, 0.78))
         env = r.grid.env
         (g0, g1), (l0, l1) = (r.grid.ranges[a] for a in env.axis_names)
         lo, hi = env.return_bounds
-        im = ax.imshow(r.joint(self.key), extent=(l0, l1, g1, g0), aspect="auto",
+        im = ax.imshow(values, extent=(l0, l1, g1, g0), aspect="auto",
                        cmap="viridis", vmin=lo, vmax=hi, interpolation="nearest")
         fig.colorbar(im, cax=cax, label="mean return")
         ax.plot(env.axes[1].default, env.axes[0].default, marker="*", color="red", ms=12,
                 mec="white")
         ax.set_xlabel(env.axes[1].label)
         ax.set_ylabel(env.axes[0].label)
-        ax.set_title(f"{r.label(self.key)}: joint profile", fontsize=10)
+        ax.set_title(title, fontsize=10)
+        return ax
+
+    def _draw_heatmap(self):
+        r = self.results
+        ax = self._heat_ax = self._heat(self.heat_fig, r.joint(self.key),
+                                        f"{r.label(self.key)}: joint profile")
         self._cell_box = ax.add_patch(plt.Rectangle((0, 0), 0, 0, fill=False, ec="red", lw=2))
         self._draw_cell_marker()
 

@@ -27,8 +27,10 @@ from sigqd_utils.workflow.steps import CHECKOUT, PipelineError
 MAX_LISTED = 5  # differing cells or keys shown per file
 RL_NOTE = ("RL-All is trained by PyTorch, whose float32 arithmetic differs between CPU kinds: "
            "on another CPU kind than the committed run's, RL-All and the files made from it "
-           "(profiles, Table 1, figures) differ, while ME-Last and CVT-Sig (the exact engine) "
-           "do not. README, 'Reproducing the paper'.")
+           "(profiles, Table 1, figures, step 09's stepping stones and PPO-DR) differ, while "
+           "ME-Last and CVT-Sig (the exact engine) do not. README, 'Reproducing the paper'.")
+TRAINED_BY_TORCH = ("rl_all", "profiles", "table1", "stepping_stones", "randomised", "teams",
+                    "single_agents", "robust_populations")
 
 
 def _git(*args: str, binary: bool = False):
@@ -64,7 +66,7 @@ class Check:
                      f"files differ from the committed ones ({len(self.identical)} identical)"]
             lines += [f"  {p}: {how}" for p, how in self.differ.items()]
             lines += [f"  {p}: committed, but missing here" for p in self.missing]
-            if any("rl_all" in p or "profiles" in p or "table1" in p for p in self.differ):
+            if any(word in p for p in self.differ for word in TRAINED_BY_TORCH):
                 lines.append(f"  note: {RL_NOTE}")
         if self.new:
             lines.append(f"  {len(self.new)} new files not in git: "

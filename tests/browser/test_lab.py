@@ -63,8 +63,8 @@ def test_the_explorer_in_jupyterlab_runs_draws_and_answers_clicks(lab, page):
     root, url = lab
     browser.run_all_cells(page, *url("explore.ipynb"))
     assert browser.errors(root / "explore.ipynb") == []
-    drawn = browser.drawn_canvases(page, at_least=7)
-    assert len(drawn) >= 7, drawn  # heat map, cell profiles, rollout, signature, PCA, grid,
+    drawn = browser.drawn_canvases(page, at_least=8)
+    assert len(drawn) >= 8, drawn  # heat map, team, cell profiles, rollout, signature, PCA, grid,
     # history
     check_answers(page, "lab")
 
@@ -75,7 +75,7 @@ def test_the_explorer_as_a_voila_app(page):
         page.wait_for_selector(".sigqd-agent", state="attached", timeout=120_000)
         check_answers(page, "voila")
         assert "Traceback" not in page.inner_text("body")
-        assert len(browser.drawn_canvases(page, at_least=7)) >= 7
+        assert len(browser.drawn_canvases(page, at_least=8)) >= 8
 
 
 def check_answers(page, name):
@@ -88,3 +88,5 @@ def check_answers(page, name):
     second = cell["after"][".sigqd-agents"].splitlines()[1].split(":")[0].replace("\xa0", " ")
     assert chosen.startswith(second), (chosen, second)
     assert done["click_pca"]["after"][".sigqd-agent"].startswith("CVT-Sig #")
+    team = done["choose_team"]["after"][".sigqd-team"]
+    assert team.startswith("the greedy team of 1 CVT-Sig agents"), team

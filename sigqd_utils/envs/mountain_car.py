@@ -1,0 +1,114 @@
+"""MountainCar-v0, bit for bit as gymnasium's ``classic_control/mountain_car.py``
+(``MOUNTAIN_CAR``, an ``envs.base.Environment``).
+
+The state (position, velocity) is float64; the agent sees its float32 copy. Each step
+``velocity += (action - 1) * force + cos(3 * position) * (-gravity)`` with ``math.cos``
+(libm's, as gymnasium's), then both are clipped and a car at the left wall stops; the
+episode terminates at position >= 0.5 (with velocity >= goal_velocity, 0); every step
+costs -1. The robustness challenge varies the engine's ``force`` and ``gravity``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from sigqd_utils.engine.episode import JIT, discrete_action, run_episode
+from sigqd_utils.envs.base import Axis, Descriptor, Environment
+
+MIN_POSITION, MAX_POSITION = -1.2, 0.6
+MAX_SPEED = 0.07
+GOAL_POSITION = 0.5
+GOAL_VELOCITY = 0.0
+FORCE = 0.001
+GRAVITY = 0.0025
+MAX_STEPS = 200  # MountainCar-v0's TimeLimit
+INIT_LOW, INIT_HIGH = -0.6, -0.4
+
+ATTRIBUTES = ("force", "gravity")  # set on env.unwrapped, in the kernel's order
+STATE_LABELS = ("x", "ẋ")
+STATE_DIM = len(STATE_LABELS)
+
+
+@numba.njit(inline="always", **JIT)
+def step(state, action, cell):
+    """gymnasium's ``step`` on the float64 state (2,), in place; cell = (force, gravity).
+    Returns ``terminated``."""
+    position, velocity = state[0], state[1]
+    velocity = velocity + ((action - 1) * cell[0] + math.cos(3 * position) * (-cell[1]))
+    velocity = min(max(velocity, -MAX_SPEED), MAX_SPEED)  # np.clip of a scalar
+    position = position + velocity
+    position = min(max(position, MIN_POSITION), MAX_POSITION)
+    if position == MIN_POSITION and velocity < 0:
+        velocity = 0.0
+    state[0], state[1] = position, velocity
+    return position >= GOAL_POSITION and velocity >= GOAL_VELOCITY
+
+
+@numba.njit(inline="always", **JIT)
+def observe(state, obs):
+    """The observation: the state's float32 copy (held as float64)."""
+    for i in range(STATE_DIM):
+        obs[i] = np.float64(np.float32(state[i]))
+
+
+@numba.njit(inline="always", **JIT)
+def reward(state, terminated, done_before):
+    """-1 for every step, the goal's included (gymnasium's)."""
+    return -1.0
+
+
+@numba.njit(parallel=True, **JIT)
+def kernel(params, sizes, relu, cells, init, fixed_horizon, max_steps, keep_paths, sampled,
+           streams, returns, lengths, paths):
+    """Every episode of the batch (``engine.episode.run_episode``), in parallel."""
+    for k in numba.prange(returns.size):
+        run_episode(step, observe, reward, discrete_action, STATE_DIM, STATE_DIM, STATE_DIM, k,
+                    params, sizes, relu, cells, init, fixed_horizon, max_steps, keep_paths,
+                    sampled, streams, returns, lengths, paths)
+
+
+def initial_states(seeds: np.ndarray) -> np.ndarray:
+    """The states gymnasium's ``reset(seed=s)`` produces: (position uniform on
+    [-0.6, -0.4), velocity 0) per seed, (...) -> (..., 2) float64."""
+    seeds = np.asarray(seeds)
+    flat = [(np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(s)))).uniform(
+        INIT_LOW, INIT_HIGH), 0.0) for s in seeds.ravel()]
+    return np.array(flat, dtype=np.float64).reshape(*seeds.shape, STATE_DIM)
+
+
+def cell_attributes(values: dict, options: dict) -> dict:
+    """The engine's force and gravity per cell -> gymnasium's attributes (the same names)."""
+    return dict(force=values["force"], gravity=values["gravity"])
+
+
+def height(xs):
+    """The track's height at positions xs (gymnasium's ``_height``)."""
+    return np.sin(3 * np.asarray(xs)) * 0.45 + 0.55
+
+
+def sketch(state, values: dict) -> list[tuple[list[float], list[float]]]:
+    """The track and the car (a small box on it at the position) as polylines."""
+    xs = np.linspace(MIN_POSITION, MAX_POSITION, 60)
+    x = float(state[0])
+    y = float(height(x))
+    car = ([x - 0.05, x + 0.05, x + 0.05, x - 0.05, x - 0.05],
+           [y, y, y + 0.06, y + 0.06, y])
+    return [(xs.tolist(), height(xs).tolist()), car]
+
+
+MOUNTAIN_CAR = Environment(
+    id="MountainCar-v0", obs_dim=2, n_actions=3, state_labels=STATE_LABELS,
+    state_units=("", "per step"), dt=1.0,
+    horizon=MAX_STEPS, return_bounds=(-MAX_STEPS, 0), solved_return=-110.0,
+    axes=(Axis("force", "engine force", "F", FORCE, (0.0, 0.003)),
+          Axis("gravity", "gravity", "g", GRAVITY, (0.0, 0.0075))),
+    attributes=ATTRIBUTES,
+    descriptor=Descriptor(indices=(0, 1), ranges=((MIN_POSITION, MAX_POSITION),
+                                                  (-MAX_SPEED, MAX_SPEED)),
+                          labels=("x_T", "ẋ_T")),
+    probe_scale=(1.2, 0.07), kernel=kernel, initial_states=initial_states,
+    cell_attributes=cell_attributes, sketch=sketch,
+    view=((MIN_POSITION, MAX_POSITION), (GOAL_POSITION,)))

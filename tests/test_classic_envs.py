@@ -1,0 +1,190 @@
+"""MountainCar-v0, Acrobot-v1 and Pendulum-v1 (issue 17): the engine against gymnasium, set up
+as a user would (attributes assigned on ``env.unwrapped`` as Python floats), the oracle.
+
+Each test drives gymnasium with the agent's own actions (its outputs by the project's numpy
+forward pass on gymnasium's observations, the action as the environment defines it) and
+compares every float64 state and the return with the engine's, over many episodes, random
+and goal-seeking agents, cells across the challenge's grid, and both episode modes.
+"""
+
+import math
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from sigqd_utils.core.rollout import Physics, rollout
+from sigqd_utils.engine.policy import MLP
+from sigqd_utils.envs import environment
+from sigqd_utils.envs.base import episode_seeds
+
+IDS = ("MountainCar-v0", "Acrobot-v1", "Pendulum-v1")
+
+
+def mlp_of(env):
+    return MLP(n_inputs=env.obs_dim, n_outputs=env.n_actions)
+
+
+def goal_seeking(env) -> np.ndarray:
+    """An MLP that pushes with the velocity (MountainCar's ẋ, Acrobot's θ̇1, Pendulum's θ̇):
+    bang-bang control that reaches MountainCar's flag and Acrobot's height."""
+    mlp = mlp_of(env)
+    layers = mlp.unflatten(np.zeros((1, mlp.n_params)))
+    w1, _ = layers[0]
+    velocity = {"MountainCar-v0": 1, "Acrobot-v1": 4, "Pendulum-v1": 2}[env.id]
+    w1[0, velocity, 0] = 200.0
+    layers[1][0][0, 0, 0] = 3.0
+    w3 = layers[2][0]
+    if env.n_actions == 3:
+        w3[0, 0, 0], w3[0, 0, 2] = -1.0, 1.0
+    else:
+        w3[0, 0, 0] = 3.0
+    return mlp.flatten(layers)[0]
+
+
+def agents(env, n=5, seed=0) -> np.ndarray:
+    """A goal-seeking agent and n - 1 random ones (n_params,) each."""
+    mlp = mlp_of(env)
+    rng = np.random.default_rng(seed)
+    return np.vstack([goal_seeking(env)[None], rng.normal(0, 0.6, (n - 1, mlp.n_params))])
+
+
+def action_of(env, y):
+    """The environment's action from the MLP's outputs y: the argmax, or Pendulum's float32
+    torque as SB3 unscales a squashed actor's tanh (numpy float32 arithmetic)."""
+    if not env.continuous:
+        return int(np.argmax(y))
+    scaled = np.array([math.tanh(y[0])], dtype=np.float32)
+    low, high = np.float32(-2.0), np.float32(2.0)
+    return low + (0.5 * (scaled + 1.0) * (high - low))
+
+
+def user_env(env, values, max_steps):
+    """gymnasium's environment set up for one cell as the tests' own code does it."""
+    g = gym.make(env.id, max_episode_steps=max_steps)
+    u = g.unwrapped
+    if env.id == "MountainCar-v0":
+        u.force, u.gravity = float(values["force"]), float(values["gravity"])
+    elif env.id == "Acrobot-v1":
+        length, mass = float(values["link_length"]), float(values["link_mass"])
+        u.LINK_LENGTH_1 = u.LINK_LENGTH_2 = length
+        u.LINK_COM_POS_1 = u.LINK_COM_POS_2 = length / 2
+        u.LINK_MASS_1 = u.LINK_MASS_2 = mass
+    else:
+        u.m, u.l = float(values["mass"]), float(values["length"])
+    return g
+
+
+def state_of(env, g):
+    return np.array(g.unwrapped.state, dtype=np.float64)
+
+
+def gym_episode(env, params, values, seed, episode, max_steps):
+    """One episode in gymnasium -> (return, float64 states (T + 1, S))."""
+    g = user_env(env, values, max_steps)
+    obs, _ = g.reset(seed=int(seed))
+    mlp = mlp_of(env)
+    states, total = [state_of(env, g)], 0.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # stepping past termination (fixed_horizon)
+        while True:
+            y = mlp.forward(params[None], np.asarray(obs, dtype=np.float32)[None, None])[0, 0]
+            obs, reward, terminated, truncated, _ = g.step(action_of(env, y))
+            states.append(state_of(env, g))
+            total += float(reward)
+            if truncated or (terminated and episode == "terminate"):
+                break
+    g.close()
+    return total, np.array(states)
+
+
+def cells(env, n, seed=0):
+    """n cells across the challenge's grid: the default, the corners' neighbourhoods, and
+    random ones inside the ranges."""
+    rng = np.random.default_rng(seed)
+    axes = env.axes
+    pts = [[a.default for a in axes]]
+    pts += [[a.range[0] + f * (a.range[1] - a.range[0]) for a, f in zip(axes, corner)]
+            for corner in ((0.02, 0.02), (0.98, 0.98), (0.02, 0.98), (0.98, 0.02))]
+    pts += [[rng.uniform(*a.range) for a in axes] for _ in range(n - len(pts))]
+    return {a.name: np.array([p[i] for p in pts]) for i, a in enumerate(axes)}
+
+
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("episode", ["terminate", "fixed_horizon"])
+def test_the_engine_matches_gymnasium_bit_for_bit(env_id, episode):
+    env = environment(env_id)
+    params = agents(env)
+    values = cells(env, 8)
+    physics = Physics(env=env, **values)
+    rollouts, max_steps = 2, env.horizon
+    out = rollout(mlp_of(env), params, physics, rollouts=rollouts, seed=11, keep_paths=True,
+                  episode=episode)
+    seeds = episode_seeds(11, (len(physics), rollouts))
+    ended = 0
+    for p in range(len(params)):
+        for e in range(len(physics)):
+            cell = {k: v[e] for k, v in values.items()}
+            for r in range(rollouts):
+                total, states = gym_episode(env, params[p], cell, seeds[e, r], episode,
+                                            max_steps)
+                n = out.lengths[p, e, r]
+                assert n == len(states) - 1, (p, e, r)
+                assert np.array_equal(out.paths[p, e, r, :n + 1], states), (p, e, r)
+                assert out.returns[p, e, r] == total, (p, e, r, out.returns[p, e, r], total)
+                ended += n < max_steps
+    if episode == "terminate" and env_id != "Pendulum-v1":
+        assert ended > 0  # the goal-seeking agent reaches the goal in some cells
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_the_interfaces_oracle_sets_what_the_tests_set(env_id):
+    env = environment(env_id)
+    values = {a.name: 0.7 * a.range[1] for a in env.axes}
+    mine, theirs = user_env(env, values, env.horizon).unwrapped, env.oracle(values).unwrapped
+    for name in env.attributes:
+        assert getattr(mine, name) == getattr(theirs, name), name
+        assert type(getattr(theirs, name)) is float  # Python floats, as a user assigns
+    default = env.oracle({a.name: a.default for a in env.axes}).unwrapped
+    plain = gym.make(env.id).unwrapped
+    for name in env.attributes:
+        assert getattr(default, name) == getattr(plain, name), name
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_reset_states_are_gymnasiums(env_id):
+    env = environment(env_id)
+    seeds = episode_seeds(3, (50,))
+    ours = env.initial_states(seeds)
+    g = gym.make(env_id)
+    for s, state in zip(seeds, ours):
+        g.reset(seed=int(s))
+        assert np.array_equal(np.array(g.unwrapped.state, dtype=np.float64), state)
+
+
+def test_libm_pow_is_what_numpy_squares_with():
+    """Why the kernels call libm's pow: numpy's float64 ``x**2`` is pow(x, 2.0), which
+    differs from x * x on some inputs; the engine's ``square`` is numpy's everywhere."""
+    import numba
+
+    from sigqd_utils.envs.acrobot import square
+
+    @numba.njit
+    def squares(x):
+        out = np.empty_like(x)
+        for i in range(x.size):
+            out[i] = square(x[i])
+        return out
+
+    x = np.random.default_rng(0).normal(0, 5, 100_000)
+    theirs = np.array([np.float64(v) ** 2 for v in x])
+    assert np.array_equal(squares(x), theirs)
+    assert (theirs != x * x).sum() > 0
+
+
+def test_a_sampled_continuous_action_is_one_clear_error():
+    env = environment("Pendulum-v1")
+    with pytest.raises(ValueError, match="continuous"):
+        rollout(mlp_of(env), agents(env, 1), Physics.default(env), rollouts=1,
+                actions="sampled")
