@@ -19,8 +19,8 @@ notebooks:
   08_protocols: {robustness: *robustness, seeds: *seeds, combine: true,
                  training: [{max_steps: 1000}, {sig_time: seconds}, {sig_time: none},
                             {sig_basepoint: false}]}
-  # issue 22: robust populations; teams and single agents over every seed, the PPO parts
-  # on three seeds (about 15 min of PPO fine-tuning and 5 of robustness-aware QD here)
+  # issue 22: robust populations; teams, single agents and the robustness-aware search over
+  # every seed, the stepping stones (PPO fine-tuning, about 5 min per seed here) over five
   09_populations: {seeds: *seeds, me_last: *me_last, cvt_sig: *cvt_sig, robustness: *robustness,
-                   stepping: {seeds: [0, 1, 2], timesteps: 10240},
-                   randomised: {seeds: [0, 1, 2], ppo_agents: 4, ppo_timesteps: 100000}}
+                   stepping: {seeds: [0, 1, 2, 3, 4], timesteps: 10240},
+                   randomised: {seeds: *seeds, ppo_agents: 4, ppo_timesteps: 100000}}

@@ -188,3 +188,87 @@ def test_a_sampled_continuous_action_is_one_clear_error():
     with pytest.raises(ValueError, match="continuous"):
         rollout(mlp_of(env), agents(env, 1), Physics.default(env), rollouts=1,
                 actions="sampled")
+
+
+OFF_POLICY = [("DQN", "stable_baselines3", "MountainCar-v0"),
+              ("QRDQN", "sb3_contrib", "Acrobot-v1"),
+              ("SAC", "stable_baselines3", "Pendulum-v1"),
+              ("TD3", "stable_baselines3", "Pendulum-v1"),
+              ("TQC", "sb3_contrib", "Pendulum-v1")]
+
+
+@pytest.mark.parametrize("name, library, env_id", OFF_POLICY)
+def test_off_policy_zips_read_as_plain_weights_act_as_the_model(name, library, env_id,
+                                                                tmp_path):
+    """Each algorithm's zip, read without unpickling (``sb3_files.read_zip``), gives the
+    engine's MLP whose action is the model's deterministic ``predict``."""
+    import importlib
+
+    from sigqd_utils.envs.pendulum import torque
+    from sigqd_utils.methods.sb3_files import AgentFileError, read_zip
+    cls = getattr(importlib.import_module(library), name)
+    env = environment(env_id)
+    model = cls("MlpPolicy", env_id, policy_kwargs=dict(net_arch=[16, 16]), learning_starts=0,
+                seed=0, device="cpu", verbose=0)
+    model.learn(64)
+    path = tmp_path / f"{name}.zip"
+    model.save(path)
+    agent = read_zip(path, env.obs_dim, env.n_actions, env.continuous)
+    assert agent["activation"] == "relu" and agent["hidden"] == (16, 16)
+    mlp = MLP(hidden=agent["hidden"], activation=agent["activation"], n_inputs=env.obs_dim,
+              n_outputs=env.n_actions)
+    obs = env.probe_observations(2000)
+    theirs, _ = model.predict(obs, deterministic=True)
+    y = mlp.forward(agent["params"][None], obs[None])[0]
+    if env.continuous:
+        ours = np.array([torque(row, 1, False, np.uint64(0), 0) for row in y])
+        assert np.allclose(ours, theirs[:, 0], atol=2e-5)  # float64 MLP vs torch's float32
+    else:
+        assert (y.argmax(-1) == theirs).mean() >= 0.995  # QR-DQN: quantile means folded
+    with pytest.raises(AgentFileError, match="actions are"):
+        read_zip(path, env.obs_dim, env.n_actions, not env.continuous)
+
+
+@pytest.mark.parametrize("name, library, env_id", [OFF_POLICY[0], OFF_POLICY[2]])
+def test_your_own_agent_on_another_environment_and_its_cells_replay_in_gymnasium(
+        name, library, env_id, tmp_path, capsys):
+    """``sigqd robustness MODEL.zip --env ...``: the profile file names every cell's
+    gymnasium attributes and reset seeds, and replaying a cell from the file alone in
+    gymnasium gives the cell's mean return."""
+    import importlib
+
+    from sigqd_utils.methods.sb3_files import read_zip
+    from sigqd_utils.presentation import challenge
+    env = environment(env_id)
+    cls = getattr(importlib.import_module(library), name)
+    model = cls("MlpPolicy", env_id, policy_kwargs=dict(net_arch=[16, 16]), learning_starts=0,
+                seed=1, device="cpu", verbose=0)
+    model.learn(64)
+    model.save(tmp_path / "mine.zip")
+    assert challenge.main([str(tmp_path / "mine.zip"), "--env", env_id, "--grid", "3x4",
+                           "--rollouts", "2", "--out", str(tmp_path)]) == 0
+    assert f"on {env_id}" in capsys.readouterr().out
+    with np.load(tmp_path / "mine_profile.npz", allow_pickle=False) as z:
+        saved = {k: z[k] for k in z.files}
+    assert str(saved["env_id"]) == env_id and saved["profile"].shape == (3, 4)
+    assert list(saved["attribute_names"]) == list(env.attributes)
+    assert saved["attribute_values"].shape == (12, len(env.attributes))
+    assert saved["reset_seeds"].shape == (12, 2)
+    agent = read_zip(tmp_path / "mine.zip", env.obs_dim, env.n_actions, env.continuous)
+    mlp = MLP(hidden=agent["hidden"], activation=agent["activation"], n_inputs=env.obs_dim,
+              n_outputs=env.n_actions)
+    for cell in (0, 7):  # replayed from the file alone
+        g = gym.make(env_id)
+        for attr, value in zip(saved["attribute_names"], saved["attribute_values"][cell]):
+            setattr(g.unwrapped, str(attr), float(value))
+        total = 0.0
+        for seed in saved["reset_seeds"][cell]:
+            obs, _ = g.reset(seed=int(seed))
+            done = False
+            while not done:
+                y = mlp.forward(agent["params"][None],
+                                np.asarray(obs, dtype=np.float32)[None, None])[0, 0]
+                obs, reward, term, trunc, _ = g.step(action_of(env, y))
+                total += float(reward)
+                done = term or trunc
+        assert saved["profile"].ravel()[cell] == pytest.approx(total / 2, rel=1e-12, abs=1e-9)

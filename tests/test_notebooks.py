@@ -221,6 +221,10 @@ def test_09_populations(out):
     eq = randomised[randomised.population.str.contains("PPO's steps")]
     ppo_steps = randomised.loc[randomised.population == "PPO-DR", "env_steps"].iloc[0]
     assert (eq["env_steps"] >= ppo_steps).all()  # stopped after the generation reaching it
+    answers = pd.read_csv(out / "robust_answers.csv")
+    assert set(answers["verdict"]) <= {"supported", "contradicted", "inconclusive"}
+    assert set(answers["part"]) == {"Teams", "Single agents", "Stepping stones",
+                                    "Robustness-aware search"}
     report = (out / "robust_populations.md").read_text()
     assert "In plain words" in report and "## Stepping stones" in report
     assert all(v in report for v in ("supported", "inconclusive")) or "contradicted" in report

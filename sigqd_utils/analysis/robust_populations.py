@@ -572,6 +572,12 @@ class Answers:
 
     parts: dict = field(default_factory=dict)  # title -> answers DataFrame
 
+    def table(self) -> pd.DataFrame:
+        """Every question in one table: part, question, estimate, CI, basis, verdict."""
+        return pd.concat([a.assign(part=name) for name, a in self.parts.items()],
+                         ignore_index=True)[["part", "question", "estimate", "ci_low",
+                                             "ci_high", "basis", "verdict"]]
+
     def markdown(self, title: str, plain_words: list[str]) -> str:
         lines = [f"# {title}", "", "In plain words:", ""] + [f"- {p}" for p in plain_words]
         lines += ["", "Verdicts: **supported** when the 95% CI of the ratio (or of rho) lies "

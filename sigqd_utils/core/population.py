@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from sigqd_utils.engine.policy import HIDDEN, MLP, check_activation
+from sigqd_utils.envs import DEFAULT, environment
 from sigqd_utils.plumbing.provenance import write_json, write_npz
 
 NAMES = {"me_last": "ME-Last", "cvt_sig": "CVT-Sig", "rl_all": "RL-All"}  # key: label
@@ -22,7 +23,9 @@ NAMES = {"me_last": "ME-Last", "cvt_sig": "CVT-Sig", "rl_all": "RL-All"}  # key:
 @dataclass
 class Population:
     """P agents: params (P, n_params), activation/labels (P,) str, objective (P,),
-    descriptors (P, k) (k = 0 when there are none), meta (seed, parameters, ...)."""
+    descriptors (P, k) (k = 0 when there are none), meta (seed, parameters, ...), the
+    hidden widths, and the environment they act in (a gymnasium id; None: CartPole-v1,
+    which a saved population's metadata then does not name)."""
 
     params: np.ndarray
     activation: np.ndarray
@@ -31,6 +34,7 @@ class Population:
     descriptors: np.ndarray
     meta: dict = field(default_factory=dict)
     hidden: tuple[int, ...] = HIDDEN
+    env: str | None = None
 
     def __post_init__(self):
         self.params = np.asarray(self.params, dtype=np.float64)
@@ -42,10 +46,11 @@ class Population:
         if self.descriptors.size == 0:
             self.descriptors = self.descriptors.reshape(max(n, 0), 0)
         self.hidden = tuple(int(h) for h in self.hidden)
+        self.env = None if self.env in (None, DEFAULT) else environment(self.env).id
         for a in set(self.activation.tolist()):
             check_activation(a)
         if n > 0:
-            MLP(hidden=self.hidden).check_params(self.params)
+            self.mlp().check_params(self.params)
         for name in ("activation", "labels", "objective"):
             if getattr(self, name).shape != (n,):
                 raise ValueError(f"Population.{name} must have shape ({n},), "
@@ -57,17 +62,24 @@ class Population:
     def __len__(self) -> int:
         return self.params.shape[0]
 
+    def mlp(self, activation: str = "tanh") -> MLP:
+        """The agents' MLP: the environment's observation -> hidden -> its actions."""
+        env = environment(self.env)
+        return MLP(hidden=self.hidden, activation=activation, n_inputs=env.obs_dim,
+                   n_outputs=env.n_actions)
+
     def groups(self):
         """Yield (MLP, indices) per activation, to evaluate a mixed population."""
         for act in sorted(set(self.activation.tolist())):
-            yield MLP(hidden=self.hidden, activation=act), np.flatnonzero(self.activation == act)
+            yield self.mlp(act), np.flatnonzero(self.activation == act)
 
     def save(self, path) -> None:
         path = Path(path)
         write_npz(path.with_suffix(".npz"), params=self.params, activation=self.activation,
                   labels=self.labels, objective=self.objective, descriptors=self.descriptors,
                   hidden=np.array(self.hidden, dtype=np.int64))
-        write_json(path.with_suffix(".json"), self.meta)
+        write_json(path.with_suffix(".json"), self.meta if self.env is None else
+                   dict(self.meta, env=self.env))
 
     @classmethod
     def saved(cls, path, **meta) -> "Population | None":
@@ -92,7 +104,7 @@ class Population:
             with open(meta) as f:
                 info = json.load(f)
             hidden = tuple(arrays.pop("hidden").tolist())
-            return cls(**arrays, meta=info, hidden=hidden)
+            return cls(**arrays, meta=info, hidden=hidden, env=info.get("env"))
         except (OSError, KeyError, TypeError, ValueError, zipfile.BadZipFile,
                 json.JSONDecodeError) as err:
             raise ValueError(f"population {path} is corrupt ({err}); rerun the step that "

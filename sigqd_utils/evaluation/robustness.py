@@ -136,6 +136,16 @@ class Protocol:
     def record(self) -> dict:
         return asdict(self)
 
+    def options(self, env: Environment) -> dict:
+        """The environment options this protocol sets: CartPole's pole mode, none elsewhere."""
+        return {k: v for k, v in dict(pole_length_mode=self.pole_length_mode).items()
+                if k in env.options}
+
+    @classmethod
+    def of(cls, env: str | Environment | None) -> "Protocol":
+        """Today's protocol for an environment: its own horizon as the TimeLimit."""
+        return cls(max_steps=environment(env).horizon)
+
     def actions(self, label: str) -> str:
         """The actions of an agent labelled ``label`` (its method, for RL-All)."""
         from sigqd_utils.methods.baselines import SAMPLING
@@ -160,7 +170,7 @@ def profiles(mlp: MLP, params, grid: Grid, rollouts: int = 10, seed: int = 0,
     if params.ndim == 2 and params.shape[0] == 0:
         raise ValueError("the population is empty: profiles need at least one agent")
     params = mlp.check_params(params)
-    physics, n = grid.physics(pole_length_mode=protocol.pole_length_mode), params.shape[0]
+    physics, n = grid.physics(**protocol.options(grid.env)), params.shape[0]
     step = n if batch is None else max(1, int(batch))
     fit = np.empty((n, len(physics)))
     with progress_bar(total=n, desc=desc, unit="agent", disable=not progress) as bar:

@@ -10,7 +10,14 @@ MLP the JSON and the weights describe, and refuses anything else with one ValueE
 naming the file and the problem. It never writes a file.
 
 Known layouts (the deterministic actor, as ``baselines.export_mlp`` exports a live model):
-PPO, A2C, TRPO ``mlp_extractor.policy_net.<i>`` then ``action_net``; ARS ``action_net.<i>``.
+PPO, A2C, TRPO ``mlp_extractor.policy_net.<i>`` then ``action_net``; ARS ``action_net.<i>``;
+DQN ``q_net.q_net.<i>`` (the greedy action of its Q-values); QR-DQN
+``quantile_net.quantile_net.<i>``, whose last layer's quantiles are averaged into one
+output per action (the mean over quantiles that QR-DQN's greedy action takes, folded
+into the weights: the same action up to rounding); SAC and TQC ``actor.latent_pi.<i>``
+then ``actor.mu``, TD3 ``actor.mu.<i>``: squashed actors, whose one output the engine's
+continuous environments turn into the action as SB3 does (``tanh``, then the action
+bounds).
 """
 
 from __future__ import annotations
@@ -31,9 +38,20 @@ MAX_WEIGHTS_BYTES = 64 << 20  # ``policy.pth``, uncompressed
 MAX_WIDTH = 4096  # units of one layer
 MAX_LAYERS = 16
 ACTIVATIONS = {"Tanh": "tanh", "ReLU": "relu"}  # torch.nn class -> the engine's name
-DEFAULT_ACTIVATION = {"PPO": "tanh", "A2C": "tanh", "TRPO": "tanh", "ARS": "relu"}
-LAYOUTS = {"actor_critic": r"mlp_extractor\.policy_net\.(\d+)\.(weight|bias)",
-           "ars": r"action_net\.(\d+)\.(weight|bias)"}
+DEFAULT_ACTIVATION = {"PPO": "tanh", "A2C": "tanh", "TRPO": "tanh", "ARS": "relu",
+                      "DQN": "relu", "QR-DQN": "relu", "SAC": "relu", "TD3": "relu",
+                      "TQC": "relu"}
+# method -> (the hidden layers' key pattern, the head's prefix or None)
+LAYOUTS = {"PPO": (r"mlp_extractor\.policy_net\.(\d+)\.(weight|bias)", "action_net"),
+           "ARS": (r"action_net\.(\d+)\.(weight|bias)", None),
+           "DQN": (r"q_net\.q_net\.(\d+)\.(weight|bias)", None),
+           "QR-DQN": (r"quantile_net\.quantile_net\.(\d+)\.(weight|bias)", None),
+           "SAC": (r"actor\.latent_pi\.(\d+)\.(weight|bias)", "actor.mu"),
+           "TD3": (r"actor\.mu\.(\d+)\.(weight|bias)", None)}
+LAYOUTS.update(A2C=LAYOUTS["PPO"], TRPO=LAYOUTS["PPO"], TQC=LAYOUTS["SAC"])
+SQUASHED = ("SAC", "TD3", "TQC")  # continuous actions: tanh of the output, then the bounds
+MODULES = {".ars.": "ARS", ".dqn.": "DQN", ".qrdqn.": "QR-DQN", ".sac.": "SAC",
+           ".td3.": "TD3", ".tqc.": "TQC"}  # the policy's module -> the method
 
 
 class AgentFileError(ValueError):
@@ -57,11 +75,13 @@ def _member(z: zipfile.ZipFile, path: Path, name: str, limit: int) -> bytes:
 
 
 def _method(data: dict) -> str:
-    """PPO, A2C, TRPO or ARS from the plain values of ``data``: ARS by its policy's module,
-    PPO / A2C / TRPO by their hyperparameters (all three have an ActorCriticPolicy)."""
+    """The algorithm, from the plain values of ``data``: by its policy's module (ARS, DQN,
+    QR-DQN, SAC, TD3, TQC), else PPO / A2C / TRPO by their hyperparameters (all three
+    have an ActorCriticPolicy)."""
     module = str((data.get("policy_class") or {}).get("__module__", ""))
-    return ("ARS" if ".ars." in module else "TRPO" if "cg_max_steps" in data
-            else "PPO" if "clip_range" in data else "A2C")
+    found = [m for key, m in MODULES.items() if key in module]
+    return found[0] if found else ("TRPO" if "cg_max_steps" in data
+                                   else "PPO" if "clip_range" in data else "A2C")
 
 
 def _activation(path: Path, data: dict, method: str) -> str:
@@ -97,10 +117,11 @@ def _weights(path: Path, blob: bytes) -> dict:
     return state
 
 
-def read_zip(path, obs_dim: int = 4, n_actions: int = 2) -> dict:
+def read_zip(path, obs_dim: int = 4, n_actions: int = 2, continuous: bool = False) -> dict:
     """The deterministic actor of the SB3 zip at ``path`` -> dict(method, hidden,
     activation, params (n_params,) float64 in the engine's flat layout), or
-    AgentFileError. ``obs_dim`` and ``n_actions``: the environment's (CartPole's 4, 2)."""
+    AgentFileError. ``obs_dim``, ``n_actions`` and ``continuous``: the environment's
+    (CartPole's 4, 2, False; Pendulum's 3, 1, True)."""
     path, where = Path(path), shown(path)  # messages show ``where``: one line
     try:
         with zipfile.ZipFile(path) as z:
@@ -122,8 +143,15 @@ def read_zip(path, obs_dim: int = 4, n_actions: int = 2) -> dict:
     if not isinstance(data, dict):
         raise AgentFileError(f"{where}: its 'data' is not a JSON mapping")
     method = _method(data)
+    if (method in SQUASHED) != bool(continuous):
+        kinds = ("discrete", "continuous")
+        raise AgentFileError(f"{where}: a {method} agent's actions are "
+                             f"{kinds[method in SQUASHED]}, this environment's "
+                             f"{kinds[bool(continuous)]}")
     activation = _activation(where, data, method)
     layers = _layers(where, _weights(where, blob), method)
+    if method == "QR-DQN":
+        layers[-1] = _mean_quantiles(where, *layers[-1], n_actions)
     sizes = (layers[0][0].shape[1], *(w.shape[0] for w, _ in layers))
     if sizes[0] != obs_dim or sizes[-1] != n_actions:
         raise AgentFileError(f"{where}: an MLP {' -> '.join(map(str, sizes))}; the engine runs "
@@ -137,15 +165,15 @@ def read_zip(path, obs_dim: int = 4, n_actions: int = 2) -> dict:
 
 def _layers(path: Path, state: dict, method: str) -> list[tuple[np.ndarray, np.ndarray]]:
     """[(W (out, in), b (out,)) float64] of the actor, in order, every shape checked."""
-    pattern = LAYOUTS["ars" if method == "ARS" else "actor_critic"]
+    pattern, head_name = LAYOUTS[method]
     found: dict[int, dict] = {}
     for key, tensor in state.items():
         m = re.fullmatch(pattern, key)
         if m:
             found.setdefault(int(m.group(1)), {})[m.group(2)] = tensor
-    if method != "ARS":
-        head = {k[len("action_net."):]: v for k, v in state.items()
-                if k in ("action_net.weight", "action_net.bias")}
+    if head_name is not None:
+        head = {k[len(head_name) + 1:]: v for k, v in state.items()
+                if k in (f"{head_name}.weight", f"{head_name}.bias")}
         if len(head) == 2:
             found[max(found, default=-1) + 1] = head
     if not found or len(found) > MAX_LAYERS + 1:
@@ -169,3 +197,13 @@ def _layers(path: Path, state: dict, method: str) -> list[tuple[np.ndarray, np.n
         raise AgentFileError(f"{path}: the actor has no hidden layer (the engine runs MLPs "
                              f"with 1 to {MAX_LAYERS} hidden layers)")
     return layers
+
+
+def _mean_quantiles(path: Path, w: np.ndarray, b: np.ndarray, n_actions: int):
+    """QR-DQN's last layer (n_quantiles * n_actions outputs, quantile-major, as its
+    ``view(-1, n_quantiles, n_actions)``) -> one output per action: the quantiles' mean."""
+    if w.shape[0] % n_actions:
+        raise AgentFileError(f"{path}: QR-DQN's last layer has {w.shape[0]} outputs, not a "
+                             f"multiple of the {n_actions} actions")
+    q = w.shape[0] // n_actions
+    return (w.reshape(q, n_actions, -1).mean(axis=0), b.reshape(q, n_actions).mean(axis=0))

@@ -32,6 +32,7 @@ SINGLE_AGENTS = "single_agents"  # agents.csv, best.csv, correlations.csv, terms
 STEPPING_STONES = "stepping_stones"  # fine-tuned teams and their profiles, stepping.csv
 RANDOMISED = "randomised"  # robustness-aware runs, the PPO-DR pool, randomised.csv
 ROBUST_REPORT = "robust_populations.md"
+ROBUST_ANSWERS = "robust_answers.csv"  # every question of step 09: estimate, CI, verdict
 
 
 def step_record(step: str) -> str:

@@ -1,16 +1,19 @@
 """Your own agent through the robustness challenge: its profile, heat map, score and rank.
 
-    sigqd robustness MODEL [--grid 20x20] [--rollouts 10] [--seed 0]
+    sigqd robustness MODEL [--env CartPole-v1] [--grid 20x20] [--rollouts 10] [--seed 0]
                            [--episode terminate] [--against paper] [--out DIR]
 
-MODEL is an SB3 / sb3-contrib model zip (PPO, A2C, TRPO or ARS with an MLP
-policy of any widths, tanh or ReLU) or a flat parameter vector in the
-project's MLP layout (``.npy``, or ``.npz`` with an array ``params``; give
-``--hidden`` and ``--activation``). Writes ``<name>_profile.npz`` (the (n_g,
-n_l) mean returns and the grid), ``<name>_robustness.png/.pdf`` (the heat map
-of Figure 2) and ``<name>_score.json``, and prints how the agent's robustness
-score ranks among the agents of the committed populations of ``--against``
-(when that profile's grid, rollouts and protocol are the same).
+MODEL is an SB3 / sb3-contrib model zip (PPO, A2C, TRPO, ARS, DQN, QR-DQN, SAC, TD3 or
+TQC with an MLP policy of any widths, tanh or ReLU; read as plain weights, nothing in it
+runs) or a flat parameter vector in the project's MLP layout (``.npy``, or ``.npz``
+with an array ``params``; give ``--hidden`` and ``--activation``). ``--env`` is one of
+the engine's environments (``sigqd_utils.envs``). Writes ``<name>_profile.npz`` (the
+(n_0, n_1) mean returns, the grid, and what replays any cell in gymnasium: the
+attributes set on ``env.unwrapped`` per cell and the episodes' reset seeds),
+``<name>_robustness.png/.pdf`` (the heat map of Figure 2) and ``<name>_score.json``,
+and prints how the agent's robustness score ranks among the agents of the committed
+populations of ``--against`` (when that profile's environment, grid, rollouts and
+protocol are the same).
 
 A presentation module (it draws), so the robustness step does not depend on it.
 """
@@ -25,6 +28,8 @@ import numpy as np
 
 from sigqd_utils.core.population import NAMES, Population
 from sigqd_utils.engine.policy import HIDDEN
+from sigqd_utils.envs import DEFAULT, ENVIRONMENTS, environment
+from sigqd_utils.envs.base import episode_seeds
 from sigqd_utils.evaluation.robustness import (
     Grid,
     ProfileSettings,
@@ -38,9 +43,12 @@ from sigqd_utils.plumbing.checks import shown
 from sigqd_utils.plumbing.provenance import ROOT, write_json, write_npz
 
 
-def load_agent(source, activation: str = "tanh", hidden=HIDDEN) -> Population:
-    """One agent as a Population: an SB3 zip's exported actor, or a flat (n_params,) array
-    (or a .npy / .npz file holding one) with ``activation`` and ``hidden``."""
+def load_agent(source, activation: str = "tanh", hidden=HIDDEN,
+               env: str | None = None) -> Population:
+    """One agent of environment ``env`` (None: CartPole-v1) as a Population: an SB3 zip's
+    exported actor, or a flat (n_params,) array (or a .npy / .npz file holding one) with
+    ``activation`` and ``hidden``."""
+    spec = environment(env)
     label = "own agent"
     if isinstance(source, (str, Path)):
         path = Path(source)
@@ -48,11 +56,11 @@ def load_agent(source, activation: str = "tanh", hidden=HIDDEN) -> Population:
             raise ValueError(f"{shown(path)} does not exist")
         label = path.stem
         if path.suffix == ".zip":  # read as plain values: nothing in the file runs
-            agent = read_zip(path)
+            agent = read_zip(path, spec.obs_dim, spec.n_actions, spec.continuous)
             return Population(agent["params"][None], [agent["activation"]],
                               [f"{agent['method']} ({label})"], [np.nan], np.empty((1, 0)),
                               meta=dict(source=str(path), method=agent["method"]),
-                              hidden=agent["hidden"])
+                              hidden=agent["hidden"], env=spec.id)
         try:
             loaded = np.load(path, allow_pickle=False)
             params = loaded["params"] if isinstance(loaded, np.lib.npyio.NpzFile) else loaded
@@ -63,25 +71,26 @@ def load_agent(source, activation: str = "tanh", hidden=HIDDEN) -> Population:
         params = source
     params = np.asarray(params, dtype=np.float64).reshape(1, -1)
     return Population(params, [activation], [label], [np.nan], np.empty((1, 0)),
-                      meta=dict(source=label), hidden=tuple(hidden))
+                      meta=dict(source=label), hidden=tuple(hidden), env=spec.id)
 
 
-def parse_grid(text: str) -> tuple[int, int]:
+def parse_grid(text: str, env: str | None = None) -> tuple[int, int]:
     """"20x20" -> (20, 20)."""
     try:
-        g, length = (int(v) for v in text.lower().split("x"))
+        first, second = (int(v) for v in text.lower().split("x"))
     except ValueError:
-        raise ValueError(f"--grid must look like 20x20 (gravity x pole-length cells), "
-                         f"got {text!r}") from None
-    return g, length
+        names = " x ".join(environment(env).axis_names)
+        raise ValueError(f"--grid must look like 20x20 ({names} cells), got {text!r}") from None
+    return first, second
 
 
 def ranks(score: float, against: Path, grid: Grid, rollouts: int, seed: int,
           episode: str) -> dict | None:
     """{population label: (rank of ``score`` among its agents' scores, agents)}, or None
-    when ``against``'s profiles were made with another grid, rollouts, seed or protocol."""
-    if not ProfileSettings(grid, rollouts, seed, episode, Protocol()).made(
-            against / layout.PROFILES):
+    when ``against``'s profiles were made with another grid (environment), rollouts, seed
+    or protocol."""
+    if not ProfileSettings(grid, rollouts, seed, episode, Protocol.of(grid.env)).made(
+            against / layout.PROFILES) or load_profiles(against / layout.PROFILES)[1] != grid:
         return None
     fits, _ = load_profiles(against / layout.PROFILES)
     out = {}
@@ -91,16 +100,28 @@ def ranks(score: float, against: Path, grid: Grid, rollouts: int, seed: int,
     return out
 
 
+def replay(grid: Grid, rollouts: int, seed: int) -> dict:
+    """What replays every cell in gymnasium: the names of the attributes a cell sets on
+    ``env.unwrapped``, their values per cell (n_0 * n_1, n_attributes; cell (i, j) is row
+    i * n_1 + j) and the episodes' reset seeds (n_0 * n_1, rollouts)."""
+    physics = grid.physics(**Protocol.of(grid.env).options(grid.env))
+    attrs = physics.attributes()
+    return dict(env_id=np.array(grid.env.id), attribute_names=np.array(grid.env.attributes),
+                attribute_values=np.stack([attrs[a] for a in grid.env.attributes], axis=1),
+                reset_seeds=episode_seeds(seed, (len(physics), rollouts)))
+
+
 def write_outputs(files, fit, grid, pop, score: float, rank, args) -> None:
     """The profile (.npz), heat map (.png, .pdf) and score (.json), each atomically."""
     from sigqd_utils.presentation import plots
-    write_npz(files[0], profile=fit, **grid.arrays())
+    write_npz(files[0], profile=fit, **grid.arrays(), **replay(grid, args.rollouts, args.seed))
     fig = plots.robustness_heatmap(fit, grid, f"{pop.labels[0]}: robustness {score:,.0f} "
                                               f"(average {fit.mean():.1f})")
     plots.save(fig, files[1].with_suffix(""))
     write_json(files[3], dict(
         agent=pop.labels[0], robustness_score=score, average_reward=float(fit.mean()),
-        grid=grid.record(), rollouts=args.rollouts, seed=args.seed, episode=args.episode,
+        env=grid.env.id, grid=grid.record(), rollouts=args.rollouts, seed=args.seed,
+        episode=args.episode,
         hidden=list(pop.hidden), activation=str(pop.activation[0]),
         ranks={k: dict(rank=r, agents=n) for k, (r, n) in (rank or {}).items()},
         against=args.against))
@@ -110,7 +131,10 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="sigqd robustness",
                                  description=__doc__.splitlines()[0])
     ap.add_argument("model", help="an SB3 model .zip, or a flat parameter .npy / .npz")
-    ap.add_argument("--grid", default="20x20", help="gravity x pole-length cells (20x20)")
+    ap.add_argument("--env", default=DEFAULT, help=f"one of {', '.join(ENVIRONMENTS)} "
+                    f"({DEFAULT})")
+    ap.add_argument("--grid", default="20x20", help="cells along the environment's two "
+                    "axes (20x20; CartPole: gravity x pole length)")
     ap.add_argument("--rollouts", type=int, default=10, help="episodes per cell (10)")
     ap.add_argument("--seed", type=int, default=0, help="episode seed (0, as the paper runs)")
     ap.add_argument("--episode", default="terminate", help="terminate or fixed_horizon")
@@ -121,10 +145,11 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     try:
         hidden = tuple(int(h) for h in args.hidden.split(",") if h)
-        pop = load_agent(args.model, args.activation, hidden)
-        grid = Grid(shape=parse_grid(args.grid))
+        env = environment(args.env)
+        pop = load_agent(args.model, args.activation, hidden, env.id)
+        grid = Grid(shape=parse_grid(args.grid, env.id), env=env)
         fit = population_profiles(pop, grid, rollouts=args.rollouts, seed=args.seed,
-                                  episode=args.episode)[0]
+                                  episode=args.episode, protocol=Protocol.of(env))[0]
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -145,9 +170,10 @@ def main(argv=None) -> int:
                 f.unlink()
         print(f"error: {err}", file=sys.stderr)
         return 2
-    best = grid.shape[0] * grid.shape[1] * grid.env.return_bounds[1]
-    print(f"{pop.labels[0]}: robustness score {score:,.0f} of {best:,}"
-          f" (average return {fit.mean():.1f}) on a {grid.shape[0]}x{grid.shape[1]} grid, "
+    lo, hi = (grid.shape[0] * grid.shape[1] * b for b in grid.env.return_bounds)
+    print(f"{pop.labels[0]} on {grid.env.id}: robustness score {score:,.0f} (from {lo:,.0f} "
+          f"to {hi:,.0f}; average return {fit.mean():.1f}) on a "
+          f"{grid.shape[0]}x{grid.shape[1]} grid of {' x '.join(grid.env.axis_names)}, "
           f"{args.rollouts} rollouts per cell, episode={args.episode}")
     if rank is None:
         print(f"no ranking: profile {args.against!r} has no profiles with this grid, "

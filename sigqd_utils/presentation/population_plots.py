@@ -3,6 +3,8 @@ terms, and the answers of the stepping stones and the robustness-aware search.""
 
 from __future__ import annotations
 
+import textwrap
+
 import matplotlib.pyplot as plt
 import numpy as np
 
@@ -30,8 +32,8 @@ def team_curves(teams_table, boot_rl=None):
         full = greedy[:, -1:]
         for ax, values in zip(axes, (greedy / full, greedy)):
             mean = values.mean(axis=0)
-            ax.plot(ks, mean, "-o", ms=3, color=color, label=f"{pop} ({len(values)} "
-                    f"{'seeds' if len(values) > 1 else 'run'})")
+            ax.plot(ks, mean, "-o", ms=3, color=color, label=f"{pop} ({len(values)} seeds)"
+                    if len(values) > 1 else f"{pop} (its agents; band: bootstrap)")
             if len(values) > 1:
                 lo, hi = stats.mean_ci(values)
                 ax.fill_between(ks, lo, hi, color=color, alpha=0.2, lw=0)
@@ -49,9 +51,11 @@ def team_curves(teams_table, boot_rl=None):
     for share in (0.9, 0.99):
         axes[0].axhline(share, color="0.6", lw=0.6, ls="--")
     axes[0].set_ylabel("share of the population's joint robustness")
-    axes[1].set_ylabel("joint robustness score (sum of returns over cells)")
+    axes[1].set_ylabel("joint robustness score")
+    covered = teams_table[teams_table.method == "greedy"].groupby(["population", "seed"])["k"]
     for ax in axes:
         ax.set_xlabel("team size k (greedy)")
+        ax.set_xlim(0.5, min(k_max, int(covered.max().quantile(0.9))) + 0.5)
         ax.grid(lw=0.3)
     axes[0].legend(fontsize=8)
     fig.suptitle("Teams: the joint robustness of the best k agents (greedy ≥ (1 − 1/e) of "
@@ -110,15 +114,15 @@ def descriptor_terms(terms, shown: int = 12):
 def answers_forest(answers, title: str, reference: float = 1.0):
     """Each question's ratio with its 95% CI, the verdict on the right; the line at
     ``reference`` (1: "A beats B")."""
-    fig, ax = plt.subplots(figsize=(10, 0.55 * len(answers) + 1.4))
+    fig, ax = plt.subplots(figsize=(11, 0.8 * len(answers) + 1.4))
     for y, r in enumerate(answers.itertuples()):
         y = len(answers) - 1 - y
         _interval(ax, y, r.estimate, r.ci_low, r.ci_high, vertical=False)
         ax.annotate(r.verdict, (1.01, y), xycoords=("axes fraction", "data"), va="center",
                     fontsize=8)
     ax.axvline(reference, color="tab:red", lw=0.8)
-    ax.set_yticks(range(len(answers)), [q if len(q) < 70 else q[:67] + "…"
-                                        for q in answers.question[::-1]], fontsize=8)
+    ax.set_yticks(range(len(answers)), [textwrap.fill(q, 46) for q in answers.question[::-1]],
+                  fontsize=8)
     ax.set_xlabel("ratio (estimate, 95% CI)")
     ax.set_title(title)
     ax.grid(axis="x", lw=0.3)
@@ -139,7 +143,10 @@ def randomised_bars(rows):
             ax.scatter(v, np.full(len(v), y), s=12, color="k", zorder=3)
         ax.set_xlabel(label)
         ax.grid(axis="x", lw=0.3)
-    axes[0].set_yticks(range(len(pops)), pops[::-1])
+    steps = rows.groupby("population", sort=False)["env_steps"].mean()
+    axes[0].set_yticks(range(len(pops)), [
+        f"{p}\n({steps[p]:.2g} steps)".replace("e+0", "e") if np.isfinite(steps[p]) else p
+        for p in pops[::-1]], fontsize=8)
     fig.suptitle("Robustness-aware search: domain randomisation inside QD and for PPO")
     fig.tight_layout()
     return fig

@@ -75,7 +75,7 @@ STEPS = (
                    "evaluation.table", "analysis.stats", "analysis.study"),
          draws=("presentation.plots",), reads=(*POPULATION_STEPS, "05_robustness", "07_seeds")),
     Step("09_populations", (layout.TEAMS, layout.SINGLE_AGENTS, layout.STEPPING_STONES,
-                            layout.RANDOMISED, layout.ROBUST_REPORT,
+                            layout.RANDOMISED, layout.ROBUST_REPORT, layout.ROBUST_ANSWERS,
                             *(f for name in ("teams", "single_agents", "descriptor_terms",
                                              "stepping_stones", "randomised",
                                              "randomised_answers")
