@@ -32,7 +32,8 @@ def goal_seeking(env) -> np.ndarray:
     mlp = mlp_of(env)
     layers = mlp.unflatten(np.zeros((1, mlp.n_params)))
     w1, _ = layers[0]
-    velocity = {"MountainCar-v0": 1, "Acrobot-v1": 4, "Pendulum-v1": 2}[env.id]
+    velocity = {"MountainCar-v0": 1, "Acrobot-v1": 4, "Pendulum-v1": 2,
+                "CartPole-v1": 3}[env.id]
     w1[0, velocity, 0] = 200.0
     layers[1][0][0, 0, 0] = 3.0
     w3 = layers[2][0]
@@ -272,3 +273,53 @@ def test_your_own_agent_on_another_environment_and_its_cells_replay_in_gymnasium
                 total += float(reward)
                 done = term or trunc
         assert saved["profile"].ravel()[cell] == pytest.approx(total / 2, rel=1e-12, abs=1e-9)
+
+
+def test_any_gymnasium_environment_the_generic_way_gives_the_engines_profiles():
+    """The generic path (gymnasium's vector env, any registered id, two attributes) on
+    environments the engine also runs: the same mean return in every cell."""
+    from sigqd_utils.evaluation import generic
+    from sigqd_utils.evaluation.robustness import Grid, Protocol, profiles
+    for env_id, axes, grid_axes in [
+            ("MountainCar-v0", {"force": (0.0, 0.003), "gravity": (0.0, 0.0075)},
+             {"force": (0.0, 0.003), "gravity": (0.0, 0.0075)}),
+            # CartPole's gymnasium `length` is half the pole and leaves polemass_length:
+            # the engine's pole mode "half_stale", over twice the range
+            ("CartPole-v1", {"gravity": (0.0, 100.0), "length": (0.0, 5.0)},
+             {"gravity": (0.0, 100.0), "pole_length": (0.0, 10.0)})]:
+        env = environment(env_id)
+        mlp = mlp_of(env)
+        params = agents(env, 2, seed=4)[int(env_id == "CartPole-v1")]
+        theirs = generic.profile(generic.mlp_policy(mlp, params, env_id), env_id, axes,
+                                 shape=(3, 4), rollouts=3, seed=5, batch=16)
+        ours = profiles(mlp, params[None], Grid((3, 4), env, **grid_axes), rollouts=3, seed=5,
+                        protocol=Protocol(pole_length_mode="half_stale", max_steps=env.horizon))
+        assert np.array_equal(theirs["profile"], ours[0]), env_id
+        assert theirs["reset_seeds"].shape == (12, 3)
+
+
+def test_the_generic_way_says_what_is_wrong_in_one_line():
+    from sigqd_utils.evaluation import generic
+    with pytest.raises(ValueError, match="no environment"):
+        generic.spaces_of("NoSuchEnv-v9")
+    with pytest.raises(ValueError, match="no attribute 'gravty'"):
+        generic.profile(lambda obs: np.zeros(len(obs), dtype=int), "CartPole-v1",
+                        {"gravty": (0, 1), "length": (0.1, 1)}, shape=(2, 2), rollouts=1)
+    with pytest.raises(ValueError, match="two attributes"):
+        generic.profile(lambda obs: obs, "CartPole-v1", {"gravity": (0, 1)})
+
+
+def test_the_generic_way_from_the_command_line(tmp_path, capsys):
+    from sigqd_utils.presentation import challenge
+    env = environment("MountainCar-v0")
+    np.save(tmp_path / "car.npy", goal_seeking(env))
+    assert challenge.main([str(tmp_path / "car.npy"), "--gym", "MountainCar-v0", "--axis",
+                           "force=0:0.003", "--axis", "gravity=0:0.0075", "--grid", "2x3",
+                           "--rollouts", "2", "--out", str(tmp_path)]) == 0
+    assert "gymnasium's vector env" in capsys.readouterr().out
+    with np.load(tmp_path / "car_profile.npz") as z:
+        assert z["profile"].shape == (2, 3) and list(z["attribute_names"]) == ["force", "gravity"]
+    assert (tmp_path / "car_robustness.png").stat().st_size > 5_000
+    assert challenge.main([str(tmp_path / "car.npy"), "--gym", "MountainCar-v0", "--axis",
+                           "force=0:1"]) == 2
+    assert "two --axis" in capsys.readouterr().err

@@ -127,6 +127,65 @@ def write_outputs(files, fit, grid, pop, score: float, rank, args) -> None:
         against=args.against))
 
 
+def parse_axes(texts) -> dict:
+    """["gravity=-12:-1", "wind_power=0:20"] -> {"gravity": (-12.0, -1.0), ...}."""
+    axes = {}
+    for text in texts or []:
+        try:
+            name, span = text.split("=", 1)
+            lo, hi = (float(v) for v in span.split(":"))
+        except ValueError:
+            raise ValueError(f"--axis must look like NAME=LOW:HIGH, got {text!r}") from None
+        axes[name] = (lo, hi)
+    if len(axes) != 2:
+        raise ValueError(f"--gym needs two --axis NAME=LOW:HIGH, got {len(axes)}")
+    return axes
+
+
+def generic_main(args) -> int:
+    """``--gym``: the challenge on gymnasium's own vector env (``evaluation.generic``)."""
+    import matplotlib.pyplot as plt
+
+    from sigqd_utils.engine.policy import MLP
+    from sigqd_utils.evaluation import generic
+    from sigqd_utils.presentation import plots
+    try:
+        axes = parse_axes(args.axis)
+        n_obs, n_out, bounds = generic.spaces_of(args.gym)
+        path = Path(args.model)
+        if path.suffix == ".zip":
+            agent = read_zip(path, n_obs, n_out, bounds is not None)
+            hidden, activation, params = agent["hidden"], agent["activation"], agent["params"]
+        else:  # a flat parameter vector, as load_agent reads one
+            loaded = np.load(path, allow_pickle=False)
+            params = loaded["params"] if isinstance(loaded, np.lib.npyio.NpzFile) else loaded
+            hidden = tuple(int(h) for h in args.hidden.split(",") if h)
+            activation = args.activation
+        mlp = MLP(hidden=hidden, activation=activation, n_inputs=n_obs, n_outputs=n_out)
+        out = generic.profile(generic.mlp_policy(mlp, params, args.gym), args.gym, axes,
+                              parse_grid(args.grid), args.rollouts, args.seed, progress=True)
+    except (ValueError, OSError, KeyError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    name, folder = path.stem, Path(args.out)
+    write_npz(folder / f"{name}_profile.npz", profile=out["profile"], env_id=np.array(args.gym),
+              attribute_names=out["attribute_names"], attribute_values=out["attribute_values"],
+              reset_seeds=out["reset_seeds"], **{f"centres_{k}": c for k, c in
+                                                 zip(axes, out["centres"])})
+    fig, ax = plt.subplots(figsize=(6.4, 5.2))
+    (a0, (lo0, hi0)), (a1, (lo1, hi1)) = axes.items()
+    im = ax.imshow(out["profile"], extent=(lo1, hi1, hi0, lo0), aspect="auto", cmap="viridis")
+    fig.colorbar(im, ax=ax, label="mean return")
+    ax.set_xlabel(a1)
+    ax.set_ylabel(a0)
+    ax.set_title(f"{name} on {args.gym} (gymnasium): robustness {out['profile'].sum():,.0f}")
+    plots.save(fig, folder / f"{name}_robustness")
+    print(f"{name} on {args.gym} (gymnasium's vector env): robustness score "
+          f"{out['profile'].sum():,.0f} (average return {out['profile'].mean():.1f}) over "
+          f"{a0} x {a1}; wrote {folder / (name + '_profile.npz')} and _robustness.png/.pdf")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="sigqd robustness",
                                  description=__doc__.splitlines()[0])
@@ -142,7 +201,13 @@ def main(argv=None) -> int:
     ap.add_argument("--hidden", default="16,16", help="hidden widths of a flat vector")
     ap.add_argument("--activation", default="tanh", help="tanh or relu (flat vector)")
     ap.add_argument("--out", default=".", help="folder for the profile, heat map and score")
+    ap.add_argument("--gym", metavar="ID", help="any registered gymnasium environment, run by "
+                    "gymnasium's own vector env (slower; exact by construction), with two --axis")
+    ap.add_argument("--axis", action="append", metavar="NAME=LOW:HIGH",
+                    help="with --gym: an attribute of env.unwrapped and its range (twice)")
     args = ap.parse_args(argv)
+    if args.gym:
+        return generic_main(args)
     try:
         hidden = tuple(int(h) for h in args.hidden.split(",") if h)
         env = environment(args.env)
