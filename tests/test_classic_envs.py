@@ -323,3 +323,28 @@ def test_the_generic_way_from_the_command_line(tmp_path, capsys):
     assert challenge.main([str(tmp_path / "car.npy"), "--gym", "MountainCar-v0", "--axis",
                            "force=0:1"]) == 2
     assert "two --axis" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_me_last_and_cvt_sig_run_on_every_environment(env_id, tmp_path):
+    """QDConfig(env=...): the environment's MLP, descriptor bounds, horizon and worst
+    objective (the annealed archive's threshold, the QD score's offset), named in the
+    population's record; a run of a few generations fills both archives."""
+    from sigqd_utils.core.population import Population
+    from sigqd_utils.core.signature import channels, sig_dim
+    from sigqd_utils.methods import qd
+    env = environment(env_id)
+    for kind in ("me_last", "cvt_sig"):
+        config = qd.QDConfig(kind=kind, env=env_id, generations=4, checkpoint_every=2,
+                             cvt_samples=2000)
+        assert config.max_steps == env.horizon and config.grid_ranges == env.descriptor.ranges
+        assert config.threshold_min == env.return_bounds[0] == config.qd_score_offset \
+            or (env.return_bounds[0] == 0 and config.qd_score_offset == 0)
+        assert config.record()["env"] == env_id
+        centroids = qd.cvt_centroids(config, progress=False) if kind == "cvt_sig" else None
+        pop = qd.run(config, tmp_path, name=kind, centroids=centroids, progress=False)
+        again = Population.load(tmp_path / kind)
+        assert again.env == env_id and len(again) == len(pop) > 0
+        dim = 2 if kind == "me_last" else sig_dim(channels("fraction", env), 3)
+        assert pop.descriptors.shape == (len(pop), dim)
+        assert pop.meta["qd_score"] >= 0  # the offset makes every elite add

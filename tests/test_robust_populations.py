@@ -71,8 +71,8 @@ def test_rl_team_bootstrap_never_beats_the_whole_pool():
 
 def test_term_names_follow_iisignatures_order_and_rhos_are_spearmans():
     names = agents.term_names("cvt_sig", {"sig_time": "fraction", "depth": 3})
-    assert len(names) == 155 and names[:2] == ["S(t)", "S(x)"] and names[5] == "S(t,t)"
-    assert names[-1] == "S(θ̇,θ̇,θ̇)"
+    assert len(names) == 155 and names[:2] == ["(t)", "(x)"] and names[5] == "(t, t)"
+    assert names[-1] == "(θ̇, θ̇, θ̇)"
     assert agents.term_names("me_last", {}) == ["x_T", "θ_T"]
     rng = np.random.default_rng(1)
     d = rng.normal(size=(40, 3))

@@ -12,7 +12,7 @@ import numpy as np
 from scipy import stats as sps
 
 from sigqd_utils.analysis.stats import CONFIDENCE, RESAMPLES, _rng
-from sigqd_utils.core.signature import channel_labels, sig_dim
+from sigqd_utils.core.signature import channel_labels, labels
 from sigqd_utils.envs import environment
 
 CORRELATION_RESAMPLES = RESAMPLES // 5  # each resample ranks the agents anew
@@ -48,20 +48,13 @@ def rank_correlation(x, y, confidence: float = CONFIDENCE,
 
 
 def term_names(kind: str, parameters: dict) -> list[str]:
-    """Names of a population's descriptor terms: ME-Last's final-state entries
-    ("x_T"), CVT-Sig's signature words ("S(t,θ)": the channels in order)."""
-    env = environment()
+    """Names of a population's descriptor terms: ME-Last's final-state entries ("x_T"),
+    CVT-Sig's signature words ("(θ̇, θ, t)", ``core.signature.labels``)."""
+    env = environment(parameters.get("env"))
     if kind == "me_last":
-        return [f"{env.state_labels[i]}_T" for i in env.descriptor.indices]
-    names = channel_labels(env, parameters.get("sig_time", "fraction"))
-    depth = int(parameters.get("depth", 3))
-    words = []
-    for level in range(1, depth + 1):  # iisignature's order: the first letter varies slowest
-        words += ["S(" + ",".join(names[d] for d in np.unravel_index(i, (len(names),) * level))
-                  + ")" for i in range(len(names) ** level)]
-    if len(words) != sig_dim(len(names), depth):
-        raise ValueError(f"{len(words)} words for a signature of {sig_dim(len(names), depth)}")
-    return words
+        return list(env.descriptor.labels)
+    return labels(int(parameters.get("depth", 3)),
+                  channel_labels(env, parameters.get("sig_time", "fraction")))
 
 
 def term_rhos(descriptors, scores) -> np.ndarray:

@@ -30,7 +30,7 @@ from sigqd_utils.core.population import NAMES, Population
 from sigqd_utils.core.rollout import Physics, check_episode, rollout
 from sigqd_utils.core.signature import channels, check_depth, sig_dim, signature
 from sigqd_utils.engine.policy import HIDDEN, MLP
-from sigqd_utils.envs import environment
+from sigqd_utils.envs import DEFAULT, Environment, environment
 from sigqd_utils.plumbing import layout
 from sigqd_utils.plumbing.checks import (
     check_choice,
@@ -50,7 +50,8 @@ from sigqd_utils.plumbing.provenance import (
 )
 
 KINDS = {k: NAMES[k] for k in ("me_last", "cvt_sig")}
-EXTENSIONS = ("randomise", "max_env_steps")  # recorded only when not their defaults
+# recorded only when not their defaults, so that earlier runs keep their records
+EXTENSIONS = ("randomise", "max_env_steps", "env")
 OBJECTIVES = ("mean", "sum")
 HISTORY_COLUMNS = ("generation", "coverage", "num_elites", "qd_score", "objective_max",
                    "objective_mean")
@@ -85,8 +86,20 @@ class QDConfig:
     # uniformly from these ranges, one (low, high) per challenge axis; () = default physics
     randomise: tuple = ()
     max_env_steps: int = 0  # stop after the generation that reaches these steps; 0 = none
+    # the environment (issue 17): its gymnasium id; grid_ranges, max_steps and threshold_min
+    # left at CartPole's defaults become the environment's own (its descriptor bounds, its
+    # horizon, its worst objective: the annealed archive's threshold must lie below it)
+    env: str = DEFAULT
 
     def __post_init__(self):
+        env = environment(self.env)
+        if env.id != DEFAULT:
+            fields = QDConfig.__dataclass_fields__
+            worst = env.return_bounds[0] * (self.evaluations if self.objective == "sum" else 1)
+            for name, own in (("grid_ranges", env.descriptor.ranges),
+                              ("max_steps", env.horizon), ("threshold_min", float(worst))):
+                if getattr(self, name) == fields[name].default:
+                    object.__setattr__(self, name, own)
         check_choice("archive kind", self.kind, tuple(KINDS))
         check_choice("objective", self.objective, OBJECTIVES)
         check_episode(self.episode)
@@ -106,7 +119,7 @@ class QDConfig:
         check_ranges("cvt_range", (self.cvt_range,), 1)
         check_counts("hidden", self.hidden)
         if self.randomise != ():
-            check_ranges("randomise", self.randomise, len(environment().axes))
+            check_ranges("randomise", self.randomise, len(env.axes))
         check_int("max_env_steps", self.max_env_steps, minimum=0)
 
     def record(self) -> dict:
@@ -134,13 +147,32 @@ class QDConfig:
         return KINDS[self.kind]
 
     @property
+    def environment(self) -> Environment:
+        return environment(self.env)
+
+    @property
+    def mlp(self) -> MLP:
+        """The agents' MLP: the environment's observation -> hidden -> its actions."""
+        env = self.environment
+        return MLP(hidden=self.hidden, n_inputs=env.obs_dim, n_outputs=env.n_actions)
+
+    @property
     def objective_bound(self) -> float:
         """The largest objective an agent can reach: 500 per rollout, once or summed."""
         return float(self.max_steps * (self.evaluations if self.objective == "sum" else 1))
 
     @property
+    def qd_score_offset(self) -> float:
+        """pyribs' QD score offset: the worst objective, so that every elite adds (0 for
+        CartPole, whose returns are >= 0; negative returns need it)."""
+        worst = self.environment.return_bounds[0] * (
+            self.evaluations if self.objective == "sum" else 1)
+        return float(min(worst, 0.0))
+
+    @property
     def measure_dim(self) -> int:
-        return 2 if self.kind == "me_last" else sig_dim(channels(self.sig_time), self.depth)
+        return 2 if self.kind == "me_last" else sig_dim(
+            channels(self.sig_time, self.environment), self.depth)
 
 
 def generation_seed(seed: int, generation: int) -> int:
@@ -173,9 +205,11 @@ def cvt_centroids(config: QDConfig, path=None, progress: bool = True) -> np.ndar
 
 
 def make_scheduler(config: QDConfig, centroids=None) -> Scheduler:
-    mlp = MLP(hidden=config.hidden)
+    mlp = config.mlp
     rng = np.random.SeedSequence(config.seed).generate_state(3)
     common = dict(solution_dim=mlp.n_params)
+    if config.qd_score_offset:  # pyribs' default, 0, otherwise: CartPole's archives unchanged
+        common["qd_score_offset"] = config.qd_score_offset
     if config.kind == "me_last":
         def archive(**kw):
             return GridArchive(dims=config.grid_dims, ranges=config.grid_ranges, **common, **kw)
@@ -209,9 +243,9 @@ def objectives_and_measures(config: QDConfig, solutions: np.ndarray, seed: int,
     (one cell per episode), the descriptors still those of default CartPole.
     """
     t0 = time.perf_counter()
-    mlp = MLP(hidden=config.hidden)
-    out = rollout(mlp, solutions, rollouts=config.evaluations, seed=seed, keep_paths=True,
-                  episode=config.episode, max_steps=config.max_steps)
+    mlp, env = config.mlp, config.environment
+    out = rollout(mlp, solutions, Physics.default(env), rollouts=config.evaluations, seed=seed,
+                  keep_paths=True, episode=config.episode, max_steps=config.max_steps)
     steps = int(out.lengths.sum())
     if config.randomise:
         drawn = rollout(mlp, solutions, randomised_physics(config, seed), rollouts=1,
@@ -233,7 +267,7 @@ def randomised_physics(config: QDConfig, seed: int) -> Physics:
     """The ``evaluations`` physics cells of one generation of a robustness-aware run: each
     axis uniform on its ``config.randomise`` range, drawn from the generation's ``seed``
     (every offspring meets the same cells)."""
-    env = environment()
+    env = config.environment
     rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(2,)))
     return Physics(env=env, **{axis.name: rng.uniform(lo, hi, config.evaluations)
                                for axis, (lo, hi) in zip(env.axes, config.randomise)})
@@ -250,10 +284,10 @@ def descriptors(config: QDConfig, out, backend: str = "sigqd") -> np.ndarray:
     """Rollouts of B agents on one cell (with paths) -> (B, measure_dim) descriptors:
     mean final (x, theta) for ME-Last, mean signature for CVT-Sig (by ``backend``)."""
     if config.kind == "me_last":  # paths are padded with s_T: the last point is s_T
-        final = list(environment().descriptor.indices)  # CartPole: x and theta
+        final = list(config.environment.descriptor.indices)  # CartPole: x and theta
         return out.paths[:, 0, :, -1][..., final].mean(axis=1)
     return signature(out.paths[:, 0], out.lengths[:, 0], config.depth, config.sig_time,
-                     config.sig_basepoint, backend=backend).mean(axis=1)
+                     config.sig_basepoint, config.environment, backend=backend).mean(axis=1)
 
 
 @dataclass
@@ -364,7 +398,7 @@ def result_population(config: QDConfig, state: RunState, archive: str = "result"
                   **({} if archive == "result" else dict(archive=archive)),
                   **({} if not config.randomise and not config.max_env_steps else
                      dict(env_steps=int(state.timings.get("env_steps", 0))))),
-        hidden=config.hidden)
+        hidden=config.hidden, env=config.env)
 
 
 def write_history(path, history) -> None:
