@@ -71,6 +71,14 @@ def argmax(y, n_out):
 
 
 @numba.njit(inline="always", **JIT)
+def float32_copy(state, obs, n):
+    """obs[:n] = the float32 copy of state[:n] (held as float64): CartPole's and
+    MountainCar's observation."""
+    for i in range(n):
+        obs[i] = np.float64(np.float32(state[i]))
+
+
+@numba.njit(inline="always", **JIT)
 def discrete_action(y, n_out, sampled, stream, t):
     """The action of outputs y[:n_out]: their argmax, or with ``sampled`` a draw from their
     softmax with the episode's ``stream`` at step t."""

@@ -18,7 +18,7 @@ import math
 import numba
 import numpy as np
 
-from sigqd_utils.engine.episode import JIT, discrete_action, run_episode
+from sigqd_utils.engine.episode import JIT, discrete_action, float32_copy, run_episode
 from sigqd_utils.envs.base import Axis, Descriptor, Environment, episode_seeds  # noqa: F401
 from sigqd_utils.plumbing.checks import check_choice
 
@@ -94,8 +94,7 @@ def step(state, action, cell):
 @numba.njit(inline="always", **JIT)
 def observe(state, obs):
     """The observation: the state's float32 copy (held as float64)."""
-    for i in range(STATE_DIM):
-        obs[i] = np.float64(np.float32(state[i]))
+    float32_copy(state, obs, STATE_DIM)
 
 
 @numba.njit(inline="always", **JIT)
