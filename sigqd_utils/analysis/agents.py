@@ -24,14 +24,22 @@ def robustness_scores(fit) -> np.ndarray:
     return fit.reshape(fit.shape[0], -1).sum(axis=1)
 
 
+def spearman(x, y) -> float:
+    """Spearman's rho of (x_i, y_i); NaN when either is constant or fewer than 3 agents."""
+    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    if len(x) < 3 or np.ptp(x) == 0 or np.ptp(y) == 0:
+        return np.nan
+    return float(sps.spearmanr(x, y).statistic)
+
+
 def rank_correlation(x, y, confidence: float = CONFIDENCE,
                      resamples: int = CORRELATION_RESAMPLES, seed: int = 0) -> tuple:
     """Spearman's rho of (x_i, y_i) and its percentile-bootstrap CI, agents resampled in
     pairs -> (rho, ci_low, ci_high); NaN when either is constant or fewer than 3 agents."""
     x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
-    if len(x) < 3 or np.ptp(x) == 0 or np.ptp(y) == 0:
+    rho = spearman(x, y)
+    if np.isnan(rho):
         return np.nan, np.nan, np.nan
-    rho = float(sps.spearmanr(x, y).statistic)
 
     def statistic(a, b, axis=-1):
         ra, rb = sps.rankdata(a, axis=axis), sps.rankdata(b, axis=axis)

@@ -228,8 +228,7 @@ def single_answers(table: pd.DataFrame, runs: dict, rl_pop: Population, rl_fit,
         answers.append(question(f"{label}'s most robust agent is more robust than RL-All's",
                                 tops.mean() / rl_scores.max(), ratio,
                                 f"{len(tops)} seeds x {len(boot_best)} RL-All resamples"))
-        rhos = np.array([agents.rank_correlation(s.objective, s.robustness_score,
-                                                 resamples=2)[0]
+        rhos = np.array([agents.spearman(s.objective, s.robustness_score)
                          for _, s in g.groupby("seed")])
         ci = stats.mean_ci(rhos[np.isfinite(rhos)])
         corr.append(dict(population=label, rho=np.nanmean(rhos), ci_low=ci[0], ci_high=ci[1],

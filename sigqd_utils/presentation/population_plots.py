@@ -78,6 +78,8 @@ def single_agents(agents_table, correlations, seed: int):
         if len(row) and np.isfinite(row.iloc[0].rho):
             r = row.iloc[0]
             title += f": ρ = {r.rho:.2f} [{r.ci_low:.2f}, {r.ci_high:.2f}]"
+        elif g.objective.nunique() == 1:
+            title += f": every objective {g.objective.iloc[0]:g}, ρ undefined"
         ax.set_title(title, fontsize=10)
         ax.set_xlabel("training objective (mean return, default CartPole)")
         ax.grid(lw=0.3)
