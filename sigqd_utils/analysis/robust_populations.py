@@ -144,6 +144,16 @@ def team_table(runs: dict, rl_pop: Population, rl_fit) -> pd.DataFrame:
     return out[["population", "seed", "k", "robustness_score", "method", "team"]]
 
 
+def greedy_gap(table: pd.DataFrame) -> pd.DataFrame:
+    """How far greedy is from the exact optimum, per population over its (seed, k <= 3)
+    cases: cases, how many greedy solves exactly, the worst greedy / optimum."""
+    wide = table.pivot_table(index=["population", "seed", "k"], columns="method",
+                             values="robustness_score").dropna()
+    share = (wide["greedy"] / wide["exact"]).groupby(level="population", sort=False)
+    return pd.DataFrame(dict(cases=share.size(), greedy_optimal=share.apply(
+        lambda r: int((r >= 1 - 1e-12).sum())), worst_share=share.min()))
+
+
 def greedy_matrix(table: pd.DataFrame, population: str, k_max: int) -> np.ndarray:
     """(n_seeds, k_max) greedy scores of ``population`` (a covering team's score carried
     on to larger k)."""
@@ -254,6 +264,9 @@ def single_answers(table: pd.DataFrame, runs: dict, rl_pop: Population, rl_fit,
                                        rho=np.nanmean(rhos, axis=0), ci_low=lo, ci_high=hi)))
     terms = pd.concat(terms, ignore_index=True)
     terms["clear"] = (terms.ci_low > 0) | (terms.ci_high < 0)
+    terms = terms.assign(size=terms.rho.abs()).sort_values(  # per population, largest |rho|
+        ["population", "size"], ascending=[False, False], na_position="last", kind="stable")
+    terms = terms.drop(columns="size").reset_index(drop=True)
     return pd.DataFrame(best), pd.DataFrame(corr), terms, pd.DataFrame(answers)
 
 
