@@ -89,14 +89,15 @@ def discrete_action(y, n_out, sampled, stream, t):
 
 
 @numba.njit(inline="always", **JIT)
-def run_episode(step, observe, reward, act, n_state, n_obs, n_work, k, params, sizes, relu,
-                cells, init, fixed_horizon, max_steps, keep_paths, sampled, streams, returns,
-                lengths, paths):
+def run_episode(step, observe, reward, act, n_state, n_obs, n_out_env, n_work, k, params,
+                sizes, relu, cells, init, fixed_horizon, max_steps, keep_paths, sampled,
+                streams, returns, lengths, paths):
     """Episode ``k`` of the batch: writes returns[p, e, r], lengths[p, e, r] and, with
     ``keep_paths``, paths[p, e, r] (the states s_0..s_T, padded with s_T); ``init``
     (1 or P, E, R, <= n_work) holds the starts (``Environment.starts``). ``n_state``
     and ``n_obs``, the sizes of the state and the observation, are constants of the
-    environment, so that the compiler knows them (a fifth faster with paths); ``n_work``
+    environment, so that the compiler knows them (a fifth faster with paths), and so is
+    ``n_out_env``, the MLP's outputs (the 16-16 forward pass unrolls with both); ``n_work``
     >= n_state is the size of the array ``step`` works on (its entries past n_state
     are the environment's scratch, e.g. the step's cost for ``reward``)."""
     n_agents, n_cells, n_rollouts = returns.shape
@@ -107,8 +108,8 @@ def run_episode(step, observe, reward, act, n_state, n_obs, n_work, k, params, s
     ip = 0 if init.shape[0] == 1 else p  # starts shared by all agents, or one per agent
     width = sizes.max()
     n_out = sizes[-1]
-    is_16x16 = sizes.shape[0] == 4 and sizes[0] == 4 and sizes[1] == 16 and sizes[2] == 16 \
-        and sizes[3] == 2
+    is_16x16 = sizes.shape[0] == 4 and sizes[0] == n_obs and sizes[1] == 16 and sizes[2] == 16 \
+        and sizes[3] == n_out_env
     state = np.zeros(n_work)
     obs = np.empty(n_obs)
     buf_a = np.empty(width)
@@ -126,7 +127,7 @@ def run_episode(step, observe, reward, act, n_state, n_obs, n_work, k, params, s
     while t < max_steps:
         observe(state, obs)
         if is_16x16:
-            y = forward_16x16(agent, relu, obs, buf_a, buf_b)
+            y = forward_16x16(agent, relu, obs, buf_a, buf_b, n_obs, n_out_env)
         else:
             y = forward_into(agent, sizes, relu, obs, buf_a, buf_b)
         # streams is a (1, 1) placeholder unless sampled: not read then

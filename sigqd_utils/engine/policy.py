@@ -112,14 +112,15 @@ def forward_into(params, sizes, relu, obs, buf_a, buf_b):
 
 
 @numba.njit(inline="always", fastmath=False, cache=True, error_model="numpy")
-def forward_16x16(params, relu, obs, buf_a, buf_b):
-    """forward_into for sizes (4, 16, 16, 2), the widths known to the compiler, which
-    then unrolls and vectorises the layers (same arithmetic, same results)."""
-    off = _dense(params, 0, 4, 16, obs, buf_a)
+def forward_16x16(params, relu, obs, buf_a, buf_b, n_in=4, n_out=2):
+    """forward_into for sizes (n_in, 16, 16, n_out), the widths known to the compiler
+    (the environment's constants, inlined), which then unrolls and vectorises the layers
+    (same arithmetic, same results)."""
+    off = _dense(params, 0, n_in, 16, obs, buf_a)
     _activate(buf_a, 16, relu)
     off = _dense(params, off, 16, 16, buf_a, buf_b)
     _activate(buf_b, 16, relu)
-    _dense(params, off, 16, 2, buf_b, buf_a)
+    _dense(params, off, 16, n_out, buf_b, buf_a)
     return buf_a
 
 

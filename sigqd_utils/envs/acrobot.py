@@ -49,6 +49,7 @@ ATTRIBUTES = ("LINK_LENGTH_1", "LINK_LENGTH_2", "LINK_COM_POS_1", "LINK_COM_POS_
               "LINK_MASS_1", "LINK_MASS_2")
 STATE_LABELS = ("θ1", "θ2", "θ̇1", "θ̇2")
 STATE_DIM = len(STATE_LABELS)
+N_ACTIONS = 3  # the MLP's outputs
 OBS_DIM = 6
 FIRST = STATE_DIM  # work[FIRST] = 1 until the first observation is read
 WORK_DIM = STATE_DIM + 1 + OBS_DIM  # state, the flag, the first observation
@@ -63,20 +64,20 @@ def square(x):
 
 
 @numba.njit(inline="always", **JIT)
-def dsdt(theta1, theta2, dtheta1, dtheta2, a, cell):
-    """gymnasium's ``_dsdt`` ("book") at one point -> (θ̇1, θ̇2, θ̈1, θ̈2)."""
+def dsdt(theta1, theta2, dtheta1, dtheta2, a, cell, sq_l1, sq_lc1, sq_lc2):
+    """gymnasium's ``_dsdt`` ("book") at one point -> (θ̇1, θ̇2, θ̈1, θ̈2); ``sq_*`` are the
+    cell's squared lengths (``square``, computed once per step: the same values)."""
     l1, lc1, lc2, m1, m2 = cell[0], cell[2], cell[3], cell[4], cell[5]
     i1 = i2 = LINK_MOI
     g = GRAVITY
-    d1 = m1 * square(lc1) + m2 * (square(l1) + square(lc2) + 2 * l1 * lc2 * math.cos(theta2)) \
-        + i1 + i2
-    d2 = m2 * (square(lc2) + l1 * lc2 * math.cos(theta2)) + i2
+    d1 = m1 * sq_lc1 + m2 * (sq_l1 + sq_lc2 + 2 * l1 * lc2 * math.cos(theta2)) + i1 + i2
+    d2 = m2 * (sq_lc2 + l1 * lc2 * math.cos(theta2)) + i2
     phi2 = m2 * lc2 * g * math.cos(theta1 + theta2 - PI / 2.0)
     phi1 = (-m2 * l1 * lc2 * square(dtheta2) * math.sin(theta2)
             - 2 * m2 * l1 * lc2 * dtheta2 * dtheta1 * math.sin(theta2)
             + (m1 * lc1 + m2 * l1) * g * math.cos(theta1 - PI / 2) + phi2)
     ddtheta2 = (a + d2 / d1 * phi1 - m2 * l1 * lc2 * square(dtheta1) * math.sin(theta2)
-                - phi2) / (m2 * square(lc2) + i2 - square(d2) / d1)
+                - phi2) / (m2 * sq_lc2 + i2 - square(d2) / d1)
     ddtheta1 = -(d2 * ddtheta2 + phi1) / d1
     return dtheta1, dtheta2, ddtheta1, ddtheta2
 
@@ -100,13 +101,14 @@ def step(state, action, cell):
     dt = DT - 0
     dt2 = dt / 2.0
     y0, y1, y2, y3 = state[0], state[1], state[2], state[3]
-    k10, k11, k12, k13 = dsdt(y0, y1, y2, y3, a, cell)  # the torque's derivative is 0:
+    s1, s2, s3 = square(cell[0]), square(cell[2]), square(cell[3])  # l1², lc1², lc2²
+    k10, k11, k12, k13 = dsdt(y0, y1, y2, y3, a, cell, s1, s2, s3)  # the torque's derivative is 0:
     k20, k21, k22, k23 = dsdt(y0 + dt2 * k10, y1 + dt2 * k11, y2 + dt2 * k12,  # a stays a
-                              y3 + dt2 * k13, a, cell)
+                              y3 + dt2 * k13, a, cell, s1, s2, s3)
     k30, k31, k32, k33 = dsdt(y0 + dt2 * k20, y1 + dt2 * k21, y2 + dt2 * k22,
-                              y3 + dt2 * k23, a, cell)
+                              y3 + dt2 * k23, a, cell, s1, s2, s3)
     k40, k41, k42, k43 = dsdt(y0 + dt * k30, y1 + dt * k31, y2 + dt * k32, y3 + dt * k33,
-                              a, cell)
+                              a, cell, s1, s2, s3)
     h = dt / 6.0
     n0 = y0 + h * (k10 + 2 * k20 + 2 * k30 + k40)
     n1 = y1 + h * (k11 + 2 * k21 + 2 * k31 + k41)
@@ -147,9 +149,9 @@ def kernel(params, sizes, relu, cells, init, fixed_horizon, max_steps, keep_path
            streams, returns, lengths, paths):
     """Every episode of the batch (``engine.episode.run_episode``), in parallel."""
     for k in numba.prange(returns.size):
-        run_episode(step, observe, reward, discrete_action, STATE_DIM, OBS_DIM, WORK_DIM, k,
-                    params, sizes, relu, cells, init, fixed_horizon, max_steps, keep_paths,
-                    sampled, streams, returns, lengths, paths)
+        run_episode(step, observe, reward, discrete_action, STATE_DIM, OBS_DIM, N_ACTIONS,
+                    WORK_DIM, k, params, sizes, relu, cells, init, fixed_horizon, max_steps,
+                    keep_paths, sampled, streams, returns, lengths, paths)
 
 
 def initial_states(seeds: np.ndarray) -> np.ndarray:
@@ -190,7 +192,7 @@ def sketch(state, values: dict) -> list[tuple[list[float], list[float]]]:
 
 
 ACROBOT = Environment(
-    id="Acrobot-v1", obs_dim=OBS_DIM, n_actions=3, state_labels=STATE_LABELS,
+    id="Acrobot-v1", obs_dim=OBS_DIM, n_actions=N_ACTIONS, state_labels=STATE_LABELS,
     state_units=("rad", "rad", "rad/s", "rad/s"), dt=DT,
     horizon=MAX_STEPS, return_bounds=(-MAX_STEPS, 0), solved_return=-100.0,
     axes=(Axis("link_length", "link length (m)", "l", LINK_LENGTH, (0.0, 3.0), strict=True),

@@ -78,6 +78,7 @@ def out_of_bounds(x, theta):
 ATTRIBUTES = ("gravity", "length", "polemass_length")
 STATE_LABELS = ("x", "ẋ", "θ", "θ̇")
 STATE_DIM = len(STATE_LABELS)
+N_ACTIONS = 2  # the MLP's outputs
 
 
 @numba.njit(inline="always", **JIT)
@@ -109,9 +110,9 @@ def kernel(params, sizes, relu, cells, init, fixed_horizon, max_steps, keep_path
            streams, returns, lengths, paths):
     """Every episode of the batch (``engine.episode.run_episode``), in parallel."""
     for k in numba.prange(returns.size):
-        run_episode(step, observe, reward, discrete_action, STATE_DIM, STATE_DIM, STATE_DIM, k,
-                    params, sizes, relu, cells, init, fixed_horizon, max_steps, keep_paths,
-                    sampled, streams, returns, lengths, paths)
+        run_episode(step, observe, reward, discrete_action, STATE_DIM, STATE_DIM, N_ACTIONS,
+                    STATE_DIM, k, params, sizes, relu, cells, init, fixed_horizon, max_steps,
+                    keep_paths, sampled, streams, returns, lengths, paths)
 
 
 def initial_state(seed: int) -> np.ndarray:
@@ -143,7 +144,7 @@ def sketch(state, values: dict) -> list[tuple[list[float], list[float]]]:
 
 
 CARTPOLE = Environment(
-    id="CartPole-v1", obs_dim=4, n_actions=2, state_labels=STATE_LABELS,
+    id="CartPole-v1", obs_dim=4, n_actions=N_ACTIONS, state_labels=STATE_LABELS,
     state_units=("m", "m/s", "rad", "rad/s"), dt=TAU,
     horizon=MAX_STEPS, return_bounds=(0, MAX_STEPS), solved_return=float(MAX_STEPS),
     axes=(Axis("gravity", "gravity g (m/s²)", "g", GRAVITY, (0.0, 100.0)),

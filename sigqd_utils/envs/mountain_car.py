@@ -30,6 +30,7 @@ INIT_LOW, INIT_HIGH = -0.6, -0.4
 ATTRIBUTES = ("force", "gravity")  # set on env.unwrapped, in the kernel's order
 STATE_LABELS = ("x", "ẋ")
 STATE_DIM = len(STATE_LABELS)
+N_ACTIONS = 3  # the MLP's outputs
 
 
 @numba.njit(inline="always", **JIT)
@@ -64,9 +65,9 @@ def kernel(params, sizes, relu, cells, init, fixed_horizon, max_steps, keep_path
            streams, returns, lengths, paths):
     """Every episode of the batch (``engine.episode.run_episode``), in parallel."""
     for k in numba.prange(returns.size):
-        run_episode(step, observe, reward, discrete_action, STATE_DIM, STATE_DIM, STATE_DIM, k,
-                    params, sizes, relu, cells, init, fixed_horizon, max_steps, keep_paths,
-                    sampled, streams, returns, lengths, paths)
+        run_episode(step, observe, reward, discrete_action, STATE_DIM, STATE_DIM, N_ACTIONS,
+                    STATE_DIM, k, params, sizes, relu, cells, init, fixed_horizon, max_steps,
+                    keep_paths, sampled, streams, returns, lengths, paths)
 
 
 def initial_states(seeds: np.ndarray) -> np.ndarray:
@@ -99,7 +100,7 @@ def sketch(state, values: dict) -> list[tuple[list[float], list[float]]]:
 
 
 MOUNTAIN_CAR = Environment(
-    id="MountainCar-v0", obs_dim=2, n_actions=3, state_labels=STATE_LABELS,
+    id="MountainCar-v0", obs_dim=2, n_actions=N_ACTIONS, state_labels=STATE_LABELS,
     state_units=("", "per step"), dt=1.0,
     horizon=MAX_STEPS, return_bounds=(-MAX_STEPS, 0), solved_return=-110.0,
     axes=(Axis("force", "engine force", "F", FORCE, (0.0, 0.003)),

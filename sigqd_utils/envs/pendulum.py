@@ -40,6 +40,7 @@ WORST_COST = PI ** 2 + 0.1 * MAX_SPEED ** 2 + 0.001 * MAX_TORQUE ** 2  # per ste
 ATTRIBUTES = ("g", "m", "l")  # set on env.unwrapped, in the kernel's order
 STATE_LABELS = ("θ", "θ̇")
 STATE_DIM = len(STATE_LABELS)
+N_ACTIONS = 1  # the MLP's outputs
 OBS_DIM = 3
 COST = STATE_DIM  # work[COST]: the last step's cost
 WORK_DIM = STATE_DIM + 1
@@ -94,9 +95,9 @@ def kernel(params, sizes, relu, cells, init, fixed_horizon, max_steps, keep_path
            streams, returns, lengths, paths):
     """Every episode of the batch (``engine.episode.run_episode``), in parallel."""
     for k in numba.prange(returns.size):
-        run_episode(step, observe, reward, torque, STATE_DIM, OBS_DIM, WORK_DIM, k, params,
-                    sizes, relu, cells, init, fixed_horizon, max_steps, keep_paths, sampled,
-                    streams, returns, lengths, paths)
+        run_episode(step, observe, reward, torque, STATE_DIM, OBS_DIM, N_ACTIONS,
+                    WORK_DIM, k, params, sizes, relu, cells, init, fixed_horizon, max_steps,
+                    keep_paths, sampled, streams, returns, lengths, paths)
 
 
 def initial_states(seeds: np.ndarray) -> np.ndarray:
@@ -120,7 +121,7 @@ def sketch(state, values: dict) -> list[tuple[list[float], list[float]]]:
 
 
 PENDULUM = Environment(
-    id="Pendulum-v1", obs_dim=OBS_DIM, n_actions=1, state_labels=STATE_LABELS,
+    id="Pendulum-v1", obs_dim=OBS_DIM, n_actions=N_ACTIONS, state_labels=STATE_LABELS,
     state_units=("rad", "rad/s"), dt=DT,
     horizon=MAX_STEPS, return_bounds=(-MAX_STEPS * WORST_COST, 0), solved_return=-200.0,
     axes=(Axis("mass", "mass m (kg)", "m", MASS, (0.0, 4.0), strict=True),
