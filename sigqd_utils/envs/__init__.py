@@ -20,6 +20,6 @@ def environment(env: str | Environment | None = None) -> Environment:
     if isinstance(env, Environment):
         return env
     env = DEFAULT if env is None else env
-    if env not in ENVIRONMENTS:
+    if not isinstance(env, str) or env not in ENVIRONMENTS:
         raise ValueError(f"unknown environment {env!r}; one of {', '.join(ENVIRONMENTS)}")
     return ENVIRONMENTS[env]

@@ -223,10 +223,17 @@ def drawn_canvases(page, at_least: int, timeout: float = 60) -> list[dict]:
 
 def click_figure(page, css_class: str, fx: float, fy: float):
     """Click the ipympl figure of widget class ``css_class`` at fractions (fx, fy) of its
-    width and height from its top-left corner."""
+    width and height from its top-left corner, once it has stopped moving (JupyterLab lays
+    out the outputs around it as it scrolls)."""
     target = page.locator(f".{css_class} .jupyter-matplotlib-canvas-div").first
     target.scroll_into_view_if_needed()
-    box = target.bounding_box()
+    box, t0 = target.bounding_box(), time.perf_counter()
+    while time.perf_counter() - t0 < 5:
+        page.wait_for_timeout(150)
+        again = target.bounding_box()
+        if again == box:
+            break
+        box = again
     page.mouse.click(box["x"] + fx * box["width"], box["y"] + fy * box["height"])
 
 
@@ -285,5 +292,5 @@ def exercise_explorer(page, grid, shots: Path | None = None) -> dict:
         lambda: click_figure(page, "sigqd-pca", 0.3, 0.8), [".sigqd-agent"])
     act("choose_team", "choose a team size",
         lambda: page.locator(".sigqd-team-size select").select_option(index=0),
-        [".sigqd-team"], canvas=".sigqd-team")
+        [".sigqd-team-text"], canvas=".sigqd-team")
     return out

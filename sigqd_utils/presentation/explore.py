@@ -315,7 +315,7 @@ class Explorer:
         self.heat_fig = _figure("heatmap", 5.2, 4.2)
         self.team_fig = _figure("team", 5.2, 4.2)
         self.team_size = w.Dropdown(description="team size k").add_class("sigqd-team-size")
-        self.team_label = w.HTML().add_class("sigqd-team")
+        self.team_label = w.HTML().add_class("sigqd-team-text")
         self.cells_fig = _figure("cells", 10, 2.4)
         self.rollout_fig = _figure("rollout", 10, 3.4)
         self.signature_fig = _figure("signature", 10, 2.8)

@@ -88,5 +88,5 @@ def check_answers(page, name):
     second = cell["after"][".sigqd-agents"].splitlines()[1].split(":")[0].replace("\xa0", " ")
     assert chosen.startswith(second), (chosen, second)
     assert done["click_pca"]["after"][".sigqd-agent"].startswith("CVT-Sig #")
-    team = done["choose_team"]["after"][".sigqd-team"]
+    team = done["choose_team"]["after"][".sigqd-team-text"]
     assert team.startswith("the greedy team of 1 CVT-Sig agents"), team
