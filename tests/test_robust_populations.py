@@ -81,8 +81,8 @@ def test_term_names_follow_iisignatures_order_and_rhos_are_spearmans():
     rho = agents.term_rhos(d, y)
     assert rho[:2] == pytest.approx([sps.spearmanr(d[:, j], y).statistic for j in range(2)])
     assert np.isnan(rho[2])
-    r, lo, hi = agents.rank_correlation(d[:, 0], y, resamples=200)
-    assert lo <= r <= hi
+    assert agents.spearman(d[:, 0], y) == pytest.approx(sps.spearmanr(d[:, 0], y).statistic)
+    assert np.isnan(agents.spearman(d[:, 2], y))  # constant: no rank correlation
 
 
 def test_verdicts_read_the_interval_against_one():

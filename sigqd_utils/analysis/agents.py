@@ -1,9 +1,9 @@
 """Single agents: who is robust, and what goes with it (issue 22).
 
 An agent's robustness score is the sum of its own profile (P, n_g, n_l) over the grid,
-as a team of one. ``rank_correlation`` is Spearman's rho between two per-agent
-quantities with a percentile-bootstrap CI over agents (``scipy.stats``): does the
-training objective predict robustness, does a descriptor term go with it.
+as a team of one. ``spearman`` and ``term_rhos`` are Spearman's rho between per-agent
+quantities (``scipy.stats``): does the training objective predict robustness, does a
+descriptor term go with it; step 09 puts intervals over seeds on them.
 """
 
 from __future__ import annotations
@@ -11,11 +11,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import stats as sps
 
-from sigqd_utils.analysis.stats import CONFIDENCE, RESAMPLES, _rng
 from sigqd_utils.core.signature import channel_labels, labels
 from sigqd_utils.envs import environment
-
-CORRELATION_RESAMPLES = RESAMPLES // 5  # each resample ranks the agents anew
 
 
 def robustness_scores(fit) -> np.ndarray:
@@ -30,29 +27,6 @@ def spearman(x, y) -> float:
     if len(x) < 3 or np.ptp(x) == 0 or np.ptp(y) == 0:
         return np.nan
     return float(sps.spearmanr(x, y).statistic)
-
-
-def rank_correlation(x, y, confidence: float = CONFIDENCE,
-                     resamples: int = CORRELATION_RESAMPLES, seed: int = 0) -> tuple:
-    """Spearman's rho of (x_i, y_i) and its percentile-bootstrap CI, agents resampled in
-    pairs -> (rho, ci_low, ci_high); NaN when either is constant or fewer than 3 agents."""
-    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
-    rho = spearman(x, y)
-    if np.isnan(rho):
-        return np.nan, np.nan, np.nan
-
-    def statistic(a, b, axis=-1):
-        ra, rb = sps.rankdata(a, axis=axis), sps.rankdata(b, axis=axis)
-        ra = ra - ra.mean(axis=axis, keepdims=True)
-        rb = rb - rb.mean(axis=axis, keepdims=True)
-        den = np.sqrt((ra ** 2).sum(axis=axis) * (rb ** 2).sum(axis=axis))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return (ra * rb).sum(axis=axis) / den
-
-    res = sps.bootstrap((x, y), statistic, paired=True, confidence_level=confidence,
-                        n_resamples=resamples, method="percentile", rng=_rng(seed))
-    lo, hi = res.confidence_interval
-    return rho, float(lo), float(hi)
 
 
 def term_names(kind: str, parameters: dict) -> list[str]:

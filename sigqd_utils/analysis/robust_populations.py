@@ -166,8 +166,9 @@ def greedy_matrix(table: pd.DataFrame, population: str, k_max: int) -> np.ndarra
 
 
 def team_answers(table: pd.DataFrame, rl_pop: Population, rl_fit, settings: Settings):
-    """(needed, versus, answers): agents needed per share; CVT-Sig's team of k / RL-All's
-    and / ME-Last's per k with CIs; the questions' rows."""
+    """(needed, versus, answers, extent, boot): agents needed per share; CVT-Sig's team of
+    k / RL-All's and / ME-Last's per k with CIs; the questions' rows; the k where CVT-Sig
+    beats or loses to RL-All; RL-All's bootstrap of greedy team scores (resamples, k)."""
     k_max = int(table["k"].max())
     greedy = {p: greedy_matrix(table, p, k_max) for p in ("ME-Last", "CVT-Sig", "RL-All")}
     boot = teams.rl_bootstrap(rl_fit, rl_pop.labels, k_max, settings.rl_resamples,
@@ -201,7 +202,8 @@ def team_answers(table: pd.DataFrame, rl_pop: Population, rl_fit, settings: Sett
                         f"RL-All agents", r.cvt_sig_over_rl_all, (r.ci_low, r.ci_high),
                         f"{len(greedy['CVT-Sig'])} seeds x {len(boot)} RL-All resamples")
                for k, r in zip(versus.k, versus.itertuples()) if k in (1, 2, 3, 5, 10)]
-    return pd.DataFrame(needed), versus, pd.DataFrame(answers), dict(beats=beats, loses=loses)
+    return (pd.DataFrame(needed), versus, pd.DataFrame(answers), dict(beats=beats, loses=loses),
+            boot)
 
 
 # ---- single agents -----------------------------------------------------------------------
@@ -272,11 +274,8 @@ def single_answers(table: pd.DataFrame, runs: dict, rl_pop: Population, rl_fit,
 
 def rl_best_bootstrap(scores, labels, resamples: int, seed: int = 0) -> np.ndarray:
     """RL-All's most robust agent over stratified resamples of its agents -> (resamples,)."""
-    labels = np.asarray(labels)
-    groups = [np.flatnonzero(labels == m) for m in dict.fromkeys(labels.tolist())]
-    rng = np.random.default_rng(seed)
-    return np.array([scores[np.concatenate([rng.choice(g, len(g)) for g in groups])].max()
-                     for _ in range(resamples)])
+    return np.array([scores[idx].max()
+                     for idx in stats.stratified_resamples(labels, resamples, seed)])
 
 
 # ---- stepping stones -----------------------------------------------------------------------
@@ -372,10 +371,10 @@ def _saved(path: Path, made: dict, members) -> bool:
 def _save_team(out_dir, key, job, outs, made, settings: Settings) -> None:
     pop, members = job
     path = _team_path(out_dir, key)
-    tuned = Population(params=np.stack([o["params"] for o in outs]),
-                       activation=[o["activation"] for o in outs],
+    params = np.stack([o["params"] for o in outs])
+    tuned = Population(params=params, activation=[o["activation"] for o in outs],
                        labels=np.full(len(outs), f"{key[1]}+PPO"),
-                       objective=default_returns(np.stack([o["params"] for o in outs])),
+                       objective=default_returns(params),
                        descriptors=np.empty((len(outs), 0)),
                        meta=dict(kind="finetuned", source=key[1], team=key[2], seed=key[0],
                                  members=[int(i) for i in members], made=plain(made),
@@ -525,9 +524,8 @@ def _profiles(pop: Population, path: Path, settings: Settings) -> np.ndarray:
 
 
 def _row(seed, label, pop: Population, fit, env_steps) -> dict:
-    own = default_returns(pop.params, pop.activation[0]) if len(set(pop.activation)) == 1 \
-        else np.concatenate([default_returns(pop.params[g], mlp.activation)
-                             for mlp, g in pop.groups()])
+    own = np.concatenate([default_returns(pop.params[g], mlp.activation)
+                          for mlp, g in pop.groups()])  # in group order: only mean and max
     s = summarize(fit)
     return dict(seed=seed, population=label, agents=len(pop),
                 env_steps=np.nan if env_steps is None else int(env_steps),

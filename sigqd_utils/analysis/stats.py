@@ -111,6 +111,17 @@ def bootstrap_means(x, resamples: int, seed: int = 0) -> np.ndarray:
     return x[idx].mean(axis=1)
 
 
+def stratified_resamples(labels, resamples: int, seed: int = 0):
+    """Yield ``resamples`` index arrays, each every label's agents drawn with replacement
+    (as many as it has), labels in order of first appearance: RL-All's stratified
+    bootstrap, shared by every statistic computed over it."""
+    labels = np.asarray(labels)
+    groups = [np.flatnonzero(labels == m) for m in dict.fromkeys(labels.tolist())]
+    rng = _rng(seed)
+    for _ in range(resamples):
+        yield np.concatenate([rng.choice(g, size=len(g), replace=True) for g in groups])
+
+
 def rl_bootstrap(fit, labels, resamples: int = RL_RESAMPLES, seed: int = 0) -> pd.DataFrame:
     """Stratified bootstrap of RL-All: resample each method's agents with replacement
     (as many as it has), recompute the joint profile -> one row per resample with
@@ -124,11 +135,8 @@ def rl_bootstrap(fit, labels, resamples: int = RL_RESAMPLES, seed: int = 0) -> p
     if resamples < 1 or fit.shape[0] != labels.shape[0]:
         raise ValueError(f"rl_bootstrap needs resamples >= 1 and one label per agent, got "
                          f"{resamples} resamples, {fit.shape[0]} agents, {labels.shape[0]} labels")
-    groups = [np.flatnonzero(labels == m) for m in dict.fromkeys(labels.tolist())]
-    rng = _rng(seed)
     rows = []
-    for _ in range(resamples):
-        idx = np.concatenate([rng.choice(g, size=len(g), replace=True) for g in groups])
+    for idx in stratified_resamples(labels, resamples, seed):
         s = summarize(fit[idx])
         rows.append((s["robustness_score"], s["average_reward"],
                      len(np.unique(idx[s["contributing"]]))))

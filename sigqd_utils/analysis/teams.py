@@ -16,7 +16,7 @@ from itertools import combinations
 import numpy as np
 import pandas as pd
 
-from sigqd_utils.analysis.stats import RL_RESAMPLES
+from sigqd_utils.analysis.stats import RL_RESAMPLES, stratified_resamples
 from sigqd_utils.plumbing.checks import check_int
 
 GUARANTEE = 1 - 1 / np.e  # greedy's share of the optimum, at least, for every k
@@ -106,13 +106,9 @@ def rl_bootstrap(fit, labels, k_max: int, resamples: int = RL_RESAMPLES,
     """Greedy team scores of RL pools resampled per method with replacement, as
     ``stats.rl_bootstrap`` resamples them -> (resamples, k_max); a resample's repeated
     agents count once (a team of k holds k distinct agents, fewer when it covers all)."""
-    fit, labels = np.asarray(fit, dtype=np.float64), np.asarray(labels)
-    groups = [np.flatnonzero(labels == m) for m in dict.fromkeys(labels.tolist())]
-    rng = np.random.default_rng(seed)
+    fit = np.asarray(fit, dtype=np.float64)
     out = np.empty((resamples, check_int("k_max", k_max)))
-    for b in range(resamples):
-        idx = np.unique(np.concatenate([rng.choice(g, size=len(g), replace=True)
-                                        for g in groups]))
-        _, scores = greedy(fit[idx], k_max)
+    for b, idx in enumerate(stratified_resamples(labels, resamples, seed)):
+        _, scores = greedy(fit[np.unique(idx)], k_max)
         out[b] = np.concatenate([scores, np.full(k_max - len(scores), scores[-1])])
     return out

@@ -95,9 +95,9 @@ class QDConfig:
         env = environment(self.env)
         if env.id != DEFAULT:
             fields = QDConfig.__dataclass_fields__
-            worst = env.return_bounds[0] * (self.evaluations if self.objective == "sum" else 1)
             for name, own in (("grid_ranges", env.descriptor.ranges),
-                              ("max_steps", env.horizon), ("threshold_min", float(worst))):
+                              ("max_steps", env.horizon),
+                              ("threshold_min", self.worst_objective)):
                 if getattr(self, name) == fields[name].default:
                     object.__setattr__(self, name, own)
         check_choice("archive kind", self.kind, tuple(KINDS))
@@ -162,12 +162,16 @@ class QDConfig:
         return float(self.max_steps * (self.evaluations if self.objective == "sum" else 1))
 
     @property
+    def worst_objective(self) -> float:
+        """The smallest objective an agent can get: the worst return, once or summed."""
+        return float(self.environment.return_bounds[0] * (
+            self.evaluations if self.objective == "sum" else 1))
+
+    @property
     def qd_score_offset(self) -> float:
         """pyribs' QD score offset: the worst objective, so that every elite adds (0 for
         CartPole, whose returns are >= 0; negative returns need it)."""
-        worst = self.environment.return_bounds[0] * (
-            self.evaluations if self.objective == "sum" else 1)
-        return float(min(worst, 0.0))
+        return min(self.worst_objective, 0.0)
 
     @property
     def measure_dim(self) -> int:

@@ -61,17 +61,23 @@ def load_agent(source, activation: str = "tanh", hidden=HIDDEN,
                               [f"{agent['method']} ({label})"], [np.nan], np.empty((1, 0)),
                               meta=dict(source=str(path), method=agent["method"]),
                               hidden=agent["hidden"], env=spec.id)
-        try:
-            loaded = np.load(path, allow_pickle=False)
-            params = loaded["params"] if isinstance(loaded, np.lib.npyio.NpzFile) else loaded
-        except (OSError, KeyError, ValueError) as err:
-            raise ValueError(f"{shown(path)}: expected an SB3 .zip, a .npy array or an .npz with "
-                             f"'params' ({err})") from None
+        params = read_params(path)
     else:
         params = source
     params = np.asarray(params, dtype=np.float64).reshape(1, -1)
     return Population(params, [activation], [label], [np.nan], np.empty((1, 0)),
                       meta=dict(source=label), hidden=tuple(hidden), env=spec.id)
+
+
+def read_params(path: Path) -> np.ndarray:
+    """A flat parameter vector from a .npy file or an .npz holding ``params`` (never
+    unpickled), or one ValueError naming the file."""
+    try:
+        loaded = np.load(path, allow_pickle=False)
+        return loaded["params"] if isinstance(loaded, np.lib.npyio.NpzFile) else loaded
+    except (OSError, KeyError, ValueError) as err:
+        raise ValueError(f"{shown(path)}: expected an SB3 .zip, a .npy array or an .npz with "
+                         f"'params' ({err})") from None
 
 
 def parse_grid(text: str, env: str | None = None) -> tuple[int, int]:
@@ -157,8 +163,7 @@ def generic_main(args) -> int:
             agent = read_zip(path, n_obs, n_out, bounds is not None)
             hidden, activation, params = agent["hidden"], agent["activation"], agent["params"]
         else:  # a flat parameter vector, as load_agent reads one
-            loaded = np.load(path, allow_pickle=False)
-            params = loaded["params"] if isinstance(loaded, np.lib.npyio.NpzFile) else loaded
+            params = read_params(path)
             hidden = tuple(int(h) for h in args.hidden.split(",") if h)
             activation = args.activation
         mlp = MLP(hidden=hidden, activation=activation, n_inputs=n_obs, n_outputs=n_out)
