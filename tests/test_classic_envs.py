@@ -338,7 +338,7 @@ def test_me_last_and_cvt_sig_run_on_every_environment(env_id, tmp_path):
         config = qd.QDConfig(kind=kind, env=env_id, generations=4, checkpoint_every=2,
                              cvt_samples=2000)
         assert config.max_steps == env.horizon and config.grid_ranges == env.descriptor.ranges
-        assert config.threshold_min == env.return_bounds[0] == config.qd_score_offset \
+        assert config.threshold_min + 1 == env.return_bounds[0] == config.qd_score_offset \
             or (env.return_bounds[0] == 0 and config.qd_score_offset == 0)
         assert config.record()["env"] == env_id
         centroids = qd.cvt_centroids(config, progress=False) if kind == "cvt_sig" else None

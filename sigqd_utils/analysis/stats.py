@@ -122,7 +122,8 @@ def stratified_resamples(labels, resamples: int, seed: int = 0):
         yield np.concatenate([rng.choice(g, size=len(g), replace=True) for g in groups])
 
 
-def rl_bootstrap(fit, labels, resamples: int = RL_RESAMPLES, seed: int = 0) -> pd.DataFrame:
+def rl_bootstrap(fit, labels, resamples: int = RL_RESAMPLES, seed: int = 0,
+                 env: str | None = None) -> pd.DataFrame:
     """Stratified bootstrap of RL-All: resample each method's agents with replacement
     (as many as it has), recompute the joint profile -> one row per resample with
     robustness_score, average_reward, contributing_solutions (duplicates count once).
@@ -137,7 +138,7 @@ def rl_bootstrap(fit, labels, resamples: int = RL_RESAMPLES, seed: int = 0) -> p
                          f"{resamples} resamples, {fit.shape[0]} agents, {labels.shape[0]} labels")
     rows = []
     for idx in stratified_resamples(labels, resamples, seed):
-        s = summarize(fit[idx])
+        s = summarize(fit[idx], env)
         rows.append((s["robustness_score"], s["average_reward"],
                      len(np.unique(idx[s["contributing"]]))))
     return pd.DataFrame(rows, columns=["robustness_score", "average_reward",
@@ -248,7 +249,7 @@ def judge(seed_table: pd.DataFrame, rl_pop, rl_fit, resamples: int = RL_RESAMPLE
     seed), RL-All's population and profiles (P, n_g, n_l), bootstrapped ``resamples``
     times from ``seed``."""
     rl_point = table.table1({"rl_all": rl_pop}, {"rl_all": rl_fit}).loc["RL-All"]
-    rl_boot = rl_bootstrap(rl_fit, rl_pop.labels, resamples, seed=seed)
+    rl_boot = rl_bootstrap(rl_fit, rl_pop.labels, resamples, seed=seed, env=rl_pop.env)
     robust = {p: g.sort_values("seed")["robustness_score"].to_numpy()
               for p, g in seed_table.groupby("population")}
     improvement = dict(p=probability_of_improvement(robust["CVT-Sig"], robust["ME-Last"]),

@@ -36,7 +36,13 @@ import numpy as np
 import pandas as pd
 
 from sigqd_utils.core.population import NAMES, Population
-from sigqd_utils.evaluation.robustness import Grid, load_profiles, population_profiles
+from sigqd_utils.envs import DEFAULT, environment
+from sigqd_utils.evaluation.robustness import (
+    Grid,
+    challenge_grid,
+    load_profiles,
+    population_profiles,
+)
 from sigqd_utils.evaluation.table import table1
 from sigqd_utils.methods import qd
 from sigqd_utils.plumbing import layout, lock
@@ -74,10 +80,13 @@ def robustness_settings(robustness) -> dict:
 
 @dataclass(frozen=True)
 class StudySettings:
-    """What every seed shares: the QD settings of steps 02/03 (``QDConfig`` fields other
-    than kind and seed), the protocol, and the robustness grid of step 05."""
+    """What every seed shares: the environment, the QD settings of steps 02/03
+    (``QDConfig`` fields other than kind, seed and env), the protocol, and the robustness
+    grid of step 05 (CartPole's ranges as the paper's names give them; every other
+    environment's grid has its own axes' ranges, ``envs``)."""
 
     seed: int = 0  # the profile's own seed: its main run is this seed's result
+    env: str = DEFAULT
     episode: str = "terminate"
     objective: str = "mean"
     me_last: dict = field(default_factory=dict)  # e.g. {"generations": 3000}
@@ -89,6 +98,7 @@ class StudySettings:
 
     def __post_init__(self):
         check_int("seed", self.seed, minimum=0)
+        environment(self.env)  # one clear error for an unknown environment
         check_int("rollouts", self.rollouts)
         if isinstance(self.grid_shape, list):
             object.__setattr__(self, "grid_shape", tuple(self.grid_shape))
@@ -102,25 +112,25 @@ class StudySettings:
     @classmethod
     def from_parameters(cls, params: dict) -> "StudySettings":
         """The settings of step 07's parameters (as the pipeline injects them)."""
-        return cls(seed=params["seed"], episode=params["episode"],
-                   objective=params["objective"], me_last=params["me_last"],
+        return cls(seed=params["seed"], env=params.get("env", DEFAULT),
+                   episode=params["episode"], objective=params["objective"], me_last=params["me_last"],
                    cvt_sig=params["cvt_sig"], **robustness_settings(params["robustness"]))
 
     @property
     def grid(self) -> Grid:
-        return Grid(gravity=self.gravity_range, pole_length=self.pole_length_range,
-                    shape=self.grid_shape)
+        return challenge_grid(self.grid_shape, self.env, self.gravity_range,
+                              self.pole_length_range)
 
     def config(self, kind: str, seed: int) -> qd.QDConfig:
         """The ``QDConfig`` of ``kind`` for study seed ``seed``."""
         extra = dict(getattr(self, kind))
         unknown = (set(extra) - set(qd.QDConfig.__dataclass_fields__)) | (
-            set(extra) & {"kind", "seed"})
+            set(extra) & {"kind", "seed", "env"})
         if unknown:
             raise ValueError(f"study settings for {kind}: unknown or reserved QD settings "
                              f"{sorted(unknown)}")
         return qd.QDConfig(kind=kind, seed=seed, episode=self.episode, objective=self.objective,
-                           **extra)
+                           env=self.env, **extra)
 
     def job_record(self, kind: str, seed: int) -> dict:
         """What a job's result depends on (stored with it; a mismatch reruns the job)."""

@@ -2,7 +2,8 @@
 
 A rollout s_0..s_T becomes the time-augmented, basepointed path
 X_k = (k / T, s_k - s_0), k = 0..T (in R^5 for CartPole's 4-d state; the channels are
-the environment's state labels after t, ``channel_labels``); its truncated signature holds the
+the environment's path channels after t, ``channel_labels``: CartPole's state, the other
+environments' observation scaled into [-1, 1], ``Environment.path``); its truncated signature holds the
 levels 1..depth concatenated (no leading 1), sig_dim(5, depth) coefficients in
 iisignature's order (level by level, words in lexicographic order). Paths
 padded with their last point, as ``rollout`` returns them, have the same
@@ -32,9 +33,10 @@ BACKENDS = ("sigqd", "iisignature", "pysiglib")
 
 
 def channel_labels(env: str | Environment | None = None, time: str = "fraction") -> tuple:
-    """The path's channels: "t" (unless ``time`` is "none"), then the state's labels."""
+    """The path's channels: "t" (unless ``time`` is "none"), then the environment's path
+    channels (CartPole's: its state)."""
     check_choice("signature time", time, TIMES)
-    return (("t",) if time != "none" else ()) + environment(env).state_labels
+    return (("t",) if time != "none" else ()) + environment(env).path_channels
 
 
 CHANNELS = channel_labels()  # CartPole's: t, x, ẋ, θ, θ̇
@@ -76,7 +78,8 @@ def check_paths(paths, lengths, env: Environment) -> tuple[np.ndarray, np.ndarra
 
 def augment(paths, lengths, time: str = "fraction", basepoint: bool = True,
             env: str | Environment | None = None) -> np.ndarray:
-    """(..., N, S) states, (...) steps T -> (..., N, S + 1) path (min(k/T, 1), s_k - s_0).
+    """(..., N, S) states, (...) steps T -> (..., N, C + 1) path (min(k/T, 1), p_k - p_0)
+    of the environment's path channels p_k (``Environment.path``; CartPole's: s_k).
 
     ``time="seconds"``: the first channel is min(k, T) * dt (the environment's step);
     ``"none"``: no time channel, (..., N, S). ``basepoint=False``: s_k itself instead of
@@ -84,6 +87,7 @@ def augment(paths, lengths, time: str = "fraction", basepoint: bool = True,
     check_choice("signature time", time, TIMES)
     env = environment(env)
     paths, lengths = check_paths(paths, lengths, env)
+    paths = env.path_of(paths)
     states = paths - paths[..., :1, :] if basepoint else paths
     if time == "none":
         return states
@@ -108,14 +112,15 @@ def signature(paths, lengths, depth: int = 3, time: str = "fraction",
     check_choice("signature backend", backend, BACKENDS)
     env = environment(env)
     paths, lengths = check_paths(paths, lengths, env)
-    flat = np.ascontiguousarray(paths.reshape(-1, *paths.shape[-2:]))
+    flat = paths.reshape(-1, *paths.shape[-2:])
     n_points = int(lengths.max()) + 1 if lengths.size else 0
     if backend == "sigqd":
+        flat = np.ascontiguousarray(env.path_of(flat))
         out = signatures(flat, lengths.reshape(-1), n_points, depth, TIMES.index(time),
                          basepoint, float(env.dt), level_offsets(channels(time, env), depth))
     else:
-        x = np.ascontiguousarray(
-            augment(flat, lengths.reshape(-1), time, basepoint, env)[:, :max(n_points, 1)])
+        x = augment(flat, lengths.reshape(-1), time, basepoint, env)
+        x = np.ascontiguousarray(x[:, :max(n_points, 1)])
         out = iisignature.sig(x, depth) if backend == "iisignature" else _pysiglib(x, depth)
     return out.reshape(*paths.shape[:-2], out.shape[-1])
 

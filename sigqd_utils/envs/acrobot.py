@@ -173,6 +173,15 @@ def initial_work(states: np.ndarray) -> np.ndarray:
                            np.ones((*s.shape[:-1], 1)), obs], axis=-1)
 
 
+def path(states: np.ndarray) -> np.ndarray:
+    """CVT-Sig's path: the observation (cos θ1, sin θ1, cos θ2, sin θ2, θ̇1, θ̇2) in float64,
+    each entry divided by its bound (the velocities' 4π and 9π), so every channel lies in
+    [-1, 1]: (..., N, 4) -> (..., N, 6)."""
+    t1, t2, d1, d2 = np.moveaxis(states, -1, 0)
+    return np.stack([np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2), d1 / MAX_VEL_1,
+                     d2 / MAX_VEL_2], axis=-1)
+
+
 def cell_attributes(values: dict, options: dict) -> dict:
     """Link length and mass per cell -> gymnasium's attributes (ATTRIBUTES): both links
     that long and heavy, their centres of mass at their middles."""
@@ -202,4 +211,5 @@ ACROBOT = Environment(
                           labels=("θ1_T", "θ2_T")),
     probe_scale=(1.0, 1.0, 1.0, 1.0, MAX_VEL_1, MAX_VEL_2), kernel=kernel,
     initial_states=initial_states, cell_attributes=cell_attributes, sketch=sketch,
-    view=((-2.2, 2.2), ()), work_dim=WORK_DIM, initial_work=initial_work)
+    view=((-2.2, 2.2), ()), work_dim=WORK_DIM, initial_work=initial_work, path=path,
+    path_labels=("cos θ1", "sin θ1", "cos θ2", "sin θ2", "θ̇1/4π", "θ̇2/9π"))

@@ -52,11 +52,21 @@ class Axis:
 
 @dataclass(frozen=True)
 class Descriptor:
-    """ME-Last's final-state descriptor: state indices, their archive bounds, labels."""
+    """ME-Last's final-state descriptor: state indices, their archive bounds, labels, and
+    which of them are angles to wrap into [-π, π) first (Pendulum's θ is unbounded)."""
 
     indices: tuple[int, ...]
     ranges: tuple[tuple[float, float], ...]
     labels: tuple[str, ...]
+    wrapped: tuple[bool, ...] = ()  # default: none
+
+    def of(self, states: np.ndarray) -> np.ndarray:
+        """States (..., S) -> descriptors (..., len(indices)) float64."""
+        out = np.asarray(states, dtype=np.float64)[..., list(self.indices)]
+        for i, wrap in enumerate(self.wrapped):
+            if wrap:
+                out[..., i] = (out[..., i] + np.pi) % (2 * np.pi) - np.pi
+        return out
 
 
 @dataclass(frozen=True)
@@ -85,10 +95,23 @@ class Environment:
     continuous: bool = False  # one continuous action (the MLP's n_actions outputs give it)
     work_dim: int | None = None  # the kernel's working array (default: the state's size)
     initial_work: Callable | None = None  # states (..., S) -> kernel starts (..., work_dim)
+    # CVT-Sig's path channels from the states (..., N, S) -> (..., N, C) float64, and their
+    # labels; default: the state itself (CartPole's, the paper's)
+    path: Callable | None = None
+    path_labels: tuple[str, ...] | None = None
 
     @property
     def state_dim(self) -> int:
         return len(self.state_labels)
+
+    @property
+    def path_channels(self) -> tuple[str, ...]:
+        """The labels of the path's channels (before the time channel is added)."""
+        return self.path_labels or self.state_labels
+
+    def path_of(self, states: np.ndarray) -> np.ndarray:
+        """States (..., N, S) float64 -> the path's channels (..., N, C) float64."""
+        return states if self.path is None else np.asarray(self.path(states), dtype=np.float64)
 
     @property
     def work_size(self) -> int:

@@ -99,6 +99,12 @@ def sketch(state, values: dict) -> list[tuple[list[float], list[float]]]:
     return [(xs.tolist(), height(xs).tolist()), car]
 
 
+def path(states: np.ndarray) -> np.ndarray:
+    """CVT-Sig's path: the observation (x, ẋ) divided by its bounds' largest magnitudes
+    (1.2 and 0.07), so both channels lie in [-1, 1]: (..., N, 2) -> (..., N, 2)."""
+    return states / np.array([-MIN_POSITION, MAX_SPEED])
+
+
 MOUNTAIN_CAR = Environment(
     id="MountainCar-v0", obs_dim=2, n_actions=N_ACTIONS, state_labels=STATE_LABELS,
     state_units=("", "per step"), dt=1.0,
@@ -111,4 +117,5 @@ MOUNTAIN_CAR = Environment(
                           labels=("x_T", "ẋ_T")),
     probe_scale=(1.2, 0.07), kernel=kernel, initial_states=initial_states,
     cell_attributes=cell_attributes, sketch=sketch,
-    view=((MIN_POSITION, MAX_POSITION), (GOAL_POSITION,)))
+    view=((MIN_POSITION, MAX_POSITION), (GOAL_POSITION,)), path=path,
+    path_labels=("x/1.2", "ẋ/0.07"))

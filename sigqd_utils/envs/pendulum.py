@@ -120,6 +120,13 @@ def sketch(state, values: dict) -> list[tuple[list[float], list[float]]]:
     return [([0.0, length * math.sin(th)], [0.0, length * math.cos(th)])]
 
 
+def path(states: np.ndarray) -> np.ndarray:
+    """CVT-Sig's path: the observation (cos θ, sin θ, θ̇) in float64, θ̇ divided by its
+    bound 8 so every channel lies in [-1, 1]: (..., N, 2) -> (..., N, 3)."""
+    theta, speed = np.moveaxis(states, -1, 0)
+    return np.stack([np.cos(theta), np.sin(theta), speed / MAX_SPEED], axis=-1)
+
+
 PENDULUM = Environment(
     id="Pendulum-v1", obs_dim=OBS_DIM, n_actions=N_ACTIONS, state_labels=STATE_LABELS,
     state_units=("rad", "rad/s"), dt=DT,
@@ -127,8 +134,9 @@ PENDULUM = Environment(
     axes=(Axis("mass", "mass m (kg)", "m", MASS, (0.0, 4.0), strict=True),
           Axis("length", "length l (m)", "l", LENGTH, (0.0, 4.0), strict=True)),
     attributes=ATTRIBUTES,
-    descriptor=Descriptor(indices=(0, 1), ranges=((-8 * PI, 8 * PI), (-MAX_SPEED, MAX_SPEED)),
-                          labels=("θ_T", "θ̇_T")),
+    descriptor=Descriptor(indices=(0, 1), ranges=((-PI, PI), (-MAX_SPEED, MAX_SPEED)),
+                          labels=("θ_T", "θ̇_T"), wrapped=(True, False)),
     probe_scale=(1.0, 1.0, MAX_SPEED), kernel=kernel, initial_states=initial_states,
     cell_attributes=cell_attributes, sketch=sketch, view=((-2.0, 2.0), ()),
-    work_dim=WORK_DIM, continuous=True)
+    work_dim=WORK_DIM, continuous=True, path=path,
+    path_labels=("cos θ", "sin θ", "θ̇/8"))

@@ -17,7 +17,7 @@ import numpy as np
 from sigqd_utils.core.population import Population
 from sigqd_utils.core.rollout import ACTIONS, Physics, check_actions, check_episode, rollout
 from sigqd_utils.engine.policy import MLP
-from sigqd_utils.envs import ENVIRONMENTS, Environment, environment
+from sigqd_utils.envs import DEFAULT, ENVIRONMENTS, Environment, environment
 from sigqd_utils.envs.cartpole import MAX_STEPS
 from sigqd_utils.plumbing.checks import check_choice, check_int
 from sigqd_utils.plumbing.progress import bar as progress_bar
@@ -155,12 +155,13 @@ class Protocol:
 def profiles(mlp: MLP, params, grid: Grid, rollouts: int = 10, seed: int = 0,
              episode: str = "terminate", batch: int | None = None,
              progress: bool = False, desc: str = "profiles",
-             protocol: Protocol = Protocol(), actions: str = "deterministic") -> np.ndarray:
+             protocol: Protocol | None = None, actions: str = "deterministic") -> np.ndarray:
     """Mean return of every agent on every cell: params (P, n_params) -> (P, *grid.shape).
 
     Every agent meets the same seeded starts, so ``batch`` (agents per engine
     call, default all) only sets how often the progress bar moves. ``protocol`` sets
-    the physics' pole attributes and the horizon; ``actions`` these agents' actions.
+    the physics' pole attributes and the horizon (default: ``Protocol.of`` the grid's
+    environment); ``actions`` these agents' actions.
     """
     check_episode(episode)
     check_actions(actions)
@@ -170,6 +171,7 @@ def profiles(mlp: MLP, params, grid: Grid, rollouts: int = 10, seed: int = 0,
     if params.ndim == 2 and params.shape[0] == 0:
         raise ValueError("the population is empty: profiles need at least one agent")
     params = mlp.check_params(params)
+    protocol = protocol or Protocol.of(grid.env)
     physics, n = grid.physics(**protocol.options(grid.env)), params.shape[0]
     step = n if batch is None else max(1, int(batch))
     fit = np.empty((n, len(physics)))
@@ -182,15 +184,26 @@ def profiles(mlp: MLP, params, grid: Grid, rollouts: int = 10, seed: int = 0,
     return fit.reshape(n, *grid.shape)
 
 
+def challenge_grid(shape=(20, 20), env: str | Environment | None = None,
+                   gravity_range=(0.0, 100.0), pole_length_range=(0.0, 10.0)) -> Grid:
+    """Step 05's grid: CartPole's over the ranges the paper's names give (its defaults);
+    any other environment's over its own axes' ranges (``envs``)."""
+    env = environment(env)
+    if env.id != DEFAULT:
+        return Grid(shape=shape, env=env)
+    return Grid(gravity=gravity_range, pole_length=pole_length_range, shape=shape)
+
+
 def population_profiles(pop: Population, grid: Grid, rollouts: int = 10, seed: int = 0,
                         episode: str = "terminate", progress: bool = False,
-                        protocol: Protocol = Protocol()) -> np.ndarray:
+                        protocol: Protocol | None = None) -> np.ndarray:
     """``profiles`` of a Population that may mix activations and ways of acting: one engine
     call per activation and actions group (RL-All's ARS agents use ReLU and act greedily)
     -> (P, *grid.shape)."""
     if len(pop) == 0:
         raise ValueError("the population is empty: profiles need at least one agent")
     fit = np.empty((len(pop), *grid.shape))
+    protocol = protocol or Protocol.of(grid.env)
     actions = np.array([protocol.actions(label) for label in pop.labels])
     for mlp, group in pop.groups():
         for act in sorted(set(actions[group].tolist())):
@@ -236,19 +249,20 @@ class ProfileSettings:
 
 def profile_and_save(populations: dict, grid: Grid, out_path, rollouts: int = 10,
                      seed: int = 0, episode: str = "terminate", progress: bool = True,
-                     reuse: bool = False, protocol: Protocol = Protocol()) -> dict:
+                     reuse: bool = False, protocol: Protocol | None = None) -> dict:
     """Profiles of every population ({key: Population}) -> {key: (P, n_g, n_l)}, saved at
     ``out_path`` (.npz/.json, the protocol in its metadata) with the seconds per population
     in its run record. ``reuse``: load the saved profiles if made with these settings."""
     out_path = Path(out_path)
-    settings = ProfileSettings(grid, rollouts, seed, episode, protocol)
+    settings = ProfileSettings(grid, rollouts, seed, episode, protocol or Protocol.of(grid.env))
     if reuse and settings.made(out_path, populations=sorted(populations)):
         return load_profiles(out_path)[0]
     fits, seconds = {}, {}
     for key, pop in populations.items():
         t0 = time.perf_counter()
         fits[key] = population_profiles(pop, grid, rollouts=rollouts, seed=seed,
-                                        episode=episode, progress=progress, protocol=protocol)
+                                        episode=episode, progress=progress,
+                                        protocol=settings.protocol)
         seconds[key] = time.perf_counter() - t0
     save_profiles(out_path, fits, grid, settings.record())
     record_run(out_path.parent, out_path.name, seconds=seconds)
@@ -273,13 +287,21 @@ def contributing(fit: np.ndarray) -> np.ndarray:
     return np.array(chosen, dtype=np.int64)
 
 
-def summarize(fit) -> dict:
-    """fit (P, n_g, n_l) -> joint profile, robustness score, average reward, contributors."""
+def summarize(fit, env: str | Environment | None = None) -> dict:
+    """fit (P, n_g, n_l) -> joint profile, robustness score, average reward, contributors.
+
+    The robustness score is the joint profile's sum of returns above the environment's
+    worst return (``Environment.return_bounds``; CartPole's is 0: the paper's plain sum),
+    so that it is positive and its ratios say "how much more" where returns are negative;
+    ``normalised_robustness`` is the joint profile's mean return mapped from the worst and
+    best returns to [0, 1], comparable across environments."""
     fit = np.asarray(fit, dtype=np.float64)
     if fit.ndim != 3 or fit.shape[0] == 0 or fit.shape[1] * fit.shape[2] == 0:
         raise ValueError(f"fit must have shape (P >= 1, n_g >= 1, n_l >= 1), got {fit.shape}")
     joint = fit.max(axis=0)
-    return {"joint": joint, "robustness_score": float(joint.sum()),
+    worst, best = environment(env).return_bounds
+    return {"joint": joint, "robustness_score": float((joint - worst).sum()),
+            "normalised_robustness": float((joint.mean() - worst) / (best - worst)),
             "average_reward": float(joint.mean()), "contributing": contributing(fit)}
 
 

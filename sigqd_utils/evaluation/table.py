@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 
 from sigqd_utils.core.population import NAMES, Population
+from sigqd_utils.envs import DEFAULT, environment
 from sigqd_utils.evaluation.robustness import summarize
 from sigqd_utils.plumbing.provenance import atomic_write
 
@@ -35,7 +36,7 @@ def table1(populations: dict[str, Population], fits: dict[str, np.ndarray]) -> p
         if fits[key].shape[0] != len(pop):
             raise ValueError(f"profiles of {key!r} cover {fits[key].shape[0]} agents, "
                              f"the population has {len(pop)}: rerun the robustness step")
-        s = summarize(fits[key])
+        s = summarize(fits[key], pop.env)
         rows.append((NAMES.get(key, key), len(pop), len(s["contributing"]),
                      pop.meta.get("qd_score", np.nan), s["robustness_score"],
                      s["average_reward"]))
@@ -162,22 +163,32 @@ def number(v: float, whole: bool = False) -> str:
     return f"{v:.2f}" if abs(v) < 10 else f"{v:,.1f}" if abs(v) < 1000 else f"{v:,.0f}"
 
 
-def paper_qd(kind: str) -> dict:
+def paper_qd(kind: str, env: str | None = None) -> dict | None:
     """The paper's number of elites and QD score of ``kind`` ("me_last" or "cvt_sig"),
-    under the names of a QD history ({"num_elites": ..., "qd_score": ...})."""
+    under the names of a QD history ({"num_elites": ..., "qd_score": ...}); None on an
+    environment other than CartPole-v1 (the paper's only one)."""
+    if environment(env).id != DEFAULT:
+        return None
     row = PAPER.loc[NAMES[kind]]
     return {"num_elites": int(row["number_of_solutions"]), "qd_score": float(row["qd_score"])}
 
 
 def paper_comparison(pop: Population, kind: str) -> str:
-    """A small text table of this population's numbers next to the paper's Table 1."""
-    paper = paper_qd(kind)
+    """A small text table of this population's numbers next to the paper's Table 1 (its
+    CartPole-v1 numbers; "n/a" on the other environments)."""
+    env = environment(pop.env)
+    paper = paper_qd(kind, env) or {"num_elites": "n/a", "qd_score": "n/a"}
     n, qd_score = len(pop), pop.meta["qd_score"]
+    solved, best = env.solved_return, env.return_bounds[1]
+
+    def per_elite(score, count):
+        return "n/a" if isinstance(score, str) else round(score / max(count, 1), 1)
     rows = [("number of solutions (elites)", paper["num_elites"], n),
-            ("elites with objective 500", "n/a", int(np.sum(pop.objective >= 500))),
-            ("QD score", round(paper["qd_score"]), round(qd_score)),
-            ("QD score / elite (a mean return is at most 500)",
-             round(paper["qd_score"] / paper["num_elites"], 1), round(qd_score / max(n, 1), 1))]
+            (f"elites with objective >= {solved:g}", "n/a", int(np.sum(pop.objective >= solved))),
+            ("QD score", paper["qd_score"] if isinstance(paper["qd_score"], str)
+             else round(paper["qd_score"]), round(qd_score)),
+            (f"QD score / elite (a mean return is at most {best:g})",
+             per_elite(paper["qd_score"], paper["num_elites"]), per_elite(qd_score, n))]
     lines = [f"{'':50s} {'paper':>10s} {'ours':>10s}"]
     lines += [f"{name:50s} {p!s:>10s} {o!s:>10s}" for name, p, o in rows]
     return "\n".join(lines)
@@ -189,15 +200,20 @@ def episode_mode(profile_dir) -> str:
     return Population.load(f"{profile_dir}/me_last").meta["parameters"]["episode"]
 
 
-def report(tables: dict[str, pd.DataFrame], title: str) -> str:
+def report(tables: dict[str, pd.DataFrame], title: str, published: bool = True) -> str:
     """Markdown: the tables beside the published one, the paper's claims checked on each,
     and a paragraph on which claims reproduce and which table comes closest to the
-    paper ({name: table1}, e.g. {"terminate": ..., "fixed_horizon": ...})."""
-    lines = [f"# {title}", "", markdown(side_by_side({"published": PAPER, **tables})), ""]
+    paper ({name: table1}, e.g. {"terminate": ..., "fixed_horizon": ...}).
+    ``published=False`` (an environment the paper did not run): no published column and
+    no distance to it; the claims are checked all the same."""
+    shown = {"published": PAPER, **tables} if published else tables
+    lines = [f"# {title}", "", markdown(side_by_side(shown)), ""]
     verdicts, distance = {}, {}
     for name, t in tables.items():
         c = claims(t)
-        verdicts[name], distance[name] = c, distance_to_paper(t)
+        verdicts[name] = c
+        if published:
+            distance[name] = distance_to_paper(t)
         lines += [f"## The paper's claims, {name}", "", markdown(c.set_index("claim")), ""]
     closest = f"; closest: {min(distance, key=distance.get)}" if len(distance) > 1 else ""
     parts = []
@@ -205,9 +221,8 @@ def report(tables: dict[str, pd.DataFrame], title: str) -> str:
         held = [f"{i + 1}" for i, ok in enumerate(c["reproduces"]) if ok]
         parts.append(f"{name}: {len(held)} of {len(c)} claims reproduce"
                      + (f" (claim{'s' * (len(held) > 1)} {', '.join(held)})" if held else ""))
-    lines += ["## Summary", "", "; ".join(parts) + ". "
-              + "Distance to the paper (mean relative difference over its 13 published "
-              "numbers): "
-              + ", ".join(f"{n} {d:.0%}" for n, d in distance.items())
-              + f"{closest}.", ""]
+    distances = ("Distance to the paper (mean relative difference over its 13 published "
+                 "numbers): " + ", ".join(f"{n} {d:.0%}" for n, d in distance.items())
+                 + f"{closest}.") if published else ""
+    lines += ["## Summary", "", "; ".join(parts) + ". " + distances, ""]
     return "\n".join(lines)

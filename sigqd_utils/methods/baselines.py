@@ -1,12 +1,16 @@
-"""RL-All: PPO, A2C (stable-baselines3), TRPO and ARS (sb3-contrib) agents.
+"""RL-All: a pool of stable-baselines3 / sb3-contrib agents per environment (``POOLS``).
 
-Each agent is trained with the library's default hyperparameters, except
-``net_arch=[16, 16]``, on CartPole-v1, in chunks. After every chunk its
-deterministic actor is exported to the project's MLP flat layout and checked
-with the engine on ``solve_episodes`` fresh episodes: it *solves* when every
-one returns 500. Training stops when it solves or reaches ``timestep_cap``;
-a seed that reaches the cap is recorded as unsolved and the next seed is
-trained, until ``agents_per_method`` agents of each method solve.
+CartPole-v1 (the paper's): PPO, A2C, TRPO and ARS with the libraries' default
+hyperparameters. Acrobot-v1 and MountainCar-v0: DQN and QR-DQN; Pendulum-v1: SAC, TD3
+and TQC; each with rl-baselines3-zoo's hyperparameters for that environment
+(``hyperparams/<algo>.yml``). Every network is ``net_arch=[16, 16]``, the agents'
+MLP. Agents train in chunks; after every chunk the deterministic actor is exported
+to the project's flat layout and checked with the engine on ``solve_episodes`` fresh
+episodes: it *solves* when their mean return reaches the environment's
+``solved_return`` (CartPole: every one returns 500, as 500 is its best). Training
+stops when it solves or reaches ``timestep_cap``; a seed that reaches the cap is
+recorded as unsolved and the next seed is trained, until ``agents_per_method`` agents
+of each method solve.
 """
 
 from __future__ import annotations
@@ -23,9 +27,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from sigqd_utils.core.population import Population
-from sigqd_utils.core.rollout import rollout
+from sigqd_utils.core.rollout import Physics, rollout
 from sigqd_utils.engine.policy import HIDDEN, MLP
 from sigqd_utils.envs import environment
+from sigqd_utils.methods import sb3_files
 from sigqd_utils.plumbing import layout
 from sigqd_utils.plumbing.checks import check_choice, check_int
 from sigqd_utils.plumbing.progress import bar as progress_bar
@@ -43,16 +48,43 @@ from sigqd_utils.plumbing.provenance import (
 if TYPE_CHECKING:
     import pandas as pd
 
-METHODS = ("PPO", "A2C", "TRPO", "ARS")
+# rl-baselines3-zoo's hyperparameters (hyperparams/dqn.yml, qrdqn.yml, sac.yml, td3.yml,
+# tqc.yml) for each environment, less their networks (16x16 here, the agents' MLP)
+_ZOO_ACROBOT = dict(learning_rate=6.3e-4, batch_size=128, buffer_size=50_000,
+                    learning_starts=0, gamma=0.99, target_update_interval=250, train_freq=4,
+                    gradient_steps=-1, exploration_final_eps=0.1)
+_ZOO_MOUNTAIN_CAR = dict(learning_rate=4e-3, batch_size=128, buffer_size=10_000,
+                         learning_starts=1000, gamma=0.98, target_update_interval=600,
+                         train_freq=16, gradient_steps=8, exploration_fraction=0.2,
+                         exploration_final_eps=0.07)
+# environment -> method -> keyword arguments of the library's class (besides the policy)
+POOLS = {
+    "CartPole-v1": {"PPO": {}, "A2C": {}, "TRPO": {}, "ARS": {}},
+    "Acrobot-v1": {"DQN": dict(_ZOO_ACROBOT, exploration_fraction=0.12),
+                   "QR-DQN": dict(_ZOO_ACROBOT, exploration_fraction=0.025)},
+    "MountainCar-v0": {"DQN": _ZOO_MOUNTAIN_CAR,
+                       "QR-DQN": dict(_ZOO_MOUNTAIN_CAR, policy_kwargs=dict(n_quantiles=25))},
+    "Pendulum-v1": {"SAC": dict(learning_rate=1e-3),
+                    "TD3": dict(learning_rate=1e-3, gamma=0.98, buffer_size=200_000,
+                                learning_starts=10_000, gradient_steps=1, train_freq=1,
+                                action_noise=0.1),  # N(0, 0.1) on the action
+                    "TQC": dict(learning_rate=1e-3)},
+}
+METHODS = tuple(dict.fromkeys(m for pool in POOLS.values() for m in pool))  # every one
 SAMPLING = ("PPO", "A2C", "TRPO")  # stochastic actors: predict() samples; ARS's acts greedily
-ACTIVATION = {"PPO": "tanh", "A2C": "tanh", "TRPO": "tanh", "ARS": "relu"}
-ENV = environment()  # CartPole-v1
+ACTIVATION = sb3_files.DEFAULT_ACTIVATION  # tanh for PPO, A2C, TRPO; relu for the others
+ENV = environment()  # CartPole-v1, the default
 ENV_ID = ENV.id
 VALIDATION_EPISODES = 1000  # a last, larger check of every trained agent
 
 
-def check_method(method: str) -> str:
-    return check_choice("method", method, METHODS)
+def methods_of(env=None) -> tuple[str, ...]:
+    """The RL pool's methods on ``env`` (a gymnasium id; None: CartPole-v1)."""
+    return tuple(POOLS[environment(env).id])
+
+
+def check_method(method: str, env=None) -> str:
+    return check_choice(f"method on {environment(env).id}", method, methods_of(env))
 
 
 @dataclass(frozen=True)
@@ -68,29 +100,46 @@ class TrainConfig:
             check_int(name, getattr(self, name))
 
 
-def make_model(method: str, seed: int):
-    """A fresh SB3 / sb3-contrib model: defaults, 16x16 networks, CPU, silent."""
-    return algorithm(method)("MlpPolicy", ENV_ID, seed=int(seed), device="cpu", verbose=0,
-                                policy_kwargs=dict(net_arch=list(HIDDEN)))
+def make_model(method: str, seed: int, env=None):
+    """A fresh SB3 / sb3-contrib model of ``POOLS``: 16x16 networks, CPU, silent."""
+    env = environment(env)
+    kwargs = dict(POOLS[env.id][check_method(method, env)])
+    policy_kwargs = dict(kwargs.pop("policy_kwargs", {}), net_arch=list(HIDDEN))
+    if "action_noise" in kwargs:
+        from stable_baselines3.common.noise import NormalActionNoise
+        sigma = kwargs.pop("action_noise")
+        kwargs["action_noise"] = NormalActionNoise(np.zeros(env.n_actions),
+                                                   sigma * np.ones(env.n_actions))
+    return algorithm(method)("MlpPolicy", env.id, seed=int(seed), device="cpu", verbose=0,
+                             policy_kwargs=policy_kwargs, **kwargs)
 
 
-def export_actor(model) -> tuple[np.ndarray, str]:
+def export_actor(model, env=None) -> tuple[np.ndarray, str]:
     """The deterministic actor of ``model`` as (params (n_params,) float64, activation).
 
     PPO / A2C / TRPO: ``mlp_extractor.policy_net`` (Linear, Tanh, Linear, Tanh)
     then ``action_net``; ARS: ``action_net`` (Linear, ReLU, Linear, ReLU, Linear).
-    Any hidden widths; CartPole's 4 inputs and 2 actions. torch's weight is
-    (out, in); the flat layout wants W as (in, out). A policy that is not such
-    an MLP gets one ValueError saying what it is.
+    Any hidden widths; the environment's inputs and actions (CartPole's 4 and 2).
+    torch's weight is (out, in); the flat layout wants W as (in, out). DQN, QR-DQN,
+    SAC, TD3 and TQC: the weights of the model's saved zip, read as any agent file
+    is (``sb3_files.read_zip``). A policy that is not such an MLP gets one ValueError
+    saying what it is.
     """
-    params, activation, _ = export_mlp(model)
+    if type(model).__name__ in ("DQN", "QRDQN", "SAC", "TD3", "TQC"):
+        env = environment(env)
+        buf = io.BytesIO()
+        model.save(buf)
+        agent = sb3_files.read_zip(buf.getvalue(), env.obs_dim, env.n_actions, env.continuous)
+        return agent["params"], agent["activation"]
+    params, activation, _ = export_mlp(model, env)
     return params, activation
 
 
-def export_mlp(model) -> tuple[np.ndarray, str, tuple[int, ...]]:
-    """As ``export_actor``, also returning the hidden widths."""
+def export_mlp(model, env=None) -> tuple[np.ndarray, str, tuple[int, ...]]:
+    """As ``export_actor`` for PPO, A2C, TRPO and ARS, also returning the hidden widths."""
     import torch.nn as nn
 
+    env = environment(env)
     policy = model.policy
     if hasattr(policy, "mlp_extractor") and hasattr(policy, "action_net"):
         modules = [*policy.mlp_extractor.policy_net, policy.action_net]
@@ -98,18 +147,20 @@ def export_mlp(model) -> tuple[np.ndarray, str, tuple[int, ...]]:
         modules = list(policy.action_net)
     else:
         raise ValueError(f"cannot export {type(policy).__name__}: not an MLP policy with an "
-                         f"action network (the engine runs MLPs 4 -> ... -> 2)")
+                         f"action network (the engine runs MLPs {env.obs_dim} -> ... -> "
+                         f"{env.n_actions})")
     linears = [m for m in modules if isinstance(m, nn.Linear)]
     acts = {type(m) for m in modules if not isinstance(m, nn.Linear)}
     activation = {nn.Tanh: "tanh", nn.ReLU: "relu"}.get(acts.pop()) if len(acts) == 1 else None
     sizes = tuple([linears[0].in_features] + [m.out_features for m in linears]) if linears else ()
-    if activation is None or len(sizes) < 3 or sizes[0] != ENV.obs_dim or \
-            sizes[-1] != ENV.n_actions or any(m.bias is None for m in linears):
+    if activation is None or len(sizes) < 3 or sizes[0] != env.obs_dim or \
+            sizes[-1] != env.n_actions or any(m.bias is None for m in linears):
         raise ValueError(f"cannot export {type(policy).__name__}: the engine runs MLPs "
-                         f"{ENV.obs_dim} -> hidden... -> {ENV.n_actions} with biases and one "
+                         f"{env.obs_dim} -> hidden... -> {env.n_actions} with biases and one "
                          f"tanh or relu activation, "
                          f"got {[type(m).__name__ for m in modules]} with sizes {sizes}")
-    mlp = MLP(hidden=sizes[1:-1], activation=activation)
+    mlp = MLP(hidden=sizes[1:-1], activation=activation, n_inputs=env.obs_dim,
+              n_outputs=env.n_actions)
     layers = [(m.weight.detach().double().numpy().T[None], m.bias.detach().double().numpy()[None])
               for m in linears]
     return mlp.flatten(layers)[0], activation, sizes[1:-1]
@@ -117,35 +168,48 @@ def export_mlp(model) -> tuple[np.ndarray, str, tuple[int, ...]]:
 
 def algorithm(method: str):
     """The SB3 / sb3-contrib class of ``method``."""
-    check_method(method)
-    if method in ("PPO", "A2C"):
+    check_choice("method", method, METHODS)
+    if method in ("PPO", "A2C", "DQN", "SAC", "TD3"):
         import stable_baselines3 as lib
     else:
         import sb3_contrib as lib
-    return getattr(lib, method)
+    return getattr(lib, method.replace("-", ""))
 
 
-def random_observations(n: int, seed: int = 0) -> np.ndarray:
+def random_observations(n: int, seed: int = 0, env=None) -> np.ndarray:
     """(n, obs_dim) float32 observations spread over and beyond the environment's bounds."""
-    return ENV.probe_observations(n, seed)
+    return environment(env).probe_observations(n, seed)
 
 
 def export_agreement(model, method: str, params, activation: str, n: int = 10_000,
-                     seed: int = 0) -> float:
-    """Fraction of ``n`` random observations on which the exported MLP's argmax equals
-    ``model.predict(obs, deterministic=True)``; ``model`` may be a saved zip's path."""
+                     seed: int = 0, env=None) -> float:
+    """Fraction of ``n`` random observations on which the exported MLP's action equals
+    ``model.predict(obs, deterministic=True)`` (discrete: the same action; continuous:
+    within 1e-5 of its torque, as torch computes in float32 and the engine in float64);
+    ``model`` may be a saved zip's path (our own files: SB3's ``load`` unpickles)."""
+    env = environment(env)
     if not hasattr(model, "predict"):
         model = algorithm(method).load(model, device="cpu")
-    obs = random_observations(n, seed)
+    obs = random_observations(n, seed, env)
     theirs, _ = model.predict(obs, deterministic=True)
-    ours = MLP(hidden=HIDDEN, activation=activation).act(np.asarray(params)[None], obs[None])[0]
+    mlp = MLP(hidden=HIDDEN, activation=activation, n_inputs=env.obs_dim,
+              n_outputs=env.n_actions)
+    if env.continuous:
+        from sigqd_utils.evaluation.generic import mlp_policy
+        ours = mlp_policy(mlp, params, env.id)(obs)
+        return float((np.abs(ours - np.asarray(theirs).reshape(ours.shape)) <= 1e-5).mean())
+    ours = mlp.act(np.asarray(params)[None], obs[None])[0]
     return float((ours == theirs).mean())
 
 
-def solve_check(params, activation: str, episodes: int, seed: int) -> np.ndarray:
-    """Returns (episodes,) of the agent on CartPole-v1 from ``episodes`` seeded starts."""
-    mlp = MLP(hidden=HIDDEN, activation=activation)
-    return rollout(mlp, np.asarray(params)[None], rollouts=episodes, seed=seed).returns[0, 0]
+def solve_check(params, activation: str, episodes: int, seed: int, env=None) -> np.ndarray:
+    """Returns (episodes,) of the agent on the environment (default CartPole-v1) from
+    ``episodes`` seeded starts."""
+    env = environment(env)
+    mlp = MLP(hidden=HIDDEN, activation=activation, n_inputs=env.obs_dim,
+              n_outputs=env.n_actions)
+    return rollout(mlp, np.asarray(params)[None], Physics.default(env), rollouts=episodes,
+                   seed=seed).returns[0, 0]
 
 
 def check_seed(seed: int, chunk: int) -> int:
@@ -153,22 +217,25 @@ def check_seed(seed: int, chunk: int) -> int:
     return int(np.random.SeedSequence([int(seed), int(chunk), 7]).generate_state(1)[0])
 
 
-def train_agent(method: str, seed: int, config: TrainConfig = TrainConfig()) -> dict:
-    """Train one agent until it solves or reaches the cap (one torch thread).
+def train_agent(method: str, seed: int, config: TrainConfig = TrainConfig(),
+                env: str | None = None) -> dict:
+    """Train one agent on ``env`` (default CartPole-v1) until it solves or reaches the cap
+    (one torch thread).
 
     Returns a record: method, seed, solved, timesteps, chunks, train/check
     seconds, the exported params (n_params,) and activation, the last check's
     mean return, the solved fraction on VALIDATION_EPISODES further episodes,
     and the SB3 model as zip bytes (``model_zip``).
     """
-    check_method(method)
+    env = environment(env)
+    check_method(method, env)
     if not isinstance(config, TrainConfig):
         raise ValueError(f"config must be a TrainConfig, got {type(config).__name__}")
     import torch
 
     torch.set_num_threads(1)
     t0 = time.perf_counter()
-    model = make_model(method, seed)
+    model = make_model(method, seed, env)
     train_s = time.perf_counter() - t0
     check_s, chunk, solved = 0.0, 0, False
     while not solved and model.num_timesteps < config.timestep_cap:
@@ -177,26 +244,29 @@ def train_agent(method: str, seed: int, config: TrainConfig = TrainConfig()) -> 
         model.learn(total_timesteps=steps, reset_num_timesteps=False)
         chunk += 1
         t1 = time.perf_counter()
-        params, activation = export_actor(model)
-        returns = solve_check(params, activation, config.solve_episodes, check_seed(seed, chunk))
-        solved = bool((returns >= ENV.solved_return).all())
+        params, activation = export_actor(model, env)
+        returns = solve_check(params, activation, config.solve_episodes, check_seed(seed, chunk),
+                              env)
+        solved = bool(returns.mean() >= env.solved_return)  # CartPole: every one is 500
         train_s += t1 - t0
         check_s += time.perf_counter() - t1
-    validation = solve_check(params, activation, VALIDATION_EPISODES, check_seed(seed, 0))
+    validation = solve_check(params, activation, VALIDATION_EPISODES, check_seed(seed, 0), env)
     buf = io.BytesIO()
     model.save(buf)
     return dict(method=method, seed=int(seed), solved=solved, timesteps=int(model.num_timesteps),
                 chunks=chunk, train_seconds=train_s, check_seconds=check_s,
                 check_return=float(returns.mean()),
-                validation_solved=float((validation >= ENV.solved_return).mean()),
+                validation_solved=float((validation >= env.solved_return).mean()),
                 params=params, activation=activation, model_zip=buf.getvalue())
 
 
 def train_population(agents_per_method: int = 12, config: TrainConfig = TrainConfig(),
-                     methods=METHODS, seed: int = 0, require_solved: bool = True,
+                     methods=None, seed: int = 0, require_solved: bool = True,
                      max_seeds: int | None = None, executor: Executor | None = None,
-                     progress: bool = True) -> tuple[Population, list[dict]]:
-    """RL-All: ``agents_per_method`` agents of each method, trained on ``executor``.
+                     progress: bool = True, env: str | None = None
+                     ) -> tuple[Population, list[dict]]:
+    """RL-All: ``agents_per_method`` agents of each method (default: the environment's
+    pool), trained on ``executor``.
 
     Seeds ``seed, seed + 1, ...`` are tried per method in order; with
     ``require_solved`` an unsolved seed is replaced by the next one (at most
@@ -206,7 +276,8 @@ def train_population(agents_per_method: int = 12, config: TrainConfig = TrainCon
     Without an executor the agents train one after another in this process.
     """
     agents_per_method = check_int("agents_per_method", agents_per_method)
-    methods = tuple(check_method(m) for m in methods)
+    env = environment(env)
+    methods = tuple(check_method(m, env) for m in (methods or methods_of(env)))
     max_seeds = check_int("max_seeds", max_seeds or 3 * agents_per_method)
     if max_seeds < agents_per_method:
         raise ValueError(f"max_seeds ({max_seeds}) must be >= agents_per_method "
@@ -225,8 +296,8 @@ def train_population(agents_per_method: int = 12, config: TrainConfig = TrainCon
         s = seed + tried[method]
         tried[method] += 1
         if executor is None:
-            return train_agent(method, s, config)
-        pending[executor.submit(train_agent, method, s, config)] = method
+            return train_agent(method, s, config, env.id)
+        pending[executor.submit(train_agent, method, s, config, env.id)] = method
 
     def accept(record):
         records.append(record)
@@ -251,38 +322,41 @@ def train_population(agents_per_method: int = 12, config: TrainConfig = TrainCon
     bar.close()
     return rl_population(records, agents_per_method, methods, require_solved, dict(
         seed=seed, parameters=parameters(agents_per_method, config, methods, require_solved,
-                                         max_seeds))), records
+                                         max_seeds)), env), records
 
 
-def parameters(agents_per_method: int, config: TrainConfig, methods=METHODS,
+def parameters(agents_per_method: int, config: TrainConfig, methods=None,
                require_solved: bool = True, max_seeds: int | None = None) -> dict:
-    """What RL-All's agents depend on, as its metadata records it."""
-    return plain(dict(asdict(config), agents_per_method=agents_per_method, methods=list(methods),
-                      require_solved=require_solved,
+    """What RL-All's agents depend on, as its metadata records it (its environment is the
+    Population's own)."""
+    return plain(dict(asdict(config), agents_per_method=agents_per_method,
+                      methods=list(methods or methods_of()), require_solved=require_solved,
                       max_seeds=max_seeds or 3 * agents_per_method))
 
 
 def train_and_save(agents_per_method: int, config: TrainConfig, out_dir, seed: int = 0,
                    require_solved: bool = True, workers: int | None = None,
-                   reuse: bool = False, name: str = layout.RL) -> Population:
+                   reuse: bool = False, name: str = layout.RL,
+                   env: str | None = None) -> Population:
     """Step 04: train RL-All on local processes or Dask (``parallel.executor``) and
     ``save`` it with its wall time; ``reuse``: load the saved RL-All instead when it was
     made with these settings (the pipeline sets it when only figure code changed)."""
     from sigqd_utils.plumbing import parallel
     if reuse:
         pop = Population.saved(Path(out_dir) / name, seed=seed, parameters=parameters(
-            agents_per_method, config, require_solved=require_solved))
-        if pop is not None:
+            agents_per_method, config, methods_of(env), require_solved=require_solved))
+        if pop is not None and environment(pop.env).id == environment(env).id:
             return pop
     t0 = time.perf_counter()
     with parallel.executor(workers=workers) as pool:
         pop, records = train_population(agents_per_method, config, seed=seed,
-                                        require_solved=require_solved, executor=pool)
+                                        require_solved=require_solved, executor=pool, env=env)
     save(pop, records, out_dir, name, wall_seconds=time.perf_counter() - t0)
     return pop
 
 
-def rl_population(records, agents_per_method, methods, require_solved, meta) -> Population:
+def rl_population(records, agents_per_method, methods, require_solved, meta,
+                  env=None) -> Population:
     """The kept agents of ``records`` as a Population; meta gets the summary per agent."""
     kept = []
     for m in methods:
@@ -300,7 +374,7 @@ def rl_population(records, agents_per_method, methods, require_solved, meta) -> 
         meta=dict(meta, kind="rl_all", agents=summary, failed_seeds=failed,
                   seeds={m: [r["seed"] for r in kept if r["method"] == m] for m in methods},
                   versions=versions()),
-        hidden=HIDDEN)
+        hidden=HIDDEN, env=environment(env).id)
 
 
 RECORD_COLUMNS = ("method", "seed", "solved", "kept", "timesteps", "chunks", "check_return",
@@ -315,7 +389,7 @@ def save(pop: Population, records, out_dir, name: str = layout.RL,
     the run record (wall time, seconds per agent), atomically."""
     out_dir = Path(out_dir)
     kept = {(m, s) for m, seeds in pop.meta["seeds"].items() for s in seeds}
-    rows = sorted(records, key=lambda r: (METHODS.index(r["method"]), r["seed"]))
+    rows = sorted(records, key=lambda r: (METHODS.index(r["method"]), r["seed"]))  # pool order
 
     def write_csv(tmp):
         with open(tmp, "w", newline="") as f:

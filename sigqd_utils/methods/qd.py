@@ -88,7 +88,8 @@ class QDConfig:
     max_env_steps: int = 0  # stop after the generation that reaches these steps; 0 = none
     # the environment (issue 17): its gymnasium id; grid_ranges, max_steps and threshold_min
     # left at CartPole's defaults become the environment's own (its descriptor bounds, its
-    # horizon, its worst objective: the annealed archive's threshold must lie below it)
+    # horizon, one below its worst objective: the annealed archive takes a solution into an
+    # empty cell only above it, and MountainCar's agents mostly score its worst, -200)
     env: str = DEFAULT
 
     def __post_init__(self):
@@ -97,7 +98,7 @@ class QDConfig:
             fields = QDConfig.__dataclass_fields__
             for name, own in (("grid_ranges", env.descriptor.ranges),
                               ("max_steps", env.horizon),
-                              ("threshold_min", self.worst_objective)):
+                              ("threshold_min", self.worst_objective - 1.0)):
                 if getattr(self, name) == fields[name].default:
                     object.__setattr__(self, name, own)
         check_choice("archive kind", self.kind, tuple(KINDS))
@@ -158,8 +159,11 @@ class QDConfig:
 
     @property
     def objective_bound(self) -> float:
-        """The largest objective an agent can reach: 500 per rollout, once or summed."""
-        return float(self.max_steps * (self.evaluations if self.objective == "sum" else 1))
+        """The largest objective an agent can reach: the best return (CartPole's 500 per
+        500 steps, so 1000 at max_steps 1000; the others' 0), once or summed."""
+        env = self.environment
+        return float(env.return_bounds[1] * self.max_steps / env.horizon * (
+            self.evaluations if self.objective == "sum" else 1))
 
     @property
     def worst_objective(self) -> float:
@@ -288,8 +292,8 @@ def descriptors(config: QDConfig, out, backend: str = "sigqd") -> np.ndarray:
     """Rollouts of B agents on one cell (with paths) -> (B, measure_dim) descriptors:
     mean final (x, theta) for ME-Last, mean signature for CVT-Sig (by ``backend``)."""
     if config.kind == "me_last":  # paths are padded with s_T: the last point is s_T
-        final = list(config.environment.descriptor.indices)  # CartPole: x and theta
-        return out.paths[:, 0, :, -1][..., final].mean(axis=1)
+        # CartPole: x and theta
+        return config.environment.descriptor.of(out.paths[:, 0, :, -1]).mean(axis=1)
     return signature(out.paths[:, 0], out.lengths[:, 0], config.depth, config.sig_time,
                      config.sig_basepoint, config.environment, backend=backend).mean(axis=1)
 

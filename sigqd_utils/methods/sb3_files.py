@@ -121,10 +121,15 @@ def read_zip(path, obs_dim: int = 4, n_actions: int = 2, continuous: bool = Fals
     """The deterministic actor of the SB3 zip at ``path`` -> dict(method, hidden,
     activation, params (n_params,) float64 in the engine's flat layout), or
     AgentFileError. ``obs_dim``, ``n_actions`` and ``continuous``: the environment's
-    (CartPole's 4, 2, False; Pendulum's 3, 1, True)."""
-    path, where = Path(path), shown(path)  # messages show ``where``: one line
+    (CartPole's 4, 2, False; Pendulum's 3, 1, True). ``path`` may also be the zip's bytes
+    (``model.save`` into memory: how ``baselines`` exports a live DQN, SAC, ...)."""
+    if isinstance(path, (bytes, bytearray)):
+        source, where = io.BytesIO(path), "the model's zip"
+    else:
+        source = Path(path)
+        where = shown(source)  # messages show ``where``: one line
     try:
-        with zipfile.ZipFile(path) as z:
+        with zipfile.ZipFile(source) as z:
             bad = [i.filename for i in z.infolist() if i.filename.startswith("/")
                    or ".." in Path(i.filename).parts or "\\" in i.filename]
             if bad:

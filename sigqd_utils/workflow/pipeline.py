@@ -231,11 +231,14 @@ class Pipeline:
         cfg = project.load_profile(profile)
         if only is not None:
             project.step(only)  # one clear error for an unknown step
+            if only not in [s.name for s in project.profile_steps(cfg)]:
+                raise PipelineError(f"profile {profile!r} does not run step {only!r}; its "
+                                    f"steps: {', '.join(cfg.get('notebooks') or {})}")
         data_dir, figures_dir = project.dirs_for(profile, cfg)
         stamps_dir, executed_dir = data_dir / layout.STEP_RECORDS, data_dir / layout.EXECUTED
         for d in (data_dir, figures_dir, stamps_dir, executed_dir):
             d.mkdir(parents=True, exist_ok=True)
-        steps = [s for s in project.steps if only in (None, s.name)]
+        steps = [s for s in project.profile_steps(cfg) if only in (None, s.name)]
         report = []
         # one run per profile (its kernels inherit the lock); the kernels inherit these
         # too; results do not depend on the scheduler, so it is not hashed
@@ -289,7 +292,7 @@ class Pipeline:
         cfg = self.project.load_profile(profile)
         data_dir, figures_dir = self.project.dirs_for(profile, cfg)
         rows = []
-        for step in self.project.steps:
+        for step in self.project.profile_steps(cfg):
             params, outputs, stamp = self.step_state(step, cfg, profile, data_dir, figures_dir)
             try:
                 digest = self.input_hash(step, params, data_dir / layout.STEP_RECORDS)

@@ -117,6 +117,12 @@ class Project:
     def notebook(self, step: str) -> Path:
         return self.notebooks / f"{step}.ipynb"
 
+    def profile_steps(self, cfg: dict) -> tuple[Step, ...]:
+        """The steps a profile runs: those its ``notebooks`` mapping names (the CartPole
+        profiles every one; another environment's the steps that apply to it)."""
+        listed = set(cfg.get("notebooks", {}) or {})
+        return tuple(s for s in self.steps if s.name in listed)
+
     def profiles(self) -> list[str]:
         return sorted(p.stem for p in self.params.glob("*.yaml"))
 
@@ -152,9 +158,10 @@ class Project:
 
     def result_files(self, profile: str) -> list[Path]:
         """Every output file of the profile's steps (folders expanded)."""
-        data_dir, figures_dir = self.dirs_for(profile, self.load_profile(profile))
+        cfg = self.load_profile(profile)
+        data_dir, figures_dir = self.dirs_for(profile, cfg)
         return expand(output_path(o, data_dir, figures_dir)
-                      for s in self.steps for o in s.outputs)
+                      for s in self.profile_steps(cfg) for o in s.outputs)
 
 
 def output_path(out: str, data_dir: Path, figures_dir: Path) -> Path:
