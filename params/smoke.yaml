@@ -19,3 +19,4 @@ notebooks:
                    stepping: {seeds: [0, 1], timesteps: 64, team_limit: 2},
                    randomised: {seeds: [0, 1], ppo_agents: 2, ppo_timesteps: 64},
                    rl_resamples: 200}
+  10_generalise: {compare_profiles: {CartPole-v1: smoke, Pendulum-v1: smoke_envs}}

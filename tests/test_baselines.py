@@ -11,7 +11,7 @@ from sigqd_utils.plumbing import parallel
 TINY = TrainConfig(timestep_cap=300, chunk_timesteps=300, solve_episodes=100)
 
 
-@pytest.mark.parametrize("method", baselines.METHODS)
+@pytest.mark.parametrize("method", baselines.methods_of("CartPole-v1"))
 def test_exported_actor_acts_as_predict(method):
     import torch
     model = baselines.make_model(method, seed=3)
@@ -27,6 +27,25 @@ def test_exported_actor_acts_as_predict(method):
         first = list(model.policy.mlp_extractor.policy_net)
     w = first[0].weight.detach().double().numpy()
     assert np.array_equal(params[:64].reshape(4, 16), w.T)
+
+
+@pytest.mark.parametrize("env_id, method", [(env, m) for env, pool in baselines.POOLS.items()
+                                             if env != "CartPole-v1" for m in pool])
+def test_other_pools_export_as_predict(env_id, method):
+    """Every other environment's pool (zoo hyperparameters, 16x16 networks): the exported
+    actor (through the model's zip, read as any agent file) acts as the model's
+    deterministic predict, and a few timesteps train and record."""
+    from sigqd_utils.envs import environment
+    env = environment(env_id)
+    model = baselines.make_model(method, seed=3, env=env_id)
+    params, activation = baselines.export_actor(model, env_id)
+    mlp_size = (env.obs_dim * 16 + 16) + (16 * 16 + 16) + (16 * env.n_actions + env.n_actions)
+    assert params.shape == (mlp_size,) and activation == baselines.ACTIVATION[method]
+    assert baselines.export_agreement(model, method, params, activation, n=2000,
+                                      env=env_id) == 1.0
+    rec = baselines.train_agent(method, 0, TrainConfig(timestep_cap=200, chunk_timesteps=200,
+                                                       solve_episodes=5), env_id)
+    assert rec["timesteps"] >= 200 and rec["params"].shape == (mlp_size,)
 
 
 def test_smoke_training_record_and_zip(tmp_path):
@@ -66,11 +85,11 @@ def test_unsolved_seeds_are_replaced_then_a_clear_error():
 
 
 @pytest.mark.parametrize("call, match", [
-    (lambda: baselines.train_agent("DQN", 0, TINY), "method must be one of"),
+    (lambda: baselines.train_agent("DQN", 0, TINY), "method on CartPole-v1 must be one of"),
     (lambda: TrainConfig(timestep_cap=0), "timestep_cap must be an integer >= 1"),
     (lambda: TrainConfig(chunk_timesteps=-5), "chunk_timesteps"),
     (lambda: baselines.train_population(0, TINY), "agents_per_method"),
-    (lambda: baselines.train_population(1, TINY, methods=("PPO", "SAC")), "method must be"),
+    (lambda: baselines.train_population(1, TINY, methods=("PPO", "SAC")), "method on CartPole-v1"),
     (lambda: baselines.train_population(2, TINY, max_seeds=1), "max_seeds"),
     (lambda: parallel.scheduler_address("localhost:8786"), "tcp://HOST:8786"),
 ])

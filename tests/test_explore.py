@@ -45,7 +45,7 @@ def test_the_rollout_shown_is_the_profiles_first_episode_at_that_cell(results):
                     initial_states=cartpole.initial_states(seeds)[None])
     assert ep["ret"] == again.returns[0, 0, 0]
     assert np.array_equal(ep["states"], again.paths[0, 0, 0, :ep["steps"] + 1])
-    assert (ep["gravity"], ep["pole_length"]) == results.physics(i, j)
+    assert tuple(ep["values"].values()) == results.physics(i, j)
     # the cell's episodes, averaged, are the saved profile there
     assert again.returns[0, 0].mean() == results.fits["me_last"][4, i, j]
 

@@ -231,3 +231,61 @@ def test_09_populations(out):
     for name in ("teams", "single_agents", "descriptor_terms", "stepping_stones",
                  "randomised", "randomised_answers"):
         assert (out / "figures" / f"{name}.png").stat().st_size > 10_000
+
+
+def test_steps_02_to_07_on_another_environment(tmp_path):
+    """The smoke_envs profile (Pendulum-v1, the continuous one): steps 02-07 through
+    papermill, each population in Pendulum's sizes and named by it, its RL pool SAC, TD3,
+    TQC, Table 1 without the paper's (CartPole) column, robustness counted above the worst
+    return, and the seed study's claims with verdicts."""
+    import pandas as pd
+
+    from sigqd_utils.envs import environment
+    from sigqd_utils.evaluation.robustness import load_profiles
+    cfg = yaml.safe_load(open(CHECKOUT.params / "smoke_envs.yaml"))
+    env = environment(cfg["common"]["env"])
+    steps = [s.name for s in CHECKOUT.profile_steps(cfg)]
+    assert steps == ["02_me_last", "03_cvt_sig", "04_rl_baselines", "05_robustness",
+                     "06_table1", "07_seeds"]
+    for step in steps:
+        params = pipeline.Pipeline().step_parameters(cfg, step, "smoke_envs", tmp_path,
+                                                     tmp_path / "figures")
+        assert params["env"] == env.id
+        pm.execute_notebook(str(CHECKOUT.notebooks / f"{step}.ipynb"),
+                            str(tmp_path / f"{step}.ipynb"), parameters=params,
+                            kernel_name=pipeline.KERNEL, cwd=str(CHECKOUT.notebooks),
+                            progress_bar=False)
+    pops = {k: Population.load(tmp_path / k) for k in NAMES}
+    assert all(p.env == env.id for p in pops.values())
+    assert pops["me_last"].descriptors.shape[1] == 2
+    assert (np.abs(pops["me_last"].descriptors[:, 0]) <= np.pi).all()  # θ wrapped
+    assert pops["cvt_sig"].descriptors.shape[1] == 84  # (t, cos θ, sin θ, θ̇/8), depth 3
+    assert pops["rl_all"].labels.tolist() == ["SAC", "TD3", "TQC"]
+    fits, grid = load_profiles(tmp_path / "profiles")
+    assert grid.env is env and fits["me_last"].shape == (len(pops["me_last"]), 4, 5)
+    table = pd.read_csv(tmp_path / "table1.csv").set_index("population")
+    joint = fits["cvt_sig"].max(axis=0)
+    assert np.isclose(table.loc["CVT-Sig", "robustness_score"],
+                      (joint - env.return_bounds[0]).sum())
+    assert "published" not in (tmp_path / "table1.md").read_text()
+    claims = pd.read_csv(tmp_path / "seeds" / "claims.csv")
+    assert len(claims) == 4 and claims["verdict"].isin(
+        ["supported", "contradicted", "inconclusive"]).all()
+
+
+def test_10_generalise(out):
+    """Step 10 on the smoke profile: its own seed study (CartPole) beside smoke_envs'
+    (Pendulum; "not run" when this checkout has not run that profile), one row per
+    environment and claim, the report's plain words and the figure."""
+    import pandas as pd
+    execute("10_generalise", out)
+    claims = pd.read_csv(out / "generalise.csv")
+    assert claims["environment"].drop_duplicates().tolist() == ["CartPole-v1", "Pendulum-v1"]
+    cart = claims[claims["environment"] == "CartPole-v1"]
+    assert len(cart) == 4 and cart["verdict"].isin(
+        ["supported", "contradicted", "inconclusive"]).all()
+    own = pd.read_csv(out / "seeds" / "claims.csv")
+    assert np.allclose(cart["ours"], own["ours"])
+    text = (out / "generalise.md").read_text()
+    assert "CVT-Sig is more robust than ME-Last" in text and "| CartPole-v1 |" in text
+    assert (out / "figures" / "generalise.png").stat().st_size > 10_000

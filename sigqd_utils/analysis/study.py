@@ -113,8 +113,9 @@ class StudySettings:
     def from_parameters(cls, params: dict) -> "StudySettings":
         """The settings of step 07's parameters (as the pipeline injects them)."""
         return cls(seed=params["seed"], env=params.get("env", DEFAULT),
-                   episode=params["episode"], objective=params["objective"], me_last=params["me_last"],
-                   cvt_sig=params["cvt_sig"], **robustness_settings(params["robustness"]))
+                   episode=params["episode"], objective=params["objective"],
+                   me_last=params["me_last"], cvt_sig=params["cvt_sig"],
+                   **robustness_settings(params["robustness"]))
 
     @property
     def grid(self) -> Grid:

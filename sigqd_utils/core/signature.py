@@ -3,8 +3,8 @@
 A rollout s_0..s_T becomes the time-augmented, basepointed path
 X_k = (k / T, s_k - s_0), k = 0..T (in R^5 for CartPole's 4-d state; the channels are
 the environment's path channels after t, ``channel_labels``: CartPole's state, the other
-environments' observation scaled into [-1, 1], ``Environment.path``); its truncated signature holds the
-levels 1..depth concatenated (no leading 1), sig_dim(5, depth) coefficients in
+environments' observation scaled into [-1, 1], ``Environment.path``); its truncated
+signature holds the levels 1..depth concatenated (no leading 1), sig_dim(5, depth) coefficients in
 iisignature's order (level by level, words in lexicographic order). Paths
 padded with their last point, as ``rollout`` returns them, have the same
 signature: a constant segment contributes nothing. ``signature`` computes them with

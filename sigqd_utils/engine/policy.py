@@ -141,6 +141,14 @@ def _forward_batch(params, sizes, relu, obs, out):
             out[p, b, j] = y[j]
 
 
+def squashed(y, low, high) -> np.ndarray:
+    """SB3's squashed actor (SAC, TD3, TQC): outputs y (..., act_dim) -> the float32 action
+    low + 0.5 (tanh y + 1)(high - low), as its ``predict`` computes it from the bounds."""
+    low, high = (np.asarray(b, dtype=np.float32) for b in (low, high))
+    scaled = np.tanh(y).astype(np.float32)
+    return low + (np.float32(0.5) * (scaled + np.float32(1.0)) * (high - low))
+
+
 def check_activation(activation: str) -> str:
     return check_choice("activation", activation, ACTIVATIONS)
 

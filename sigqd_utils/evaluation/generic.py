@@ -21,7 +21,7 @@ from functools import partial
 import gymnasium as gym
 import numpy as np
 
-from sigqd_utils.engine.policy import MLP
+from sigqd_utils.engine.policy import MLP, squashed
 from sigqd_utils.envs.base import episode_seeds
 from sigqd_utils.plumbing.checks import check_int, check_ranges
 from sigqd_utils.plumbing.progress import bar as progress_bar
@@ -55,11 +55,7 @@ def mlp_policy(mlp: MLP, params, env_id: str):
 
     def act(obs):
         y = mlp.forward(params, np.asarray(obs, dtype=np.float32)[None])[0]
-        if bounds is None:
-            return y.argmax(axis=-1)
-        low, high = (np.asarray(b, dtype=np.float32) for b in bounds)
-        scaled = np.tanh(y).astype(np.float32)
-        return low + (np.float32(0.5) * (scaled + np.float32(1.0)) * (high - low))
+        return y.argmax(axis=-1) if bounds is None else squashed(y, *bounds)
     return act
 
 

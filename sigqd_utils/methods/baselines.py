@@ -28,7 +28,7 @@ import numpy as np
 
 from sigqd_utils.core.population import Population
 from sigqd_utils.core.rollout import Physics, rollout
-from sigqd_utils.engine.policy import HIDDEN, MLP
+from sigqd_utils.engine.policy import HIDDEN, MLP, squashed
 from sigqd_utils.envs import environment
 from sigqd_utils.methods import sb3_files
 from sigqd_utils.plumbing import layout
@@ -61,7 +61,8 @@ _ZOO_MOUNTAIN_CAR = dict(learning_rate=4e-3, batch_size=128, buffer_size=10_000,
 POOLS = {
     "CartPole-v1": {"PPO": {}, "A2C": {}, "TRPO": {}, "ARS": {}},
     "Acrobot-v1": {"DQN": dict(_ZOO_ACROBOT, exploration_fraction=0.12),
-                   "QR-DQN": dict(_ZOO_ACROBOT, exploration_fraction=0.025)},
+                   "QR-DQN": dict(_ZOO_ACROBOT, exploration_fraction=0.025,
+                                  policy_kwargs=dict(n_quantiles=25))},
     "MountainCar-v0": {"DQN": _ZOO_MOUNTAIN_CAR,
                        "QR-DQN": dict(_ZOO_MOUNTAIN_CAR, policy_kwargs=dict(n_quantiles=25))},
     "Pendulum-v1": {"SAC": dict(learning_rate=1e-3),
@@ -195,8 +196,9 @@ def export_agreement(model, method: str, params, activation: str, n: int = 10_00
     mlp = MLP(hidden=HIDDEN, activation=activation, n_inputs=env.obs_dim,
               n_outputs=env.n_actions)
     if env.continuous:
-        from sigqd_utils.evaluation.generic import mlp_policy
-        ours = mlp_policy(mlp, params, env.id)(obs)
+        space = model.action_space
+        y = mlp.forward(np.asarray(params)[None], obs[None])[0]
+        ours = squashed(y, space.low, space.high)
         return float((np.abs(ours - np.asarray(theirs).reshape(ours.shape)) <= 1e-5).mean())
     ours = mlp.act(np.asarray(params)[None], obs[None])[0]
     return float((ours == theirs).mean())

@@ -23,6 +23,10 @@ PROFILES = "profiles"  # .npz (arrays) and .json (grid, seeds)
 TABLE1_CSV = "table1.csv"
 TABLE1_MD = "table1.md"
 SEEDS = "seeds"  # the seed study's folder
+GENERALISE_CSV = "generalise.csv"  # step 10: the paper's claims on every environment
+GENERALISE_MD = "generalise.md"
+# what step 10 reads of every environment's profile: its seed study and its profiles' grid
+GENERALISE_READS = (f"{SEEDS}/claims.csv", f"{SEEDS}/summary.csv", f"{PROFILES}.npz")
 SEED_TABLE = "table1_seeds.csv"  # Table 1 of every seed, in a seed study's folder
 PROTOCOLS = "protocols"  # the protocol sweep's folder (issue 11)
 RL = "rl_all"

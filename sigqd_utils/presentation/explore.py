@@ -44,6 +44,11 @@ SHOWN_PROFILES = 8  # agents at a cell whose own profiles are drawn
 TEAM_SHARE = 0.9  # the team shown first: the smallest with this share of the joint robustness
 
 
+def profile_environment(profile: str) -> str:
+    """The gymnasium id a profile's results are in (from its robustness profiles' grid)."""
+    return load_profiles(layout.profile_dir(profile) / layout.PROFILES)[1].env.id
+
+
 def available_profiles() -> list[str]:
     """Profiles of this checkout that have robustness profiles to explore."""
     root = layout.profile_dir("x").parent
@@ -99,8 +104,9 @@ class Results:
         return self.fits[key].max(axis=0)
 
     def scores(self, key: str) -> np.ndarray:
-        """Each agent's robustness score (P,): its profile's sum over cells."""
-        return self.fits[key].reshape(len(self.fits[key]), -1).sum(axis=1)
+        """Each agent's robustness score (P,): its profile's sum over cells of the returns
+        above the environment's worst (CartPole's 0)."""
+        return (self.fits[key] - self.worst()).reshape(len(self.fits[key]), -1).sum(axis=1)
 
     def agents_at(self, key: str, i: int, j: int) -> np.ndarray:
         """Agents reaching the joint maximum at cell (i, j), best robustness score first."""
@@ -108,16 +114,24 @@ class Results:
         idx = np.flatnonzero(fit[:, i, j] == fit[:, i, j].max())
         return idx[np.argsort(-self.scores(key)[idx], kind="stable")]
 
-    def cell(self, gravity: float, pole_length: float) -> tuple[int, int] | None:
-        """The grid cell (i, j) holding (gravity, pole_length), or None outside the grid."""
-        (g0, _), (l0, _), (ng, nl) = self.grid.gravity, self.grid.pole_length, self.grid.shape
-        i = int((gravity - g0) // self.grid.cell_size(0))
-        j = int((pole_length - l0) // self.grid.cell_size(1))
+    def cell(self, first: float, second: float) -> tuple[int, int] | None:
+        """The grid cell (i, j) holding the axes' values (CartPole: gravity, pole length),
+        or None outside the grid."""
+        (a0, _), (b0, _) = (getattr(self.grid, n) for n in self.grid.env.axis_names)
+        (ng, nl) = self.grid.shape
+        i = int((first - a0) // self.grid.cell_size(0))
+        j = int((second - b0) // self.grid.cell_size(1))
         return (i, j) if 0 <= i < ng and 0 <= j < nl else None
 
     def physics(self, i: int, j: int) -> tuple[float, float]:
-        """(gravity, full pole length) at the centre of cell (i, j)."""
-        return float(self.grid.gravity_centres[i]), float(self.grid.pole_length_centres[j])
+        """The two axes' values at the centre of cell (i, j) (CartPole: gravity, full pole
+        length)."""
+        first, second = self.grid.env.axis_names
+        return (float(self.grid.centres(first)[i]), float(self.grid.centres(second)[j]))
+
+    def worst(self) -> float:
+        """The environment's worst return: team searches count returns above it."""
+        return float(self.grid.env.return_bounds[0])
 
     # -- one agent -----------------------------------------------------------------------
     def agent(self, key: str, k: int):
@@ -129,51 +143,59 @@ class Results:
         raise ValueError(f"{key} has no agent {k} (it has {len(pop)})")
 
     def episode(self, key: str, k: int, cell: tuple[int, int] | None) -> dict:
-        """Agent k's first episode of the robustness profile at ``cell`` (None: CartPole-v1
-        from the profile's first start): states (T + 1, 4), return, gravity, pole length."""
+        """Agent k's first episode of the robustness profile at ``cell`` (None: the
+        environment's default physics from the profile's first start): states (T + 1, S),
+        return, the axes' values {name: value}."""
         mlp, params = self.agent(key, k)
         s = self.profile_settings
         protocol = s.protocol
         env = self.grid.env
         if cell is None:
-            (g, length), index = (a.default for a in env.axes), 0
+            values, index = tuple(a.default for a in env.axes), 0
         else:
-            (g, length), index = self.physics(*cell), cell[0] * self.grid.shape[1] + cell[1]
+            values, index = self.physics(*cell), cell[0] * self.grid.shape[1] + cell[1]
         seeds = episode_seeds(s.seed, (self.grid.shape[0] * self.grid.shape[1], s.rollouts))
         start = env.initial_states(seeds[index, :1])[None]
+        values = dict(zip(env.axis_names, values))
         out = rollout(mlp, params[None],
-                      Physics([g], [length], pole_length_mode=protocol.pole_length_mode),
+                      Physics(env=env, **{n: [v] for n, v in values.items()},
+                              **protocol.options(env)),
                       rollouts=1, keep_paths=True, episode=s.episode, initial_states=start,
                       max_steps=protocol.max_steps)
         steps = int(out.lengths[0, 0, 0])
         return dict(states=out.paths[0, 0, 0, :steps + 1], ret=float(out.returns[0, 0, 0]),
-                    gravity=g, pole_length=length, steps=steps, episode=s.episode)
+                    values=values, steps=steps, episode=s.episode)
 
     def signature(self, key: str, k: int) -> np.ndarray:
-        """Agent k's expected depth-3 signature (155,): CVT-Sig's descriptor, as archived for
-        CVT-Sig's agents, computed as CVT-Sig does (3 episodes of CartPole-v1) for others."""
+        """Agent k's expected depth-3 signature (CartPole: 155): CVT-Sig's descriptor, as
+        archived for CVT-Sig's agents, computed as CVT-Sig does (3 episodes at the default
+        physics) for others."""
         if key == "cvt_sig":
             return self.populations[key].descriptors[k]
         if ("signature", key, k) not in self._computed:
-            config = self.configs.get("cvt_sig", QDConfig(kind="cvt_sig"))
+            config = self.configs.get("cvt_sig", QDConfig(kind="cvt_sig", env=self.grid.env.id))
             mlp, params = self.agent(key, k)
-            out = rollout(mlp, params[None], rollouts=SIGNATURE_EPISODES, keep_paths=True,
-                          seed=config.seed, episode=config.episode, max_steps=config.max_steps)
+            out = rollout(mlp, params[None], Physics.default(config.environment),
+                          rollouts=SIGNATURE_EPISODES, keep_paths=True, seed=config.seed,
+                          episode=config.episode, max_steps=config.max_steps)
             self._computed["signature", key, k] = signature(
                 out.paths[:, 0], out.lengths[:, 0], config.depth, config.sig_time,
-                config.sig_basepoint).mean(axis=1)[0]
+                config.sig_basepoint, config.environment).mean(axis=1)[0]
         return self._computed["signature", key, k]
 
     def last_state(self, key: str, k: int) -> np.ndarray:
-        """Agent k's mean final (x_T, theta_T): ME-Last's descriptor, archived or computed."""
+        """Agent k's ME-Last descriptor (CartPole: mean final x_T, θ_T), archived or
+        computed as ME-Last does."""
         if key == "me_last":
             return self.populations[key].descriptors[k]
         if ("last", key, k) not in self._computed:
-            config = self.configs.get("me_last", QDConfig())
+            config = self.configs.get("me_last", QDConfig(env=self.grid.env.id))
             mlp, params = self.agent(key, k)
-            out = rollout(mlp, params[None], rollouts=config.evaluations, keep_paths=True,
-                          seed=config.seed, episode=config.episode)
-            self._computed["last", key, k] = out.paths[0, 0, :, -1][:, [0, 2]].mean(axis=0)
+            out = rollout(mlp, params[None], Physics.default(config.environment),
+                          rollouts=config.evaluations, keep_paths=True, seed=config.seed,
+                          episode=config.episode, max_steps=config.max_steps)
+            self._computed["last", key, k] = config.environment.descriptor.of(
+                out.paths[0, 0, :, -1]).mean(axis=0)
         return self._computed["last", key, k]
 
     def neighbours(self, sig: np.ndarray, exclude: int | None = None) -> np.ndarray:
@@ -235,14 +257,14 @@ class Results:
 
     def _greedy(self, key: str):
         if ("team", key, 0) not in self._computed:
-            self._computed["team", key, 0] = teams.greedy(self.fits[key])
+            self._computed["team", key, 0] = teams.greedy(self.fits[key] - self.worst())
         return self._computed["team", key, 0]
 
     def team(self, key: str, k: int) -> tuple[np.ndarray, np.ndarray]:
         """(members (k,), joint profile (n_g, n_l)) of the greedy team of ``k`` agents."""
         order = self.team_order(key)
         members = order[:max(1, min(int(k), len(order)))]
-        return members, self.fits[key][members].max(axis=0)
+        return members, self.fits[key][members].max(axis=0) - self.worst()
 
 
 
@@ -304,8 +326,18 @@ class Explorer:
         w = self.w
         self._static = []
         profiles = available_profiles() or [self.results.profile]
-        self.profile_menu = w.Dropdown(options=profiles, value=self.results.profile,
-                                       description="profile")
+        if self.results.profile not in profiles:
+            profiles.append(self.results.profile)
+        # each profile's environment: the environment menu picks among those with results,
+        # the profile menu among that environment's profiles
+        self._envs = {p: self.results.grid.env.id if p == self.results.profile
+                      else profile_environment(p) for p in profiles}
+        env_id = self.results.grid.env.id
+        self.env_menu = w.Dropdown(options=list(dict.fromkeys(self._envs.values())),
+                                   value=env_id, description="environment").add_class(
+            "sigqd-env")
+        self.profile_menu = w.Dropdown(options=self._profiles_of(env_id),
+                                       value=self.results.profile, description="profile")
         self.population_menu = w.Dropdown(description="population")
         self.status = w.HTML().add_class("sigqd-status")
         self.agent_list = w.Select(rows=8, layout=w.Layout(width="420px")).add_class(
@@ -340,6 +372,8 @@ class Explorer:
         self._quiet = False  # set while the code itself moves a widget, so observers wait
         self.profile_menu.observe(lambda c: self._chosen(self.set_profile, c["new"]),
                                   names="value")
+        self.env_menu.observe(lambda c: self._chosen(self.set_environment, c["new"]),
+                              names="value")
         self.population_menu.observe(lambda c: self._chosen(self.select_population, c["new"]),
                                      names="value")
         self.agent_list.observe(lambda c: self._chosen(
@@ -358,7 +392,8 @@ class Explorer:
 
     def robustness_panel(self):
         w = self.w
-        return w.VBox([w.HBox([self.profile_menu, self.population_menu]), self.status,
+        return w.VBox([w.HBox([self.env_menu, self.profile_menu, self.population_menu]),
+                       self.status,
                        w.HBox([self._view(self.heat_fig),
                                w.VBox([self.cell_label, self.agent_list])]),
                        self._view(self.cells_fig)])
@@ -408,12 +443,29 @@ class Explorer:
         self.timings[name] = time.perf_counter() - t0
 
     # -- actions -------------------------------------------------------------------------
+    def _profiles_of(self, env_id: str) -> list[str]:
+        return [p for p, e in self._envs.items() if e == env_id]
+
+    def set_environment(self, env_id: str):
+        """Show the first profile with results in ``env_id`` (a gymnasium id)."""
+        profiles = self._profiles_of(env_id)
+        if not profiles:
+            raise ValueError(f"no profile of this checkout has results in {env_id}")
+        self._set(self.profile_menu, options=profiles, value=profiles[0])
+        self.set_profile(profiles[0])
+
     def set_profile(self, profile: str):
         t0 = time.perf_counter()
+        before = self.results.grid.env
         self.results = Results.load(profile)
         self.cell = self.agent = None
+        self._episode = None
         self.cells_fig.clear()
         self._build_cell_profiles()  # the new profile's grid
+        if self.results.grid.env is not before:  # another environment: its own drawing
+            self.rollout_fig.clear()
+            self._build_rollout()
+            self._set(self.env_menu, value=self.results.grid.env.id)
         del self._marks  # the descriptor plots are redrawn for the new results
         self.key = "cvt_sig" if "cvt_sig" in self.results.populations else next(
             iter(self.results.populations))
@@ -450,11 +502,12 @@ class Explorer:
         joint = r.joint(key)
         self.status.value = (f"<b>{r.label(key)}</b> of profile <b>{r.profile}</b>: "
                              f"{len(r.populations[key])} agents, robustness score "
-                             f"{joint.sum():,.0f}, average reward {joint.mean():.1f} "
+                             f"{(joint - r.worst()).sum():,.0f}, average reward "
+                             f"{joint.mean():.1f} "
                              f"({r.settings.get('rollouts')} episodes per cell, "
                              f"{r.settings.get('episode')}, seed {r.settings.get('seed')})")
         self._draw_heatmap()
-        k = teams.needed(r.team_scores(key), joint.sum(), TEAM_SHARE)  # shown first
+        k = teams.needed(r.team_scores(key), (joint - r.worst()).sum(), TEAM_SHARE)  # first
         self._set(self.team_size, options=list(range(1, len(r.team_order(key)) + 1)), value=k)
         self.set_team(k)
         if not hasattr(self, "_marks"):
@@ -495,10 +548,12 @@ class Explorer:
         self._episode = ep
         score = r.scores(key)[k]
         label = r.populations[key].labels[k]
+        env = r.grid.env
+        at = ", ".join(f"{env.axis(n).symbol} = {v:g}" for n, v in ep["values"].items())
         self.agent_label.value = (
-            f"<b>{label} #{k}</b> of {r.label(key)} (robustness {score:,.0f}) at g = "
-            f"{ep['gravity']:g} m/s², l = {ep['pole_length']:g} m: return {ep['ret']:.0f} "
-            f"in {ep['steps']} steps ({ep['episode']}; the cell's first episode)")
+            f"<b>{label} #{k}</b> of {r.label(key)} (robustness {score:,.0f}) at {at}: "
+            f"return {ep['ret']:.0f} in {ep['steps']} steps ({ep['episode']}; the cell's "
+            f"first episode)")
         self._set(self.play, max=max(ep["steps"], 1))
         self._set(self.frame, max=max(ep["steps"], 1))
         self._draw_rollout(ep)
@@ -511,8 +566,8 @@ class Explorer:
         of the population's joint robustness it holds."""
         t0 = time.perf_counter()
         r = self.results
-        members, joint = r.team(self.key, k)
-        whole = r.joint(self.key).sum()
+        members, joint = r.team(self.key, k)  # returns above the worst
+        whole = (r.joint(self.key) - r.worst()).sum()
         self._heat(self.team_fig, joint, f"{r.label(self.key)}: team of {len(members)}")
         labels = r.populations[self.key].labels
         self.team_label.value = (
@@ -529,8 +584,7 @@ class Explorer:
             return
         ep, t = self._episode, min(int(t), self._episode["steps"])
         env = self.results.grid.env
-        parts = env.sketch(ep["states"][t], dict(zip(env.axis_names,
-                                                    (ep["gravity"], ep["pole_length"]))))
+        parts = env.sketch(ep["states"][t], ep["values"])
         for line, (xs, ys) in zip(self._sketch, parts):
             line.set_data(xs, ys)
         for line in self._cursors:
@@ -690,8 +744,10 @@ class Explorer:
             self._cursors.append(ax.axvline(0, color="red", lw=1))
 
     def _draw_rollout(self, ep):
-        top = 0.05 + ep["pole_length"] * 1.1
-        self._pole_ax.set_ylim(-top * 0.3, top)
+        lines = self.results.grid.env.sketch(ep["states"][0], ep["values"])
+        top = 0.05 + 1.1 * max(float(np.max(np.abs(ys))) for _, ys in lines)
+        self._pole_ax.set_ylim(-top * 0.3 if self.results.grid.env.id == "CartPole-v1"
+                               else -top, top)
         steps = np.arange(ep["steps"] + 1)
         for c, line in enumerate(self._traces):
             line.set_data(steps, ep["states"][:, c])
@@ -762,8 +818,8 @@ class Explorer:
                            aspect="auto", cmap="magma", vmin=0, interpolation="nearest")
             self.grid_fig.colorbar(im, cax=self.grid_fig.add_axes((0.8, 0.12, 0.035, 0.78)),
                                    label=colour)
-            ax.set_xlabel("last cart position x_T")
-            ax.set_ylabel("last pole angle θ_T (rad)")
+            ax.set_xlabel(f"ME-Last's {r.grid.env.descriptor.labels[0]}")
+            ax.set_ylabel(f"ME-Last's {r.grid.env.descriptor.labels[1]}")
             ax.set_title(f"ME-Last's archive ({len(pop)} elites)", fontsize=9)
             self._marks["grid"] = ax.plot([], [], marker="o", ms=12, mfc="none", mec="cyan",
                                           mew=2)[0]

@@ -123,3 +123,41 @@ def robustness_maps(mean_joints: dict, rl_joint, difference, grid, n_seeds: int)
                  f"CVT-Sig better in {int((lo > 0).sum())}, worse in {int((hi < 0).sum())}")
     fig.tight_layout()
     return fig
+
+
+def generalise_forest(claims):
+    """The two robustness claims' ratios on every environment (``generalise.gather``):
+    one panel per claim, one row per environment, estimate and 95% CI, the claim's region
+    (green) and the verdict on the right; environments not run are left empty."""
+    shorts = list(dict.fromkeys(claims["claim"]))[:2]
+    envs = list(dict.fromkeys(claims["environment"]))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 0.6 * len(envs) + 1.6), sharey=True)
+    for ax, short, claim in zip(axes, shorts, table.CLAIMS):
+        rows = claims[claims["claim"] == short].set_index("environment").loc[envs]
+        finite = rows[["ci_low", "ci_high"]].to_numpy(float)
+        finite = finite[np.isfinite(finite)]
+        lo = min(float(finite.min()) if finite.size else 1.0, 0.8) / 1.3
+        hi = max(float(finite.max()) if finite.size else 1.0, 1.6) * 1.3
+        ax.axvspan(max(claim.low, lo), min(claim.high, hi), color="tab:green", alpha=0.15,
+                   lw=0, label="the claim's region")
+        for y, env in enumerate(envs):
+            r = rows.loc[env]
+            at = len(envs) - 1 - y
+            if r["verdict"] != "not run":
+                _interval(ax, at, r["ours"], r["ci_low"], r["ci_high"], vertical=False,
+                          label="ours, 95% CI" if y == 0 else None)
+            ax.text(1.01, at, r["verdict"], transform=ax.get_yaxis_transform(), va="center",
+                    fontsize=8, weight="bold")
+        ax.axvline(1, color="k", lw=0.5, ls=":")
+        ax.set_xscale("log")
+        ax.set_xlim(lo, hi)
+        ticks = [t for t in (0.3, 0.5, 0.7, 1, 1.5, 2, 3) if lo <= t <= hi]
+        ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
+        ax.xaxis.set_minor_formatter(plt.NullFormatter())
+        ax.set_title(short, fontsize=9)
+        ax.set_xlabel("ratio (log scale)")
+    axes[0].set_yticks(range(len(envs)), envs[::-1], fontsize=8)
+    axes[0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(0, -0.3), ncol=2)
+    fig.suptitle("Does it generalise? CVT-Sig's robustness against ME-Last's and RL-All's")
+    fig.tight_layout()
+    return fig

@@ -163,10 +163,12 @@ class Pipeline:
                                     f"which has not run it here: run `make reproduce "
                                     f"PROFILE={other}` first")
             h.update(stamp["output_hash"].encode())
-        if params.get("compare_profile"):
+        others = [params["compare_profile"]] if params.get("compare_profile") else []
+        others += list((params.get("compare_profiles") or {}).values())  # step 10
+        for other in others:
             for name in step.compares:
-                f = root / "data" / params["compare_profile"] / name
-                h.update((file_hash(f) if f.exists() else f"{name} absent").encode())
+                f = root / "data" / other / name
+                h.update((file_hash(f) if f.exists() else f"{other}/{name} absent").encode())
         return h.hexdigest()
 
     def step_state(self, step: Step, cfg: dict, profile: str, data_dir: Path,

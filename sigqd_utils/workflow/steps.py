@@ -33,7 +33,9 @@ class Step:
     computes: tuple[str, ...] = ()  # modules its results depend on ("methods.qd")
     draws: tuple[str, ...] = ()  # modules that only make figures and tables
     reads: tuple[str, ...] = ()  # earlier steps whose outputs this one reads
-    compares: tuple[str, ...] = ()  # files of params["compare_profile"] read when present
+    # files of params["compare_profile"] (or of every profile params["compare_profiles"]
+    # names) read when present
+    compares: tuple[str, ...] = ()
 
 
 QD = ("02_me_last", "03_cvt_sig")
@@ -83,6 +85,12 @@ STEPS = (
          computes=("analysis.robust_populations",),
          draws=("presentation.population_plots",),
          reads=(*POPULATION_STEPS, "05_robustness", "07_seeds")),
+    # issue 17: the claims on every environment, from each environment's profile (its own
+    # among them: their seed studies' files are hashed as they are, so it runs on results
+    # committed by another checkout)
+    Step("10_generalise", (layout.GENERALISE_CSV, layout.GENERALISE_MD, *figure("generalise")),
+         computes=("analysis.generalise",), draws=("presentation.study_plots",),
+         compares=layout.GENERALISE_READS),
 )
 
 

@@ -1,0 +1,17 @@
+# mountain_car: issue 17's experiment on MountainCar-v0 at the paper's scale (docs/design.md,
+# "Other environments"): steps 02-07 with the environment's own descriptor, path, RL pool
+# (DQN and QR-DQN, rl-baselines3-zoo's hyperparameters) and challenge axes.
+common:
+  seed: 0
+  env: MountainCar-v0
+  episode: terminate
+  objective: mean
+notebooks:
+  02_me_last: &me_last {generations: 3000, checkpoint_every: 250}
+  03_cvt_sig: &cvt_sig {generations: 3000, checkpoint_every: 250, cvt_samples: 100000}
+  04_rl_baselines: {agents_per_method: 3, timestep_cap: 200000, chunk_timesteps: 10000,
+                    solve_episodes: 100, require_solved: true}
+  05_robustness: &robustness {rollouts: 10, grid_shape: [20, 20]}
+  06_table1: {}
+  07_seeds: {seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9], me_last: *me_last, cvt_sig: *cvt_sig,
+             robustness: *robustness}

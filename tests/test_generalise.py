@@ -1,0 +1,58 @@
+"""Step 10's table: the claims of every environment's seed study, side by side."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from sigqd_utils.analysis import generalise
+from sigqd_utils.evaluation.table import CLAIMS
+from sigqd_utils.plumbing import layout
+
+
+def fake_study(folder, ratios, verdicts, score=1000.0, shape=(4, 5)):
+    """A profile folder with a seed study's claims and summary and a profiles grid."""
+    from sigqd_utils.evaluation.robustness import Grid, save_profiles
+    (folder / layout.SEEDS).mkdir(parents=True)
+    pd.DataFrame({"claim": [c.text for c in CLAIMS], "paper": 1.0, "ours": ratios,
+                  "reproduces": False, "basis": "10 paired seeds",
+                  "ci_low": np.asarray(ratios) * 0.9, "ci_high": np.asarray(ratios) * 1.1,
+                  "verdict": verdicts}).to_csv(folder / layout.SEEDS / "claims.csv", index=False)
+    rows = [(p, "robustness_score", score, 1.0, score * 0.9, score * 1.1, "10 seeds", 0)
+            for p in generalise.POPULATIONS]
+    pd.DataFrame(rows, columns=["population", "quantity", "estimate", "sd", "ci_low",
+                                "ci_high", "basis", "paper"]).to_csv(
+        folder / layout.SEEDS / "summary.csv", index=False)
+    grid = Grid(shape=shape)
+    save_profiles(folder / layout.PROFILES, {"me_last": np.zeros((1, *shape))}, grid, {})
+
+
+def test_table_plain_words_and_normalised_scores(tmp_path):
+    fake_study(tmp_path / "a", [1.3, 0.7, 0.9, 1.2],
+               ["inconclusive", "contradicted", "supported", "contradicted"])
+    fake_study(tmp_path / "b", [0.8, 1.0, 0.5, 0.6],
+               ["contradicted", "supported", "supported", "supported"])
+    folders = {"CartPole-v1": tmp_path / "a", "Acrobot-v1": tmp_path / "b",
+               "Pendulum-v1": tmp_path / "absent"}
+    table = generalise.gather(folders)
+    assert len(table) == 12 and table["profile"].tolist()[:1] == ["a"]
+    assert (table[table["environment"] == "Pendulum-v1"]["verdict"] == "not run").all()
+    words = generalise.plain_words(table)
+    assert words[0].startswith("CVT-Sig is more robust than ME-Last (the ratio's interval "
+                               "above 1) on 1 of 2 environments (CartPole-v1), less robust "
+                               "on Acrobot-v1")
+    assert any("Not run yet: Pendulum-v1" in w for w in words)
+    norm = generalise.normalised_robustness(folders).set_index(["environment", "population"])
+    # 1000 above the worst return over 20 cells: CartPole's span 500 -> 0.1, Acrobot's 500
+    assert np.isclose(norm.loc[("CartPole-v1", "CVT-Sig"), "normalised"], 1000 / (20 * 500))
+    text = generalise.report(table, norm.reset_index(), "T")
+    assert "| Acrobot-v1 |" in text and "not run" in text and "normalised" in text
+
+
+def test_a_study_with_other_claims_is_refused(tmp_path):
+    fake_study(tmp_path / "a", [1, 1, 1, 1], ["supported"] * 4)
+    path = tmp_path / "a" / layout.SEEDS / "claims.csv"
+    claims = pd.read_csv(path)
+    claims.loc[0, "claim"] = "something else"
+    claims.to_csv(path, index=False)
+    with pytest.raises(ValueError, match="rerun its step 07"):
+        generalise.gather({"CartPole-v1": tmp_path / "a"})
