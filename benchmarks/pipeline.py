@@ -31,16 +31,17 @@ def collect(profile: str) -> dict:
     cfg = CHECKOUT.load_profile(profile)
     data_dir, _ = CHECKOUT.dirs_for(profile, cfg)
     stamps = {s.name: read_json(data_dir / layout.step_record(s.name))
-              for s in CHECKOUT.steps}
+              for s in CHECKOUT.profile_steps(cfg)}  # the steps the profile runs
     missing = [name for name, stamp in stamps.items() if stamp is None]
     if missing:
         raise SystemExit(f"profile {profile}: no run records of {missing} in this checkout: "
                          f"run `make reproduce PROFILE={profile}` first")
     steps = {name: round(stamp["seconds"], 1) for name, stamp in stamps.items()}
+    first = next(iter(stamps.values()))
     out = dict(profile=profile, steps=steps, total=round(sum(steps.values()), 1),
                reused={n: bool(s.get("reused")) for n, s in stamps.items()},
-               cpu=stamps["01_signature_demo"]["cpu"],
-               git_revision=stamps["01_signature_demo"]["git_revision"])
+               cpu=first["cpu"], git_revision=first["git_revision"],
+               env=cfg.get("common", {}).get("env", "CartPole-v1"))
     out["seed_jobs_run"] = seed_jobs_run(data_dir, stamps["07_seeds"])
     for kind in ("me_last", "cvt_sig"):
         run = read_run(data_dir, kind) or {}
@@ -97,12 +98,15 @@ def steps_table() -> str:
     rows = {}
     for path in sorted(RESULTS.glob("pipeline_*.json")):
         facts = json.loads(path.read_text())
-        rows[facts["profile"]] = {**{k[:2]: v for k, v in facts["steps"].items()},
+        rows[facts["profile"]] = {"environment": facts.get("env", "CartPole-v1"),
+                                  **{k[:2]: v for k, v in facts["steps"].items()},
                                   "all": facts["total"],
                                   "seed jobs computed": facts["seed_jobs_run"],
                                   "CPU": facts["cpu"]}
     order = [p for p in CHECKOUT.profiles() if p in rows]
     frame = pd.DataFrame([rows[p] for p in order], index=order).rename_axis("profile")
+    steps = sorted(c for c in frame.columns if c[:2].isdigit())  # a step a profile skips: n/a
+    frame = frame[["environment", *steps, "all", "seed jobs computed", "CPU"]]
     return ("# Seconds per step\n\n" + table.markdown(frame) + "\n\nWall clock of each step "
             "(kernel start included) as the pipeline measured it, from the run records of "
             "the last full run of each profile (`python benchmarks/pipeline.py --profile "

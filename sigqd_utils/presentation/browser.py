@@ -259,8 +259,9 @@ def exercise_explorer(page, grid, shots: Path | None = None) -> dict:
     """What a reader does in the explorer, in an open page (JupyterLab or Voilà) ->
     {action: {"what", "seconds": until the page shows the answer, "before", "after": the
     watched texts}} for the actions ``click_cell`` (a heat-map cell), ``choose_agent``
-    (another agent in the list), ``click_pca`` (a point of CVT-Sig's PCA) and ``choose_team``
-    (a team of one in the team view)."""
+    (another agent in the list), ``click_pca`` (a point of CVT-Sig's PCA), ``choose_team``
+    (a team of one in the team view) and, when profiles of another environment have
+    results, ``choose_environment`` (the environment menu's second entry)."""
     from sigqd_utils.presentation.explore import cell_position
     page.wait_for_selector(".sigqd-agent", state="attached")
     page.wait_for_function("() => document.querySelector('.sigqd-agent').innerText.length")
@@ -293,4 +294,8 @@ def exercise_explorer(page, grid, shots: Path | None = None) -> dict:
     act("choose_team", "choose a team size",
         lambda: page.locator(".sigqd-team-size select").select_option(index=0),
         [".sigqd-team-text"], canvas=".sigqd-team")
+    if page.locator(".sigqd-env select option").count() > 1:
+        act("choose_environment", "choose another environment",
+            lambda: page.locator(".sigqd-env select").select_option(index=1),
+            [".sigqd-status", ".sigqd-agent"])
     return out

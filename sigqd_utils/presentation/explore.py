@@ -24,6 +24,7 @@ from sigqd_utils.core.population import NAMES, Population
 from sigqd_utils.core.rollout import Physics, rollout
 from sigqd_utils.core.signature import signature
 from sigqd_utils.engine.policy import HIDDEN
+from sigqd_utils.envs import ENVIRONMENTS
 from sigqd_utils.envs.base import episode_seeds
 from sigqd_utils.evaluation.robustness import (
     Grid,
@@ -333,7 +334,8 @@ class Explorer:
         self._envs = {p: self.results.grid.env.id if p == self.results.profile
                       else profile_environment(p) for p in profiles}
         env_id = self.results.grid.env.id
-        self.env_menu = w.Dropdown(options=list(dict.fromkeys(self._envs.values())),
+        order = list(ENVIRONMENTS)  # CartPole-v1 first, then as envs registers them
+        self.env_menu = w.Dropdown(options=sorted(set(self._envs.values()), key=order.index),
                                    value=env_id, description="environment").add_class(
             "sigqd-env")
         self.profile_menu = w.Dropdown(options=self._profiles_of(env_id),
@@ -523,9 +525,9 @@ class Explorer:
         r = self.results
         self.cell = (int(i), int(j))
         agents = r.agents_at(self.key, i, j)
-        g, length = r.physics(i, j)
+        at = ", ".join(a.show(v) for a, v in zip(r.grid.env.axes, r.physics(i, j)))
         best = r.fits[self.key][agents[0], i, j]
-        self.cell_label.value = (f"cell g = {g:g} m/s², l = {length:g} m: <b>{len(agents)}</b> "
+        self.cell_label.value = (f"cell {at}: <b>{len(agents)}</b> "
                                  f"agent(s) reach the best mean return {best:.1f}")
         scores, labels = r.scores(self.key), r.populations[self.key].labels
         agent = int(agents[0]) if agent is None else int(agent)
@@ -549,7 +551,7 @@ class Explorer:
         score = r.scores(key)[k]
         label = r.populations[key].labels[k]
         env = r.grid.env
-        at = ", ".join(f"{env.axis(n).symbol} = {v:g}" for n, v in ep["values"].items())
+        at = ", ".join(env.axis(n).show(v) for n, v in ep["values"].items())
         self.agent_label.value = (
             f"<b>{label} #{k}</b> of {r.label(key)} (robustness {score:,.0f}) at {at}: "
             f"return {ep['ret']:.0f} in {ep['steps']} steps ({ep['episode']}; the cell's "
