@@ -25,6 +25,23 @@ def test_profiles_exist():
     assert {"smoke", "quick", "paper", "paper_fixed_horizon"} <= set(CHECKOUT.profiles())
 
 
+def test_a_profile_runs_the_steps_it_lists():
+    """Another environment's profile lists steps 02-07: those run (and are verified), the
+    rest do not; --only a step it does not list is one clear error."""
+    cfg = CHECKOUT.load_profile("acrobot")
+    names = [s.name for s in CHECKOUT.profile_steps(cfg)]
+    assert names == ["02_me_last", "03_cvt_sig", "04_rl_baselines", "05_robustness",
+                     "06_table1", "07_seeds"]
+    assert cfg["common"]["env"] == "Acrobot-v1"
+    files = {p.name for p in CHECKOUT.result_files("acrobot")}
+    assert "table1.csv" in files and "fig1_signatures.npz" not in files
+    assert [s.name for s in CHECKOUT.profile_steps(CHECKOUT.load_profile("paper"))] == [
+        s.name for s in STEPS]
+    with pytest.raises(PipelineError, match="profile 'acrobot' does not run step "
+                                            "'01_signature_demo'"):
+        pipeline.Pipeline().run("acrobot", only="01_signature_demo")
+
+
 def sandbox_pipeline(root, steps=STEPS[:1]) -> pipeline.Pipeline:
     """A pipeline over ``root`` (its notebooks/ and params/), with ``steps``."""
     return pipeline.Pipeline(Project(root=root, steps=tuple(steps)))

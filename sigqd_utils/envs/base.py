@@ -49,15 +49,6 @@ class Axis:
     minimum: float = 0.0  # values below are refused
     strict: bool = False  # whether the minimum itself is refused too
 
-    @property
-    def unit(self) -> str:
-        """The unit in the label's last parentheses ("m/s²"), or ""."""
-        return self.label.rsplit("(", 1)[1].rstrip(")") if self.label.endswith(")") else ""
-
-    def show(self, value: float) -> str:
-        """``value`` as a reader sees it: "g = 7.5 m/s²"."""
-        return f"{self.symbol} = {value:g}" + (f" {self.unit}" if self.unit else "")
-
 
 @dataclass(frozen=True)
 class Descriptor:

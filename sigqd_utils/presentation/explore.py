@@ -45,6 +45,12 @@ SHOWN_PROFILES = 8  # agents at a cell whose own profiles are drawn
 TEAM_SHARE = 0.9  # the team shown first: the smallest with this share of the joint robustness
 
 
+def shown(axis, value: float) -> str:
+    """An axis value as a reader sees it, with the unit of the axis's label: "g = 7.5 m/s²"."""
+    unit = axis.label.rsplit("(", 1)[1].rstrip(")") if axis.label.endswith(")") else ""
+    return f"{axis.symbol} = {value:g}" + (f" {unit}" if unit else "")
+
+
 def profile_environment(profile: str) -> str:
     """The gymnasium id a profile's results are in (from its robustness profiles' grid)."""
     return load_profiles(layout.profile_dir(profile) / layout.PROFILES)[1].env.id
@@ -525,7 +531,7 @@ class Explorer:
         r = self.results
         self.cell = (int(i), int(j))
         agents = r.agents_at(self.key, i, j)
-        at = ", ".join(a.show(v) for a, v in zip(r.grid.env.axes, r.physics(i, j)))
+        at = ", ".join(shown(a, v) for a, v in zip(r.grid.env.axes, r.physics(i, j)))
         best = r.fits[self.key][agents[0], i, j]
         self.cell_label.value = (f"cell {at}: <b>{len(agents)}</b> "
                                  f"agent(s) reach the best mean return {best:.1f}")
@@ -551,7 +557,7 @@ class Explorer:
         score = r.scores(key)[k]
         label = r.populations[key].labels[k]
         env = r.grid.env
-        at = ", ".join(env.axis(n).show(v) for n, v in ep["values"].items())
+        at = ", ".join(shown(env.axis(n), v) for n, v in ep["values"].items())
         self.agent_label.value = (
             f"<b>{label} #{k}</b> of {r.label(key)} (robustness {score:,.0f}) at {at}: "
             f"return {ep['ret']:.0f} in {ep['steps']} steps ({ep['episode']}; the cell's "
