@@ -244,11 +244,17 @@ def test_malformed_profile_names_file_line_and_problem(sandbox, capsys):
     assert "must be a mapping" in capsys.readouterr().err
 
 
+# profile t with a reader step after 01 (a profile runs the steps it lists)
+READER_PROFILE = ("common: {seed: 0}\nnotebooks:\n  01_signature_demo: {generations: 2, "
+                  "rollouts: 2}\n  02_reader: {}\n")
+
+
 def test_only_a_step_whose_upstream_outputs_changed_says_so(sandbox):
     upstream = STEPS[0]
     reader = Step("02_reader", ("r.txt",), reads=(upstream.name,))
     (sandbox / "notebooks" / "02_reader.ipynb").write_bytes(
         (sandbox / "notebooks" / "01_signature_demo.ipynb").read_bytes())
+    (sandbox / "params/t.yaml").write_text(READER_PROFILE)
     pipe = sandbox_pipeline(sandbox, (upstream, reader))
     pipe.run("t", only=upstream.name)
     cfg = pipe.project.load_profile("t")
@@ -274,6 +280,7 @@ def test_readers_rerun_when_upstream_outputs_change_not_when_restored(sandbox):
         {"cells": cells, "metadata": {"kernelspec": {"name": "sigqd", "display_name": "sigqd",
                                                      "language": "python"}},
          "nbformat": 4, "nbformat_minor": 5}))
+    (sandbox / "params/t.yaml").write_text(READER_PROFILE)
     pipe = sandbox_pipeline(sandbox, (upstream, reader))
     assert [r["skipped"] for r in pipe.run("t")] == [False, False]
     assert [r["skipped"] for r in pipe.run("t")] == [True, True]
@@ -282,8 +289,8 @@ def test_readers_rerun_when_upstream_outputs_change_not_when_restored(sandbox):
     (sandbox / "data/t/figures/fig1_signatures.png").write_bytes(b"edited")
     assert [r["skipped"] for r in pipe.run("t")] == [False, True]
     # other parameters upstream: other outputs, so the reader reruns too
-    (sandbox / "params/t.yaml").write_text(
-        "common: {seed: 0}\nnotebooks:\n  01_signature_demo: {generations: 3, rollouts: 2}\n")
+    (sandbox / "params/t.yaml").write_text(READER_PROFILE.replace("generations: 2",
+                                                                  "generations: 3"))
     assert [r["skipped"] for r in pipe.run("t")] == [False, False]
 
 
