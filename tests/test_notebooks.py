@@ -278,6 +278,7 @@ def test_10_generalise(out):
     (Pendulum; "not run" when this checkout has not run that profile), one row per
     environment and claim, the report's plain words and the figure."""
     import pandas as pd
+    ensure("07_seeds", out)  # step 10 reads seed studies as files, not as an upstream step
     execute("10_generalise", out)
     claims = pd.read_csv(out / "generalise.csv")
     assert claims["environment"].drop_duplicates().tolist() == ["CartPole-v1", "Pendulum-v1"]
