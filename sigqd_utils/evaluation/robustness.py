@@ -292,16 +292,14 @@ def summarize(fit, env: str | Environment | None = None) -> dict:
 
     The robustness score is the joint profile's sum of returns above the environment's
     worst return (``Environment.return_bounds``; CartPole's is 0: the paper's plain sum),
-    so that it is positive and its ratios say "how much more" where returns are negative;
-    ``normalised_robustness`` is the joint profile's mean return mapped from the worst and
-    best returns to [0, 1], comparable across environments."""
+    so that it is positive and its ratios say "how much more" where returns are negative
+    (``analysis.generalise`` normalises it to [0, 1] across environments)."""
     fit = np.asarray(fit, dtype=np.float64)
     if fit.ndim != 3 or fit.shape[0] == 0 or fit.shape[1] * fit.shape[2] == 0:
         raise ValueError(f"fit must have shape (P >= 1, n_g >= 1, n_l >= 1), got {fit.shape}")
     joint = fit.max(axis=0)
-    worst, best = environment(env).return_bounds
+    worst = environment(env).return_bounds[0]
     return {"joint": joint, "robustness_score": float((joint - worst).sum()),
-            "normalised_robustness": float((joint.mean() - worst) / (best - worst)),
             "average_reward": float(joint.mean()), "contributing": contributing(fit)}
 
 

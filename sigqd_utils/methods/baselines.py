@@ -193,8 +193,7 @@ def export_agreement(model, method: str, params, activation: str, n: int = 10_00
         model = algorithm(method).load(model, device="cpu")
     obs = random_observations(n, seed, env)
     theirs, _ = model.predict(obs, deterministic=True)
-    mlp = MLP(hidden=HIDDEN, activation=activation, n_inputs=env.obs_dim,
-              n_outputs=env.n_actions)
+    mlp = agent_mlp(activation, env)
     if env.continuous:
         space = model.action_space
         y = mlp.forward(np.asarray(params)[None], obs[None])[0]
@@ -204,12 +203,18 @@ def export_agreement(model, method: str, params, activation: str, n: int = 10_00
     return float((ours == theirs).mean())
 
 
+def agent_mlp(activation: str, env=None) -> MLP:
+    """The pool's agents' MLP on ``env``: its observation -> 16 -> 16 -> its actions."""
+    env = environment(env)
+    return MLP(hidden=HIDDEN, activation=activation, n_inputs=env.obs_dim,
+               n_outputs=env.n_actions)
+
+
 def solve_check(params, activation: str, episodes: int, seed: int, env=None) -> np.ndarray:
     """Returns (episodes,) of the agent on the environment (default CartPole-v1) from
     ``episodes`` seeded starts."""
     env = environment(env)
-    mlp = MLP(hidden=HIDDEN, activation=activation, n_inputs=env.obs_dim,
-              n_outputs=env.n_actions)
+    mlp = agent_mlp(activation, env)
     return rollout(mlp, np.asarray(params)[None], Physics.default(env), rollouts=episodes,
                    seed=seed).returns[0, 0]
 

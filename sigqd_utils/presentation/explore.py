@@ -24,7 +24,7 @@ from sigqd_utils.core.population import NAMES, Population
 from sigqd_utils.core.rollout import Physics, rollout
 from sigqd_utils.core.signature import signature
 from sigqd_utils.engine.policy import HIDDEN
-from sigqd_utils.envs import ENVIRONMENTS
+from sigqd_utils.envs import DEFAULT, ENVIRONMENTS
 from sigqd_utils.envs.base import episode_seeds
 from sigqd_utils.evaluation.robustness import (
     Grid,
@@ -754,7 +754,7 @@ class Explorer:
     def _draw_rollout(self, ep):
         lines = self.results.grid.env.sketch(ep["states"][0], ep["values"])
         top = 0.05 + 1.1 * max(float(np.max(np.abs(ys))) for _, ys in lines)
-        self._pole_ax.set_ylim(-top * 0.3 if self.results.grid.env.id == "CartPole-v1"
+        self._pole_ax.set_ylim(-top * 0.3 if self.results.grid.env.id == DEFAULT
                                else -top, top)
         steps = np.arange(ep["steps"] + 1)
         for c, line in enumerate(self._traces):
