@@ -74,8 +74,11 @@ def _serve(cmd: list[str], ready: str, log: Path, env=None):
 
 # JupyterLab settings of the test server: record each cell's execution times in the
 # notebook, no news pop-up over the page
+# windowingMode "none": JupyterLab's default windowing skips rendering cells out of view,
+# whose text then reads empty (a watched answer far down the explorer never "changes")
 LAB_SETTINGS = {
-    "@jupyterlab/notebook-extension/tracker.jupyterlab-settings": {"recordTiming": True},
+    "@jupyterlab/notebook-extension/tracker.jupyterlab-settings": {"recordTiming": True,
+                                                                   "windowingMode": "none"},
     "@jupyterlab/apputils-extension/notification.jupyterlab-settings": {"fetchNews": "false"},
 }
 
@@ -267,15 +270,15 @@ def exercise_explorer(page, grid, shots: Path | None = None) -> dict:
     page.wait_for_function("() => document.querySelector('.sigqd-agent').innerText.length")
     out = {}
 
-    def act(name, what, action, watched, canvas=".sigqd-rollout"):
+    def act(name, what, action, watched, canvas=".sigqd-rollout", timeout=30):
         texts = {s: page.inner_text(s) for s in watched}
         painted = fingerprint(page, canvas) if canvas else None
         action()
         t0 = time.perf_counter()
-        _until_changed(page, texts)
+        _until_changed(page, texts, timeout)
         while canvas and fingerprint(page, canvas) == painted:
-            if time.perf_counter() - t0 > 30:
-                raise BrowserError(f"{canvas} was not redrawn within 30 s of '{what}'")
+            if time.perf_counter() - t0 > timeout:
+                raise BrowserError(f"{canvas} was not redrawn within {timeout} s of '{what}'")
             time.sleep(0.01)
         out[name] = dict(what=what, seconds=time.perf_counter() - t0, before=texts,
                          after={s: page.inner_text(s) for s in watched})
@@ -297,5 +300,6 @@ def exercise_explorer(page, grid, shots: Path | None = None) -> dict:
     if page.locator(".sigqd-env select option").count() > 1:
         act("choose_environment", "choose another environment",
             lambda: page.locator(".sigqd-env select").select_option(index=1),
-            [".sigqd-status", ".sigqd-agent"])
+            [".sigqd-status", ".sigqd-agent"], timeout=180)  # a first visit compiles the
+        # environment's engine (numba, 20-40 s on 2 busy cores; cached after)
     return out
