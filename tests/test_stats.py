@@ -113,6 +113,12 @@ def test_claims_from_constructed_seeds():
     assert ratios.shape == (10, 3)
     text = stats.report(s, c.reset_index(), dict(p=1.0, ci=(1.0, 1.0), basis="10 x 10"), "t")
     assert "**supported**" in text and "| CVT-Sig |" in text
+    assert "150 (127)" in text  # beside the paper's value
+    elsewhere = stats.summary(seeds, rl_point, rl_boot, published=False)
+    assert elsewhere["paper"].isna().all()  # another environment: nothing to compare with
+    text = stats.report(elsewhere, c.reset_index(), dict(p=1.0, ci=(1.0, 1.0), basis="10 x 10"),
+                        "t")
+    assert "the paper ran CartPole only" in text and "| 150 |" in text and "(127)" not in text
 
 
 def test_cell_difference_marks_only_cells_that_differ():

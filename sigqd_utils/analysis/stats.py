@@ -27,6 +27,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
+from sigqd_utils.envs import DEFAULT, environment
 from sigqd_utils.evaluation import table
 from sigqd_utils.evaluation.robustness import summarize
 
@@ -152,20 +153,23 @@ def percentile_ci(samples, confidence: float = CONFIDENCE) -> tuple:
 
 
 def summary(seed_table: pd.DataFrame, rl_point: pd.Series, rl_boot: pd.DataFrame,
-            confidence: float = CONFIDENCE) -> pd.DataFrame:
+            confidence: float = CONFIDENCE, published: bool = True) -> pd.DataFrame:
     """Mean, sd and CI of every Table 1 column per population, beside the paper's value.
 
     seed_table: ``study.seed_table`` rows (ME-Last, CVT-Sig per seed); rl_point: RL-All's
-    Table 1 row; rl_boot: ``rl_bootstrap``. RL-All's estimate is its 48 agents' value,
-    its sd and CI those of the stratified bootstrap.
+    Table 1 row; rl_boot: ``rl_bootstrap``. RL-All's estimate is its agents' value, its sd
+    and CI those of the stratified bootstrap. ``published=False`` (an environment the
+    paper did not run): the paper column is NaN.
     """
+    def paper(pop, q):
+        return table.PAPER.loc[pop, q] if published else np.nan
     rows = []
     for pop, g in seed_table.groupby("population", sort=False):
         for q in QUANTITIES:
             x = g[q].to_numpy(dtype=np.float64)
             lo, hi = mean_ci(x, confidence)
             rows.append((pop, q, x.mean(), x.std(ddof=1) if len(x) > 1 else np.nan, lo, hi,
-                         f"{len(x)} seeds", table.PAPER.loc[pop, q]))
+                         f"{len(x)} seeds", paper(pop, q)))
     n_agents = int(rl_point["number_of_solutions"])
     for q in QUANTITIES:
         if q in rl_boot:
@@ -175,8 +179,7 @@ def summary(seed_table: pd.DataFrame, rl_point: pd.Series, rl_boot: pd.DataFrame
         else:
             lo = hi = rl_point[q]
             sd, basis = 0.0 if np.isfinite(rl_point[q]) else np.nan, "fixed"
-        rows.append(("RL-All", q, float(rl_point[q]), sd, lo, hi, basis,
-                     table.PAPER.loc["RL-All", q]))
+        rows.append(("RL-All", q, float(rl_point[q]), sd, lo, hi, basis, paper("RL-All", q)))
     return pd.DataFrame(rows, columns=["population", "quantity", "estimate", "sd", "ci_low",
                                        "ci_high", "basis", "paper"])
 
@@ -255,7 +258,9 @@ def judge(seed_table: pd.DataFrame, rl_pop, rl_fit, resamples: int = RL_RESAMPLE
     improvement = dict(p=probability_of_improvement(robust["CVT-Sig"], robust["ME-Last"]),
                        ci=probability_of_improvement_ci(robust["CVT-Sig"], robust["ME-Last"]),
                        basis=f"{len(robust['CVT-Sig'])} x {len(robust['ME-Last'])} seed pairs")
-    return Judgement(rl_point, rl_boot, summary(seed_table, rl_point, rl_boot),
+    published = environment(rl_pop.env).id == DEFAULT  # the paper ran CartPole only
+    return Judgement(rl_point, rl_boot, summary(seed_table, rl_point, rl_boot,
+                                                published=published),
                      claims(seed_table, rl_point, rl_boot), improvement)
 
 
@@ -263,7 +268,10 @@ def report(summary_table: pd.DataFrame, claims_table: pd.DataFrame, improvement:
            title: str) -> str:
     """Markdown: Table 1 as estimate [95% CI] (paper) per population, the claims with
     their CIs and verdicts, the probability of improvement ({"p", "ci", "basis"})."""
-    lines = [f"# {title}", "", "Each cell: estimate [95% CI] (paper). ME-Last and CVT-Sig: "
+    published = bool(summary_table["paper"].notna().any())
+    lines = [f"# {title}", "", "Each cell: estimate [95% CI]"
+             + (" (paper)" if published else " (the paper ran CartPole only)")
+             + ". ME-Last and CVT-Sig: "
              "the mean over seeds, CI by bootstrap over seeds; RL-All: its trained agents, CI by "
              "stratified bootstrap over them (a resample holds fewer distinct agents, and a "
              "joint maximum can only lose by that: RL-All's interval lies at or below its "
@@ -280,7 +288,7 @@ def report(summary_table: pd.DataFrame, claims_table: pd.DataFrame, improvement:
                  for k in ("ci_low", "ci_high", "estimate", "paper")}
             ci = "" if r["ci_low"] == r["ci_high"] or not np.isfinite(r["ci_low"]) else \
                 f" [{n['ci_low']}, {n['ci_high']}]"
-            cells.append(f"{n['estimate']}{ci} ({n['paper']})")
+            cells.append(f"{n['estimate']}{ci}" + (f" ({n['paper']})" if published else ""))
         basis = ", ".join(dict.fromkeys(b for b in g["basis"] if b != "fixed"))
         lines.append(f"| {pop} | " + " | ".join(cells) + f" | {basis} |")
     lines += ["", "## The paper's claims", "",
