@@ -9,7 +9,7 @@ from sigqd_utils.evaluation.table import CLAIMS
 from sigqd_utils.plumbing import layout
 
 
-def fake_study(folder, ratios, verdicts, score=1000.0, shape=(4, 5)):
+def fake_study(folder, ratios, verdicts, score=1000.0, shape=(4, 5), returns=None):
     """A profile folder with a seed study's claims and summary and a profiles grid."""
     from sigqd_utils.evaluation.robustness import Grid, save_profiles
     (folder / layout.SEEDS).mkdir(parents=True)
@@ -23,7 +23,8 @@ def fake_study(folder, ratios, verdicts, score=1000.0, shape=(4, 5)):
                                 "ci_high", "basis", "paper"]).to_csv(
         folder / layout.SEEDS / "summary.csv", index=False)
     grid = Grid(shape=shape)
-    save_profiles(folder / layout.PROFILES, {"me_last": np.zeros((1, *shape))}, grid, {})
+    returns = np.zeros((1, *shape)) if returns is None else returns
+    save_profiles(folder / layout.PROFILES, {"me_last": returns}, grid, {})
 
 
 def test_table_plain_words_and_normalised_scores(tmp_path):
@@ -56,3 +57,21 @@ def test_a_study_with_other_claims_is_refused(tmp_path):
     claims.to_csv(path, index=False)
     with pytest.raises(ValueError, match="rerun its step 07"):
         generalise.gather({"CartPole-v1": tmp_path / "a"})
+
+
+def test_challenge_reach_counts_cells_solved_somewhere_and_failed_by_all(tmp_path):
+    returns = np.zeros((2, 4, 5))  # CartPole: worst 0, solved 500
+    returns[0, 0] = 500.0  # one agent solves the first row of 5 cells
+    returns[1, 1, :2] = 400.0  # another is good, not solved, in 2 cells
+    returns[1, 2, 0] = 20.0  # 4% of the span above the worst: a failed cell still
+    fake_study(tmp_path / "a", [1, 1, 1, 1], ["supported"] * 4, returns=returns)
+    reach = generalise.challenge_reach({"CartPole-v1": tmp_path / "a",
+                                        "Acrobot-v1": tmp_path / "absent"})
+    assert reach["environment"].tolist() == ["CartPole-v1"]  # an absent study: no row
+    r = reach.iloc[0]
+    assert r["solved_somewhere"] == 5 / 20 and r["failed_by_all"] == 13 / 20
+    assert r["axes"] == "g ∈ [0, 100] (default 9.8); l ∈ [0, 10] (default 1)"
+    text = generalise.report(generalise.gather({"CartPole-v1": tmp_path / "a"}),
+                             generalise.normalised_robustness({"CartPole-v1": tmp_path / "a"}),
+                             "T", reach)
+    assert "How hard is each challenge?" in text and "| 25% | 65% |" in text

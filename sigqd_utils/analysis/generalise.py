@@ -82,6 +82,34 @@ def normalised_robustness(folders: dict) -> pd.DataFrame:
                                        "ci_low", "ci_high", "basis"])
 
 
+FAILED = 0.05  # a cell every agent fails: its joint return within 5% of the span above the worst
+
+
+def challenge_reach(folders: dict) -> pd.DataFrame:
+    """{environment: results folder} -> per environment how hard its robustness challenge
+    is, from its main run's profiles (every agent of every population, seed 0): the axes
+    with their ranges and defaults, the share of cells where some agent solves (the
+    joint return >= the environment's solved return) and the share where every agent
+    fails (the joint return within ``FAILED`` of the span above the worst return)."""
+    rows = []
+    for env_id, folder in folders.items():
+        path = Path(folder) / layout.PROFILES
+        if study(folder) is None:
+            continue
+        fits, grid = load_profiles(path)
+        env = grid.env
+        joint = np.max([np.max(f, axis=0) for f in fits.values()], axis=0)  # (n_0, n_1)
+        worst, best = env.return_bounds
+        axes = "; ".join(f"{a.symbol} ∈ [{grid.ranges[a.name][0]:g}, "
+                         f"{grid.ranges[a.name][1]:g}] (default {a.default:g})"
+                         for a in env.axes)
+        rows.append((env_id, axes, "×".join(map(str, grid.shape)),
+                     float(np.mean(joint >= env.solved_return)),
+                     float(np.mean(joint <= worst + FAILED * (best - worst)))))
+    return pd.DataFrame(rows, columns=["environment", "axes", "cells", "solved_somewhere",
+                                       "failed_by_all"])
+
+
 def interval(v, lo, hi) -> str:
     return "n/a" if not np.isfinite(v) else f"{v:.2f} [{lo:.2f}, {hi:.2f}]"
 
@@ -110,9 +138,10 @@ def plain_words(table: pd.DataFrame) -> list[str]:
     return lines
 
 
-def report(table: pd.DataFrame, normalised: pd.DataFrame, title: str) -> str:
-    """Markdown: plain words first, then the claims per environment and the normalised
-    robustness scores."""
+def report(table: pd.DataFrame, normalised: pd.DataFrame, title: str,
+           reach: pd.DataFrame | None = None) -> str:
+    """Markdown: plain words first, then the claims per environment, the normalised
+    robustness scores and (``challenge_reach``) how hard each challenge is."""
     wide = table.assign(cell=[
         ("not run" if v == "not run" else f"{interval(o, lo, hi)} **{v}**")
         for o, lo, hi, v in zip(table["ours"], table["ci_low"], table["ci_high"],
@@ -135,4 +164,16 @@ def report(table: pd.DataFrame, normalised: pd.DataFrame, title: str) -> str:
                   "The joint profile's mean return, 0 at the environment's worst return and "
                   "1 at its best, comparable across environments.", "",
                   markdown(wide_n.rename_axis("environment")), ""]
+    if reach is not None and len(reach):
+        shown = reach.assign(solved_somewhere=[f"{v:.0%}" for v in reach["solved_somewhere"]],
+                             failed_by_all=[f"{v:.0%}" for v in reach["failed_by_all"]])
+        lines += ["## How hard is each challenge?", "",
+                  "The grid's axes and their ranges (each includes the default); the share "
+                  "of its cells where some agent of the three populations solves (its "
+                  "return reaches the environment's solved return), and where every agent "
+                  f"fails (within {FAILED:.0%} of the return span above the worst): the "
+                  "challenge reaches from where agents solve to where all of them fail.", "",
+                  markdown(shown.set_index("environment").rename(columns={
+                      "solved_somewhere": "cells some agent solves",
+                      "failed_by_all": "cells every agent fails"})), ""]
     return "\n".join(lines)
