@@ -344,19 +344,21 @@ def parameters(agents_per_method: int, config: TrainConfig, methods=None,
 def train_and_save(agents_per_method: int, config: TrainConfig, out_dir, seed: int = 0,
                    require_solved: bool = True, workers: int | None = None,
                    reuse: bool = False, name: str = layout.RL,
-                   env: str | None = None) -> Population:
-    """Step 04: train RL-All on local processes or Dask (``parallel.executor``) and
-    ``save`` it with its wall time; ``reuse``: load the saved RL-All instead when it was
-    made with these settings (the pipeline sets it when only figure code changed)."""
+                   env: str | None = None, methods=None) -> Population:
+    """Step 04: train RL-All (``methods``, default the environment's pool) on local
+    processes or Dask (``parallel.executor``) and ``save`` it with its wall time;
+    ``reuse``: load the saved RL-All instead when it was made with these settings (the
+    pipeline sets it when only figure code changed)."""
     from sigqd_utils.plumbing import parallel
+    methods = tuple(check_method(m, env) for m in (methods or methods_of(env)))
     if reuse:
         pop = Population.saved(Path(out_dir) / name, seed=seed, parameters=parameters(
-            agents_per_method, config, methods_of(env), require_solved=require_solved))
+            agents_per_method, config, methods, require_solved=require_solved))
         if pop is not None and environment(pop.env).id == environment(env).id:
             return pop
     t0 = time.perf_counter()
     with parallel.executor(workers=workers) as pool:
-        pop, records = train_population(agents_per_method, config, seed=seed,
+        pop, records = train_population(agents_per_method, config, methods, seed=seed,
                                         require_solved=require_solved, executor=pool, env=env)
     save(pop, records, out_dir, name, wall_seconds=time.perf_counter() - t0)
     return pop
