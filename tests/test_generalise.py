@@ -25,6 +25,8 @@ def fake_study(folder, ratios, verdicts, score=1000.0, shape=(4, 5), returns=Non
     grid = Grid(shape=shape)
     returns = np.zeros((1, *shape)) if returns is None else returns
     save_profiles(folder / layout.PROFILES, {"me_last": returns}, grid, {})
+    pd.DataFrame({"method": ["PPO", "PPO", "A2C"], "seed": [0, 1, 0], "solved": [True, False, True],
+                  "kept": [True, False, True]}).to_csv(folder / layout.rl_agents(), index=False)
 
 
 def test_table_plain_words_and_normalised_scores(tmp_path):
@@ -71,7 +73,8 @@ def test_challenge_reach_counts_cells_solved_somewhere_and_failed_by_all(tmp_pat
     r = reach.iloc[0]
     assert r["solved_somewhere"] == 5 / 20 and r["failed_by_all"] == 13 / 20
     assert r["axes"] == "g ∈ [0, 100] (default 9.8); l ∈ [0, 10] (default 1)"
+    assert r["rl_solved"] == "2 of 2"  # the kept agents only
     text = generalise.report(generalise.gather({"CartPole-v1": tmp_path / "a"}),
                              generalise.normalised_robustness({"CartPole-v1": tmp_path / "a"}),
                              "T", reach)
-    assert "How hard is each challenge?" in text and "| 25% | 65% |" in text
+    assert "How hard is each challenge?" in text and "| 25% | 65% | 2 of 2 |" in text

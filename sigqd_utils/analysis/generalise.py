@@ -30,7 +30,8 @@ POPULATIONS = ("ME-Last", "CVT-Sig", "RL-All")
 
 
 def study(profile_dir) -> tuple[pd.DataFrame, pd.DataFrame, tuple] | None:
-    """A profile's (claims, summary, grid shape) from its seed study, or None if absent."""
+    """A profile's (claims, summary, grid shape) from its seed study, or None if absent
+    (or if any of ``layout.GENERALISE_READS`` is)."""
     profile_dir = Path(profile_dir)
     files = [profile_dir / f for f in layout.GENERALISE_READS]
     if not all(f.exists() for f in files):
@@ -90,7 +91,8 @@ def challenge_reach(folders: dict) -> pd.DataFrame:
     is, from its main run's profiles (every agent of every population, seed 0): the axes
     with their ranges and defaults, the share of cells where some agent solves (the
     joint return >= the environment's solved return) and the share where every agent
-    fails (the joint return within ``FAILED`` of the span above the worst return)."""
+    fails (the joint return within ``FAILED`` of the span above the worst return); how
+    many of RL-All's agents solved in training ("3 of 3")."""
     rows = []
     for env_id, folder in folders.items():
         path = Path(folder) / layout.PROFILES
@@ -103,11 +105,14 @@ def challenge_reach(folders: dict) -> pd.DataFrame:
         axes = "; ".join(f"{a.symbol} ∈ [{grid.ranges[a.name][0]:g}, "
                          f"{grid.ranges[a.name][1]:g}] (default {a.default:g})"
                          for a in env.axes)
+        agents = pd.read_csv(Path(folder) / layout.rl_agents())
+        kept = agents[agents["kept"].astype(bool)]
         rows.append((env_id, axes, "×".join(map(str, grid.shape)),
                      float(np.mean(joint >= env.solved_return)),
-                     float(np.mean(joint <= worst + FAILED * (best - worst)))))
+                     float(np.mean(joint <= worst + FAILED * (best - worst))),
+                     f"{int(kept['solved'].astype(bool).sum())} of {len(kept)}"))
     return pd.DataFrame(rows, columns=["environment", "axes", "cells", "solved_somewhere",
-                                       "failed_by_all"])
+                                       "failed_by_all", "rl_solved"])
 
 
 def interval(v, lo, hi) -> str:
@@ -172,8 +177,11 @@ def report(table: pd.DataFrame, normalised: pd.DataFrame, title: str,
                   "of its cells where some agent of the three populations solves (its "
                   "return reaches the environment's solved return), and where every agent "
                   f"fails (within {FAILED:.0%} of the return span above the worst): the "
-                  "challenge reaches from where agents solve to where all of them fail.", "",
+                  "challenge reaches from where agents solve to where all of them fail; "
+                  "and how many of RL-All's agents solved the default environment in "
+                  "training (the paper's RL-All: all of them).", "",
                   markdown(shown.set_index("environment").rename(columns={
                       "solved_somewhere": "cells some agent solves",
-                      "failed_by_all": "cells every agent fails"})), ""]
+                      "failed_by_all": "cells every agent fails",
+                      "rl_solved": "RL-All agents solved"})), ""]
     return "\n".join(lines)

@@ -25,8 +25,6 @@ TABLE1_MD = "table1.md"
 SEEDS = "seeds"  # the seed study's folder
 GENERALISE_CSV = "generalise.csv"  # step 10: the paper's claims on every environment
 GENERALISE_MD = "generalise.md"
-# what step 10 reads of every environment's profile: its seed study and its profiles' grid
-GENERALISE_READS = (f"{SEEDS}/claims.csv", f"{SEEDS}/summary.csv", f"{PROFILES}.npz")
 SEED_TABLE = "table1_seeds.csv"  # Table 1 of every seed, in a seed study's folder
 PROTOCOLS = "protocols"  # the protocol sweep's folder (issue 11)
 RL = "rl_all"
@@ -66,6 +64,12 @@ def checkpoint(name: str) -> str:
 def rl_agents(name: str = RL) -> str:
     """One row per trained RL seed."""
     return f"{name}_agents.csv"
+
+
+# what step 10 reads of every environment's profile: its seed study, its profiles (grid and
+# returns) and RL-All's training records (how many of its agents solved)
+GENERALISE_READS = (f"{SEEDS}/claims.csv", f"{SEEDS}/summary.csv", f"{PROFILES}.npz",
+                    rl_agents())
 
 
 def rl_summary(name: str = RL) -> str:
