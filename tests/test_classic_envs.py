@@ -7,6 +7,7 @@ compares every float64 state and the return with the engine's, over many episode
 and goal-seeking agents, cells across the challenge's grid, and both episode modes.
 """
 
+import json
 import math
 import warnings
 
@@ -255,6 +256,8 @@ def test_your_own_agent_on_another_environment_and_its_cells_replay_in_gymnasium
     assert list(saved["attribute_names"]) == list(env.attributes)
     assert saved["attribute_values"].shape == (12, len(env.attributes))
     assert saved["reset_seeds"].shape == (12, 2)
+    score = json.loads((tmp_path / "mine_score.json").read_text())["robustness_score"]
+    assert score == pytest.approx((saved["profile"] - env.return_bounds[0]).sum())  # above worst
     agent = read_zip(tmp_path / "mine.zip", env.obs_dim, env.n_actions, env.continuous)
     mlp = MLP(hidden=agent["hidden"], activation=agent["activation"], n_inputs=env.obs_dim,
               n_outputs=env.n_actions)

@@ -36,6 +36,7 @@ from sigqd_utils.evaluation.robustness import (
     Protocol,
     load_profiles,
     population_profiles,
+    summarize,
 )
 from sigqd_utils.methods.sb3_files import read_zip
 from sigqd_utils.plumbing import layout
@@ -100,8 +101,8 @@ def ranks(score: float, against: Path, grid: Grid, rollouts: int, seed: int,
         return None
     fits, _ = load_profiles(against / layout.PROFILES)
     out = {}
-    for key, fit in fits.items():
-        scores = fit.reshape(fit.shape[0], -1).sum(axis=1)
+    for key, fit in fits.items():  # each agent's score as summarize's, above the worst return
+        scores = np.array([summarize(f[None], grid.env)["robustness_score"] for f in fit])
         out[NAMES.get(key, key)] = (int(np.sum(scores > score)) + 1, len(scores))
     return out
 
@@ -224,7 +225,7 @@ def main(argv=None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     name, out = Path(args.model).stem, Path(args.out)
-    score = float(fit.sum())
+    score = summarize(fit[None], env)["robustness_score"]  # returns above the worst, summed
     against = ROOT / "data" / args.against
     rank = ranks(score, against, grid, args.rollouts, args.seed, args.episode)
     files = [out / f"{name}{end}" for end in ("_profile.npz", "_robustness.png",
@@ -240,9 +241,11 @@ def main(argv=None) -> int:
                 f.unlink()
         print(f"error: {err}", file=sys.stderr)
         return 2
-    lo, hi = (grid.shape[0] * grid.shape[1] * b for b in grid.env.return_bounds)
-    print(f"{pop.labels[0]} on {grid.env.id}: robustness score {score:,.0f} (from {lo:,.0f} "
-          f"to {hi:,.0f}; average return {fit.mean():.1f}) on a "
+    worst, best = grid.env.return_bounds
+    top = grid.shape[0] * grid.shape[1] * (best - worst)
+    print(f"{pop.labels[0]} on {grid.env.id}: robustness score {score:,.0f} (returns above the "
+          f"worst, {worst:g}, summed: from 0 to {top:,.0f}, normalised {score / top:.2f}; "
+          f"average return {fit.mean():.1f}) on a "
           f"{grid.shape[0]}x{grid.shape[1]} grid of {' x '.join(grid.env.axis_names)}, "
           f"{args.rollouts} rollouts per cell, episode={args.episode}")
     if rank is None:
