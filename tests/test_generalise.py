@@ -78,3 +78,22 @@ def test_challenge_reach_counts_cells_solved_somewhere_and_failed_by_all(tmp_pat
                              generalise.normalised_robustness({"CartPole-v1": tmp_path / "a"}),
                              "T", reach)
     assert "How hard is each challenge?" in text and "| 25% | 65% | 2 of 2 |" in text
+
+
+def test_the_forest_draws_an_interval_with_an_infinite_end(tmp_path):
+    """MountainCar's CVT-Sig / RL-All: RL-All resamples scoring 0 make the ratio's upper end
+    inf; the forest draws it to the axes' edge (one capped end), not nothing."""
+    import matplotlib
+    matplotlib.use("Agg")
+    from sigqd_utils.presentation import study_plots
+    rows = [("CartPole-v1", "paper", s, 1.2, 1.1, 1.3, "supported", "")
+            for s in generalise.SHORT_CLAIMS]
+    rows += [("MountainCar-v0", "mountain_car", s, 1.31, 1.29, np.inf, "contradicted", "")
+             for s in generalise.SHORT_CLAIMS]
+    claims = pd.DataFrame(rows, columns=["environment", "profile", "claim", "ours", "ci_low",
+                                         "ci_high", "verdict", "basis"])
+    fig = study_plots.generalise_forest(claims)
+    ax = fig.axes[1]
+    spans = [seg for c in ax.collections for seg in c.get_segments()
+             if len(seg) == 2 and seg[0][1] == seg[1][1] == 0]  # horizontal, MountainCar's row
+    assert any(seg[0][0] == 1.29 and seg[1][0] > ax.get_xlim()[1] for seg in spans)

@@ -80,6 +80,15 @@ def test_on_par_claim_contradicted_only_when_the_ci_leaves_the_band():
     assert table.verdict(par, (0.92, 1.05)) == "supported"
     assert table.verdict(par, (0.6, 0.8)) == "contradicted"
     assert table.verdict(par, (0.8, 0.95)) == "inconclusive"
+    assert table.verdict(par, (1.29, np.inf)) == "contradicted"  # RL-All resamples scoring 0
+
+
+def test_a_ratio_over_resamples_that_score_zero_has_an_infinite_end():
+    """RL-All agents that all fail in a resample score 0: CVT-Sig / RL-All is inf there."""
+    samples = np.concatenate([np.linspace(1.2, 1.4, 90), np.full(10, np.inf)])
+    lo, hi = stats.percentile_ci(samples)
+    assert 1.2 <= lo < 1.25 and hi == np.inf
+    assert stats.percentile_ci(np.linspace(0, 1, 101)) == pytest.approx((0.025, 0.975))
 
 
 def constructed(me_robust, cvt_robust, n_me=600, n_cvt=150):

@@ -147,8 +147,13 @@ def rl_bootstrap(fit, labels, resamples: int = RL_RESAMPLES, seed: int = 0,
 
 
 def percentile_ci(samples, confidence: float = CONFIDENCE) -> tuple:
+    """The percentile interval of bootstrap ``samples``. Infinite samples (a ratio over a
+    resample whose denominator is 0) are kept as such: the interval's end is then inf,
+    read off the samples themselves (interpolating between two infs would give NaN)."""
     a = (1 - confidence) / 2
-    lo, hi = np.quantile(np.asarray(samples, dtype=np.float64), [a, 1 - a])
+    x = np.asarray(samples, dtype=np.float64)
+    method = "linear" if np.isfinite(x).all() else "inverted_cdf"
+    lo, hi = np.quantile(x, [a, 1 - a], method=method)
     return float(lo), float(hi)
 
 
@@ -205,7 +210,8 @@ def claims(seed_table: pd.DataFrame, rl_point: pd.Series, rl_boot: pd.DataFrame,
             seeds_pop = c.numerator if c.denominator == "RL-All" else c.denominator
             means = bootstrap_means(by[seeds_pop][c.column], len(rl_boot))
             rl = rl_boot[c.column].to_numpy(dtype=np.float64)
-            ratio = means / rl if c.denominator == "RL-All" else rl / means
+            with np.errstate(divide="ignore"):  # a resample of agents that all fail: inf
+                ratio = means / rl if c.denominator == "RL-All" else rl / means
             intervals.append(percentile_ci(ratio, confidence))
             bases.append(f"{len(by[seeds_pop])} seeds x {len(rl_boot)} RL-All resamples")
         else:

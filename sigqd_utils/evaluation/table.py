@@ -92,9 +92,10 @@ VERDICTS = ("supported", "contradicted", "inconclusive")
 
 def verdict(claim: Claim, ci: tuple[float, float]) -> str:
     """*supported*: the CI lies in the claim's region; *contradicted*: it excludes both the
-    region and the paper's value; *inconclusive*: otherwise (or no CI)."""
+    region and the paper's value; *inconclusive*: otherwise (or no CI: NaN). An end may
+    be infinite (a ratio over resamples whose denominator is 0)."""
     lo, hi = ci
-    if not (np.isfinite(lo) and np.isfinite(hi)):
+    if np.isnan(lo) or np.isnan(hi):
         return "inconclusive"
     if claim.low <= lo and hi <= claim.high:
         return "supported"

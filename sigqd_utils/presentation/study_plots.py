@@ -49,11 +49,13 @@ def seed_strips(seed_table, summary):
 
 def _interval(ax, at, estimate, low, high, vertical: bool, label=None):
     """An estimate (dot) and its interval (line with caps) at position ``at``; unlike
-    ``errorbar`` it draws intervals that do not contain the estimate."""
-    if np.isfinite(low) and np.isfinite(high):
+    ``errorbar`` it draws intervals that do not contain the estimate; an infinite end runs
+    off the axes, without a cap."""
+    if not (np.isnan(low) or np.isnan(high)):
         line, cap = (ax.vlines, ax.hlines) if vertical else (ax.hlines, ax.vlines)
-        line(at, low, high, color="k", lw=1.5, zorder=3)
-        cap([low, high], at - 0.08, at + 0.08, color="k", lw=1.5, zorder=3)
+        line(at, *np.clip([low, high], -1e30, 1e30), color="k", lw=1.5, zorder=3)
+        ends = [v for v in (low, high) if np.isfinite(v)]
+        cap(ends, at - 0.08, at + 0.08, color="k", lw=1.5, zorder=3)
     xy = (at, estimate) if vertical else (estimate, at)
     ax.plot(*xy, "o", color="k", ms=5, zorder=4, label=label)
 
