@@ -97,3 +97,16 @@ def test_the_forest_draws_an_interval_with_an_infinite_end(tmp_path):
     spans = [seg for c in ax.collections for seg in c.get_segments()
              if len(seg) == 2 and seg[0][1] == seg[1][1] == 0]  # horizontal, MountainCar's row
     assert any(seg[0][0] == 1.29 and seg[1][0] > ax.get_xlim()[1] for seg in spans)
+
+
+def test_the_claims_forest_takes_an_infinite_end():
+    import matplotlib
+    matplotlib.use("Agg")
+    from sigqd_utils.presentation import study_plots
+    claims = pd.DataFrame({"claim": [c.text for c in CLAIMS], "paper": [1.74, 1.01, 0.21, 0.59],
+                           "ours": [0.95, 1.31, 0.05, 0.28], "ci_low": [0.92, 1.29, 0.05, 0.25],
+                           "ci_high": [0.97, np.inf, 0.06, 0.31],
+                           "verdict": ["contradicted", "contradicted", "supported",
+                                       "supported"]})
+    lo, hi = study_plots.claims_forest(claims).axes[0].get_xlim()
+    assert np.isfinite([lo, hi]).all() and lo < 0.05 and hi > 1.74

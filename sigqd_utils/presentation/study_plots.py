@@ -64,9 +64,9 @@ def claims_forest(claims, per_seed=None):
     """Each claim's ratio: estimate and 95% CI (black), the claim's region (green), the
     paper's ratio (red diamond), per-seed ratios (grey dots), the verdict on the right."""
     fig, ax = plt.subplots(figsize=(10, 0.75 * len(claims) + 1.3))
-    values = [claims["ci_low"], claims["ci_high"], claims["paper"]]
-    lo_all = float(np.nanmin(np.concatenate(values))) / 1.4
-    hi_all = float(np.nanmax(np.concatenate(values))) * 1.4
+    values = np.concatenate([claims["ci_low"], claims["ci_high"], claims["paper"]]).astype(float)
+    values = values[np.isfinite(values)]  # an infinite end runs off the axes
+    lo_all, hi_all = float(values.min()) / 1.4, float(values.max()) * 1.4
     for y, (c, row) in enumerate(zip(table.CLAIMS, claims.itertuples())):
         y = len(claims) - 1 - y
         ax.fill_betweenx([y - 0.3, y + 0.3], max(c.low, lo_all), min(c.high, hi_all),
