@@ -29,13 +29,17 @@ SHORT_CLAIMS = ("CVT-Sig / ME-Last robustness ≥ 1.5", "CVT-Sig / RL-All robust
 POPULATIONS = ("ME-Last", "CVT-Sig", "RL-All")
 
 
+def has_study(profile_dir) -> bool:
+    """Whether a profile's results hold every file of ``layout.GENERALISE_READS``."""
+    return all((Path(profile_dir) / f).exists() for f in layout.GENERALISE_READS)
+
+
 def study(profile_dir) -> tuple[pd.DataFrame, pd.DataFrame, tuple] | None:
     """A profile's (claims, summary, grid shape) from its seed study, or None if absent
     (or if any of ``layout.GENERALISE_READS`` is)."""
-    profile_dir = Path(profile_dir)
-    files = [profile_dir / f for f in layout.GENERALISE_READS]
-    if not all(f.exists() for f in files):
+    if not has_study(profile_dir):
         return None
+    files = [Path(profile_dir) / f for f in layout.GENERALISE_READS]
     _, grid = load_profiles(files[2])
     return pd.read_csv(files[0]), pd.read_csv(files[1]), grid.shape
 
@@ -95,10 +99,9 @@ def challenge_reach(folders: dict) -> pd.DataFrame:
     many of RL-All's agents solved in training ("3 of 3")."""
     rows = []
     for env_id, folder in folders.items():
-        path = Path(folder) / layout.PROFILES
-        if study(folder) is None:
+        if not has_study(folder):
             continue
-        fits, grid = load_profiles(path)
+        fits, grid = load_profiles(Path(folder) / layout.PROFILES)
         env = grid.env
         joint = np.max([np.max(f, axis=0) for f in fits.values()], axis=0)  # (n_0, n_1)
         worst, best = env.return_bounds

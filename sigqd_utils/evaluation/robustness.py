@@ -287,6 +287,14 @@ def contributing(fit: np.ndarray) -> np.ndarray:
     return np.array(chosen, dtype=np.int64)
 
 
+def robustness_scores(fit, env: str | Environment | None = None) -> np.ndarray:
+    """fit (P, n_g, n_l) -> (P,) each profile's robustness score: its sum over cells of the
+    returns above the environment's worst (CartPole's 0: the plain sum)."""
+    fit = np.asarray(fit, dtype=np.float64)
+    worst = environment(env).return_bounds[0]
+    return (fit - worst).reshape(len(fit), -1).sum(axis=1)
+
+
 def summarize(fit, env: str | Environment | None = None) -> dict:
     """fit (P, n_g, n_l) -> joint profile, robustness score, average reward, contributors.
 

@@ -36,7 +36,7 @@ from sigqd_utils.evaluation.robustness import (
     Protocol,
     load_profiles,
     population_profiles,
-    summarize,
+    robustness_scores,
 )
 from sigqd_utils.methods.sb3_files import read_zip
 from sigqd_utils.plumbing import layout
@@ -101,8 +101,8 @@ def ranks(score: float, against: Path, grid: Grid, rollouts: int, seed: int,
         return None
     fits, _ = load_profiles(against / layout.PROFILES)
     out = {}
-    for key, fit in fits.items():  # each agent's score as summarize's, above the worst return
-        scores = np.array([summarize(f[None], grid.env)["robustness_score"] for f in fit])
+    for key, fit in fits.items():
+        scores = robustness_scores(fit, grid.env)
         out[NAMES.get(key, key)] = (int(np.sum(scores > score)) + 1, len(scores))
     return out
 
@@ -225,7 +225,7 @@ def main(argv=None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     name, out = Path(args.model).stem, Path(args.out)
-    score = summarize(fit[None], env)["robustness_score"]  # returns above the worst, summed
+    score = float(robustness_scores(fit[None], env)[0])  # returns above the worst, summed
     against = ROOT / "data" / args.against
     rank = ranks(score, against, grid, args.rollouts, args.seed, args.episode)
     files = [out / f"{name}{end}" for end in ("_profile.npz", "_robustness.png",

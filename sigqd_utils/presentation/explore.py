@@ -31,6 +31,7 @@ from sigqd_utils.evaluation.robustness import (
     ProfileSettings,
     load_profiles,
     population_profiles,
+    robustness_scores,
 )
 from sigqd_utils.methods.qd import QDConfig, load_history
 from sigqd_utils.plumbing import layout
@@ -113,7 +114,7 @@ class Results:
     def scores(self, key: str) -> np.ndarray:
         """Each agent's robustness score (P,): its profile's sum over cells of the returns
         above the environment's worst (CartPole's 0)."""
-        return (self.fits[key] - self.worst()).reshape(len(self.fits[key]), -1).sum(axis=1)
+        return robustness_scores(self.fits[key], self.grid.env)
 
     def agents_at(self, key: str, i: int, j: int) -> np.ndarray:
         """Agents reaching the joint maximum at cell (i, j), best robustness score first."""
