@@ -1,4 +1,5 @@
-"""Each notebook through papermill on the smoke profile, into a temporary folder."""
+"""Each notebook through papermill on the smoke profile: the pipeline's run of it
+(``smoke_run``, shared with the site's test), each step's outputs checked here."""
 
 import json
 
@@ -12,37 +13,24 @@ from sigqd_utils.methods.qd import load_history
 from sigqd_utils.workflow import pipeline
 from sigqd_utils.workflow.steps import CHECKOUT
 
+pytestmark = pytest.mark.xdist_group("smoke")  # one run of the smoke profile (conftest)
+
 SMOKE = yaml.safe_load(open(CHECKOUT.params / "smoke.yaml"))
 
 
 @pytest.fixture(scope="module")
-def out(tmp_path_factory):
-    return tmp_path_factory.mktemp("smoke")
+def out(smoke_run):
+    return smoke_run
 
 
-def execute(step, out):
-    """Run ``step`` on the smoke profile into ``out``, after the steps it reads (once each),
-    so that every test also passes alone (``-k test_05``)."""
-    for upstream in READS[step]:
-        ensure(upstream, out)
-    params = pipeline.Pipeline().step_parameters(SMOKE, step, "smoke", out, out / "figures")
-    pm.execute_notebook(str(CHECKOUT.notebooks / f"{step}.ipynb"), str(out / f"{step}.ipynb"),
-                        parameters=params, kernel_name=pipeline.KERNEL,
-                        cwd=str(CHECKOUT.notebooks), progress_bar=False)
-    return params
-
-
-READS = {s.name: s.reads for s in CHECKOUT.steps}
-
-
-def ensure(step, out):
-    """``step``'s outputs in ``out``: run it (and what it reads) unless it already ran."""
-    if not (out / f"{step}.ipynb").exists():
-        execute(step, out)
+def ran(step, out):
+    """The parameters the pipeline ran ``step`` of the smoke profile with into ``out``."""
+    assert (out / "executed" / f"{step}.ipynb").exists(), step
+    return pipeline.Pipeline().step_parameters(SMOKE, step, "smoke", out, out / "figures")
 
 
 def test_01_signature_demo(out):
-    execute("01_signature_demo", out)
+    ran("01_signature_demo", out)
     for ext in ("pdf", "png"):
         assert (out / "figures" / f"fig1_signatures.{ext}").stat().st_size > 10_000
     with np.load(out / "fig1_signatures.npz") as z:
@@ -53,7 +41,7 @@ def test_01_signature_demo(out):
 
 
 def test_02_me_last(out):
-    params = execute("02_me_last", out)
+    params = ran("02_me_last", out)
     pop = Population.load(out / "me_last")
     assert pop.descriptors.shape == (len(pop), 2) and len(pop) > 0
     assert pop.meta["generations"] == params["generations"]
@@ -62,7 +50,7 @@ def test_02_me_last(out):
 
 
 def test_03_cvt_sig(out):
-    execute("03_cvt_sig", out)
+    ran("03_cvt_sig", out)
     pop = Population.load(out / "cvt_sig")
     assert pop.descriptors.shape == (len(pop), 155)
     assert np.load(out / "cvt_centroids.npy").shape == (625, 155)
@@ -70,7 +58,7 @@ def test_03_cvt_sig(out):
 
 
 def test_04_rl_baselines(out):
-    params = execute("04_rl_baselines", out)
+    params = ran("04_rl_baselines", out)
     pop = Population.load(out / "rl_all")
     n = params["agents_per_method"]
     assert pop.labels.tolist() == [m for m in ("PPO", "A2C", "TRPO", "ARS") for _ in range(n)]
@@ -81,7 +69,7 @@ def test_04_rl_baselines(out):
 
 
 def test_05_robustness(out):
-    params = execute("05_robustness", out)
+    params = ran("05_robustness", out)
     shape = tuple(params["grid_shape"])
     with np.load(out / "profiles.npz") as z:
         for key in ("me_last", "cvt_sig", "rl_all"):
@@ -93,7 +81,7 @@ def test_05_robustness(out):
 
 
 def test_06_table1(out):
-    execute("06_table1", out)
+    ran("06_table1", out)
     import pandas as pd
     t = pd.read_csv(out / "table1.csv")
     assert list(t.columns) == ["population", "number_of_solutions", "contributing_solutions",
@@ -119,9 +107,8 @@ def test_notebooks_are_committed_without_outputs():
         assert any("parameters" in c.get("metadata", {}).get("tags", []) for c in cells), nb.name
 
 
-def test_07_seeds(out):
-    ensure("06_table1", out)  # its table1.csv is compared with seed 0's row below
-    params = execute("07_seeds", out)
+def test_07_seeds(out, tmp_path):
+    params = ran("07_seeds", out)
     import pandas as pd
 
     from sigqd_utils.analysis import study
@@ -141,12 +128,12 @@ def test_07_seeds(out):
     settings = study.StudySettings.from_parameters(params)
     fits = np.load(out / "profiles.npz")
     for kind in study.KINDS:
-        study.run_job(settings, kind, params["seed"], out / "recomputed")
-        again = Population.load(study.seed_dir(out / "recomputed", params["seed"]) / kind)
+        study.run_job(settings, kind, params["seed"], tmp_path)
+        again = Population.load(study.seed_dir(tmp_path, params["seed"]) / kind)
         main_pop = Population.load(out / kind)
         assert np.array_equal(again.params, main_pop.params)
         assert np.array_equal(again.descriptors, main_pop.descriptors)
-        with np.load(study.profiles_path(out / "recomputed", params["seed"], kind)
+        with np.load(study.profiles_path(tmp_path, params["seed"], kind)
                      .with_suffix(".npz")) as z:
             assert np.array_equal(z["fit"], fits[kind])
 
@@ -169,8 +156,7 @@ def test_a_notebook_run_by_hand_reads_the_profile_and_writes_to_scratch():
 
 
 def test_08_protocols(out):
-    ensure("06_table1", out)
-    execute("08_protocols", out)
+    ran("08_protocols", out)
     import pandas as pd
 
     from sigqd_utils.analysis import protocols
@@ -192,7 +178,7 @@ def test_08_protocols(out):
 
 
 def test_09_populations(out):
-    params = execute("09_populations", out)
+    params = ran("09_populations", out)
     import pandas as pd
 
     from sigqd_utils.analysis import robust_populations as rp
@@ -278,8 +264,7 @@ def test_10_generalise(out):
     (Pendulum; "not run" when this checkout has not run that profile), one row per
     environment and claim, the report's plain words and the figure."""
     import pandas as pd
-    ensure("07_seeds", out)  # step 10 reads seed studies as files, not as an upstream step
-    execute("10_generalise", out)
+    ran("10_generalise", out)
     claims = pd.read_csv(out / "generalise.csv")
     assert claims["environment"].drop_duplicates().tolist() == ["CartPole-v1", "Pendulum-v1"]
     cart = claims[claims["environment"] == "CartPole-v1"]

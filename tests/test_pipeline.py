@@ -62,11 +62,14 @@ def sandbox(tmp_path):
 
 
 def test_second_run_skips_and_force_reruns(sandbox, monkeypatch):
-    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    import os
+    for name in ("MPLBACKEND", "SIGQD_PROGRESS"):
+        monkeypatch.delenv(name, raising=False)
+    cache = os.environ["NUMBA_CACHE_DIR"]  # conftest's: the kernels compile nothing again
     pipe = sandbox_pipeline(sandbox)
     first = pipe.run("t")
-    for name in ("NUMBA_CACHE_DIR", "MPLBACKEND", "SIGQD_PROGRESS"):  # restored
-        assert name not in __import__("os").environ
+    assert "MPLBACKEND" not in os.environ and "SIGQD_PROGRESS" not in os.environ  # restored
+    assert os.environ["NUMBA_CACHE_DIR"] == cache
     assert not first[0]["skipped"]
     assert (sandbox / "data/t/runs/steps/01_signature_demo.json").exists()
     assert (sandbox / "data/t/executed/01_signature_demo.ipynb").exists()
@@ -74,7 +77,7 @@ def test_second_run_skips_and_force_reruns(sandbox, monkeypatch):
     assert not pipe.run("t", force=True)[0]["skipped"]
     (sandbox / "params/t.yaml").write_text(
         "common: {seed: 1}\nnotebooks:\n  01_signature_demo: {generations: 2, rollouts: 2}\n")
-    assert not pipe.run("t")[0]["skipped"]  # parameters changed
+    assert pipe.status("t")[0]["state"] == "stale"  # parameters changed: the run's own test
 
 
 def run_failing(sandbox, capsys, settings: str) -> str:

@@ -14,8 +14,10 @@ import pytest
 from sigqd_utils.plumbing import layout
 from sigqd_utils.plumbing.provenance import ROOT
 from sigqd_utils.presentation.browser import CHROMIUM
-from sigqd_utils.workflow import book, pipeline
+from sigqd_utils.workflow import book
 from sigqd_utils.workflow.steps import CHECKOUT, PipelineError, Project
+
+pytestmark = pytest.mark.xdist_group("smoke")  # one run of the smoke profile (conftest)
 
 ARTEFACTS = ROOT / "build" / "artifacts"  # screenshots of the test (git-ignored)
 
@@ -25,9 +27,9 @@ if not Path(CHROMIUM).exists():
 
 
 @pytest.fixture(scope="module")
-def site(tmp_path_factory):
-    """The smoke profile's site, served on a free loopback port."""
-    pipeline.Pipeline().run("smoke")  # skipped when current
+def site(tmp_path_factory, smoke_run):
+    """The smoke profile's site (from the session's run of it), served on a free loopback
+    port."""
     out = tmp_path_factory.mktemp("book") / "smoke"
     index = book.build("smoke", out)
     handler = partial(SimpleHTTPRequestHandler, directory=str(out))
