@@ -7,8 +7,6 @@ import pytest
 from sigqd_utils.analysis import protocols
 from sigqd_utils.evaluation.robustness import Grid
 from sigqd_utils.evaluation.table import PAPER, distance_to_paper
-from sigqd_utils.workflow import pipeline
-from sigqd_utils.workflow.steps import CHECKOUT
 
 
 def test_the_paper_is_at_distance_zero():
@@ -37,24 +35,18 @@ def test_a_folder_without_populations_is_one_clear_error(tmp_path):
         protocols.Sweep(protocols.SweepSettings(), tmp_path)
 
 
-@pytest.fixture(scope="module")
-def smoke():
-    pipeline.Pipeline().run("smoke")  # skipped when current
-    data_dir, _ = CHECKOUT.dirs_for("smoke", CHECKOUT.load_profile("smoke"))
-    return data_dir
-
-
-def test_sweep_resumes_and_never_recomputes_a_finished_job(smoke, tmp_path):
+@pytest.mark.xdist_group("smoke")  # the session's one run of the smoke profile (conftest)
+def test_sweep_resumes_and_never_recomputes_a_finished_job(smoke_run, tmp_path):
     settings = protocols.SweepSettings(rollouts=2, grid=Grid(shape=(4, 5)),
                                        training=({"sig_time": "none"},))
-    first = protocols.Sweep(settings, smoke, tmp_path, progress=False).run()
+    first = protocols.Sweep(settings, smoke_run, tmp_path, progress=False).run()
     jobs = sorted((tmp_path / "protocols").rglob("*.npz"))
     stamps = {p: p.stat().st_mtime_ns for p in jobs}
     assert len(first) >= 8 + 2 and jobs
     # a kill: one finished profile job lost; the rerun redoes exactly that one
     lost = next(p for p in jobs if "profiles" in p.parts)
     lost.unlink()
-    again = protocols.Sweep(settings, smoke, tmp_path, progress=False).run()
+    again = protocols.Sweep(settings, smoke_run, tmp_path, progress=False).run()
     assert lost.exists()
     assert {p: p.stat().st_mtime_ns for p in jobs if p != lost} == {
         p: t for p, t in stamps.items() if p != lost}

@@ -242,13 +242,13 @@ class Pipeline:
             d.mkdir(parents=True, exist_ok=True)
         steps = [s for s in project.profile_steps(cfg) if only in (None, s.name)]
         report = []
+        address = scheduler_address(scheduler) if scheduler else None  # bad input: no lock
         # one run per profile (its kernels inherit the lock); the kernels inherit these
         # too; results do not depend on the scheduler, so it is not hashed
         with holding(layout.lock_folder(data_dir), f"sigqd reproduce --profile {profile}"), \
                 environment(NUMBA_CACHE_DIR=os.environ.get("NUMBA_CACHE_DIR",
                                                            str(project.root / ".numba_cache")),
-                            **{SCHEDULER_ENV: scheduler_address(scheduler) if scheduler
-                               else None}):
+                            **{SCHEDULER_ENV: address}):
             bar = tqdm(steps, desc=f"sigqd {profile}", unit="step", mininterval=1.0)
             for step in bar:
                 bar.set_postfix_str(step.name)
