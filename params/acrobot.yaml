@@ -13,5 +13,5 @@ notebooks:
                     solve_episodes: 100, require_solved: true}
   05_robustness: &robustness {rollouts: 10, grid_shape: [20, 20]}
   06_table1: {}
-  07_seeds: {seeds: [0, 1, 2, 3, 4], me_last: *me_last, cvt_sig: *cvt_sig,
+  07_seeds: {seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9], me_last: *me_last, cvt_sig: *cvt_sig,
              robustness: *robustness}

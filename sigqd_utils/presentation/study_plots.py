@@ -60,13 +60,28 @@ def _interval(ax, at, estimate, low, high, vertical: bool, label=None):
     ax.plot(*xy, "o", color="k", ms=5, zorder=4, label=label)
 
 
+def _ratio_axis(ax, values, margin: float, ticks, include=()) -> tuple[float, float]:
+    """A log x axis for ratios: from the finite ``values`` and ``include`` (an infinite
+    interval end runs off the axes), widened by the factor ``margin``, labelled at those of
+    ``ticks`` inside it -> its (low, high)."""
+    values = np.concatenate([np.asarray(values, float).ravel(), include])
+    values = values[np.isfinite(values)]
+    lo, hi = float(values.min()) / margin, float(values.max()) * margin
+    ax.set_xscale("log")
+    ax.set_xlim(lo, hi)
+    inside = [t for t in ticks if lo <= t <= hi]
+    ax.set_xticks(inside, [f"{t:g}" for t in inside])
+    ax.xaxis.set_minor_formatter(plt.NullFormatter())
+    ax.set_xlabel("ratio (log scale)")
+    return lo, hi
+
+
 def claims_forest(claims, per_seed=None):
     """Each claim's ratio: estimate and 95% CI (black), the claim's region (green), the
     paper's ratio (red diamond), per-seed ratios (grey dots), the verdict on the right."""
     fig, ax = plt.subplots(figsize=(10, 0.75 * len(claims) + 1.3))
-    values = np.concatenate([claims["ci_low"], claims["ci_high"], claims["paper"]]).astype(float)
-    values = values[np.isfinite(values)]  # an infinite end runs off the axes
-    lo_all, hi_all = float(values.min()) / 1.4, float(values.max()) * 1.4
+    lo_all, hi_all = _ratio_axis(ax, claims[["ci_low", "ci_high", "paper"]].to_numpy(float),
+                                 1.4, (0.1, 0.2, 0.3, 0.5, 0.7, 1, 1.5, 2, 3, 5))
     for y, (c, row) in enumerate(zip(table.CLAIMS, claims.itertuples())):
         y = len(claims) - 1 - y
         ax.fill_betweenx([y - 0.3, y + 0.3], max(c.low, lo_all), min(c.high, hi_all),
@@ -83,13 +98,7 @@ def claims_forest(claims, per_seed=None):
         ax.text(1.01, y, row.verdict, transform=ax.get_yaxis_transform(), va="center",
                 fontsize=9, weight="bold")
     ax.axvline(1, color="k", lw=0.5, ls=":")
-    ax.set_xscale("log")
-    ax.set_xlim(lo_all, hi_all)
-    ticks = [t for t in (0.1, 0.2, 0.3, 0.5, 0.7, 1, 1.5, 2, 3, 5) if lo_all <= t <= hi_all]
-    ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
-    ax.xaxis.set_minor_formatter(plt.NullFormatter())
     ax.set_yticks(range(len(claims)), [c.text for c in table.CLAIMS][::-1], fontsize=8)
-    ax.set_xlabel("ratio (log scale)")
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(0, -0.25), ncol=4)
     ax.set_title("The paper's claims: ratios of the means, 95% bootstrap CIs")
     fig.tight_layout()
@@ -136,10 +145,8 @@ def generalise_forest(claims):
     fig, axes = plt.subplots(1, 2, figsize=(11, 0.6 * len(envs) + 1.6), sharey=True)
     for ax, short, claim in zip(axes, shorts, table.CLAIMS):
         rows = claims[claims["claim"] == short].set_index("environment").loc[envs]
-        finite = rows[["ci_low", "ci_high"]].to_numpy(float)
-        finite = finite[np.isfinite(finite)]
-        lo = min(float(finite.min()) if finite.size else 1.0, 0.8) / 1.3
-        hi = max(float(finite.max()) if finite.size else 1.0, 1.6) * 1.3
+        lo, hi = _ratio_axis(ax, rows[["ci_low", "ci_high"]].to_numpy(float), 1.3,
+                             (0.3, 0.5, 0.7, 1, 1.5, 2, 3), include=(0.8, 1.6))
         ax.axvspan(max(claim.low, lo), min(claim.high, hi), color="tab:green", alpha=0.15,
                    lw=0, label="the claim's region")
         for y, env in enumerate(envs):
@@ -151,13 +158,7 @@ def generalise_forest(claims):
             ax.text(1.01, at, r["verdict"], transform=ax.get_yaxis_transform(), va="center",
                     fontsize=8, weight="bold")
         ax.axvline(1, color="k", lw=0.5, ls=":")
-        ax.set_xscale("log")
-        ax.set_xlim(lo, hi)
-        ticks = [t for t in (0.3, 0.5, 0.7, 1, 1.5, 2, 3) if lo <= t <= hi]
-        ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
-        ax.xaxis.set_minor_formatter(plt.NullFormatter())
         ax.set_title(short, fontsize=9)
-        ax.set_xlabel("ratio (log scale)")
     axes[0].set_yticks(range(len(envs)), envs[::-1], fontsize=8)
     axes[0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(0, -0.3), ncol=2)
     fig.suptitle("Does it generalise? CVT-Sig's robustness against ME-Last's and RL-All's")
