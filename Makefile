@@ -32,11 +32,11 @@ $(STAMP): environment.txt pyproject.toml
 	$(PY) -m ipykernel install --sys-prefix --name sigqd --display-name "Python (sigqd)" >/dev/null
 	touch $(STAMP)
 
-# the tests on TEST_WORKERS processes (pytest-xdist; this machine's 2 cores): the tests that
-# read the smoke profile's one run (xdist_group "smoke") share one worker
+# the tests on TEST_WORKERS processes (pytest-xdist; this machine's 2 cores), a file's tests
+# in one of them; the smoke profile runs once for both (tests/conftest.py: smoke_run)
 TEST_WORKERS ?= 2
 test: lint
-	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadgroup tests
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile tests
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check $(LINTED)

@@ -17,9 +17,15 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 @pytest.fixture(scope="session")
 def smoke_run():
     """The smoke profile run once by the pipeline into this checkout's data/smoke/ (skipped
-    when current) -> its folder: test_notebooks checks each step's outputs, the site test
-    builds its pages from them, so no test session runs the notebooks twice."""
+    when current) -> its folder: test_notebooks checks each step's outputs, the site and the
+    sweep build on them, so no test session runs the notebooks twice. With two test
+    processes (``make test``) the second waits for the first's run, then finds it current."""
+    import fcntl
+
     from sigqd_utils.plumbing import layout
     from sigqd_utils.workflow import pipeline
-    pipeline.Pipeline().run("smoke")
+    (ROOT / "build").mkdir(exist_ok=True)
+    with open(ROOT / "build" / "smoke_run.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        pipeline.Pipeline().run("smoke")
     return layout.profile_dir("smoke")

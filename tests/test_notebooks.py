@@ -13,8 +13,6 @@ from sigqd_utils.methods.qd import load_history
 from sigqd_utils.workflow import pipeline
 from sigqd_utils.workflow.steps import CHECKOUT
 
-pytestmark = pytest.mark.xdist_group("smoke")  # one run of the smoke profile (conftest)
-
 SMOKE = yaml.safe_load(open(CHECKOUT.params / "smoke.yaml"))
 
 

@@ -35,7 +35,6 @@ def test_a_folder_without_populations_is_one_clear_error(tmp_path):
         protocols.Sweep(protocols.SweepSettings(), tmp_path)
 
 
-@pytest.mark.xdist_group("smoke")  # the session's one run of the smoke profile (conftest)
 def test_sweep_resumes_and_never_recomputes_a_finished_job(smoke_run, tmp_path):
     settings = protocols.SweepSettings(rollouts=2, grid=Grid(shape=(4, 5)),
                                        training=({"sig_time": "none"},))

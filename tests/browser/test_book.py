@@ -17,8 +17,6 @@ from sigqd_utils.presentation.browser import CHROMIUM
 from sigqd_utils.workflow import book
 from sigqd_utils.workflow.steps import CHECKOUT, PipelineError, Project
 
-pytestmark = pytest.mark.xdist_group("smoke")  # one run of the smoke profile (conftest)
-
 ARTEFACTS = ROOT / "build" / "artifacts"  # screenshots of the test (git-ignored)
 
 if not Path(CHROMIUM).exists():
