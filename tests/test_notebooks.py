@@ -10,6 +10,8 @@ import yaml
 
 from sigqd_utils.core.population import NAMES, Population
 from sigqd_utils.methods.qd import load_history
+from sigqd_utils.plumbing import layout
+from sigqd_utils.plumbing.provenance import read_json
 from sigqd_utils.workflow import pipeline
 from sigqd_utils.workflow.steps import CHECKOUT
 
@@ -22,9 +24,11 @@ def out(smoke_run):
 
 
 def ran(step, out):
-    """The parameters the pipeline ran ``step`` of the smoke profile with into ``out``."""
-    assert (out / "executed" / f"{step}.ipynb").exists(), step
-    return pipeline.Pipeline().step_parameters(SMOKE, step, "smoke", out, out / "figures")
+    """The parameters the pipeline ran ``step`` of the smoke profile with into ``out``, from
+    its run record (written once the step's declared outputs exist)."""
+    stamp = read_json(out / layout.step_record(step))
+    assert stamp is not None, f"{step} has no run record in {out}"
+    return stamp["parameters"]
 
 
 def test_01_signature_demo(out):
@@ -139,7 +143,6 @@ def test_07_seeds(out, tmp_path):
 def test_a_notebook_run_by_hand_reads_the_profile_and_writes_to_scratch():
     """No data_dir (as in JupyterLab): 06 reads the committed quick results and writes its
     Table 1 to the git-ignored data/scratch/06_table1/, leaving data/quick as it was."""
-    from sigqd_utils.plumbing import layout
     quick = layout.profile_dir("quick")
     before = {p: p.stat().st_mtime_ns for p in quick.glob("*") if p.is_file()}
     scratch = CHECKOUT.root / "data" / layout.SCRATCH / "06_table1"
