@@ -48,6 +48,37 @@ def test_other_pools_export_as_predict(env_id, method):
     assert rec["timesteps"] >= 200 and rec["params"].shape == (mlp_size,)
 
 
+def test_chunks_decay_exploration_over_the_cap():
+    """DQN's exploration decays over ``exploration_fraction`` of the cap, as in the zoo's
+    single ``learn``, not of each chunk: after a first chunk of 1,000 of 10,000 steps
+    the rate is the schedule's at about 10% progress (halfway down MountainCar's 0.2), and
+    the chunks of a cap give the weights of one ``learn`` of it."""
+    model = baselines.make_model("DQN", 4, "MountainCar-v0")
+    baselines.learn_chunk(model, 1000, 10_000)
+    progress = 1 - model.num_timesteps / 10_000  # 1,008 steps: whole rollouts of 16
+    assert model.exploration_rate == model.exploration_schedule(progress) > 0.5
+    chunked = baselines.make_model("DQN", 4, "MountainCar-v0")
+    for _ in range(3):  # whole rollouts of 16 steps, past the 1,000 random ones
+        baselines.learn_chunk(chunked, 512, 1536)
+    single = baselines.make_model("DQN", 4, "MountainCar-v0")  # seeds numpy's global RNG
+    single.learn(total_timesteps=1536)
+    assert np.array_equal(baselines.export_actor(chunked, "MountainCar-v0")[0],
+                          baselines.export_actor(single, "MountainCar-v0")[0])
+
+
+def test_wider_networks_train_export_and_are_recorded():
+    """``TrainConfig.hidden``: the SB3 networks, the exported actor and the population have
+    those widths; the metadata records them only when they are not the paper's 16x16."""
+    cfg = TrainConfig(timestep_cap=200, chunk_timesteps=200, solve_episodes=2, hidden=(8, 4))
+    pop, records = baselines.train_population(1, cfg, methods=("DQN",), require_solved=False,
+                                              progress=False, env="MountainCar-v0")
+    assert pop.hidden == (8, 4) and pop.params.shape == (1, (2 * 8 + 8) + (8 * 4 + 4) + (4 * 3 + 3))
+    assert pop.meta["parameters"]["hidden"] == [8, 4]
+    mlp = pop.mlp(pop.activation[0])
+    assert mlp.forward(pop.params, np.zeros((1, 5, 2), np.float32)).shape == (1, 5, 3)
+    assert "hidden" not in baselines.parameters(1, TINY)
+
+
 def test_smoke_training_record_and_zip(tmp_path):
     rec = baselines.train_agent("A2C", 0, TINY)
     assert rec["solved"] is False and rec["timesteps"] >= 300 and rec["chunks"] == 1
@@ -88,6 +119,7 @@ def test_unsolved_seeds_are_replaced_then_a_clear_error():
     (lambda: baselines.train_agent("DQN", 0, TINY), "method on CartPole-v1 must be one of"),
     (lambda: TrainConfig(timestep_cap=0), "timestep_cap must be an integer >= 1"),
     (lambda: TrainConfig(chunk_timesteps=-5), "chunk_timesteps"),
+    (lambda: TrainConfig(hidden=(16, 0)), "hidden must be integers >= 1"),
     (lambda: baselines.train_population(0, TINY), "agents_per_method"),
     (lambda: baselines.train_population(1, TINY, methods=("PPO", "SAC")), "method on CartPole-v1"),
     (lambda: baselines.train_population(2, TINY, max_seeds=1), "max_seeds"),

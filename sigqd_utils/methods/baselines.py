@@ -32,7 +32,7 @@ from sigqd_utils.engine.policy import HIDDEN, MLP, squashed
 from sigqd_utils.envs import environment
 from sigqd_utils.methods import sb3_files
 from sigqd_utils.plumbing import layout
-from sigqd_utils.plumbing.checks import check_choice, check_int
+from sigqd_utils.plumbing.checks import check_choice, check_counts, check_int
 from sigqd_utils.plumbing.progress import bar as progress_bar
 from sigqd_utils.plumbing.provenance import (
     ROOT,
@@ -90,22 +90,26 @@ def check_method(method: str, env=None) -> str:
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """How one agent is trained: timesteps per chunk, the cap, and the solve check."""
+    """How one agent is trained: timesteps per chunk, the cap, the solve check, and the
+    hidden widths of its networks (the paper's 16x16 unless a pool needs wider ones)."""
 
     timestep_cap: int = 500_000
     chunk_timesteps: int = 10_000
     solve_episodes: int = 100
+    hidden: tuple[int, ...] = HIDDEN
 
     def __post_init__(self):
         for name in ("timestep_cap", "chunk_timesteps", "solve_episodes"):
             check_int(name, getattr(self, name))
+        object.__setattr__(self, "hidden", tuple(check_counts("hidden", self.hidden)))
 
 
-def make_model(method: str, seed: int, env=None):
-    """A fresh SB3 / sb3-contrib model of ``POOLS``: 16x16 networks, CPU, silent."""
+def make_model(method: str, seed: int, env=None, hidden=HIDDEN):
+    """A fresh SB3 / sb3-contrib model of ``POOLS``: networks of ``hidden`` widths (the
+    paper's 16x16), CPU, silent."""
     env = environment(env)
     kwargs = dict(POOLS[env.id][check_method(method, env)])
-    policy_kwargs = dict(kwargs.pop("policy_kwargs", {}), net_arch=list(HIDDEN))
+    policy_kwargs = dict(kwargs.pop("policy_kwargs", {}), net_arch=list(hidden))
     if "action_noise" in kwargs:
         from stable_baselines3.common.noise import NormalActionNoise
         sigma = kwargs.pop("action_noise")
@@ -183,7 +187,7 @@ def random_observations(n: int, seed: int = 0, env=None) -> np.ndarray:
 
 
 def export_agreement(model, method: str, params, activation: str, n: int = 10_000,
-                     seed: int = 0, env=None) -> float:
+                     seed: int = 0, env=None, hidden=HIDDEN) -> float:
     """Fraction of ``n`` random observations on which the exported MLP's action equals
     ``model.predict(obs, deterministic=True)`` (discrete: the same action; continuous:
     within 1e-5 of its torque, as torch computes in float32 and the engine in float64);
@@ -193,7 +197,7 @@ def export_agreement(model, method: str, params, activation: str, n: int = 10_00
         model = algorithm(method).load(model, device="cpu")
     obs = random_observations(n, seed, env)
     theirs, _ = model.predict(obs, deterministic=True)
-    mlp = agent_mlp(activation, env)
+    mlp = agent_mlp(activation, env, hidden)
     if env.continuous:
         space = model.action_space
         y = mlp.forward(np.asarray(params)[None], obs[None])[0]
@@ -203,18 +207,20 @@ def export_agreement(model, method: str, params, activation: str, n: int = 10_00
     return float((ours == theirs).mean())
 
 
-def agent_mlp(activation: str, env=None) -> MLP:
-    """The pool's agents' MLP on ``env``: its observation -> 16 -> 16 -> its actions."""
+def agent_mlp(activation: str, env=None, hidden=HIDDEN) -> MLP:
+    """The pool's agents' MLP on ``env``: its observation -> hidden (16 -> 16) -> its
+    actions."""
     env = environment(env)
-    return MLP(hidden=HIDDEN, activation=activation, n_inputs=env.obs_dim,
+    return MLP(hidden=hidden, activation=activation, n_inputs=env.obs_dim,
                n_outputs=env.n_actions)
 
 
-def solve_check(params, activation: str, episodes: int, seed: int, env=None) -> np.ndarray:
+def solve_check(params, activation: str, episodes: int, seed: int, env=None,
+                hidden=HIDDEN) -> np.ndarray:
     """Returns (episodes,) of the agent on the environment (default CartPole-v1) from
     ``episodes`` seeded starts."""
     env = environment(env)
-    mlp = agent_mlp(activation, env)
+    mlp = agent_mlp(activation, env, hidden)
     return rollout(mlp, np.asarray(params)[None], Physics.default(env), rollouts=episodes,
                    seed=seed).returns[0, 0]
 
@@ -242,22 +248,23 @@ def train_agent(method: str, seed: int, config: TrainConfig = TrainConfig(),
 
     torch.set_num_threads(1)
     t0 = time.perf_counter()
-    model = make_model(method, seed, env)
+    model = make_model(method, seed, env, config.hidden)
     train_s = time.perf_counter() - t0
     check_s, chunk, solved = 0.0, 0, False
     while not solved and model.num_timesteps < config.timestep_cap:
         t0 = time.perf_counter()
-        steps = min(config.chunk_timesteps, config.timestep_cap - model.num_timesteps)
-        model.learn(total_timesteps=steps, reset_num_timesteps=False)
+        learn_chunk(model, min(config.chunk_timesteps, config.timestep_cap - model.num_timesteps),
+                    config.timestep_cap)
         chunk += 1
         t1 = time.perf_counter()
         params, activation = export_actor(model, env)
         returns = solve_check(params, activation, config.solve_episodes, check_seed(seed, chunk),
-                              env)
+                              env, config.hidden)
         solved = bool(returns.mean() >= env.solved_return)  # CartPole: every one is 500
         train_s += t1 - t0
         check_s += time.perf_counter() - t1
-    validation = solve_check(params, activation, VALIDATION_EPISODES, check_seed(seed, 0), env)
+    validation = solve_check(params, activation, VALIDATION_EPISODES, check_seed(seed, 0), env,
+                             config.hidden)
     buf = io.BytesIO()
     model.save(buf)
     return dict(method=method, seed=int(seed), solved=solved, timesteps=int(model.num_timesteps),
@@ -265,6 +272,31 @@ def train_agent(method: str, seed: int, config: TrainConfig = TrainConfig(),
                 check_return=float(returns.mean()),
                 validation_solved=float((validation >= env.solved_return).mean()),
                 params=params, activation=activation, model_zip=buf.getvalue())
+
+
+def learn_chunk(model, steps: int, cap: int):
+    """Continue ``model``'s training for ``steps`` timesteps, its progress measured against
+    the timestep ``cap`` as one ``learn(cap)`` would measure it (the zoo's single run).
+
+    ``learn(steps, reset_num_timesteps=False)`` alone sets the progress' total to the end
+    of the chunk, so DQN's and QR-DQN's exploration would decay over the first chunk's
+    ``exploration_fraction`` (2,000 steps for MountainCar's 0.2 of 10,000) and stay at
+    its end value from the second chunk on, where the zoo's decays over 24,000 of
+    120,000. A callback sets ``model._total_timesteps``, which the off-policy methods'
+    schedules read, to the cap; on-policy methods read ``learn``'s own total, so
+    CartPole's PPO, A2C, TRPO and ARS train as before (their schedules are constant).
+    """
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class ProgressOverCap(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.model._total_timesteps = cap
+
+        def _on_step(self) -> bool:
+            return True
+
+    return model.learn(total_timesteps=steps, reset_num_timesteps=False,
+                       callback=ProgressOverCap())
 
 
 def train_population(agents_per_method: int = 12, config: TrainConfig = TrainConfig(),
@@ -329,14 +361,18 @@ def train_population(agents_per_method: int = 12, config: TrainConfig = TrainCon
     bar.close()
     return rl_population(records, agents_per_method, methods, require_solved, dict(
         seed=seed, parameters=parameters(agents_per_method, config, methods, require_solved,
-                                         max_seeds)), env), records
+                                         max_seeds)), env, config.hidden), records
 
 
 def parameters(agents_per_method: int, config: TrainConfig, methods=None,
                require_solved: bool = True, max_seeds: int | None = None) -> dict:
     """What RL-All's agents depend on, as its metadata records it (its environment is the
-    Population's own)."""
-    return plain(dict(asdict(config), agents_per_method=agents_per_method,
+    Population's own; the hidden widths only when they are not the paper's, so that the
+    populations trained before they were a setting keep their record)."""
+    given = asdict(config)
+    if config.hidden == HIDDEN:
+        del given["hidden"]
+    return plain(dict(given, agents_per_method=agents_per_method,
                       methods=list(methods or methods_of()), require_solved=require_solved,
                       max_seeds=max_seeds or 3 * agents_per_method))
 
@@ -365,7 +401,7 @@ def train_and_save(agents_per_method: int, config: TrainConfig, out_dir, seed: i
 
 
 def rl_population(records, agents_per_method, methods, require_solved, meta,
-                  env=None) -> Population:
+                  env=None, hidden=HIDDEN) -> Population:
     """The kept agents of ``records`` as a Population; meta gets the summary per agent."""
     kept = []
     for m in methods:
@@ -383,7 +419,7 @@ def rl_population(records, agents_per_method, methods, require_solved, meta,
         meta=dict(meta, kind="rl_all", agents=summary, failed_seeds=failed,
                   seeds={m: [r["seed"] for r in kept if r["method"] == m] for m in methods},
                   versions=versions()),
-        hidden=HIDDEN, env=environment(env).id)
+        hidden=hidden, env=environment(env).id)
 
 
 RECORD_COLUMNS = ("method", "seed", "solved", "kept", "timesteps", "chunks", "check_return",
