@@ -246,13 +246,15 @@ def train_agent(method: str, seed: int, config: TrainConfig = TrainConfig(),
         raise ValueError(f"config must be a TrainConfig, got {type(config).__name__}")
     import torch
 
-    torch.set_num_threads(1)
     t0 = time.perf_counter()
     model = make_model(method, seed, env, config.hidden)
     train_s = time.perf_counter() - t0
     check_s, chunk, solved = 0.0, 0, False
     while not solved and model.num_timesteps < config.timestep_cap:
         t0 = time.perf_counter()
+        # one torch thread per agent, set before every chunk: the solve check's numba
+        # kernels (OpenMP threading layer) reset OpenMP's thread count, which torch reads
+        torch.set_num_threads(1)
         learn_chunk(model, min(config.chunk_timesteps, config.timestep_cap - model.num_timesteps),
                     config.timestep_cap)
         chunk += 1
