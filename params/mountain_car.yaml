@@ -9,11 +9,11 @@ common:
 notebooks:
   02_me_last: &me_last {generations: 3000, checkpoint_every: 250}
   03_cvt_sig: &cvt_sig {generations: 3000, checkpoint_every: 250, cvt_samples: 100000}
-  # RL-All: DQN only, trained for the zoo's budget (120,000 steps), kept solved or not. A
-  # 16x16 DQN did not reach -110 in 200,000 steps (seed 0) and QR-DQN trains at ~60 steps/s
-  # here (its quantile loss): a pool of solved agents is out of a session's reach (README).
+  # RL-All: DQN only, with the zoo's 256x256 networks, each agent trained until it reaches
+  # -110 within the zoo's budget (120,000 steps). 16x16 DQNs did not reach -110 (seed 0,
+  # 120,000 steps) and QR-DQN trains at ~60 steps/s here (its quantile loss) (README).
   04_rl_baselines: {agents_per_method: 3, methods: [DQN], timestep_cap: 120000,
-                    chunk_timesteps: 10000, solve_episodes: 100, require_solved: false}
+                    chunk_timesteps: 10000, solve_episodes: 100, hidden: [256, 256]}
   05_robustness: &robustness {rollouts: 10, grid_shape: [20, 20]}
   06_table1: {}
   07_seeds: {seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9], me_last: *me_last, cvt_sig: *cvt_sig,
