@@ -11,7 +11,7 @@ notebooks:
   03_cvt_sig: &cvt_sig {generations: 3000, checkpoint_every: 250, cvt_samples: 100000}
   # RL-All: DQN only, with the zoo's 256x256 networks, each agent trained until it reaches
   # -110 within the zoo's budget (120,000 steps). 16x16 DQNs did not reach -110 (seed 0,
-  # 120,000 steps) and QR-DQN trains at ~60 steps/s here (its quantile loss) (README).
+  # 120,000 steps); QR-DQN is not in the pool yet (BENCHMARKS.md, session 12).
   04_rl_baselines: {agents_per_method: 3, methods: [DQN], timestep_cap: 120000,
                     chunk_timesteps: 10000, solve_episodes: 100, hidden: [256, 256]}
   05_robustness: &robustness {rollouts: 10, grid_shape: [20, 20]}
