@@ -66,6 +66,24 @@ def test_chunks_decay_exploration_over_the_cap():
                           baselines.export_actor(single, "MountainCar-v0")[0])
 
 
+def test_agents_train_on_one_torch_thread_after_the_solve_checks():
+    """numba's OpenMP layer, first launched by a solve check, resets OpenMP's thread count,
+    which torch reads: ``train_agent`` sets one torch thread before every chunk (a fresh
+    process, as a pool's worker is; after two chunks, torch's count is still one)."""
+    import subprocess
+    import sys
+
+    import numba
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("one numba thread: nothing resets torch's count")
+    code = ("import torch; from sigqd_utils.methods import baselines as b; "
+            "b.train_agent('PPO', 0, b.TrainConfig(timestep_cap=4096, chunk_timesteps=2048, "
+            "solve_episodes=2)); print(torch.get_num_threads())")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.split()[-1] == "1"
+
+
 def test_wider_networks_train_export_and_are_recorded():
     """``TrainConfig.hidden``: the SB3 networks, the exported actor and the population have
     those widths; the metadata records them only when they are not the paper's 16x16."""
