@@ -34,6 +34,7 @@ def main() -> None:
     for threads in (1, 2):
         torch.set_num_threads(threads)
         model = baselines.make_model(args.method, 0, args.env, hidden)
+        # past the random steps, to a whole 16-step rollout (the zoo's DQN/QR-DQN train_freq)
         baselines.learn_chunk(model, getattr(model, "learning_starts", 0) + 24, cap)
         t0 = time.perf_counter()
         baselines.learn_chunk(model, args.steps, cap)

@@ -88,8 +88,8 @@ def test_wider_networks_train_export_and_are_recorded():
     """``TrainConfig.hidden``: the SB3 networks, the exported actor and the population have
     those widths; the metadata records them only when they are not the paper's 16x16."""
     cfg = TrainConfig(timestep_cap=200, chunk_timesteps=200, solve_episodes=2, hidden=(8, 4))
-    pop, records = baselines.train_population(1, cfg, methods=("DQN",), require_solved=False,
-                                              progress=False, env="MountainCar-v0")
+    pop, _ = baselines.train_population(1, cfg, methods=("DQN",), require_solved=False,
+                                        progress=False, env="MountainCar-v0")
     assert pop.hidden == (8, 4) and pop.params.shape == (1, (2 * 8 + 8) + (8 * 4 + 4) + (4 * 3 + 3))
     assert pop.meta["parameters"]["hidden"] == [8, 4]
     mlp = pop.mlp(pop.activation[0])
