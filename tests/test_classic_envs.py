@@ -167,22 +167,48 @@ def test_reset_states_are_gymnasiums(env_id):
 
 def test_libm_pow_is_what_numpy_squares_with():
     """Why the kernels call libm's pow: numpy's float64 ``x**2`` is pow(x, 2.0), which
-    differs from x * x on some inputs; the engine's ``square`` is numpy's everywhere."""
+    differs from x * x on some inputs; the engine's ``square`` is numpy's everywhere,
+    its x * x fast path included (engine.libm: it must decline every input where the
+    two differ, and take most others)."""
     import numba
 
-    from sigqd_utils.envs.acrobot import square
+    from sigqd_utils.engine.libm import TINY, fma, pow64, square
 
     @numba.njit
     def squares(x):
-        out = np.empty_like(x)
+        out, fast = np.empty_like(x), np.empty(x.size, np.bool_)
         for i in range(x.size):
             out[i] = square(x[i])
+            p = x[i] * x[i]
+            fast[i] = abs(x[i]) >= TINY and p + 1.125 * fma(x[i], x[i], -p) == p
+        return out, fast
+
+    @numba.njit
+    def pows(x):
+        out = np.empty_like(x)
+        for i in range(x.size):
+            out[i] = pow64(x[i], 2.0)
         return out
 
-    x = np.random.default_rng(0).normal(0, 5, 100_000)
+    rng = np.random.default_rng(0)
+    x = rng.normal(0, 5, 100_000)
     theirs = np.array([np.float64(v) ** 2 for v in x])
-    assert np.array_equal(squares(x), theirs)
+    assert np.array_equal(squares(x)[0], theirs)
     assert (theirs != x * x).sum() > 0
+    # libm's pow is numpy's (above); over many more inputs: every magnitude, next to the
+    # powers of two and their square roots, the edge values
+    sign = rng.choice([-1.0, 1.0], 400_000)
+    x = np.concatenate([rng.normal(0, 10, 2_000_000), sign * np.exp(rng.uniform(-330, 330,
+                        400_000)), np.nextafter(2.0 ** (rng.integers(-40, 40, 400_000) / 2),
+                        sign * np.inf), [0.0, -0.0, np.inf, -np.inf, np.nan, 5e-324, 1e-160,
+                        1e160, 1e300]])
+    ours, fast = squares(x)
+    libm = pows(x)
+    assert np.array_equal(ours, libm, equal_nan=True)
+    with np.errstate(over="ignore"):
+        differs = (libm != x * x) & np.isfinite(libm)
+    assert differs.sum() > 1000 and not (differs & fast).any()
+    assert fast.mean() > 0.85
 
 
 def test_a_sampled_continuous_action_is_one_clear_error():

@@ -9,9 +9,8 @@ numpy and hands it to the kernel with the state. A step is one RK4 step of 0.2 s
 ``_dsdt`` ("book" dynamics, no torque noise) over the state and the torque, the
 derivatives combined as numpy does element by element, then the angles wrapped to
 [-π, π] and the velocities bounded. Every ``x**2`` of gymnasium is numpy's (or
-Python's) power, which calls libm's ``pow``, and ``pow(x, 2)`` differs from ``x * x``
-in about 1 of 1,000 inputs: the kernel calls libm's ``pow`` through its alias
-``powf64``, a name LLVM does not know, so it cannot rewrite it as a multiplication.
+Python's) power, libm's ``pow``, which differs from ``x * x`` in about 1 of 1,000
+inputs: the kernel squares with ``engine.libm.square``, pow's answer bit for bit.
 float64 ``cos``/``sin`` are libm's in numpy 2.4 (pinned), as numba's.
 
 The robustness challenge scales both links: ``link_length`` sets ``LINK_LENGTH_1`` and
@@ -26,9 +25,9 @@ import math
 
 import numba
 import numpy as np
-from numba import types
 
 from sigqd_utils.engine.episode import JIT, discrete_action, run_episode
+from sigqd_utils.engine.libm import square
 from sigqd_utils.envs.base import Axis, Descriptor, Environment
 
 DT = 0.2
@@ -53,15 +52,6 @@ N_ACTIONS = 3  # the MLP's outputs
 OBS_DIM = 6
 FIRST = STATE_DIM  # work[FIRST] = 1 until the first observation is read
 WORK_DIM = STATE_DIM + 1 + OBS_DIM  # state, the flag, the first observation
-
-_pow = types.ExternalFunction("powf64", types.float64(types.float64, types.float64))
-
-
-@numba.njit(inline="always", **JIT)
-def square(x):
-    """libm's pow(x, 2.0), as numpy's and Python's ``x**2`` compute it."""
-    return _pow(x, 2.0)
-
 
 @numba.njit(inline="always", **JIT)
 def dsdt(theta1, theta2, dtheta1, dtheta2, a, cell, sq_l1, sq_lc1, sq_lc2):

@@ -7,7 +7,8 @@ squashed actor (SAC, TD3, TQC): ``low + 0.5 * (tanh(y) + 1) * (high - low)`` in 
 numpy 2 keeps a Python float times a float32 in float32 (NEP 50), so gymnasium computes
 ``3.0 / (m * l**2) * u`` and ``0.001 * u**2`` in float32 and the rest in float64, with
 ``**2`` as libm's ``pow`` (``powf`` for the float32 one): the kernel does the same, with
-libm called through its aliases ``powf64`` / ``powf32`` (names LLVM does not rewrite).
+``engine.libm.square`` (pow's answer bit for bit) and libm's ``powf`` through its alias
+``powf32`` (a name LLVM does not rewrite).
 That holds for cells whose ``g``, ``m``, ``l`` are Python floats, as ``Environment.oracle``
 sets them (a numpy float64 attribute would make those products float64).
 
@@ -24,6 +25,7 @@ import numpy as np
 from numba import types
 
 from sigqd_utils.engine.episode import JIT, run_episode
+from sigqd_utils.engine.libm import square
 from sigqd_utils.envs.base import Axis, Descriptor, Environment
 
 MAX_SPEED = 8.0
@@ -45,7 +47,6 @@ OBS_DIM = 3
 COST = STATE_DIM  # work[COST]: the last step's cost
 WORK_DIM = STATE_DIM + 1
 
-_pow = types.ExternalFunction("powf64", types.float64(types.float64, types.float64))
 _powf = types.ExternalFunction("powf32", types.float32(types.float32, types.float32))
 F32 = np.float32
 
@@ -66,9 +67,9 @@ def step(state, u, cell):
     g, m, length = cell[0], cell[1], cell[2]
     u = min(max(u, F32(-MAX_TORQUE)), F32(MAX_TORQUE))
     normalized = ((th + PI) % (2 * PI)) - PI
-    state[COST] = _pow(normalized, 2.0) + 0.1 * _pow(thdot, 2.0) + np.float64(
+    state[COST] = square(normalized) + 0.1 * square(thdot) + np.float64(
         F32(0.001) * _powf(u, F32(2.0)))
-    torque_term = np.float64(F32(3.0 / (m * _pow(length, 2.0))) * u)
+    torque_term = np.float64(F32(3.0 / (m * square(length))) * u)
     newthdot = thdot + (3 * g / (2 * length) * math.sin(th) + torque_term) * DT
     newthdot = min(max(newthdot, -MAX_SPEED), MAX_SPEED)
     state[0] = th + newthdot * DT

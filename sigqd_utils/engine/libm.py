@@ -1,0 +1,54 @@
+"""numpy's ``x**2`` on float64, bit for bit and mostly without its libm call.
+
+numpy (and Python) square a float64 scalar with libm's ``pow(x, 2.0)``, which differs
+from the correctly rounded ``x * x`` in about 1 of 1,000 inputs: the kernels must call
+it, and it is their costliest call (Acrobot's RK4 step makes 15 of them). ``square``
+calls it only where its answer could differ from ``x * x``; the multiply alone is not
+numpy's and LLVM would turn ``pow(x, 2.0)`` into it, hence libm's alias ``powf64``, a
+name LLVM does not know.
+
+Why ``square`` is exact (glibc >= 2.28's pow, ARM's optimized-routines; its source
+bounds the error by 0.54 ULP: the final rounding's 0.5 plus at most 0.04 ULP before
+it): ``e = fma(x, x, -p)`` is x² - p exactly for p = x * x (no underflow for
+|x| >= TINY), and ``p + 1.125 e`` rounding to p says |e| is at most 0.445 of the
+spacing of doubles on e's side of p. pow's value before its final rounding is then
+within 0.485 of that spacing of p and rounds to p. Everywhere else (about 11% of
+inputs, NaN, infinities, tiny and huge x) ``square`` calls ``pow``. Tested against
+numpy's own ``x**2`` on inputs where the two differ (``tests/test_classic_envs.py``).
+"""
+
+from __future__ import annotations
+
+import numba
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
+
+from sigqd_utils.engine.episode import JIT
+
+TINY = 2.0 ** -480  # x² >= 2^-960: fma's residual is a normal double, hence exact
+
+pow64 = types.ExternalFunction("powf64", types.float64(types.float64, types.float64))
+
+
+@intrinsic
+def fma(typingctx, a, b, c):
+    """a * b + c with one rounding (LLVM's ``llvm.fma``: one instruction on x86-64 with
+    FMA, libm's exact ``fma`` without)."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        f64 = ir.DoubleType()
+        fn = builder.module.declare_intrinsic("llvm.fma", [f64], ir.FunctionType(f64, [f64] * 3))
+        return builder.call(fn, args)
+    return sig, codegen
+
+
+@numba.njit(inline="always", **JIT)
+def square(x):
+    """libm's pow(x, 2.0), as numpy's and Python's float64 ``x**2`` compute it: x * x
+    where that is provably pow's answer (module docstring), pow itself elsewhere."""
+    p = x * x
+    if abs(x) >= TINY and p + 1.125 * fma(x, x, -p) == p:
+        return p
+    return pow64(x, 2.0)
