@@ -163,3 +163,30 @@ def test_report_checks_the_claims_and_names_the_closest_table():
     assert text.startswith("# T") and "## The paper's claims, paper_like" in text
     assert "paper_like: 4 of 4 claims reproduce" in text
     assert "far: 2 of 4 claims reproduce" in text and "closest: paper_like" in text
+
+
+def test_contributor_figure_is_drawn_as_panel_by_panel(tmp_path):
+    """The small multiples hide their panels while seaborn redraws the figure after each
+    heatmap (the speed fix): the saved figure has the same bytes as one drawn panel by
+    panel with every panel visible."""
+    import matplotlib.pyplot as plt
+
+    from sigqd_utils.presentation import plots
+
+    grid = Grid((4, 5))
+    fit = np.random.default_rng(0).uniform(0, 500, (11, 4, 5))
+    agents = [0, 3, 4, 7, 8, 10]
+    fast = plots.contributor_profiles(fit, agents, grid, "ME-Last")
+    plots.save(fast, tmp_path / "fast")
+    slow, axes = plt.subplots(1, 8, figsize=(1.6 * 8, 1.5 + 0.6), squeeze=False)
+    for ax in axes.flat[len(agents):]:
+        ax.axis("off")
+    for ax, i in zip(axes.flat, agents):
+        plots.robustness_heatmap(fit[i], grid, f"#{i}: {fit[i].sum():,.0f}", ax=ax, cbar=False,
+                                 ticks=False)
+    slow.suptitle(fast._suptitle.get_text(), fontsize=10)
+    slow.tight_layout()
+    plots.save(slow, tmp_path / "slow")
+    plt.close("all")
+    for ext in ("png", "pdf"):
+        assert (tmp_path / f"fast.{ext}").read_bytes() == (tmp_path / f"slow.{ext}").read_bytes()

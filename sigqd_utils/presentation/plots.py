@@ -131,10 +131,16 @@ def contributor_profiles(fit: np.ndarray, agents, grid, title: str, labels=None,
     fig, axes = plt.subplots(rows, cols, figsize=(1.6 * cols, 1.5 * rows + 0.6), squeeze=False)
     for ax in axes.flat[len(agents):]:
         ax.axis("off")
+    # seaborn's heatmap draws the whole figure after each panel (to check its tick labels
+    # for overlaps): hidden panels cost nothing there (163 panels: 380 s -> seconds)
+    for ax in axes.flat:
+        ax.set_visible(False)
     for ax, i in zip(axes.flat, agents):
         name = f"#{i}" if labels is None else f"{labels[i]} #{i}"
         robustness_heatmap(fit[i], grid, f"{name}: {fit[i].sum():,.0f}", ax=ax, cbar=False,
                            ticks=False)
+    for ax in axes.flat:
+        ax.set_visible(True)
     (first, second), (lo, hi) = grid.env.axes, grid.env.return_bounds
     fig.suptitle(f"{title}: the {len(agents)} contributing agents "
                  f"({first.name.replace('_', ' ')} down, {second.name.replace('_', ' ')} "
