@@ -7,10 +7,12 @@ CVT-Sig archives built on them would not reproduce (``benchmarks/peers.py``). Th
 kernel performs iisignature's own arithmetic (``src/calcSignature.hpp``:
 ``sigOfSegment`` then ``concatenateWith`` for each segment, the same products and
 sums in the same order; iisignature is built without FMA contraction and numba with
-fastmath off contracts none either), eight paths side by side in one thread (each lane
-one path's scalar arithmetic: independent chains the CPU overlaps; LLVM does not turn
-them into SIMD), and augments the states on the way (``core.signature.augment``'s
-arithmetic) instead of writing the path first.
+fastmath off contracts none either), eight paths side by side in one thread, and
+augments the states on the way (``core.signature.augment``'s arithmetic) instead of
+writing the path first. The eight lanes of each product and sum are one vector
+instruction (``_add_product``, ``_scaled_product``, ``_add_row``: LLVM IR written here,
+as numba leaves LLVM's SLP vectoriser off and could not prove the rows apart anyway):
+each lane is still its path's IEEE product and sum, so the bits do not change.
 
 Levels 1..depth are stored flat, level k at ``offsets[k - 1]`` with channels**k words
 in lexicographic order, as iisignature returns them.
@@ -20,13 +22,16 @@ from __future__ import annotations
 
 import numba
 import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
 
 from sigqd_utils.engine.episode import JIT
 
 # the path's time channel (issue 11's switch): t = k / T (the paper's), t = k * dt in
 # seconds, or none (the states alone); the kernel takes a time's index in TIMES
 TIMES = ("fraction", "seconds", "none")
-LANES = 8  # paths computed side by side in one thread (4 and 16 measured slower)
+LANES = 8  # paths side by side in one thread, one vector (4 and 16 measured slower)
 
 
 @numba.njit(inline="always", **JIT)
@@ -71,6 +76,70 @@ def moving_ends(paths, bits, lengths, n_points):
     return ends
 
 
+def _lane_rows(context, builder, sig, args):
+    """The (array, row) pairs of an intrinsic's arguments -> a pointer to each row as one
+    <LANES x double> (the arrays C-contiguous (n, LANES) float64)."""
+    vector = ir.VectorType(ir.DoubleType(), LANES).as_pointer()
+    rows = []
+    for k in range(0, len(args) - 1, 2):
+        data = context.make_array(sig.args[k])(context, builder, args[k]).data
+        row = context.cast(builder, args[k + 1], sig.args[k + 1], types.intp)
+        start = builder.mul(row, ir.Constant(row.type, LANES))
+        rows.append(builder.bitcast(builder.gep(data, [start]), vector))
+    return rows
+
+
+def _check_lane_arrays(*arrays):
+    for a in arrays:
+        if not (isinstance(a, types.Array) and a.ndim == 2 and a.layout == "C"
+                and a.dtype == types.float64):
+            raise TypeError(f"lane rows need C-contiguous 2-d float64 arrays, got {a}")
+
+
+@intrinsic
+def _add_product(typingctx, dst, i, a, u, b, w):
+    """dst[i, :] += a[u, :] * b[w, :] over the lanes: one vector multiply, one add."""
+    _check_lane_arrays(dst, a, b)
+
+    def codegen(context, builder, sig, args):
+        d, x, y = _lane_rows(context, builder, sig, args)
+        product = builder.fmul(builder.load(x, align=8), builder.load(y, align=8))
+        builder.store(builder.fadd(builder.load(d, align=8), product), d, align=8)
+        return context.get_dummy_value()
+    return types.void(dst, i, a, u, b, w), codegen
+
+
+@intrinsic
+def _scaled_product(typingctx, dst, i, a, p, b, w, scale):
+    """dst[i, :] = a[p, :] * b[w, :] * scale over the lanes (the product first)."""
+    _check_lane_arrays(dst, a, b)
+
+    def codegen(context, builder, sig, args):
+        d, x, y = _lane_rows(context, builder, sig, args[:6])
+        vector = ir.VectorType(ir.DoubleType(), LANES)
+        one = builder.insert_element(ir.Constant(vector, ir.Undefined), args[6],
+                                     ir.Constant(ir.IntType(32), 0))
+        splat = builder.shuffle_vector(one, ir.Constant(vector, ir.Undefined), ir.Constant(
+            ir.VectorType(ir.IntType(32), LANES), [0] * LANES))
+        product = builder.fmul(builder.load(x, align=8), builder.load(y, align=8))
+        builder.store(builder.fmul(product, splat), d, align=8)
+        return context.get_dummy_value()
+    return types.void(dst, i, a, p, b, w, types.float64), codegen
+
+
+@intrinsic
+def _add_row(typingctx, dst, i, src, j):
+    """dst[i, :] += src[j, :] over the lanes: one vector add."""
+    _check_lane_arrays(dst, src)
+
+    def codegen(context, builder, sig, args):
+        d, x = _lane_rows(context, builder, sig, args)
+        builder.store(builder.fadd(builder.load(d, align=8), builder.load(x, align=8)), d,
+                      align=8)
+        return context.get_dummy_value()
+    return types.void(dst, i, src, j), codegen
+
+
 @numba.njit(inline="always", **JIT)
 def _segment(delta, d, depth, offsets, seg):
     """iisignature's ``sigOfSegment``: the signature of one straight segment ``delta``
@@ -84,8 +153,7 @@ def _segment(delta, d, depth, offsets, seg):
         i = dst
         for w in range(src, dst):
             for p in range(d):
-                for lane in range(LANES):
-                    seg[i, lane] = delta[p, lane] * seg[w, lane] * inv
+                _scaled_product(seg, i, delta, p, seg, w, inv)
                 i += 1
 
 
@@ -100,12 +168,10 @@ def _concatenate(sig, seg, depth, offsets):
             i = dst
             for w in range(offsets[mine - 1], offsets[mine]):
                 for u in range(offsets[theirs - 1], offsets[theirs]):
-                    for lane in range(LANES):
-                        sig[i, lane] += seg[u, lane] * sig[w, lane]
+                    _add_product(sig, i, seg, u, sig, w)
                     i += 1
         for i in range(dst, offsets[level]):
-            for lane in range(LANES):
-                sig[i, lane] += seg[i, lane]
+            _add_row(sig, i, seg, i)
 
 
 @numba.njit(parallel=True, **JIT)
