@@ -9,10 +9,10 @@ common:
 notebooks:
   02_me_last: &me_last {generations: 3000, checkpoint_every: 250}
   03_cvt_sig: &cvt_sig {generations: 3000, checkpoint_every: 250, cvt_samples: 100000}
-  # RL-All: DQN only, with the zoo's 256x256 networks, each agent trained until it reaches
-  # -110 within the zoo's budget (120,000 steps). 16x16 DQNs did not reach -110 (seed 0,
-  # 120,000 steps); QR-DQN is not in the pool yet (BENCHMARKS.md, session 12).
-  04_rl_baselines: {agents_per_method: 3, methods: [DQN], timestep_cap: 120000,
+  # RL-All: DQN and QR-DQN with the zoo's 256x256 networks, each agent trained until it
+  # reaches -110 within the zoo's budget (120,000 steps). 16x16 DQNs did not reach -110
+  # (seed 0, 120,000 steps).
+  04_rl_baselines: {agents_per_method: 3, methods: [DQN, QR-DQN], timestep_cap: 120000,
                     chunk_timesteps: 10000, solve_episodes: 100, hidden: [256, 256]}
   05_robustness: &robustness {rollouts: 10, grid_shape: [20, 20]}
   06_table1: {}
