@@ -4,8 +4,10 @@
 
 (1) iisignature's own batch throughput on 501-point depth-3 paths vs
 sigqd_utils.core.signature on a real training batch (30 agents x 3 rollouts, trimmed
-to the longest episode); (2) for ME-Last and CVT-Sig, the time per generation in
-rollouts, signatures and pyribs (ask + tell), measured on a short run.
+to the longest episode); (2) per environment, the same batch's signatures by the
+kernel and by iisignature (the same bits, checked), per path and as a ratio; (3) for
+ME-Last and CVT-Sig, the time per generation in rollouts, signatures and pyribs
+(ask + tell), measured on a short run.
 """
 
 from __future__ import annotations
@@ -16,9 +18,10 @@ import time
 import iisignature
 import numpy as np
 
-from sigqd_utils.core.rollout import rollout
+from sigqd_utils.core.rollout import Physics, rollout
 from sigqd_utils.core.signature import augment, signature
 from sigqd_utils.engine.policy import MLP
+from sigqd_utils.envs import ENVIRONMENTS, environment
 from sigqd_utils.methods import qd
 
 
@@ -28,6 +31,23 @@ def per_call(fn, repeat=20):
     for _ in range(repeat):
         fn()
     return (time.perf_counter() - t0) / repeat
+
+
+def by_environment(env_id: str, rng) -> tuple[float, float, float]:
+    """One CVT-Sig generation's batch on ``env_id`` (30 random agents x 3 rollouts):
+    (kernel us, iisignature us per path, mean episode length); the two outputs equal."""
+    env = environment(env_id)
+    mlp = MLP(n_inputs=env.obs_dim, n_outputs=env.n_actions)
+    out = rollout(mlp, rng.normal(0, 0.3, (30, mlp.n_params)), Physics.default(env),
+                  rollouts=3, keep_paths=True)
+    paths, lengths = out.paths[:, 0], out.lengths[:, 0]
+    ours, theirs = (signature(paths, lengths, 3, env=env, backend=b)
+                    for b in ("sigqd", "iisignature"))
+    assert np.array_equal(ours, theirs), env_id
+    n = lengths.size
+    return (per_call(lambda: signature(paths, lengths, 3, env=env)) / n * 1e6,
+            per_call(lambda: signature(paths, lengths, 3, env=env, backend="iisignature"))
+            / n * 1e6, float(lengths.mean()))
 
 
 def generation_split(kind, generations):
@@ -71,6 +91,12 @@ def main():
     print(f"{'augment + iisignature on the padded 501 points':60s} {full * 1e6:8.1f}")
     print(f"{'sigqd signature(), trimmed to the longest episode':60s} {ours * 1e6:8.1f}"
           f"   (episodes of mean length {out.lengths.mean():.0f})")
+    print()
+    print(f"{'one CVT-Sig generation, us per path':28s} {'kernel':>8s} {'iisignature':>12s} "
+          f"{'ratio':>6s}  episodes")
+    for env_id in ENVIRONMENTS:
+        k, ii, mean = by_environment(env_id, rng)
+        print(f"{env_id:28s} {k:8.1f} {ii:12.1f} {ii / k:5.1f}x  mean length {mean:.0f}")
     print()
     print(f"{'QD generation (30 offspring x 3 rollouts), ms':40s} {'rollouts':>9s} "
           f"{'signatures':>10s} {'pyribs':>8s} {'total':>8s}")

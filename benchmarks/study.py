@@ -1,6 +1,11 @@
 """Cost of a seed study, per seed and per part, from the jobs' own records.
 
-    python benchmarks/study.py [--profile paper]
+    python benchmarks/study.py [--profile paper] [--rerun SEED]
+
+``--rerun SEED``: compute that study seed's two jobs again, as step 07 does (two local
+processes, one numba thread each), into the git-ignored ``data/scratch/study_rerun/``,
+print their wall time and whether their populations and profiles equal the committed
+ones: the cost of a seed with this checkout, without touching the study.
 
 Reads the jobs' run records, ``data/<profile>/seeds/seed_<k>/runs/<kind>_profiles.json``
 (the seconds each job spent in this checkout: k-means centroids, evolution split
@@ -15,9 +20,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
+import time
+
+import numpy as np
 
 from sigqd_utils.analysis import study
-from sigqd_utils.plumbing import layout
+from sigqd_utils.plumbing import layout, parallel
+from sigqd_utils.plumbing.provenance import ROOT
 from sigqd_utils.workflow import pipeline
 from sigqd_utils.workflow.steps import CHECKOUT
 
@@ -28,11 +38,16 @@ PARTS = ("centroids", "evolution_rollouts", "evolution_descriptors", "evolution_
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--profile", default="paper")
-    profile = ap.parse_args().profile
+    ap.add_argument("--rerun", type=int, metavar="SEED",
+                    help="compute this study seed's jobs again in a scratch folder")
+    args = ap.parse_args()
+    profile = args.profile
     cfg = CHECKOUT.load_profile(profile)
     data_dir, figures_dir = CHECKOUT.dirs_for(profile, cfg)
     p = pipeline.Pipeline().step_parameters(cfg, "07_seeds", profile, data_dir, figures_dir)
     settings = study.StudySettings.from_parameters(p)
+    if args.rerun is not None:
+        return rerun(settings, args.rerun, data_dir)
     t = study.timings(settings, p["seeds"], data_dir / layout.SEEDS)
     if t.empty:
         raise SystemExit(f"no seed-study job ran in this checkout ({data_dir / layout.SEEDS}): "
@@ -54,6 +69,36 @@ def main():
           f"its log; a rerun of step 07 skips them)")
     print(json.dumps({"shares_of_job_time": (t[list(PARTS)].sum() / t["total"].sum())
                       .round(3).to_dict()}))
+
+
+def rerun(settings: study.StudySettings, seed: int, data_dir) -> None:
+    """One seed's jobs again (two processes, one thread each) -> wall time, and a
+    comparison of every population and profile with the committed study's."""
+    if seed == settings.seed or study.check_seeds([seed]) != [seed]:
+        raise SystemExit(f"--rerun takes an extra seed of the study, not its main seed "
+                         f"{settings.seed}")
+    committed = study.seed_dir(data_dir / layout.SEEDS, seed)
+    if not all((committed / f"{k}_profiles.npz").exists() for k in study.KINDS):
+        raise SystemExit(f"seed {seed} has no finished jobs in {committed}: pick a seed of the "
+                         f"committed study")
+    scratch = ROOT / "data" / layout.SCRATCH / "study_rerun"
+    shutil.rmtree(scratch, ignore_errors=True)
+    t0 = time.perf_counter()
+    with parallel.executor(workers=2) as pool:
+        ran = study.run(settings, [seed], scratch, data_dir, executor=pool,
+                        threads=study.local_threads(None, 2))
+    wall = time.perf_counter() - t0
+    for r in ran:
+        total = r["centroids"] + r["evolution"] + r["robustness"]
+        print(f"{r['kind']}: {total:.0f} s (centroids {r['centroids']:.0f}, evolution "
+              f"{r['evolution']:.0f}, robustness {r['robustness']:.0f}; one thread)")
+    print(f"seed {seed}'s two jobs: {wall:.0f} s of wall time on 2 processes")
+    for kind in study.KINDS:
+        for name, key in ((kind, "params"), (f"{kind}_profiles", "fit")):
+            mine, theirs = (np.load(d / f"{name}.npz")[key]
+                            for d in (study.seed_dir(scratch, seed), committed))
+            same = "identical" if np.array_equal(mine, theirs) else "DIFFERS"
+            print(f"  {name}.npz {key}: {same} to the committed {committed.relative_to(ROOT)}")
 
 
 if __name__ == "__main__":
