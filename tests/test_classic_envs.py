@@ -172,15 +172,14 @@ def test_libm_pow_is_what_numpy_squares_with():
     two differ, and take most others)."""
     import numba
 
-    from sigqd_utils.engine.libm import TINY, fma, pow64, square
+    from sigqd_utils.engine.libm import is_pows_square, pow64, square
 
     @numba.njit
     def squares(x):
         out, fast = np.empty_like(x), np.empty(x.size, np.bool_)
         for i in range(x.size):
             out[i] = square(x[i])
-            p = x[i] * x[i]
-            fast[i] = abs(x[i]) >= TINY and p + 1.125 * fma(x[i], x[i], -p) == p
+            fast[i] = is_pows_square(x[i], x[i] * x[i])
         return out, fast
 
     @numba.njit

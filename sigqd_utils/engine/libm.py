@@ -45,10 +45,16 @@ def fma(typingctx, a, b, c):
 
 
 @numba.njit(inline="always", **JIT)
+def is_pows_square(x, p):
+    """True where p = x * x is provably libm's pow(x, 2.0) (module docstring)."""
+    return abs(x) >= TINY and p + 1.125 * fma(x, x, -p) == p
+
+
+@numba.njit(inline="always", **JIT)
 def square(x):
     """libm's pow(x, 2.0), as numpy's and Python's float64 ``x**2`` compute it: x * x
-    where that is provably pow's answer (module docstring), pow itself elsewhere."""
+    where that is provably pow's answer (``is_pows_square``), pow itself elsewhere."""
     p = x * x
-    if abs(x) >= TINY and p + 1.125 * fma(x, x, -p) == p:
+    if is_pows_square(x, p):
         return p
     return pow64(x, 2.0)
