@@ -74,14 +74,15 @@ def main():
 def rerun(settings: study.StudySettings, seed: int, data_dir) -> None:
     """One seed's jobs again (two processes, one thread each) -> wall time, and a
     comparison of every population and profile with the committed study's."""
-    if seed == settings.seed or study.check_seeds([seed]) != [seed]:
+    if seed == settings.seed:
         raise SystemExit(f"--rerun takes an extra seed of the study, not its main seed "
                          f"{settings.seed}")
-    committed = study.seed_dir(data_dir / layout.SEEDS, seed)
-    if not all((committed / f"{k}_profiles.npz").exists() for k in study.KINDS):
+    study_dir, scratch = data_dir / layout.SEEDS, ROOT / "data" / layout.SCRATCH / "study_rerun"
+    committed = study.seed_dir(study_dir, seed)
+    if not all(study.profiles_path(study_dir, seed, k).with_suffix(".npz").exists()
+               for k in study.KINDS):
         raise SystemExit(f"seed {seed} has no finished jobs in {committed}: pick a seed of the "
                          f"committed study")
-    scratch = ROOT / "data" / layout.SCRATCH / "study_rerun"
     shutil.rmtree(scratch, ignore_errors=True)
     t0 = time.perf_counter()
     with parallel.executor(workers=2) as pool:
@@ -94,9 +95,9 @@ def rerun(settings: study.StudySettings, seed: int, data_dir) -> None:
               f"{r['evolution']:.0f}, robustness {r['robustness']:.0f}; one thread)")
     print(f"seed {seed}'s two jobs: {wall:.0f} s of wall time on 2 processes")
     for kind in study.KINDS:
-        for name, key in ((kind, "params"), (f"{kind}_profiles", "fit")):
-            mine, theirs = (np.load(d / f"{name}.npz")[key]
-                            for d in (study.seed_dir(scratch, seed), committed))
+        for name, key in ((kind, "params"), (layout.job_profiles(kind), "fit")):
+            mine, theirs = (np.load(study.seed_dir(d, seed) / f"{name}.npz")[key]
+                            for d in (scratch, study_dir))
             same = "identical" if np.array_equal(mine, theirs) else "DIFFERS"
             print(f"  {name}.npz {key}: {same} to the committed {committed.relative_to(ROOT)}")
 
