@@ -184,7 +184,7 @@ def test_contributor_figure_is_drawn_as_panel_by_panel(tmp_path):
     for ax, i in zip(axes.flat, agents):
         plots.robustness_heatmap(fit[i], grid, f"#{i}: {fit[i].sum():,.0f}", ax=ax, cbar=False,
                                  ticks=False)
-    slow.suptitle(fast._suptitle.get_text(), fontsize=10)
+    slow.suptitle(fast.get_suptitle(), fontsize=10)
     slow.tight_layout()
     plots.save(slow, tmp_path / "slow")
     plt.close("all")
