@@ -158,6 +158,51 @@ def test_fast_tanh_leaves_actions_unchanged():
     assert np.allclose(MLP_TANH.forward(params[:1], obs[:1])[0], h, rtol=0, atol=1e-12)
 
 
+def cephes_tanh(x):
+    """fast_tanh's algorithm in numpy, operation for operation (its power of two by
+    np.ldexp): the definition the agents' hidden units are held to."""
+    from sigqd_utils.engine import policy as p
+    with np.errstate(over="ignore"):
+        return _cephes_tanh(x, p)
+
+
+def _cephes_tanh(x, p):
+    small = np.abs(x) < 0.625
+    z = x * x
+    y = np.minimum(2.0 * np.abs(x), 40.0)
+    k = np.floor(y * p._LOG2E + 0.5)
+    r = (y - k * p._LN2_HI) - k * p._LN2_LO
+    rr = r * r
+    px = r * ((p._EXP_P[0] * rr + p._EXP_P[1]) * rr + p._EXP_P[2])
+    qx = ((p._EXP_Q[0] * rr + p._EXP_Q[1]) * rr + p._EXP_Q[2]) * rr + p._EXP_Q[3]
+    num = np.where(small, x * z * ((p._TANH_P[0] * z + p._TANH_P[1]) * z + p._TANH_P[2]), px)
+    den = np.where(small, (((z + p._TANH_Q[0]) * z + p._TANH_Q[1]) * z + p._TANH_Q[2]),
+                   qx - px)
+    q = num / den
+    large = 1.0 - 2.0 / ((1.0 + 2.0 * q) * np.ldexp(1.0, k.astype(np.int64)) + 1.0)
+    return np.where(small, x + q, np.where(x >= 0.0, large, -large))
+
+
+def test_fast_tanh_is_cephes_tanh_bit_for_bit():
+    """Every hidden unit of every committed agent went through fast_tanh: its bits are
+    fixed. 3.5M inputs: every magnitude, both sides of the 0.625 switch and of the exp
+    reduction's steps, the saturation at 20."""
+    import numba
+
+    from sigqd_utils.engine.policy import fast_tanh
+    rng = np.random.default_rng(17)
+    mags = np.concatenate([rng.normal(0, 2, 1_000_000), rng.uniform(-25, 25, 1_000_000),
+                           np.exp(rng.uniform(-745, 6, 1_000_000)),
+                           np.nextafter(0.625, [[0.0], [1.0]]).ravel(),
+                           np.linspace(0.6, 0.65, 100_000), np.linspace(19.9, 20.1, 100_000),
+                           np.log(2.0) / 2 * np.arange(1, 60) + rng.uniform(-1e-9, 1e-9, 59),
+                           [0.0, 5e-324, 1.0, 40.0, 1e300, np.inf]])
+    x = np.concatenate([mags, -mags])
+    engine = numba.njit(lambda v: np.array([fast_tanh(e) for e in v]))(x)
+    assert np.array_equal(engine.view(np.int64), cephes_tanh(x).view(np.int64))
+    assert np.max(np.abs(engine - np.tanh(x))) < 4e-16
+
+
 def test_flatten_roundtrip_and_size():
     assert MLP_TANH.n_params == 386
     params = np.random.default_rng(0).normal(size=(3, 386))

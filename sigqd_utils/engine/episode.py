@@ -25,9 +25,8 @@ import math
 import numba
 import numpy as np
 
+from sigqd_utils.engine.libm import JIT
 from sigqd_utils.engine.policy import forward_16x16, forward_into
-
-JIT = dict(fastmath=False, cache=True, error_model="numpy")
 
 
 @numba.njit(inline="always", cache=True)

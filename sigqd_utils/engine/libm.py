@@ -1,4 +1,5 @@
-"""numpy's ``x**2`` on float64, bit for bit and mostly without its libm call.
+"""numpy's ``x**2`` on float64, bit for bit and mostly without its libm call; and the
+exact powers of two ``pow2`` (the MLP's tanh scales by them).
 
 numpy (and Python) square a float64 scalar with libm's ``pow(x, 2.0)``, which differs
 from the correctly rounded ``x * x`` in about 1 of 1,000 inputs: the kernels must call
@@ -20,11 +21,13 @@ numpy's own ``x**2`` on inputs where the two differ (``tests/test_classic_envs.p
 from __future__ import annotations
 
 import numba
+import numpy as np
 from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
-from sigqd_utils.engine.episode import JIT
+# every kernel's compile options: IEEE arithmetic as written (no fastmath), cached
+JIT = dict(fastmath=False, cache=True, error_model="numpy")
 
 TINY = 2.0 ** -480  # x² >= 2^-960: fma's residual is a normal double, hence exact
 
@@ -42,6 +45,23 @@ def fma(typingctx, a, b, c):
         fn = builder.module.declare_intrinsic("llvm.fma", [f64], ir.FunctionType(f64, [f64] * 3))
         return builder.call(fn, args)
     return sig, codegen
+
+
+@intrinsic
+def _int64_bits_as_float64(typingctx, bits):
+    """The float64 whose IEEE bits are the int64 ``bits`` (LLVM's ``bitcast``)."""
+    sig = types.float64(types.int64)
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.DoubleType())
+    return sig, codegen
+
+
+@numba.njit(inline="always", **JIT)
+def pow2(k):
+    """2.0**k, exactly, for an integer-valued float64 k in [-1022, 1023]: the exponent
+    field written directly (a few integer instructions that vectorise, no loop)."""
+    return _int64_bits_as_float64((np.int64(k) + 1023) << 52)
 
 
 @numba.njit(inline="always", **JIT)

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from sigqd_utils.engine.libm import JIT, pow2
 from sigqd_utils.plumbing.checks import check_choice
 
 ACTIVATIONS = ("tanh", "relu")
@@ -35,13 +36,13 @@ _LN2_LO = 1.42860682030941723212e-6
 _LOG2E = 1.4426950408889634073599
 
 
-@numba.njit(inline="always", fastmath=False, cache=True, error_model="numpy")
+@numba.njit(inline="always", **JIT)
 def fast_tanh(x):
     """tanh(x) for float64 x, branch-free so that loops over it vectorize.
 
     Cephes' algorithm: a rational approximation for |x| < 0.625, otherwise
     1 - 2 / (exp(2|x|) + 1) with a Cody-Waite reduced exp whose power of two
-    is built by exact multiplications. Agrees with libm's tanh to about 1 ulp.
+    is exact (``libm.pow2``). Agrees with libm's tanh to about 1 ulp.
     """
     a = abs(x)
     z = x * x
@@ -58,19 +59,13 @@ def fast_tanh(x):
     den = (((z + _TANH_Q[0]) * z + _TANH_Q[1]) * z + _TANH_Q[2]) if small else qx - px
     q = num / den
     e = 1.0 + 2.0 * q
-    ki = int(k)
-    scale = 1.0
-    f = 2.0
-    for _ in range(6):  # 2**k for 0 <= k < 64, exactly
-        scale = scale * (f if ki & 1 else 1.0)
-        f = f * f
-        ki = ki >> 1
+    scale = pow2(k)  # 2**k, 0 <= k <= 58
     large = 1.0 - 2.0 / (e * scale + 1.0)
     large = large if x >= 0.0 else -large
     return x + q if small else large
 
 
-@numba.njit(inline="always", fastmath=False, cache=True, error_model="numpy")
+@numba.njit(inline="always", **JIT)
 def _dense(params, off, n_in, n_out, inp, out):
     """out[:n_out] = b + inp @ W for the layer whose W starts at params[off]; next offset."""
     bias = off + n_in * n_out
@@ -82,7 +77,7 @@ def _dense(params, off, n_in, n_out, inp, out):
     return bias + n_out
 
 
-@numba.njit(inline="always", fastmath=False, cache=True, error_model="numpy")
+@numba.njit(inline="always", **JIT)
 def _activate(h, n, relu):
     if relu:
         for j in range(n):
@@ -92,7 +87,7 @@ def _activate(h, n, relu):
             h[j] = fast_tanh(h[j])
 
 
-@numba.njit(inline="always", fastmath=False, cache=True, error_model="numpy")
+@numba.njit(inline="always", **JIT)
 def forward_into(params, sizes, relu, obs, buf_a, buf_b):
     """One agent's forward pass: params (n_params,), obs (sizes[0],) float64.
 
@@ -111,7 +106,7 @@ def forward_into(params, sizes, relu, obs, buf_a, buf_b):
     return inp
 
 
-@numba.njit(inline="always", fastmath=False, cache=True, error_model="numpy")
+@numba.njit(inline="always", **JIT)
 def forward_16x16(params, relu, obs, buf_a, buf_b, n_in=4, n_out=2):
     """forward_into for sizes (n_in, 16, 16, n_out), the widths known to the compiler
     (the environment's constants, inlined), which then unrolls and vectorises the layers
@@ -124,7 +119,7 @@ def forward_16x16(params, relu, obs, buf_a, buf_b, n_in=4, n_out=2):
     return buf_a
 
 
-@numba.njit(parallel=True, fastmath=False, cache=True, error_model="numpy")
+@numba.njit(parallel=True, **JIT)
 def _forward_batch(params, sizes, relu, obs, out):
     n_agents, batch = obs.shape[0], obs.shape[1]
     width = sizes.max()

@@ -26,7 +26,7 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
-from sigqd_utils.engine.episode import JIT
+from sigqd_utils.engine.libm import JIT
 
 # the path's time channel (issue 11's switch): t = k / T (the paper's), t = k * dt in
 # seconds, or none (the states alone); the kernel takes a time's index in TIMES

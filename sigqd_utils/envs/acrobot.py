@@ -51,22 +51,26 @@ STATE_DIM = len(STATE_LABELS)
 N_ACTIONS = 3  # the MLP's outputs
 OBS_DIM = 6
 FIRST = STATE_DIM  # work[FIRST] = 1 until the first observation is read
-WORK_DIM = STATE_DIM + 1 + OBS_DIM  # state, the flag, the first observation
+TRIG = FIRST + 1 + OBS_DIM  # after a step: cos θ1, sin θ1, cos θ2, sin θ2 of the state
+SQUARES = TRIG + 4  # after a step: the cell's l1², lc1², lc2²
+STEPPED = SQUARES + 3  # work[STEPPED] = 1 once a step has filled TRIG and SQUARES
+WORK_DIM = STEPPED + 1  # the state, the flag, reset's observation, the step's scratch
 
 @numba.njit(inline="always", **JIT)
-def dsdt(theta1, theta2, dtheta1, dtheta2, a, cell, sq_l1, sq_lc1, sq_lc2):
+def dsdt(theta1, theta2, dtheta1, dtheta2, a, cell, sq_l1, sq_lc1, sq_lc2, cos2, sin2):
     """gymnasium's ``_dsdt`` ("book") at one point -> (θ̇1, θ̇2, θ̈1, θ̈2); ``sq_*`` are the
-    cell's squared lengths (``square``, computed once per step: the same values)."""
+    cell's squared lengths (``square``, computed once an episode: the same values), cos2
+    and sin2 libm's cos θ2 and sin θ2 (computed once where the step has them)."""
     l1, lc1, lc2, m1, m2 = cell[0], cell[2], cell[3], cell[4], cell[5]
     i1 = i2 = LINK_MOI
     g = GRAVITY
-    d1 = m1 * sq_lc1 + m2 * (sq_l1 + sq_lc2 + 2 * l1 * lc2 * math.cos(theta2)) + i1 + i2
-    d2 = m2 * (sq_lc2 + l1 * lc2 * math.cos(theta2)) + i2
+    d1 = m1 * sq_lc1 + m2 * (sq_l1 + sq_lc2 + 2 * l1 * lc2 * cos2) + i1 + i2
+    d2 = m2 * (sq_lc2 + l1 * lc2 * cos2) + i2
     phi2 = m2 * lc2 * g * math.cos(theta1 + theta2 - PI / 2.0)
-    phi1 = (-m2 * l1 * lc2 * square(dtheta2) * math.sin(theta2)
-            - 2 * m2 * l1 * lc2 * dtheta2 * dtheta1 * math.sin(theta2)
+    phi1 = (-m2 * l1 * lc2 * square(dtheta2) * sin2
+            - 2 * m2 * l1 * lc2 * dtheta2 * dtheta1 * sin2
             + (m1 * lc1 + m2 * l1) * g * math.cos(theta1 - PI / 2) + phi2)
-    ddtheta2 = (a + d2 / d1 * phi1 - m2 * l1 * lc2 * square(dtheta1) * math.sin(theta2)
+    ddtheta2 = (a + d2 / d1 * phi1 - m2 * l1 * lc2 * square(dtheta1) * sin2
                 - phi2) / (m2 * sq_lc2 + i2 - square(d2) / d1)
     ddtheta1 = -(d2 * ddtheta2 + phi1) / d1
     return dtheta1, dtheta2, ddtheta1, ddtheta2
@@ -84,21 +88,36 @@ def wrap(x, m, big):
 
 
 @numba.njit(inline="always", **JIT)
+def _at(y0, y1, y2, y3, a, cell, s1, s2, s3):
+    """dsdt at a point whose cos θ2 and sin θ2 are still to be computed."""
+    return dsdt(y0, y1, y2, y3, a, cell, s1, s2, s3, math.cos(y1), math.sin(y1))
+
+
+@numba.njit(inline="always", **JIT)
 def step(state, action, cell):
     """gymnasium's ``step`` on the float64 state, in place: one RK4 step of DT, angles
-    wrapped, velocities bounded. Returns ``terminated``."""
+    wrapped, velocities bounded. Returns ``terminated``. The cell's squares and the new
+    state's cosines and sines are kept in ``state``'s scratch (TRIG, SQUARES): the next
+    step's first derivative and ``observe`` reuse them, libm's same values."""
     a = TORQUES[action]
     dt = DT - 0
     dt2 = dt / 2.0
     y0, y1, y2, y3 = state[0], state[1], state[2], state[3]
-    s1, s2, s3 = square(cell[0]), square(cell[2]), square(cell[3])  # l1², lc1², lc2²
-    k10, k11, k12, k13 = dsdt(y0, y1, y2, y3, a, cell, s1, s2, s3)  # the torque's derivative is 0:
-    k20, k21, k22, k23 = dsdt(y0 + dt2 * k10, y1 + dt2 * k11, y2 + dt2 * k12,  # a stays a
-                              y3 + dt2 * k13, a, cell, s1, s2, s3)
-    k30, k31, k32, k33 = dsdt(y0 + dt2 * k20, y1 + dt2 * k21, y2 + dt2 * k22,
-                              y3 + dt2 * k23, a, cell, s1, s2, s3)
-    k40, k41, k42, k43 = dsdt(y0 + dt * k30, y1 + dt * k31, y2 + dt * k32, y3 + dt * k33,
-                              a, cell, s1, s2, s3)
+    if state[STEPPED] == 0.0:
+        state[SQUARES] = square(cell[0])  # l1², lc1², lc2²
+        state[SQUARES + 1] = square(cell[2])
+        state[SQUARES + 2] = square(cell[3])
+        state[TRIG + 2] = math.cos(y1)
+        state[TRIG + 3] = math.sin(y1)
+    s1, s2, s3 = state[SQUARES], state[SQUARES + 1], state[SQUARES + 2]
+    k10, k11, k12, k13 = dsdt(y0, y1, y2, y3, a, cell, s1, s2, s3,  # the torque's derivative
+                              state[TRIG + 2], state[TRIG + 3])  # is 0: a stays a
+    k20, k21, k22, k23 = _at(y0 + dt2 * k10, y1 + dt2 * k11, y2 + dt2 * k12, y3 + dt2 * k13,
+                             a, cell, s1, s2, s3)
+    k30, k31, k32, k33 = _at(y0 + dt2 * k20, y1 + dt2 * k21, y2 + dt2 * k22, y3 + dt2 * k23,
+                             a, cell, s1, s2, s3)
+    k40, k41, k42, k43 = _at(y0 + dt * k30, y1 + dt * k31, y2 + dt * k32, y3 + dt * k33,
+                             a, cell, s1, s2, s3)
     h = dt / 6.0
     n0 = y0 + h * (k10 + 2 * k20 + 2 * k30 + k40)
     n1 = y1 + h * (k11 + 2 * k21 + 2 * k31 + k41)
@@ -108,22 +127,26 @@ def step(state, action, cell):
     state[1] = wrap(n1, -PI, PI)
     state[2] = min(max(n2, -MAX_VEL_1), MAX_VEL_1)
     state[3] = min(max(n3, -MAX_VEL_2), MAX_VEL_2)
-    return -math.cos(state[0]) - math.cos(state[1] + state[0]) > 1.0
+    state[TRIG] = math.cos(state[0])
+    state[TRIG + 1] = math.sin(state[0])
+    state[TRIG + 2] = math.cos(state[1])
+    state[TRIG + 3] = math.sin(state[1])
+    state[STEPPED] = 1.0
+    return -state[TRIG] - math.cos(state[1] + state[0]) > 1.0
 
 
 @numba.njit(inline="always", **JIT)
 def observe(state, obs):
-    """(cos θ1, sin θ1, cos θ2, sin θ2, θ̇1, θ̇2) as float32 (held as float64); the first
-    observation is reset's, computed by numpy in float32 (``initial_work``)."""
+    """(cos θ1, sin θ1, cos θ2, sin θ2, θ̇1, θ̇2) as float32 (held as float64): the step's
+    cosines and sines; the first observation is reset's, computed by numpy in float32
+    (``initial_work``)."""
     if state[FIRST] != 0.0:
         for i in range(OBS_DIM):
             obs[i] = state[FIRST + 1 + i]
         state[FIRST] = 0.0
         return
-    obs[0] = np.float64(np.float32(math.cos(state[0])))
-    obs[1] = np.float64(np.float32(math.sin(state[0])))
-    obs[2] = np.float64(np.float32(math.cos(state[1])))
-    obs[3] = np.float64(np.float32(math.sin(state[1])))
+    for i in range(4):
+        obs[i] = np.float64(np.float32(state[TRIG + i]))
     obs[4] = np.float64(np.float32(state[2]))
     obs[5] = np.float64(np.float32(state[3]))
 
@@ -154,13 +177,15 @@ def initial_states(seeds: np.ndarray) -> np.ndarray:
 
 
 def initial_work(states: np.ndarray) -> np.ndarray:
-    """States (..., 4) -> the kernel's start (..., WORK_DIM): the state, the first-step flag
-    and reset's observation, numpy's float32 cos and sin of the float32 angles."""
+    """States (..., 4) -> the kernel's start (..., WORK_DIM): the state, the first-step flag,
+    reset's observation (numpy's float32 cos and sin of the float32 angles), the step's
+    scratch empty."""
     s = np.asarray(states, dtype=np.float64).astype(np.float32)
     obs = np.stack([np.cos(s[..., 0]), np.sin(s[..., 0]), np.cos(s[..., 1]), np.sin(s[..., 1]),
                     s[..., 2], s[..., 3]], axis=-1).astype(np.float64)
     return np.concatenate([np.asarray(states, dtype=np.float64),
-                           np.ones((*s.shape[:-1], 1)), obs], axis=-1)
+                           np.ones((*s.shape[:-1], 1)), obs,
+                           np.zeros((*s.shape[:-1], WORK_DIM - TRIG))], axis=-1)
 
 
 def path(states: np.ndarray) -> np.ndarray:
