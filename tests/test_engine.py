@@ -256,3 +256,22 @@ def test_sampled_rollouts_are_seeded_per_episode():
     assert np.array_equal(a.returns, b.returns)  # same seed, same episodes
     assert np.array_equal(a.returns[1:2], alone.returns)  # independent of the batch
     assert not np.array_equal(a.returns, det.returns)
+
+
+def test_kernel_cache_is_keyed_by_every_kernel_source(tmp_path):
+    """numba checks only a kernel's own file: an edit of a module it inlines (policy.py
+    into every environment's kernel) must move the cache to a new folder."""
+    import shutil
+    from pathlib import Path
+
+    import numba
+
+    from sigqd_utils import engine
+    assert Path(numba.config.CACHE_DIR).name == f"sigqd-{engine.kernel_source_hash()}"
+    copy = tmp_path / "sigqd_utils"
+    for sub in engine.KERNEL_PACKAGES:
+        shutil.copytree(engine.PACKAGE / sub, copy / sub)
+    assert engine.kernel_source_hash(copy) == engine.kernel_source_hash()
+    policy = copy / "engine" / "policy.py"
+    policy.write_text(policy.read_text() + "\n# edited\n")
+    assert engine.kernel_source_hash(copy) != engine.kernel_source_hash()

@@ -21,7 +21,6 @@ numpy's own ``x**2`` on inputs where the two differ (``tests/test_classic_envs.p
 from __future__ import annotations
 
 import numba
-import numpy as np
 from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
@@ -48,7 +47,7 @@ def fma(typingctx, a, b, c):
 
 
 @intrinsic
-def _int64_bits_as_float64(typingctx, bits):
+def _bits_as_float64(typingctx, bits):
     """The float64 whose IEEE bits are the int64 ``bits`` (LLVM's ``bitcast``)."""
     sig = types.float64(types.int64)
 
@@ -57,11 +56,25 @@ def _int64_bits_as_float64(typingctx, bits):
     return sig, codegen
 
 
+@intrinsic
+def _float64_bits(typingctx, x):
+    """The IEEE bits of the float64 x as an int64 (LLVM's ``bitcast``)."""
+    sig = types.int64(types.float64)
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.IntType(64))
+    return sig, codegen
+
+
+ROUNDER = 1.5 * 2.0 ** 52  # k + ROUNDER, for an integer |k| < 2^51, has k in its low bits
+
+
 @numba.njit(inline="always", **JIT)
 def pow2(k):
-    """2.0**k, exactly, for an integer-valued float64 k in [-1022, 1023]: the exponent
-    field written directly (a few integer instructions that vectorise, no loop)."""
-    return _int64_bits_as_float64((np.int64(k) + 1023) << 52)
+    """2.0**k, exactly, for an integer-valued float64 k in [-1022, 1023]: k read from the
+    bits of k + ROUNDER (exact) and written into the exponent field, integer operations
+    only, which vectorise on AVX2 (a float -> int conversion needs AVX-512 to)."""
+    return _bits_as_float64((_float64_bits(k + ROUNDER) - _float64_bits(ROUNDER) + 1023) << 52)
 
 
 @numba.njit(inline="always", **JIT)

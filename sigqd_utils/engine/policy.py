@@ -13,7 +13,6 @@ forward here and the numba rollout kernel compute bit-identical outputs.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numba
@@ -48,7 +47,7 @@ def fast_tanh(x):
     z = x * x
     small = a < 0.625
     y = min(2.0 * a, 40.0)
-    k = math.floor(y * _LOG2E + 0.5)
+    k = np.floor(y * _LOG2E + 0.5)  # a float: no float -> int conversion (AVX2 has none)
     r = (y - k * _LN2_HI) - k * _LN2_LO
     rr = r * r
     px = r * ((_EXP_P[0] * rr + _EXP_P[1]) * rr + _EXP_P[2])

@@ -120,55 +120,16 @@ def make_model(method: str, seed: int, env=None, hidden=HIDDEN):
 
 
 def export_actor(model, env=None) -> tuple[np.ndarray, str]:
-    """The deterministic actor of ``model`` as (params (n_params,) float64, activation).
-
-    PPO / A2C / TRPO: ``mlp_extractor.policy_net`` (Linear, Tanh, Linear, Tanh)
-    then ``action_net``; ARS: ``action_net`` (Linear, ReLU, Linear, ReLU, Linear).
-    Any hidden widths; the environment's inputs and actions (CartPole's 4 and 2).
-    torch's weight is (out, in); the flat layout wants W as (in, out). DQN, QR-DQN,
-    SAC, TD3 and TQC: the weights of the model's saved zip, read as any agent file
-    is (``sb3_files.read_zip``). A policy that is not such an MLP gets one ValueError
-    saying what it is.
-    """
-    if type(model).__name__ in ("DQN", "QRDQN", "SAC", "TD3", "TQC"):
-        env = environment(env)
-        buf = io.BytesIO()
-        model.save(buf)
-        agent = sb3_files.read_zip(buf.getvalue(), env.obs_dim, env.n_actions, env.continuous)
-        return agent["params"], agent["activation"]
-    params, activation, _ = export_mlp(model, env)
-    return params, activation
-
-
-def export_mlp(model, env=None) -> tuple[np.ndarray, str, tuple[int, ...]]:
-    """As ``export_actor`` for PPO, A2C, TRPO and ARS, also returning the hidden widths."""
-    import torch.nn as nn
-
+    """The deterministic actor of a live SB3 / sb3-contrib ``model`` as (params (n_params,)
+    float64, activation): the model saved to memory and read as any agent file is
+    (``sb3_files.read_zip``, which knows every method's layout), so a live model and its
+    zip give the same agent. A policy that is not such an MLP gets one ValueError saying
+    what it is."""
     env = environment(env)
-    policy = model.policy
-    if hasattr(policy, "mlp_extractor") and hasattr(policy, "action_net"):
-        modules = [*policy.mlp_extractor.policy_net, policy.action_net]
-    elif isinstance(getattr(policy, "action_net", None), nn.Sequential):
-        modules = list(policy.action_net)
-    else:
-        raise ValueError(f"cannot export {type(policy).__name__}: not an MLP policy with an "
-                         f"action network (the engine runs MLPs {env.obs_dim} -> ... -> "
-                         f"{env.n_actions})")
-    linears = [m for m in modules if isinstance(m, nn.Linear)]
-    acts = {type(m) for m in modules if not isinstance(m, nn.Linear)}
-    activation = {nn.Tanh: "tanh", nn.ReLU: "relu"}.get(acts.pop()) if len(acts) == 1 else None
-    sizes = tuple([linears[0].in_features] + [m.out_features for m in linears]) if linears else ()
-    if activation is None or len(sizes) < 3 or sizes[0] != env.obs_dim or \
-            sizes[-1] != env.n_actions or any(m.bias is None for m in linears):
-        raise ValueError(f"cannot export {type(policy).__name__}: the engine runs MLPs "
-                         f"{env.obs_dim} -> hidden... -> {env.n_actions} with biases and one "
-                         f"tanh or relu activation, "
-                         f"got {[type(m).__name__ for m in modules]} with sizes {sizes}")
-    mlp = MLP(hidden=sizes[1:-1], activation=activation, n_inputs=env.obs_dim,
-              n_outputs=env.n_actions)
-    layers = [(m.weight.detach().double().numpy().T[None], m.bias.detach().double().numpy()[None])
-              for m in linears]
-    return mlp.flatten(layers)[0], activation, sizes[1:-1]
+    buf = io.BytesIO()
+    model.save(buf)
+    agent = sb3_files.read_zip(buf.getvalue(), env.obs_dim, env.n_actions, env.continuous)
+    return agent["params"], agent["activation"]
 
 
 def algorithm(method: str):

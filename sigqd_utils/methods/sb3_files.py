@@ -9,7 +9,7 @@ archive before reading it (member names, sizes) and every weight's shape against
 MLP the JSON and the weights describe, and refuses anything else with one ValueError
 naming the file and the problem. It never writes a file.
 
-Known layouts (the deterministic actor, as ``baselines.export_mlp`` exports a live model):
+Known layouts (the deterministic actor):
 PPO, A2C, TRPO ``mlp_extractor.policy_net.<i>`` then ``action_net``; ARS ``action_net.<i>``;
 DQN ``q_net.q_net.<i>`` (the greedy action of its Q-values); QR-DQN
 ``quantile_net.quantile_net.<i>``, whose last layer's quantiles are averaged into one
@@ -122,7 +122,7 @@ def read_zip(path, obs_dim: int = 4, n_actions: int = 2, continuous: bool = Fals
     activation, params (n_params,) float64 in the engine's flat layout), or
     AgentFileError. ``obs_dim``, ``n_actions`` and ``continuous``: the environment's
     (CartPole's 4, 2, False; Pendulum's 3, 1, True). ``path`` may also be the zip's bytes
-    (``model.save`` into memory: how ``baselines`` exports a live DQN, SAC, ...)."""
+    (``model.save`` into memory: how ``baselines.export_actor`` exports a live model)."""
     if isinstance(path, (bytes, bytearray)):
         source, where = io.BytesIO(path), "the model's zip"
     else:
