@@ -185,8 +185,8 @@ def _cephes_tanh(x, p):
 
 def test_fast_tanh_is_cephes_tanh_bit_for_bit():
     """Every hidden unit of every committed agent went through fast_tanh: its bits are
-    fixed. 3.5M inputs: every magnitude, both sides of the 0.625 switch and of the exp
-    reduction's steps, the saturation at 20."""
+    fixed. 6.4M inputs (3.2M magnitudes, both signs): every magnitude, both sides of the
+    0.625 switch and of the exp reduction's steps, the saturation near 20."""
     import numba
 
     from sigqd_utils.engine.policy import fast_tanh
