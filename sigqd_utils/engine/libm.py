@@ -73,7 +73,8 @@ ROUNDER = 1.5 * 2.0 ** 52  # k + ROUNDER, for an integer |k| < 2^51, has k in it
 def pow2(k):
     """2.0**k, exactly, for an integer-valued float64 k in [-1022, 1023]: k read from the
     bits of k + ROUNDER (exact) and written into the exponent field, integer operations
-    only, which vectorise on AVX2 (a float -> int conversion needs AVX-512 to)."""
+    only, which vectorise on AVX2 (a float -> int64 conversion vectorises only with
+    AVX-512)."""
     return _bits_as_float64((_float64_bits(k + ROUNDER) - _float64_bits(ROUNDER) + 1023) << 52)
 
 
