@@ -65,23 +65,16 @@ def naive_loop(env, mlp, params, seconds: float) -> float:
     return steps / (time.perf_counter() - t0)
 
 
-def engine(env, mlp, params, seconds: float) -> float:
+def engine(env, mlp, params, seconds: float, batches: int | None = None) -> float:
+    """Steps per second of the engine on robustness batches, for ``seconds`` or, given
+    ``batches``, on exactly that many (batch b seeded b: the same work every run)."""
     physics = Grid((10, 10), env).physics()
     rollout(mlp, params[:1], physics, rollouts=1)  # compile (or load the cache)
-    steps, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        out = rollout(mlp, params, physics, rollouts=10, seed=steps)
-        steps += int(out.lengths.sum())
-    return steps / (time.perf_counter() - t0)
-
-
-def engine_batches(env, mlp, params, batches: int) -> float:
-    """Steps per second of the engine on ``batches`` fixed robustness batches."""
-    physics = Grid((10, 10), env).physics()
-    rollout(mlp, params[:1], physics, rollouts=1)  # compile (or load the cache)
-    steps, t0 = 0, time.perf_counter()
-    for batch in range(batches):
-        steps += int(rollout(mlp, params, physics, rollouts=10, seed=batch).lengths.sum())
+    steps, batch, t0 = 0, 0, time.perf_counter()
+    while (batch < batches) if batches else (time.perf_counter() - t0 < seconds):
+        seed = batch if batches else steps
+        steps += int(rollout(mlp, params, physics, rollouts=10, seed=seed).lengths.sum())
+        batch += 1
     return steps / (time.perf_counter() - t0)
 
 
@@ -101,7 +94,7 @@ def main(argv=None) -> None:
         mlp = MLP(n_inputs=env.obs_dim, n_outputs=env.n_actions)
         params = np.random.default_rng(0).normal(0, 0.5, (48, mlp.n_params))
         if args.engine_only:
-            rate = engine_batches(env, mlp, params, args.engine_only)
+            rate = engine(env, mlp, params, args.seconds, batches=args.engine_only)
             print(f"{env_id}: engine {rate:,.0f} steps/s ({args.engine_only} batches, "
                   f"{numba.get_num_threads()} numba threads)", flush=True)
             continue
@@ -109,13 +102,13 @@ def main(argv=None) -> None:
         ours = engine(env, mlp, params, args.seconds)
         rows.append(f"| {env_id} | {naive:,.0f} | {ours:,.0f} | {ours / naive:,.0f}× |")
         print(rows[-1], flush=True)
+    if args.engine_only:
+        return
     text = "\n".join(rows + ["", f"{cpu_model()}, {numba.get_num_threads()} numba threads, "
                              f"Python {platform.python_version()}; `python "
                              f"benchmarks/classic_envs.py --seconds {args.seconds:g}`; "
                              f"random agents (N(0, 0.5) weights), robustness batch 48 agents x "
                              f"100 cells x 10 rollouts."]) + "\n"
-    if args.engine_only:
-        return
     if not args.env:
         write_text(RESULTS / "classic_envs.md", text)
     print(text)

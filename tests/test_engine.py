@@ -163,24 +163,20 @@ def cephes_tanh(x):
     np.ldexp): the definition the agents' hidden units are held to."""
     from sigqd_utils.engine import policy as p
     with np.errstate(over="ignore"):
-        return _cephes_tanh(x, p)
-
-
-def _cephes_tanh(x, p):
-    small = np.abs(x) < 0.625
-    z = x * x
-    y = np.minimum(2.0 * np.abs(x), 40.0)
-    k = np.floor(y * p._LOG2E + 0.5)
-    r = (y - k * p._LN2_HI) - k * p._LN2_LO
-    rr = r * r
-    px = r * ((p._EXP_P[0] * rr + p._EXP_P[1]) * rr + p._EXP_P[2])
-    qx = ((p._EXP_Q[0] * rr + p._EXP_Q[1]) * rr + p._EXP_Q[2]) * rr + p._EXP_Q[3]
-    num = np.where(small, x * z * ((p._TANH_P[0] * z + p._TANH_P[1]) * z + p._TANH_P[2]), px)
-    den = np.where(small, (((z + p._TANH_Q[0]) * z + p._TANH_Q[1]) * z + p._TANH_Q[2]),
-                   qx - px)
-    q = num / den
-    large = 1.0 - 2.0 / ((1.0 + 2.0 * q) * np.ldexp(1.0, k.astype(np.int64)) + 1.0)
-    return np.where(small, x + q, np.where(x >= 0.0, large, -large))
+        small = np.abs(x) < 0.625
+        z = x * x
+        y = np.minimum(2.0 * np.abs(x), 40.0)
+        k = np.floor(y * p._LOG2E + 0.5)
+        r = (y - k * p._LN2_HI) - k * p._LN2_LO
+        rr = r * r
+        px = r * ((p._EXP_P[0] * rr + p._EXP_P[1]) * rr + p._EXP_P[2])
+        qx = ((p._EXP_Q[0] * rr + p._EXP_Q[1]) * rr + p._EXP_Q[2]) * rr + p._EXP_Q[3]
+        num = np.where(small, x * z * ((p._TANH_P[0] * z + p._TANH_P[1]) * z + p._TANH_P[2]), px)
+        den = np.where(small, (((z + p._TANH_Q[0]) * z + p._TANH_Q[1]) * z + p._TANH_Q[2]),
+                       qx - px)
+        q = num / den
+        large = 1.0 - 2.0 / ((1.0 + 2.0 * q) * np.ldexp(1.0, k.astype(np.int64)) + 1.0)
+        return np.where(small, x + q, np.where(x >= 0.0, large, -large))
 
 
 def test_fast_tanh_is_cephes_tanh_bit_for_bit():
