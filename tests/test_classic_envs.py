@@ -172,7 +172,7 @@ def test_libm_pow_is_what_numpy_squares_with():
     two differ, and take most others)."""
     import numba
 
-    from sigqd_utils.engine.libm import is_pows_square, pow64, square
+    from sigqd_utils.engine.libm import NEAR, is_pows_square, pow64, square
 
     @numba.njit
     def squares(x):
@@ -207,7 +207,8 @@ def test_libm_pow_is_what_numpy_squares_with():
     with np.errstate(over="ignore"):
         differs = (libm != x * x) & np.isfinite(libm)
     assert differs.sum() > 1000 and not (differs & fast).any()
-    assert fast.mean() > 0.85
+    near = (np.abs(x) >= NEAR[0]) & (np.abs(x) <= NEAR[1])
+    assert fast[near].mean() > 0.96 and fast[~near & np.isfinite(x)].mean() > 0.85
 
 
 def test_a_sampled_continuous_action_is_one_clear_error():

@@ -3,19 +3,25 @@ exact powers of two ``pow2`` (the MLP's tanh scales by them).
 
 numpy (and Python) square a float64 scalar with libm's ``pow(x, 2.0)``, which differs
 from the correctly rounded ``x * x`` in about 1 of 1,000 inputs: the kernels must call
-it, and it is their costliest call (Acrobot's RK4 step makes 15 of them). ``square``
+it, and it is their costliest call (Acrobot's RK4 step makes 12 of them). ``square``
 calls it only where its answer could differ from ``x * x``; the multiply alone is not
 numpy's and LLVM would turn ``pow(x, 2.0)`` into it, hence libm's alias ``powf64``, a
 name LLVM does not know.
 
-Why ``square`` is exact (glibc >= 2.28's pow, ARM's optimized-routines; its source
-bounds the error by 0.54 ULP: the final rounding's 0.5 plus at most 0.04 ULP before
-it): ``e = fma(x, x, -p)`` is x² - p exactly for p = x * x (no underflow for
-|x| >= TINY), and ``p + 1.125 e`` rounding to p says |e| is at most 0.445 of the
-spacing of doubles on e's side of p. pow's value before its final rounding is then
-within 0.485 of that spacing of p and rounds to p. Everywhere else (about 11% of
-inputs, NaN, infinities, tiny and huge x) ``square`` calls ``pow``. Tested against
-numpy's own ``x**2`` on inputs where the two differ (``tests/test_classic_envs.py``).
+Why ``square`` is exact (glibc >= 2.28's pow, ARM's optimized-routines): its source
+bounds the error by ulperr_exp + |y ln x| relerr_log 2^53 ULP, exp's 0.509 ULP (the
+final rounding's 0.5 plus 0.009 before it) and log's relative 1.3 * 2^-68: before the
+final rounding, pow(x, 2.0) is within 0.009 + 2 |ln |x|| 1.3 * 2^-15 ULP of x², which
+is at most 0.0099 ULP for 2^-16 <= |x| <= 2^16 (NEAR) and 0.04 ULP for every finite
+x² (|2 ln |x|| <= 710). ``e = fma(x, x, -p)`` is x² - p exactly for p = x * x (no
+underflow for |x| >= TINY), and ``p + c e`` rounding to p says |e| is at most 0.5 / c of
+the spacing of doubles on e's side of p: 0.4849 of it for NEAR's c = 1.03125, 0.445 for
+1.125 elsewhere. pow's value before its final rounding is then within 0.4948 (0.485) of
+that spacing of p and rounds to p. Everywhere else (about 3% of NEAR's inputs, 11% of
+the others; NaN, infinities, tiny and huge x) ``square`` calls ``pow``. Measured: of
+2 * 10^8 log-uniform x in NEAR, every one where pow differs from x * x has |e| >= 0.4918
+of the spacing. Tested against numpy's own ``x**2`` on inputs where the two differ
+(``tests/test_classic_envs.py``).
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ from numba.extending import intrinsic
 JIT = dict(fastmath=False, cache=True, error_model="numpy")
 
 TINY = 2.0 ** -480  # x² >= 2^-960: fma's residual is a normal double, hence exact
+NEAR = (2.0 ** -16, 2.0 ** 16)  # |x| where pow's error before rounding is <= 0.0099 ULP
 
 pow64 = types.ExternalFunction("powf64", types.float64(types.float64, types.float64))
 
@@ -81,7 +88,9 @@ def pow2(k):
 @numba.njit(inline="always", **JIT)
 def is_pows_square(x, p):
     """True where p = x * x is provably libm's pow(x, 2.0) (module docstring)."""
-    return abs(x) >= TINY and p + 1.125 * fma(x, x, -p) == p
+    a = abs(x)
+    c = 1.03125 if NEAR[0] <= a <= NEAR[1] else 1.125
+    return a >= TINY and p + c * fma(x, x, -p) == p
 
 
 @numba.njit(inline="always", **JIT)
