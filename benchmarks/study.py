@@ -1,11 +1,12 @@
 """Cost of a seed study, per seed and per part, from the jobs' own records.
 
-    python benchmarks/study.py [--profile paper] [--rerun SEED]
+    python benchmarks/study.py [--profile paper] [--rerun SEED [SEED ...]]
 
-``--rerun SEED``: compute that study seed's two jobs again, as step 07 does (two local
+``--rerun SEED ...``: compute those study seeds' jobs again, as step 07 does (two local
 processes, one numba thread each), into the git-ignored ``data/scratch/study_rerun/``,
 print their wall time and whether their populations and profiles equal the committed
-ones: the cost of a seed with this checkout, without touching the study.
+ones: the cost of those seeds with this checkout, without touching the study
+(``--rerun $(seq 1 9)``: the whole study's extra seeds, as step 07 would run them).
 
 Reads the jobs' run records, ``data/<profile>/seeds/seed_<k>/runs/<kind>_profiles.json``
 (the seconds each job spent in this checkout: k-means centroids, evolution split
@@ -38,8 +39,8 @@ PARTS = ("centroids", "evolution_rollouts", "evolution_descriptors", "evolution_
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--profile", default="paper")
-    ap.add_argument("--rerun", type=int, metavar="SEED",
-                    help="compute this study seed's jobs again in a scratch folder")
+    ap.add_argument("--rerun", type=int, nargs="+", metavar="SEED",
+                    help="compute these study seeds' jobs again in a scratch folder")
     args = ap.parse_args()
     profile = args.profile
     cfg = CHECKOUT.load_profile(profile)
@@ -71,35 +72,44 @@ def main():
                       .round(3).to_dict()}))
 
 
-def rerun(settings: study.StudySettings, seed: int, data_dir) -> None:
-    """One seed's jobs again (two processes, one thread each) -> wall time, and a
+def rerun(settings: study.StudySettings, seeds: list[int], data_dir) -> None:
+    """Those seeds' jobs again (two processes, one thread each) -> wall time, and a
     comparison of every population and profile with the committed study's."""
-    if seed == settings.seed:
-        raise SystemExit(f"--rerun takes an extra seed of the study, not its main seed "
+    if settings.seed in seeds:
+        raise SystemExit(f"--rerun takes extra seeds of the study, not its main seed "
                          f"{settings.seed}")
     study_dir, scratch = data_dir / layout.SEEDS, ROOT / "data" / layout.SCRATCH / "study_rerun"
-    committed = study.seed_dir(study_dir, seed)
-    if not all(study.profiles_path(study_dir, seed, k).with_suffix(".npz").exists()
-               for k in study.KINDS):
-        raise SystemExit(f"seed {seed} has no finished jobs in {committed}: pick a seed of the "
-                         f"committed study")
+    for seed in seeds:
+        if not all(study.profiles_path(study_dir, seed, k).with_suffix(".npz").exists()
+                   for k in study.KINDS):
+            raise SystemExit(f"seed {seed} has no finished jobs in "
+                             f"{study.seed_dir(study_dir, seed)}: pick seeds of the committed "
+                             f"study")
     shutil.rmtree(scratch, ignore_errors=True)
     t0 = time.perf_counter()
     with parallel.executor(workers=2) as pool:
-        ran = study.run(settings, [seed], scratch, data_dir, executor=pool,
+        ran = study.run(settings, seeds, scratch, data_dir, executor=pool,
                         threads=study.local_threads(None, 2))
     wall = time.perf_counter() - t0
-    for r in ran:
+    for r in sorted(ran, key=lambda r: (r["seed"], r["kind"])):
         total = r["centroids"] + r["evolution"] + r["robustness"]
-        print(f"{r['kind']}: {total:.0f} s (centroids {r['centroids']:.0f}, evolution "
-              f"{r['evolution']:.0f}, robustness {r['robustness']:.0f}; one thread)")
-    print(f"seed {seed}'s two jobs: {wall:.0f} s of wall time on 2 processes")
-    for kind in study.KINDS:
-        for name, key in ((kind, "params"), (layout.job_profiles(kind), "fit")):
-            mine, theirs = (np.load(study.seed_dir(d, seed) / f"{name}.npz")[key]
-                            for d in (scratch, study_dir))
-            same = "identical" if np.array_equal(mine, theirs) else "DIFFERS"
-            print(f"  {name}.npz {key}: {same} to the committed {committed.relative_to(ROOT)}")
+        print(f"seed {r['seed']} {r['kind']}: {total:.0f} s (centroids {r['centroids']:.0f}, "
+              f"evolution {r['evolution']:.0f}, robustness {r['robustness']:.0f}; one thread)")
+    print(f"seeds {', '.join(map(str, seeds))}: {len(ran)} jobs in {wall:.0f} s "
+          f"({wall / 60:.1f} min) of wall time on 2 processes")
+    same = 0
+    for seed in seeds:
+        for kind in study.KINDS:
+            for name, key in ((kind, "params"), (layout.job_profiles(kind), "fit")):
+                mine, theirs = (np.load(study.seed_dir(d, seed) / f"{name}.npz")[key]
+                                for d in (scratch, study_dir))
+                if np.array_equal(mine, theirs):
+                    same += 1
+                else:
+                    print(f"  seed {seed} {name}.npz {key}: DIFFERS from the committed "
+                          f"{study.seed_dir(study_dir, seed).relative_to(ROOT)}")
+    print(f"identical to the committed study: {same} of {4 * len(seeds)} arrays "
+          f"(populations and profiles)")
 
 
 if __name__ == "__main__":

@@ -52,26 +52,44 @@ N_ACTIONS = 3  # the MLP's outputs
 OBS_DIM = 6
 FIRST = STATE_DIM  # work[FIRST] = 1 until the first observation is read
 TRIG = FIRST + 1 + OBS_DIM  # after a step: cos θ1, sin θ1, cos θ2, sin θ2 of the state
-SQUARES = TRIG + 4  # after a step: the cell's l1², lc1², lc2²
-STEPPED = SQUARES + 3  # work[STEPPED] = 1 once a step has filled TRIG and SQUARES
+CONSTANTS = TRIG + 4  # after a step: the cell's products in _dsdt (cell_constants)
+N_CONSTANTS = 10
+STEPPED = CONSTANTS + N_CONSTANTS  # work[STEPPED] = 1 once a step has filled TRIG, CONSTANTS
 WORK_DIM = STEPPED + 1  # the state, the flag, reset's observation, the step's scratch
 
+
 @numba.njit(inline="always", **JIT)
-def dsdt(theta1, theta2, dtheta1, dtheta2, a, cell, sq_l1, sq_lc1, sq_lc2, cos2, sin2):
-    """gymnasium's ``_dsdt`` ("book") at one point -> (θ̇1, θ̇2, θ̈1, θ̈2); ``sq_*`` are the
-    cell's squared lengths (``square``, computed once an episode: the same values), cos2
-    and sin2 libm's cos θ2 and sin θ2 (computed once where the step has them)."""
+def cell_constants(cell, out):
+    """The products of ``_dsdt`` that only the cell sets, each rounded as gymnasium's
+    left-to-right expression rounds it (``x**2`` as ``square``): computed once an episode
+    into out[:N_CONSTANTS], the same values as every step's."""
     l1, lc1, lc2, m1, m2 = cell[0], cell[2], cell[3], cell[4], cell[5]
+    sq_l1, sq_lc1, sq_lc2 = square(l1), square(lc1), square(lc2)
+    out[0] = m1 * sq_lc1  # d1 = m1 lc1² + m2 (l1² + lc2² + 2 l1 lc2 cos θ2) + I1 + I2
+    out[1] = sq_l1 + sq_lc2
+    out[2] = 2 * l1 * lc2
+    out[3] = sq_lc2  # d2 = m2 (lc2² + l1 lc2 cos θ2) + I2
+    out[4] = l1 * lc2
+    out[5] = m2 * lc2 * GRAVITY  # φ2's factor
+    out[6] = m2 * l1 * lc2  # φ1's first term (negated: exact) and θ̈2's
+    out[7] = 2 * m2 * l1 * lc2  # φ1's second term
+    out[8] = (m1 * lc1 + m2 * l1) * GRAVITY  # φ1's third term
+    out[9] = m2 * sq_lc2 + LINK_MOI  # θ̈2's denominator, before - d2² / d1
+
+
+@numba.njit(inline="always", **JIT)
+def dsdt(theta1, theta2, dtheta1, dtheta2, a, m2, c, cos2, sin2):
+    """gymnasium's ``_dsdt`` ("book") at one point -> (θ̇1, θ̇2, θ̈1, θ̈2); m2 the second
+    link's mass, c the cell's constants (``cell_constants``), cos2 and sin2 libm's cos θ2
+    and sin θ2 (computed once where the step has them)."""
     i1 = i2 = LINK_MOI
-    g = GRAVITY
-    d1 = m1 * sq_lc1 + m2 * (sq_l1 + sq_lc2 + 2 * l1 * lc2 * cos2) + i1 + i2
-    d2 = m2 * (sq_lc2 + l1 * lc2 * cos2) + i2
-    phi2 = m2 * lc2 * g * math.cos(theta1 + theta2 - PI / 2.0)
-    phi1 = (-m2 * l1 * lc2 * square(dtheta2) * sin2
-            - 2 * m2 * l1 * lc2 * dtheta2 * dtheta1 * sin2
-            + (m1 * lc1 + m2 * l1) * g * math.cos(theta1 - PI / 2) + phi2)
-    ddtheta2 = (a + d2 / d1 * phi1 - m2 * l1 * lc2 * square(dtheta1) * sin2
-                - phi2) / (m2 * sq_lc2 + i2 - square(d2) / d1)
+    d1 = c[0] + m2 * (c[1] + c[2] * cos2) + i1 + i2
+    d2 = m2 * (c[3] + c[4] * cos2) + i2
+    phi2 = c[5] * math.cos(theta1 + theta2 - PI / 2.0)
+    phi1 = (-c[6] * square(dtheta2) * sin2 - c[7] * dtheta2 * dtheta1 * sin2
+            + c[8] * math.cos(theta1 - PI / 2) + phi2)
+    ddtheta2 = (a + d2 / d1 * phi1 - c[6] * square(dtheta1) * sin2
+                - phi2) / (c[9] - square(d2) / d1)
     ddtheta1 = -(d2 * ddtheta2 + phi1) / d1
     return dtheta1, dtheta2, ddtheta1, ddtheta2
 
@@ -88,36 +106,37 @@ def wrap(x, m, big):
 
 
 @numba.njit(inline="always", **JIT)
-def _at(y0, y1, y2, y3, a, cell, s1, s2, s3):
+def _at(y0, y1, y2, y3, a, m2, c):
     """dsdt at a point whose cos θ2 and sin θ2 are still to be computed."""
-    return dsdt(y0, y1, y2, y3, a, cell, s1, s2, s3, math.cos(y1), math.sin(y1))
+    return dsdt(y0, y1, y2, y3, a, m2, c, math.cos(y1), math.sin(y1))
 
 
 @numba.njit(inline="always", **JIT)
 def step(state, action, cell):
     """gymnasium's ``step`` on the float64 state, in place: one RK4 step of DT, angles
-    wrapped, velocities bounded. Returns ``terminated``. The cell's squares and the new
-    state's cosines and sines are kept in ``state``'s scratch (TRIG, SQUARES): the next
-    step's first derivative and ``observe`` reuse them, libm's same values."""
+    wrapped, velocities bounded. Returns ``terminated``. The cell's constants and the new
+    state's cosines and sines are kept in ``state``'s scratch (CONSTANTS, TRIG): every
+    derivative, the next step's first and ``observe`` reuse them, the same values."""
     a = TORQUES[action]
     dt = DT - 0
     dt2 = dt / 2.0
     y0, y1, y2, y3 = state[0], state[1], state[2], state[3]
     if state[STEPPED] == 0.0:
-        state[SQUARES] = square(cell[0])  # l1², lc1², lc2²
-        state[SQUARES + 1] = square(cell[2])
-        state[SQUARES + 2] = square(cell[3])
+        cell_constants(cell, state[CONSTANTS:CONSTANTS + N_CONSTANTS])
         state[TRIG + 2] = math.cos(y1)
         state[TRIG + 3] = math.sin(y1)
-    s1, s2, s3 = state[SQUARES], state[SQUARES + 1], state[SQUARES + 2]
-    k10, k11, k12, k13 = dsdt(y0, y1, y2, y3, a, cell, s1, s2, s3,  # the torque's derivative
-                              state[TRIG + 2], state[TRIG + 3])  # is 0: a stays a
+    w = CONSTANTS
+    c = (state[w], state[w + 1], state[w + 2], state[w + 3], state[w + 4], state[w + 5],
+         state[w + 6], state[w + 7], state[w + 8], state[w + 9])  # held in registers
+    m2 = cell[5]
+    k10, k11, k12, k13 = dsdt(y0, y1, y2, y3, a, m2, c,  # the torque's derivative is 0:
+                              state[TRIG + 2], state[TRIG + 3])  # a stays a
     k20, k21, k22, k23 = _at(y0 + dt2 * k10, y1 + dt2 * k11, y2 + dt2 * k12, y3 + dt2 * k13,
-                             a, cell, s1, s2, s3)
+                             a, m2, c)
     k30, k31, k32, k33 = _at(y0 + dt2 * k20, y1 + dt2 * k21, y2 + dt2 * k22, y3 + dt2 * k23,
-                             a, cell, s1, s2, s3)
+                             a, m2, c)
     k40, k41, k42, k43 = _at(y0 + dt * k30, y1 + dt * k31, y2 + dt * k32, y3 + dt * k33,
-                             a, cell, s1, s2, s3)
+                             a, m2, c)
     h = dt / 6.0
     n0 = y0 + h * (k10 + 2 * k20 + 2 * k30 + k40)
     n1 = y1 + h * (k11 + 2 * k21 + 2 * k31 + k41)
