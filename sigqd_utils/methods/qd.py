@@ -57,12 +57,6 @@ HISTORY_COLUMNS = ("generation", "coverage", "num_elites", "qd_score", "objectiv
                    "objective_mean")
 
 
-# How a CVT archive finds a signature's centroid: sklearn's exact brute-force search
-# (matrix products), 2.8x faster than pyribs' default scipy k-d tree on Acrobot's 399-d
-# signatures (a k-d tree prunes little in hundreds of dimensions) and the same centroids
-# (the nearest; every archive of the committed profiles came out identical).
-NEAREST = "sklearn_nn"
-
 @dataclass(frozen=True)
 class QDConfig:
     """Settings of one run; the defaults are the paper's."""
@@ -235,9 +229,9 @@ def make_scheduler(config: QDConfig, centroids=None) -> Scheduler:
             raise ValueError(f"centroids must have shape {(config.centroids, config.measure_dim)}"
                              f", got {centroids.shape}")
 
-        def archive(**kw):  # the centroid search: NEAREST
+        def archive(**kw):
             return CVTArchive(centroids=centroids, ranges=[config.cvt_range] * config.measure_dim,
-                              nearest_neighbors=NEAREST, **common, **kw)
+                              **common, **kw)
     main = archive(learning_rate=config.learning_rate, threshold_min=config.threshold_min,
                    seed=int(rng[0]))
     result = archive(seed=int(rng[1]))
