@@ -240,8 +240,12 @@ def click_figure(page, css_class: str, fx: float, fy: float):
     page.mouse.click(box["x"] + fx * box["width"], box["y"] + fy * box["height"])
 
 
-def fingerprint(page, selector: str) -> int:
-    """A hash of the first canvas under ``selector`` (changes when the figure is redrawn)."""
+def fingerprint(page, selector: str, timeout: float = 30) -> int:
+    """A hash of the first canvas under ``selector`` (changes when the figure is redrawn),
+    once that canvas has a size (ipympl sizes it after the page shows it)."""
+    page.wait_for_function("s => { const c = document.querySelector(s + ' canvas');"
+                           " return c && c.width > 0 && c.height > 0; }", arg=selector,
+                           timeout=timeout * 1000, polling="raf")
     return page.eval_on_selector(f"{selector} canvas", """c => {
         const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
         let h = 0;
