@@ -97,18 +97,19 @@ def rerun(settings: study.StudySettings, seeds: list[int], data_dir) -> None:
               f"evolution {r['evolution']:.0f}, robustness {r['robustness']:.0f}; one thread)")
     print(f"seeds {', '.join(map(str, seeds))}: {len(ran)} jobs in {wall:.0f} s "
           f"({wall / 60:.1f} min) of wall time on 2 processes")
-    same = 0
+    same = compared = 0
     for seed in seeds:
         for kind in study.KINDS:
             for name, key in ((kind, "params"), (layout.job_profiles(kind), "fit")):
                 mine, theirs = (np.load(study.seed_dir(d, seed) / f"{name}.npz")[key]
                                 for d in (scratch, study_dir))
+                compared += 1
                 if np.array_equal(mine, theirs):
                     same += 1
                 else:
                     print(f"  seed {seed} {name}.npz {key}: DIFFERS from the committed "
                           f"{study.seed_dir(study_dir, seed).relative_to(ROOT)}")
-    print(f"identical to the committed study: {same} of {4 * len(seeds)} arrays "
+    print(f"identical to the committed study: {same} of {compared} arrays "
           f"(populations and profiles)")
 
 

@@ -121,13 +121,11 @@ def step(state, action, cell):
     dt = DT - 0
     dt2 = dt / 2.0
     y0, y1, y2, y3 = state[0], state[1], state[2], state[3]
+    c = state[CONSTANTS:CONSTANTS + N_CONSTANTS]
     if state[STEPPED] == 0.0:
-        cell_constants(cell, state[CONSTANTS:CONSTANTS + N_CONSTANTS])
+        cell_constants(cell, c)
         state[TRIG + 2] = math.cos(y1)
         state[TRIG + 3] = math.sin(y1)
-    w = CONSTANTS
-    c = (state[w], state[w + 1], state[w + 2], state[w + 3], state[w + 4], state[w + 5],
-         state[w + 6], state[w + 7], state[w + 8], state[w + 9])  # held in registers
     m2 = cell[5]
     k10, k11, k12, k13 = dsdt(y0, y1, y2, y3, a, m2, c,  # the torque's derivative is 0:
                               state[TRIG + 2], state[TRIG + 3])  # a stays a

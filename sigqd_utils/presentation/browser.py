@@ -240,12 +240,16 @@ def click_figure(page, css_class: str, fx: float, fy: float):
     page.mouse.click(box["x"] + fx * box["width"], box["y"] + fy * box["height"])
 
 
-def fingerprint(page, selector: str, timeout: float = 30) -> int:
-    """A hash of the first canvas under ``selector`` (changes when the figure is redrawn),
-    once that canvas has a size (ipympl sizes it after the page shows it)."""
+def _until_sized(page, selector: str, timeout: float = 30):
+    """Wait until the first canvas under ``selector`` has a size (ipympl sizes it after the
+    page shows it; an unsized canvas has no pixels to fingerprint)."""
     page.wait_for_function("s => { const c = document.querySelector(s + ' canvas');"
                            " return c && c.width > 0 && c.height > 0; }", arg=selector,
                            timeout=timeout * 1000, polling="raf")
+
+
+def fingerprint(page, selector: str) -> int:
+    """A hash of the first canvas under ``selector`` (changes when the figure is redrawn)."""
     return page.eval_on_selector(f"{selector} canvas", """c => {
         const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
         let h = 0;
@@ -276,6 +280,8 @@ def exercise_explorer(page, grid, shots: Path | None = None) -> dict:
 
     def act(name, what, action, watched, canvas=".sigqd-rollout", timeout=30):
         texts = {s: page.inner_text(s) for s in watched}
+        if canvas:
+            _until_sized(page, canvas, timeout)
         painted = fingerprint(page, canvas) if canvas else None
         action()
         t0 = time.perf_counter()
