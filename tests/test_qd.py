@@ -108,6 +108,36 @@ def test_cvt_sig_population(tmp_path, centroids):
     assert pop.meta["qd_score"] == pytest.approx(pop.objective.sum())
 
 
+class PlainCVTArchive(qd.CVTArchive):
+    """pyribs' own CVTArchive, taking (and ignoring) the shared lookup."""
+
+    def __init__(self, *, lookup, **kwargs):
+        super().__init__(**kwargs)
+
+
+def test_the_cvt_archives_shared_lookup_gives_pyribs_own_archives(tmp_path, centroids,
+                                                                  monkeypatch):
+    """One kd-tree query a generation for the main and result archives: the same runs, the
+    same main and result archives, as with pyribs' CVTArchive asked twice."""
+    queries = []
+    pyribs_index_of = qd.CVTArchive.index_of
+
+    def counted(self, measures):
+        queries.append(len(measures))
+        return pyribs_index_of(self, measures)
+    monkeypatch.setattr(qd.CVTArchive, "index_of", counted)
+    shared = qd.run(CVT, tmp_path / "shared", centroids=centroids, progress=False)
+    n_shared = len(queries)
+    monkeypatch.setattr(qd, "SharedLookupCVTArchive", PlainCVTArchive)
+    plain = qd.run(CVT, tmp_path / "plain", centroids=centroids, progress=False)
+    assert n_shared == CVT.generations and len(queries) - n_shared == 2 * CVT.generations
+    same_population(shared, plain)
+    for f in (layout.main_archive("cvt_sig") + ".npz", layout.history("cvt_sig")):
+        assert (tmp_path / "shared" / f).read_bytes() == (tmp_path / "plain" / f).read_bytes()
+    with pytest.raises(ValueError, match="measures"):  # pyribs' own check, still first
+        qd.make_scheduler(CVT, centroids).archive.index_of(np.full((2, 155), np.nan))
+
+
 @pytest.mark.parametrize("config", [ME, CVT], ids=["me_last", "cvt_sig"])
 def test_resume_after_kill_equals_uninterrupted(tmp_path, centroids, config):
     whole = qd.run(config, tmp_path / "whole", centroids=centroids, progress=False)

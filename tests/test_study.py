@@ -7,6 +7,7 @@ from sigqd_utils.analysis import study
 from sigqd_utils.core.population import Population
 from sigqd_utils.methods import qd
 from sigqd_utils.plumbing import parallel
+from sigqd_utils.plumbing.provenance import run_path
 
 SETTINGS = study.StudySettings(seed=0, me_last={"generations": 6, "checkpoint_every": 2},
                                cvt_sig={"generations": 4, "checkpoint_every": 2,
@@ -108,8 +109,33 @@ def test_each_seed_builds_its_own_centroids(uninterrupted, tmp_path):
     assert c1.shape == c2.shape == (625, 155) and not np.array_equal(c1, c2)
 
 
-def test_local_processes_and_dask_give_identical_files(tmp_path, uninterrupted):
+def test_robustness_tasks_give_the_profiles_of_one_whole_job(tmp_path, uninterrupted,
+                                                               monkeypatch):
+    monkeypatch.setattr(study, "AGENTS_PER_TASK", 2)  # several tasks per population
+    for kind in study.KINDS:
+        study.run_job(SETTINGS, kind, 1, tmp_path / "whole")  # one task of every agent
+        assert len(Population.load(study.seed_dir(tmp_path / "whole", 1) / kind)) > 4
+    study.run(SETTINGS, [1], tmp_path / "tasks", tmp_path, progress=False)
+    for a, b, c in zip(job_files(tmp_path / "whole", 1), job_files(tmp_path / "tasks", 1),
+                       job_files(uninterrupted, 1)):
+        assert a.read_bytes() == b.read_bytes() == c.read_bytes(), a.name
+
+
+def test_a_killed_study_reuses_its_finished_qd_runs(tmp_path, uninterrupted, monkeypatch):
+    study.run(SETTINGS, [1], tmp_path, tmp_path, progress=False)
+    for kind in study.KINDS:  # killed during the robustness tasks: no profiles, no marker
+        path = study.profiles_path(tmp_path, 1, kind)
+        for f in (path.with_suffix(".npz"), run_path(path.parent, path.name)):
+            f.unlink()
+    monkeypatch.setattr(qd, "run", None)  # evolving again would fail
+    assert len(study.run(SETTINGS, [1], tmp_path, tmp_path, progress=False)) == 2
+    for a, b in zip(job_files(uninterrupted, 1), job_files(tmp_path, 1)):
+        assert a.read_bytes() == b.read_bytes(), a.name
+
+
+def test_local_processes_and_dask_give_identical_files(tmp_path, uninterrupted, monkeypatch):
     from distributed import LocalCluster
+    monkeypatch.setattr(study, "AGENTS_PER_TASK", 3)  # tasks from both jobs share the pool
     with parallel.executor(workers=2) as pool:
         study.run(SETTINGS, [1], tmp_path / "local", tmp_path, executor=pool,
                   threads=study.local_threads(None, 2), progress=False)

@@ -475,9 +475,7 @@ def run_randomised(runs: dict, rl_pop: Population, rl_fit, settings: Settings, d
     ppo_idx = np.flatnonzero(rl_pop.labels == "PPO")
     rl_steps = sum(a["timesteps"] for a in rl_pop.meta.get("agents", [])
                    if a["method"] == "PPO" and a["seed"] in rl_pop.meta["seeds"]["PPO"])
-    sub = Population(rl_pop.params[ppo_idx], rl_pop.activation[ppo_idx], rl_pop.labels[ppo_idx],
-                     rl_pop.objective[ppo_idx], rl_pop.descriptors[ppo_idx])
-    rows.append(_row(s.seed, "RL-All's PPO", sub, rl_fit[ppo_idx], rl_steps))
+    rows.append(_row(s.seed, "RL-All's PPO", rl_pop.subset(ppo_idx), rl_fit[ppo_idx], rl_steps))
     bar.close()
     return pd.DataFrame(rows)
 

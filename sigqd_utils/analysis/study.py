@@ -4,8 +4,10 @@ A study is a list of seeds at one profile's settings (those of steps 02, 03 and
 05). Each (seed, population) is one independent job on an Executor (local
 processes or a Dask cluster, see ``parallel``): build the seed's own CVT
 centroids (CVT-Sig; seeded k-means, cached), evolve the population with that
-seed, roll its agents out on the robustness grid. A job writes its files
-atomically into ``<study_dir>/seed_<k>/``:
+seed (one task), roll its agents out on the robustness grid (tasks of
+AGENTS_PER_TASK agents, so that the study's last tasks are short and no worker
+waits long for another at the end). A job writes its files atomically into
+``<study_dir>/seed_<k>/``:
 
     me_last.npz/.json, me_last_history.csv       the population (``qd.run``)
     cvt_sig.npz/.json, cvt_sig_history.csv, cvt_centroids.npy
@@ -13,12 +15,12 @@ atomically into ``<study_dir>/seed_<k>/``:
     runs/<kind>_profiles.json                    the job's seconds (git-ignored): written
                                                  last, the job's done marker
 
-A killed study resumes: finished jobs are skipped, an interrupted QD run goes
-on from its checkpoint. A fresh clone has the results but no run records, so
-it recomputes every job and the pipeline compares them with the committed ones.
-The profile's own seed is its main run, read from ``data/<profile>/`` (steps
-02, 03, 05), never recomputed. Robustness episodes
-use the profile's seed for every study seed (common random numbers, as all
+A killed study resumes: finished jobs are skipped, an interrupted QD run goes on
+from its checkpoint, a finished one is reused (its robustness tasks run again). A
+fresh clone has the results but no run records, so it recomputes every job and the
+pipeline compares them with the committed ones. The profile's own seed is its main
+run, read from ``data/<profile>/`` (steps 02, 03, 05), never recomputed. Robustness
+episodes use the profile's seed for every study seed (common random numbers, as all
 agents meet the same starts), so seeds differ only by their QD run.
 """
 
@@ -27,7 +29,7 @@ from __future__ import annotations
 import os
 import time
 import traceback
-from concurrent.futures import Future, as_completed
+from concurrent.futures import FIRST_COMPLETED, Future, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -170,36 +172,75 @@ def is_done(settings: StudySettings, study_dir, seed: int, kind: str) -> bool:
         path.with_suffix(ext).exists() for ext in (".npz", ".json"))
 
 
+AGENTS_PER_TASK = 32  # a job's robustness runs as tasks of this many agents (load balance)
+
+
 def run_job(settings: StudySettings, kind: str, seed: int, study_dir,
             threads: int | None = None) -> dict:
-    """One (seed, population): centroids, QD run, robustness profiles -> timings (s).
+    """One (seed, population), here: centroids, QD run, robustness profiles -> timings (s).
 
     ``threads``: numba threads for this job (local pools run one job per core).
     """
-    if threads is not None:
-        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    evolved = evolve(settings, kind, seed, study_dir, threads)
+    fit, seconds = profile_agents(settings, kind, seed, study_dir, 0, evolved["agents"], threads)
+    return save_job(settings, kind, seed, study_dir, evolved, [fit], seconds, threads)
+
+
+def evolve(settings: StudySettings, kind: str, seed: int, study_dir,
+           threads: int | None = None) -> dict:
+    """A job's first task: its CVT centroids (CVT-Sig) and QD run, saved in its seed's
+    folder -> its seconds and agents. A population this checkout's QD run made with these
+    settings (it has its run record) is reused: a study killed during robustness tasks
+    does not evolve again."""
+    _set_threads(threads)
     out = seed_dir(study_dir, seed)
     config = settings.config(kind, seed)
     t0 = time.perf_counter()
+    pop = Population.saved(out / kind, parameters=config.record()) \
+        if read_run(out, kind) is not None else None
     centroids = qd.cvt_centroids(config, out / layout.CENTROIDS, progress=False) \
-        if kind == "cvt_sig" else None
+        if kind == "cvt_sig" and pop is None else None
     t1 = time.perf_counter()
     # the main archive is kept by the main steps only (issue 11's population switch)
-    pop = qd.run(config, out, name=kind, centroids=centroids, progress=False, keep_main=False)
+    pop = pop or qd.run(config, out, name=kind, centroids=centroids, progress=False,
+                        keep_main=False)
     t2 = time.perf_counter()
+    split = read_run(out, kind)["seconds_split"]
+    return dict(agents=len(pop), centroids=t1 - t0, evolution=t2 - t1,
+                evolution_rollouts=split["rollouts"],
+                evolution_descriptors=split["descriptors"], evolution_pyribs=split["archive"])
+
+
+def profile_agents(settings: StudySettings, kind: str, seed: int, study_dir, start: int,
+                   stop: int, threads: int | None = None) -> tuple[np.ndarray, float]:
+    """A robustness task: agents start:stop of an evolved job on the grid ->
+    ((stop - start, n_g, n_l) profiles, seconds). Every agent meets the same starts, so
+    the tasks' profiles, concatenated, are the whole population's."""
+    _set_threads(threads)
+    t0 = time.perf_counter()
+    pop = Population.load(seed_dir(study_dir, seed) / kind).subset(slice(start, stop))
     fit = population_profiles(pop, settings.grid, settings.rollouts, seed=settings.seed,
                               episode=settings.episode)
-    t3 = time.perf_counter()
-    split = read_run(out, kind)["seconds_split"]
-    seconds = dict(centroids=t1 - t0, evolution=t2 - t1, evolution_rollouts=split["rollouts"],
-                   evolution_descriptors=split["descriptors"], evolution_pyribs=split["archive"],
-                   robustness=t3 - t2)
+    return fit, time.perf_counter() - t0
+
+
+def save_job(settings: StudySettings, kind: str, seed: int, study_dir, evolved: dict, fits,
+             robustness: float, threads: int | None) -> dict:
+    """A job's profiles (its tasks' ``fits`` in agent order) and records -> its timings."""
+    seconds = {k: v for k, v in evolved.items() if k != "agents"}
+    seconds["robustness"] = robustness
     path = profiles_path(study_dir, seed, kind)
     job = settings.job_record(kind, seed)
-    write_npz_compressed(path.with_suffix(".npz"), fit=fit)
-    write_json(path.with_suffix(".json"), dict(job=job, agents=len(pop), versions=versions()))
-    record_run(out, path.name, job=job, seconds=seconds, threads=threads)  # the done marker
+    write_npz_compressed(path.with_suffix(".npz"), fit=np.concatenate(fits))
+    write_json(path.with_suffix(".json"), dict(job=job, agents=evolved["agents"],
+                                               versions=versions()))
+    record_run(path.parent, path.name, job=job, seconds=seconds, threads=threads)  # done marker
     return dict(seed=seed, kind=kind, **seconds)
+
+
+def _set_threads(threads: int | None) -> None:
+    if threads is not None:
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
 
 
 def local_threads(scheduler: str | None, workers: int | None) -> int | None:
@@ -244,33 +285,51 @@ def run(settings: StudySettings, seeds, study_dir, data_dir, executor=None,
 
 
 def _run(settings, seeds, study_dir, data_dir, executor, threads, progress) -> list[dict]:
+    """Each job's ``evolve`` task, then (when it has finished) its ``profile_agents`` tasks
+    of AGENTS_PER_TASK agents, all on ``executor``; a job is saved when its last task is in.
+    Short last tasks keep every worker busy to the end."""
     jobs = [(s, k) for s in seeds if s != settings.seed for k in KINDS]
     todo = [(s, k) for s, k in jobs if not is_done(settings, study_dir, s, k)]
-    done, failures = [], []
+    done, failures = [], {}
     bar = progress_bar(total=len(jobs), initial=len(jobs) - len(todo), desc="seed study",
                        unit="job", disable=not progress)
-    if executor is None:  # here, one after another
-        results = ((s, k, _run_here(run_job, settings, k, s, study_dir, threads))
-                   for s, k in todo)
-    else:
-        futures = {executor.submit(run_job, settings, k, s, study_dir, threads): (s, k)
-                   for s, k in todo}
-        results = ((*futures[f], f) for f in as_completed(futures))
-    for s, k, fut in results:
-        try:
-            res = fut.result()
-        except Exception as err:  # noqa: BLE001 (reported with its seed and traceback)
-            failures.append(f"seed {s} {NAMES[k]}: {type(err).__name__}: {err}\n"
-                            + "".join(traceback.format_exception(err)))
-            continue
-        done.append(res)
-        bar.update(1)
-        bar.set_postfix_str(f"seed {s} {NAMES[k]} in "
-                            f"{res['evolution'] + res['robustness']:.0f} s", refresh=False)
+    submit = executor.submit if executor is not None else _run_here
+    evolved, fits, robustness = {}, {}, {}
+    pending = {submit(evolve, settings, k, s, study_dir, threads): (s, k, None)
+               for s, k in todo}
+    while pending:
+        finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+        for fut in finished:
+            s, k, start = pending.pop(fut)
+            if (s, k) in failures:
+                continue
+            try:
+                res = fut.result()
+            except Exception as err:  # noqa: BLE001 (reported with its seed and traceback)
+                failures[s, k] = (f"seed {s} {NAMES[k]}: {type(err).__name__}: {err}\n"
+                                  + "".join(traceback.format_exception(err)))
+                continue
+            if start is None:  # evolved: its robustness tasks
+                evolved[s, k], fits[s, k], robustness[s, k] = res, {}, 0.0
+                for a in range(0, max(res["agents"], 1), AGENTS_PER_TASK):  # 0: its error
+                    b = min(a + AGENTS_PER_TASK, res["agents"])
+                    pending[submit(profile_agents, settings, k, s, study_dir, a, b,
+                                   threads)] = (s, k, a)
+                continue
+            fits[s, k][start], robustness[s, k] = res[0], robustness[s, k] + res[1]
+            if sum(len(f) for f in fits[s, k].values()) < evolved[s, k]["agents"]:
+                continue
+            res = save_job(settings, k, s, study_dir, evolved[s, k],
+                           [fits[s, k][a] for a in sorted(fits[s, k])], robustness[s, k],
+                           threads)
+            done.append(res)
+            bar.update(1)
+            bar.set_postfix_str(f"seed {s} {NAMES[k]} in "
+                                f"{res['evolution'] + res['robustness']:.0f} s", refresh=False)
     bar.close()
     if failures:
         raise StudyError(f"{len(failures)} of {len(todo)} seed-study jobs failed (the others "
-                         f"are saved; rerun to retry these):\n" + "\n".join(failures))
+                         f"are saved; rerun to retry these):\n" + "\n".join(failures.values()))
     return done
 
 

@@ -68,6 +68,12 @@ class Population:
         return MLP(hidden=self.hidden, activation=activation, n_inputs=env.obs_dim,
                    n_outputs=env.n_actions)
 
+    def subset(self, index) -> "Population":
+        """The agents at ``index`` (a slice or integer indices), the same metadata."""
+        return Population(self.params[index], self.activation[index], self.labels[index],
+                          self.objective[index], self.descriptors[index], meta=self.meta,
+                          hidden=self.hidden, env=self.env)
+
     def groups(self):
         """Yield (MLP, indices) per activation, to evaluate a mixed population."""
         for act in sorted(set(self.activation.tolist())):

@@ -212,6 +212,34 @@ def cvt_centroids(config: QDConfig, path=None, progress: bool = True) -> np.ndar
     return c
 
 
+@dataclass
+class _LastLookup:
+    """The last batch of measures a run's CVT archives looked up, and its centroid indices."""
+
+    measures: np.ndarray | None = None
+    indices: np.ndarray | None = None
+
+
+class SharedLookupCVTArchive(CVTArchive):
+    """pyribs' ``CVTArchive`` whose ``index_of`` reuses the answer for the batch of
+    measures it was last asked (by it or by the archive it shares ``lookup`` with): a run's
+    main and result archives have the same centroids and are told the same batch each
+    generation, and a kd-tree query among 625 centroids in 399 dimensions (Acrobot's) takes
+    about 3 ms, most of pyribs' time in a CVT-Sig run. The same query, the same indices."""
+
+    def __init__(self, *, lookup: _LastLookup, **kwargs):
+        super().__init__(**kwargs)
+        self._lookup = lookup
+
+    def index_of(self, measures) -> np.ndarray:
+        measures = np.asarray(measures, dtype=self.dtypes["measures"])
+        last = self._lookup
+        if last.measures is None or not np.array_equal(last.measures, measures):
+            last.indices = super().index_of(measures)  # checks shape and finiteness first
+            last.measures = measures.copy()
+        return last.indices.copy()
+
+
 def make_scheduler(config: QDConfig, centroids=None) -> Scheduler:
     mlp = config.mlp
     rng = np.random.SeedSequence(config.seed).generate_state(3)
@@ -229,9 +257,12 @@ def make_scheduler(config: QDConfig, centroids=None) -> Scheduler:
             raise ValueError(f"centroids must have shape {(config.centroids, config.measure_dim)}"
                              f", got {centroids.shape}")
 
+        lookup = _LastLookup()
+
         def archive(**kw):
-            return CVTArchive(centroids=centroids, ranges=[config.cvt_range] * config.measure_dim,
-                              **common, **kw)
+            return SharedLookupCVTArchive(
+                centroids=centroids, ranges=[config.cvt_range] * config.measure_dim,
+                lookup=lookup, **common, **kw)
     main = archive(learning_rate=config.learning_rate, threshold_min=config.threshold_min,
                    seed=int(rng[0]))
     result = archive(seed=int(rng[1]))
