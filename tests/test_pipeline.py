@@ -1,5 +1,6 @@
 """The papermill runner: clear errors, stamps, skipping unchanged steps."""
 
+import io
 import json
 
 import pytest
@@ -312,6 +313,20 @@ def test_a_notebook_bar_reports_its_line_to_the_watched_file(tmp_path, monkeypat
     with progress.bar(total=1, mininterval=0) as bar:
         bar.update(1)
     assert not path.exists()  # a notebook run by hand writes no progress file
+
+
+def test_a_bar_grows_when_work_is_found_on_the_way_the_widgets_too():
+    from tqdm.notebook import tqdm as widget_bar
+
+    from sigqd_utils.plumbing import progress
+    with progress.bar(total=2, mininterval=0, file=io.StringIO()) as text:
+        text.update(2)
+        progress.grow(text, 3)
+        assert (text.n, text.total) == (2, 5)
+    widget = widget_bar(total=2, display=False)
+    progress.grow(widget, 3)
+    assert widget.total == widget.container.children[1].max == 5
+    widget.close()
 
 
 def test_the_pipeline_shows_the_latest_progress_line_while_a_step_runs(tmp_path):

@@ -108,6 +108,17 @@ def test_cvt_sig_population(tmp_path, centroids):
     assert pop.meta["qd_score"] == pytest.approx(pop.objective.sum())
 
 
+def test_k_means_runs_on_two_threads_whatever_the_callers_limit(centroids):
+    from ribs.archives import k_means_centroids
+    from threadpoolctl import threadpool_limits
+    with threadpool_limits(limits=1):  # a caller's limit, or a machine's other core count
+        again = qd.cvt_centroids(CVT, progress=False)
+        one, _ = k_means_centroids(centroids=CVT.centroids, samples=CVT.cvt_samples,
+                                   ranges=[CVT.cvt_range] * CVT.measure_dim, seed=CVT.seed)
+    assert np.array_equal(again, centroids)
+    assert not np.array_equal(one, centroids)  # one thread's sums: other centroids
+
+
 class PlainCVTArchive(qd.CVTArchive):
     """pyribs' own CVTArchive, taking (and ignoring) the shared lookup."""
 

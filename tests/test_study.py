@@ -121,6 +121,15 @@ def test_robustness_tasks_give_the_profiles_of_one_whole_job(tmp_path, uninterru
         assert a.read_bytes() == b.read_bytes() == c.read_bytes(), a.name
 
 
+def test_the_progress_bar_counts_tasks_and_names_the_jobs_saved(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(study, "AGENTS_PER_TASK", 2)
+    study.run(SETTINGS, [1], tmp_path, tmp_path, progress=True)
+    agents = [len(Population.load(study.seed_dir(tmp_path, 1) / k)) for k in study.KINDS]
+    tasks = 2 + sum(-(-n // 2) for n in agents)  # two QD runs, their robustness tasks
+    err = capsys.readouterr().err
+    assert f"{tasks}/{tasks} [" in err and "2 of 2 jobs; seed 1 " in err
+
+
 def test_a_killed_study_reuses_its_finished_qd_runs(tmp_path, uninterrupted, monkeypatch):
     study.run(SETTINGS, [1], tmp_path, tmp_path, progress=False)
     for kind in study.KINDS:  # killed during the robustness tasks: no profiles, no marker

@@ -51,6 +51,7 @@ from sigqd_utils.plumbing import layout, lock
 from sigqd_utils.plumbing.checks import check_int
 from sigqd_utils.plumbing.parallel import scheduler_address
 from sigqd_utils.plumbing.progress import bar as progress_bar
+from sigqd_utils.plumbing.progress import grow
 from sigqd_utils.plumbing.provenance import (
     plain,
     read_run,
@@ -291,8 +292,9 @@ def _run(settings, seeds, study_dir, data_dir, executor, threads, progress) -> l
     jobs = [(s, k) for s in seeds if s != settings.seed for k in KINDS]
     todo = [(s, k) for s, k in jobs if not is_done(settings, study_dir, s, k)]
     done, failures = [], {}
-    bar = progress_bar(total=len(jobs), initial=len(jobs) - len(todo), desc="seed study",
-                       unit="job", disable=not progress)
+    # tasks: the QD runs first, each run's robustness tasks counted once it has finished
+    bar = progress_bar(total=len(todo), desc="seed study", unit="task", disable=not progress)
+    saved = len(jobs) - len(todo)
     submit = executor.submit if executor is not None else _run_here
     evolved, fits, robustness = {}, {}, {}
     pending = {submit(evolve, settings, k, s, study_dir, threads): (s, k, None)
@@ -301,6 +303,7 @@ def _run(settings, seeds, study_dir, data_dir, executor, threads, progress) -> l
         finished, _ = wait(pending, return_when=FIRST_COMPLETED)
         for fut in finished:
             s, k, start = pending.pop(fut)
+            bar.update(1)
             if (s, k) in failures:
                 continue
             try:
@@ -311,7 +314,9 @@ def _run(settings, seeds, study_dir, data_dir, executor, threads, progress) -> l
                 continue
             if start is None:  # evolved: its robustness tasks
                 evolved[s, k], fits[s, k], robustness[s, k] = res, {}, 0.0
-                for a in range(0, max(res["agents"], 1), AGENTS_PER_TASK):  # 0: its error
+                starts = range(0, max(res["agents"], 1), AGENTS_PER_TASK)  # 0 agents: its error
+                grow(bar, len(starts))
+                for a in starts:
                     b = min(a + AGENTS_PER_TASK, res["agents"])
                     pending[submit(profile_agents, settings, k, s, study_dir, a, b,
                                    threads)] = (s, k, a)
@@ -323,9 +328,8 @@ def _run(settings, seeds, study_dir, data_dir, executor, threads, progress) -> l
                            [fits[s, k][a] for a in sorted(fits[s, k])], robustness[s, k],
                            threads)
             done.append(res)
-            bar.update(1)
-            bar.set_postfix_str(f"seed {s} {NAMES[k]} in "
-                                f"{res['evolution'] + res['robustness']:.0f} s", refresh=False)
+            bar.set_postfix_str(f"{saved + len(done)} of {len(jobs)} jobs; seed {s} {NAMES[k]} "
+                                f"in {res['evolution'] + res['robustness']:.0f} s", refresh=False)
     bar.close()
     if failures:
         raise StudyError(f"{len(failures)} of {len(todo)} seed-study jobs failed (the others "

@@ -24,6 +24,7 @@ import numpy as np
 from ribs.archives import CVTArchive, GridArchive, k_means_centroids
 from ribs.emitters import GaussianEmitter
 from ribs.schedulers import Scheduler
+from threadpoolctl import threadpool_limits
 from tqdm.auto import tqdm
 
 from sigqd_utils.core.population import NAMES, Population
@@ -188,6 +189,11 @@ def generation_seed(seed: int, generation: int) -> int:
     return int(np.random.SeedSequence([seed, generation]).generate_state(1, np.uint64)[0])
 
 
+# sklearn's k-means adds its threads' partial sums in the order they finish: two threads'
+# sum is the same either way, one thread's or three's is another: the centroids are two's
+KMEANS_THREADS = 2
+
+
 def cvt_centroids(config: QDConfig, path=None, progress: bool = True) -> np.ndarray:
     """(centroids, measure_dim) k-means centroids, loaded from ``path`` or built and saved."""
     shape = (config.centroids, config.measure_dim)
@@ -205,8 +211,10 @@ def cvt_centroids(config: QDConfig, path=None, progress: bool = True) -> np.ndar
     if progress:
         tqdm.write(f"k-means: {config.centroids} centroids from {config.cvt_samples} uniform "
                    f"samples in [-1, 1]^{config.measure_dim} (once per profile)...")
-    c, _ = k_means_centroids(centroids=config.centroids, ranges=[config.cvt_range] * shape[1],
-                             samples=config.cvt_samples, seed=config.seed)
+    with threadpool_limits(limits=KMEANS_THREADS, user_api="openmp"):
+        c, _ = k_means_centroids(centroids=config.centroids,
+                                 ranges=[config.cvt_range] * shape[1],
+                                 samples=config.cvt_samples, seed=config.seed)
     if path is not None:
         write_npy(path, c)
     return c

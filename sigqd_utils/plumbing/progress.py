@@ -53,6 +53,15 @@ def bar(*args, **kwargs):
     return Reporting(*args, **kwargs)
 
 
+def grow(bar, n: int) -> None:
+    """Add n to a bar's total (work found on the way), to the notebook widget's too."""
+    bar.total += n
+    container = getattr(bar, "container", None)
+    if container is not None:  # tqdm.notebook: (label, IntProgress, text)
+        container.children[1].max = bar.total
+    bar.refresh()
+
+
 def read(path) -> str:
     """The last reported line of a progress file ('' if none yet)."""
     try:
