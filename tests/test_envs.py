@@ -7,8 +7,10 @@ import pytest
 from oracle import gym_episode, numpy_mlp_actions
 
 from sigqd_utils import Grid, Physics, environment, rollout
+from sigqd_utils.analysis.study import StudySettings
 from sigqd_utils.engine.policy import MLP
 from sigqd_utils.envs import ENVIRONMENTS, cartpole
+from sigqd_utils.evaluation.robustness import challenge_grid
 
 ENV = environment("CartPole-v1")
 CELLS = [(9.8, 1.0), (0.5, 0.1), (100.0, 10.0), (30.0, 2.5)]
@@ -87,6 +89,11 @@ def test_physics_and_grid_take_the_axes_by_name():
     (lambda: rollout(MLP(hidden=(4,), n_inputs=3), np.zeros((1, MLP(hidden=(4,), n_inputs=3)
                                                              .n_params))),
      "CartPole-v1 needs an MLP 4 -> ... -> 2"),
+    (lambda: challenge_grid(env="Acrobot-v1", gravity_range=[0, 50]),
+     r"gravity_range set CartPole's axes; Acrobot-v1's grid has its own axes and ranges "
+     r"\(link_length, link_mass"),
+    (lambda: StudySettings(env="Pendulum-v1", pole_length_range=(1, 2)),
+     "pole_length_range set CartPole's axes; Pendulum-v1's grid"),
 ])
 def test_bad_cells_and_options_are_one_clear_error(make, message):
     with pytest.raises(ValueError, match=message):

@@ -40,6 +40,7 @@ import pandas as pd
 from sigqd_utils.core.population import NAMES, Population
 from sigqd_utils.envs import DEFAULT, environment
 from sigqd_utils.evaluation.robustness import (
+    CARTPOLE_RANGES,
     Grid,
     challenge_grid,
     load_profiles,
@@ -96,8 +97,8 @@ class StudySettings:
     cvt_sig: dict = field(default_factory=dict)  # e.g. {"generations": 3000, "cvt_samples": ...}
     rollouts: int = 10
     grid_shape: tuple[int, int] = (20, 20)
-    gravity_range: tuple[float, float] = (0.0, 100.0)
-    pole_length_range: tuple[float, float] = (0.0, 10.0)
+    gravity_range: tuple[float, float] = CARTPOLE_RANGES["gravity_range"]
+    pole_length_range: tuple[float, float] = CARTPOLE_RANGES["pole_length_range"]
 
     def __post_init__(self):
         check_int("seed", self.seed, minimum=0)

@@ -184,12 +184,24 @@ def profiles(mlp: MLP, params, grid: Grid, rollouts: int = 10, seed: int = 0,
     return fit.reshape(n, *grid.shape)
 
 
+CARTPOLE_RANGES = {"gravity_range": (0.0, 100.0), "pole_length_range": (0.0, 10.0)}  # paper's
+
+
 def challenge_grid(shape=(20, 20), env: str | Environment | None = None,
-                   gravity_range=(0.0, 100.0), pole_length_range=(0.0, 10.0)) -> Grid:
+                   gravity_range=CARTPOLE_RANGES["gravity_range"],
+                   pole_length_range=CARTPOLE_RANGES["pole_length_range"]) -> Grid:
     """Step 05's grid: CartPole's over the ranges the paper's names give (its defaults);
-    any other environment's over its own axes' ranges (``envs``)."""
+    any other environment's over its own axes' ranges (``envs``), so CartPole's ranges
+    other than their defaults are an error there, not ignored."""
     env = environment(env)
     if env.id != DEFAULT:
+        given = {"gravity_range": gravity_range, "pole_length_range": pole_length_range}
+        changed = [k for k, v in given.items()
+                   if tuple(map(float, v)) != CARTPOLE_RANGES[k]]
+        if changed:
+            raise ValueError(f"{', '.join(changed)} set CartPole's axes; {env.id}'s grid "
+                             f"has its own axes and ranges ({', '.join(env.axis_names)}, "
+                             f"sigqd_utils.envs): leave them out")
         return Grid(shape=shape, env=env)
     return Grid(gravity=gravity_range, pole_length=pole_length_range, shape=shape)
 
