@@ -46,6 +46,7 @@ from sigqd_utils.evaluation.robustness import (
     Grid,
     ProfileSettings,
     Protocol,
+    challenge_grid,
     load_profiles,
     population_profiles,
 )
@@ -149,8 +150,7 @@ class SweepSettings:
         """The settings of step 08's parameters (as the pipeline injects them)."""
         from sigqd_utils.analysis.study import robustness_settings
         r = robustness_settings(params["robustness"])
-        grid = Grid(gravity=r["gravity_range"], pole_length=r["pole_length_range"],
-                    shape=r["grid_shape"])
+        grid = challenge_grid(r["grid_shape"], None, r["gravity_range"], r["pole_length_range"])
         training = params.get("training") or ()
         if not isinstance(training, (list, tuple)):
             raise ValueError(f"training must be a list of mappings of QDConfig overrides, "
