@@ -18,3 +18,6 @@ notebooks:
   09_populations: {seeds: *seeds, me_last: *me_last, cvt_sig: *cvt_sig, robustness: *robustness,
                    stepping: {seeds: [0, 1, 2], timesteps: 4096},
                    randomised: {seeds: [0, 1, 2], ppo_agents: 2, ppo_timesteps: 20000}}
+  # issue 36: floors, reference controllers, the calibrated grid, gap closed, positive controls
+  10_challenge: {seeds: *seeds, me_last: *me_last, cvt_sig: *cvt_sig,
+                 robustness: *robustness}

@@ -86,17 +86,56 @@ def test_the_forest_draws_an_interval_with_an_infinite_end(tmp_path):
     import matplotlib
     matplotlib.use("Agg")
     from sigqd_utils.presentation import study_plots
-    rows = [("CartPole-v1", "paper", s, 1.2, 1.1, 1.3, "supported", "")
+    rows = [("CartPole-v1", "paper", "paper", s, 1.2, 1.1, 1.3, "supported", "")
             for s in generalise.SHORT_CLAIMS]
-    rows += [("MountainCar-v0", "mountain_car", s, 1.31, 1.29, np.inf, "contradicted", "")
-             for s in generalise.SHORT_CLAIMS]
-    claims = pd.DataFrame(rows, columns=["environment", "profile", "claim", "ours", "ci_low",
-                                         "ci_high", "verdict", "basis"])
+    rows += [("MountainCar-v0", "mountain_car", "paper", s, 1.31, 1.29, np.inf,
+              "contradicted", "") for s in generalise.SHORT_CLAIMS]
+    claims = pd.DataFrame(rows, columns=["environment", "profile", "score", "claim", "ours",
+                                         "ci_low", "ci_high", "verdict", "basis"])
     fig = study_plots.generalise_forest(claims)
     ax = fig.axes[1]
     spans = [seg for c in ax.collections for seg in c.get_segments()
              if len(seg) == 2 and seg[0][1] == seg[1][1] == 0]  # horizontal, MountainCar's row
     assert any(seg[0][0] == 1.29 and seg[1][0] > ax.get_xlim()[1] for seg in spans)
+
+
+def test_gap_closed_rows_join_the_table_where_step_10_ran(tmp_path):
+    """A profile with step 10's files: the paper-score rows take its 90% CIs and its
+    equivalence reading of the "on par" claim; its gap-closed rows and controls follow."""
+    from sigqd_utils.plumbing.provenance import write_json
+    fake_study(tmp_path / "a", [1.0, 1.0, 0.9, 1.2],
+               ["contradicted", "supported", "supported", "contradicted"])
+    (tmp_path / "a" / layout.CHALLENGE).mkdir()
+    texts = [CLAIMS[0].text, CLAIMS[1].text, "positive control: ME-Last-DR / ME-Last "
+             "robustness > 1"]
+    rows = [(score, t, 1.0, 0.95, 1.05, 0.96, 1.04, "10 paired seeds", v, True)
+            for score in ("paper", "gap_closed")
+            for t, v in zip(texts, ("contradicted", "equivalent", "supported"))]
+    pd.DataFrame(rows, columns=["score", "claim", "ours", "ci_low", "ci_high", "ci90_low",
+                                "ci90_high", "basis", "verdict", "equivalent"]).to_csv(
+        tmp_path / "a" / layout.CHALLENGE_CLAIMS, index=False)
+    pd.DataFrame([("gap_closed", p, 0.5, 0.4, 0.6, "10 seeds") for p in generalise.POPULATIONS],
+                 columns=["score", "population", "estimate", "ci_low", "ci_high", "basis"]
+                 ).to_csv(tmp_path / "a" / layout.CHALLENGE_SCORES, index=False)
+    write_json(tmp_path / "a" / layout.CHALLENGE_RECORD, dict(
+        discriminates="yes", challenge_grid=dict(deciding=17, cells=20),
+        calibrated_grid=dict(gravity=[0, 50], pole_length=[0, 5], dead_share=0.05,
+                             free_share=0.0)))
+    folders = {"CartPole-v1": tmp_path / "a"}
+    table = generalise.gather(folders)
+    paper = table[table["score"] == "paper"].set_index("claim")
+    assert paper.loc[generalise.SHORT_CLAIMS[1], "verdict"] == "equivalent"  # was supported
+    assert paper.loc[generalise.SHORT_CLAIMS[0], "equivalent"] == True  # noqa: E712
+    assert np.isnan(paper.loc[generalise.SHORT_CLAIMS[2], "ci90_low"])  # not a score claim
+    gap = table[table["score"] == "gap_closed"]
+    assert gap["claim"].tolist() == [*generalise.SHORT_CLAIMS[:2],
+                                     "control: ME-Last-DR / ME-Last robustness > 1"]
+    reach = generalise.challenge_reach(folders)
+    assert reach.iloc[0]["deciding"] == "17 of 20" and reach.iloc[0]["discriminates"] == "yes"
+    text = generalise.report(table, generalise.normalised_robustness(folders), "T", reach,
+                             generalise.gap_closed_scores(folders))
+    assert "on gap closed" in text and "## Gap closed" in text and "0.50 [0.40, 0.60]" in text
+    assert "g ∈ [0, 50] (default 9.8)" in text
 
 
 def test_the_claims_forest_takes_an_infinite_end():

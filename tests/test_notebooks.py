@@ -233,7 +233,7 @@ def test_steps_02_to_07_on_another_environment(tmp_path):
     env = environment(cfg["common"]["env"])
     steps = [s.name for s in CHECKOUT.profile_steps(cfg)]
     assert steps == ["02_me_last", "03_cvt_sig", "04_rl_baselines", "05_robustness",
-                     "06_table1", "07_seeds"]
+                     "06_table1", "07_seeds", "10_challenge"]
     for step in steps:
         params = pipeline.Pipeline().step_parameters(cfg, step, "smoke_envs", tmp_path,
                                                      tmp_path / "figures")
@@ -258,21 +258,78 @@ def test_steps_02_to_07_on_another_environment(tmp_path):
     claims = pd.read_csv(tmp_path / "seeds" / "claims.csv")
     assert len(claims) == 4 and claims["verdict"].isin(
         ["supported", "contradicted", "inconclusive"]).all()
+    # step 10 with its own positive controls (no step 09 on this profile)
+    record = read_json(tmp_path / layout.CHALLENGE_RECORD)
+    assert record["env"] == env.id and record["discriminates"] in ("yes", "no")
+    assert record["controls"] == ["CVT-Sig-DR", "ME-Last-DR"]
+    for kind in NAMES.keys() - {"rl_all"}:
+        for s in cfg["notebooks"]["10_challenge"]["control_seeds"]:
+            dr = Population.load(tmp_path / layout.CHALLENGE_CONTROLS / f"seed_{s}"
+                                 / f"{kind}_dr")
+            assert dr.meta["parameters"]["randomise"] == [list(grid.ranges[a])
+                                                          for a in env.axis_names]
+    with np.load(tmp_path / layout.CHALLENGE_ARRAYS) as z:
+        assert z["floor"].shape == (4, 5) and "reference_swing_up" in z.files
 
 
-def test_10_generalise(out):
+def test_10_challenge(out):
+    """Step 10 on the smoke profile: floor, reference and ceiling arrays on step 05's grid
+    (the ceiling at least every population's joint and every reference), the calibration
+    record with its search and calibrated grids, both scores for every population, and the
+    claims with the positive controls of step 09's robustness-aware runs."""
+    import pandas as pd
+
+    from sigqd_utils.evaluation.robustness import load_profiles
+    params = ran("10_challenge", out)
+    fits, grid = load_profiles(out / "profiles")
+    with np.load(out / layout.CHALLENGE_ARRAYS) as z:
+        arrays = {k: z[k] for k in z.files}
+    assert {"floor", "ceiling", "deciding", "reference_pd"} <= set(arrays)
+    assert arrays["floor"].shape == grid.shape
+    for fit in [*fits.values()]:
+        assert (arrays["ceiling"] >= fit.max(axis=0)).all()
+    assert (arrays["ceiling"] >= arrays["reference_pd"]).all()
+    record = read_json(out / layout.CHALLENGE_RECORD)
+    assert record["search"]["shape"] == params["search_shape"]
+    assert record["calibrated_grid"]["shape"] == list(grid.shape)
+    assert record["controls"] == ["CVT-Sig-DR", "ME-Last-DR"]
+    assert record["discriminates"] in ("yes", "no")
+    scores = pd.read_csv(out / layout.CHALLENGE_SCORES)
+    assert set(scores["score"]) == {"paper", "gap_closed"}
+    assert set(scores["population"]) == {"ME-Last", "CVT-Sig", "RL-All", "ME-Last-DR",
+                                         "CVT-Sig-DR"}
+    gap = scores[scores["score"] == "gap_closed"]["estimate"]
+    assert ((gap >= 0) & (gap <= 1)).all()
+    claims = pd.read_csv(out / layout.CHALLENGE_CLAIMS)
+    assert len(claims) == 2 * 4  # two claims and two controls on each score
+    assert claims["verdict"].isin(["supported", "contradicted", "inconclusive",
+                                   "equivalent"]).all()
+    own = pd.read_csv(out / "seeds" / "claims.csv")  # the paper's score: step 07's ratios
+    paper = claims[claims["score"] == "paper"].set_index("claim")
+    for c in own.itertuples():
+        if c.claim in paper.index:
+            assert np.isclose(paper.loc[c.claim, "ours"], c.ours)
+            assert np.isclose(paper.loc[c.claim, "ci_low"], c.ci_low)
+    assert "Discriminates" in (out / layout.CHALLENGE_REPORT).read_text()
+    assert (out / "figures" / "challenge.png").stat().st_size > 10_000
+
+
+def test_11_generalise(out):
     """Step 10 on the smoke profile: its own seed study (CartPole) beside smoke_envs'
     (Pendulum; "not run" when this checkout has not run that profile), one row per
     environment and claim, the report's plain words and the figure."""
     import pandas as pd
-    ran("10_generalise", out)
+    ran("11_generalise", out)
     claims = pd.read_csv(out / "generalise.csv")
     assert claims["environment"].drop_duplicates().tolist() == ["CartPole-v1", "Pendulum-v1"]
     cart = claims[claims["environment"] == "CartPole-v1"]
-    assert len(cart) == 4 and cart["verdict"].isin(
-        ["supported", "contradicted", "inconclusive"]).all()
+    paper = cart[cart["score"] == "paper"]
+    assert len(paper) == 4 + 2 and paper["verdict"].isin(  # + the two positive controls
+        ["supported", "contradicted", "inconclusive", "equivalent"]).all()
     own = pd.read_csv(out / "seeds" / "claims.csv")
-    assert np.allclose(cart["ours"], own["ours"])
+    assert np.allclose(paper["ours"][:4], own["ours"])
+    gap = cart[cart["score"] == "gap_closed"]
+    assert len(gap) == 4 and gap["ci90_low"].notna().all()  # two claims, two controls
     text = (out / "generalise.md").read_text()
     assert "CVT-Sig is more robust than ME-Last" in text and "| CartPole-v1 |" in text
     assert (out / "figures" / "generalise.png").stat().st_size > 10_000

@@ -111,6 +111,26 @@ def test_compared_profile_table_enters_the_hash(sandbox):
     assert pipe.input_hash(step, params, sandbox / "stamps") != before
 
 
+def test_files_a_step_uses_enter_its_hash_as_they_are(sandbox):
+    """Step.uses (step 10's own profile's results): no upstream stamp is needed, and the
+    hash follows the files matching each pattern, added, edited or removed."""
+    step = Step("01_signature_demo", (), uses=("seeds/seed_*/*_profiles.npz",))
+    data = sandbox / "data" / "t"
+    params, pipe = {"data_dir": str(data)}, sandbox_pipeline(sandbox)
+    before = pipe.input_hash(step, params, sandbox / "stamps")
+    found = data / "seeds" / "seed_1" / "me_last_profiles.npz"
+    found.parent.mkdir(parents=True)
+    found.write_bytes(b"a")
+    added = pipe.input_hash(step, params, sandbox / "stamps")
+    found.write_bytes(b"b")
+    edited = pipe.input_hash(step, params, sandbox / "stamps")
+    (data / "seeds" / "seed_1" / "other.npz").write_bytes(b"c")  # matches no pattern
+    assert len({before, added, edited}) == 3
+    assert pipe.input_hash(step, params, sandbox / "stamps") == edited
+    found.unlink()
+    assert pipe.input_hash(step, params, sandbox / "stamps") == before
+
+
 def test_bad_scheduler_address_is_one_line(capsys):
     assert pipeline.main(["--profile", "smoke", "--scheduler", "nohost"]) == 2
     err = capsys.readouterr().err

@@ -4,7 +4,11 @@ Each environment has its own profile (``ENVIRONMENT_PROFILES``: CartPole-v1's is
 whose steps 02-07 make its populations, its robustness challenge and its seed study; this
 module reads each study's ``seeds/claims.csv`` (the claims' ratios, 95% intervals and
 verdicts) and ``seeds/summary.csv`` (each population's robustness score with its interval)
-and puts them in one table. Robustness scores count returns above the environment's worst
+and puts them in one table, the ``score`` column ``paper``. Where step 10 ran (issue 36),
+its ``challenge/claims.csv`` adds the two robustness claims and the positive controls on
+the gap-closed score (``score`` ``gap_closed``), the 90% intervals and the equivalence
+reading on both scores, and its record says whether the challenge discriminates.
+The paper's robustness scores count returns above the environment's worst
 (``robustness.summarize``); ``normalised`` divides them by the grid's cells times the
 span of returns, so that 0 is the worst return in every cell and 1 the best, on every
 environment. An environment whose profile has not run yet is listed as such.
@@ -21,49 +25,85 @@ from sigqd_utils.envs import environment
 from sigqd_utils.evaluation.robustness import load_profiles
 from sigqd_utils.evaluation.table import CLAIMS, markdown
 from sigqd_utils.plumbing import layout
+from sigqd_utils.plumbing.provenance import read_json
 
 ENVIRONMENT_PROFILES = {"CartPole-v1": "paper", "Acrobot-v1": "acrobot",
                         "MountainCar-v0": "mountain_car", "Pendulum-v1": "pendulum"}
 SHORT_CLAIMS = ("CVT-Sig / ME-Last robustness ≥ 1.5", "CVT-Sig / RL-All robustness in 0.9–1.1",
                 "CVT-Sig has fewer solutions", "CVT-Sig has fewer contributors")
 POPULATIONS = ("ME-Last", "CVT-Sig", "RL-All")
+COLUMNS = ["environment", "profile", "score", "claim", "ours", "ci_low", "ci_high", "ci90_low",
+           "ci90_high", "verdict", "equivalent", "basis"]
 
 
 def has_study(profile_dir) -> bool:
-    """Whether a profile's results hold every file of ``layout.GENERALISE_READS``."""
-    return all((Path(profile_dir) / f).exists() for f in layout.GENERALISE_READS)
+    """Whether a profile's results hold every file of ``layout.GENERALISE_STUDY``."""
+    return all((Path(profile_dir) / f).exists() for f in layout.GENERALISE_STUDY)
+
+
+def has_challenge(profile_dir) -> bool:
+    """Whether a profile's step 10 ran: every file of ``layout.GENERALISE_CHALLENGE``."""
+    return all((Path(profile_dir) / f).exists() for f in layout.GENERALISE_CHALLENGE)
 
 
 def study(profile_dir) -> tuple[pd.DataFrame, pd.DataFrame, tuple] | None:
     """A profile's (claims, summary, grid shape) from its seed study, or None if absent
-    (or if any of ``layout.GENERALISE_READS`` is)."""
+    (or if any of ``layout.GENERALISE_STUDY`` is)."""
     if not has_study(profile_dir):
         return None
-    files = [Path(profile_dir) / f for f in layout.GENERALISE_READS]
-    _, grid = load_profiles(files[2])
-    return pd.read_csv(files[0]), pd.read_csv(files[1]), grid.shape
+    claims, summary, profiles, _ = (Path(profile_dir) / f for f in layout.GENERALISE_STUDY)
+    _, grid = load_profiles(profiles)
+    return pd.read_csv(claims), pd.read_csv(summary), grid.shape
+
+
+def short_claim(text: str) -> str:
+    """The table's short name of a claim of ``table.CLAIMS`` or of a positive control."""
+    full = [c.text for c in CLAIMS]
+    return SHORT_CLAIMS[full.index(text)] if text in full else text.replace(
+        "positive control: ", "control: ")
 
 
 def gather(folders: dict) -> pd.DataFrame:
-    """{environment: its profile's results folder} -> one row per environment and claim:
-    environment, profile, claim (short), ours, ci_low, ci_high, verdict, basis; an
-    environment without results gets the verdict "not run"."""
+    """{environment: its profile's results folder} -> rows (``COLUMNS``): per environment
+    the four claims on the paper's score (step 07's verdicts; an "on par" claim *equivalent*
+    where step 10's 90% CI lies in its region), then step 10's rows on gap closed and the
+    positive controls on both scores; an environment without results: "not run"."""
     rows = []
     for env_id, folder in folders.items():
         profile = Path(folder).name
         found = study(folder)
+        challenge = (pd.read_csv(Path(folder) / layout.CHALLENGE_CLAIMS)
+                     if found is not None and has_challenge(folder) else None)
         for i, short in enumerate(SHORT_CLAIMS):
             if found is None:
-                rows.append((env_id, profile, short, np.nan, np.nan, np.nan, "not run", ""))
+                rows.append(dict(environment=env_id, profile=profile, score="paper",
+                                 claim=short, verdict="not run"))
                 continue
             c = found[0].iloc[i]
             if c["claim"] != CLAIMS[i].text:
                 raise ValueError(f"{profile}: claim {i} is {c['claim']!r}, expected "
                                  f"{CLAIMS[i].text!r}: rerun its step 07")
-            rows.append((env_id, profile, short, c["ours"], c["ci_low"], c["ci_high"],
-                         c["verdict"], c["basis"]))
-    return pd.DataFrame(rows, columns=["environment", "profile", "claim", "ours", "ci_low",
-                                       "ci_high", "verdict", "basis"])
+            row = dict(environment=env_id, profile=profile, score="paper", claim=short,
+                       ours=c["ours"], ci_low=c["ci_low"], ci_high=c["ci_high"],
+                       verdict=c["verdict"], basis=c["basis"])
+            same = None if challenge is None else challenge[
+                (challenge["score"] == "paper") & (challenge["claim"] == CLAIMS[i].text)]
+            if same is not None and len(same):
+                row.update(ci90_low=same["ci90_low"].iloc[0], ci90_high=same["ci90_high"].iloc[0],
+                           equivalent=bool(same["equivalent"].iloc[0]))
+                if same["verdict"].iloc[0] == "equivalent":
+                    row["verdict"] = "equivalent"
+            rows.append(row)
+        if challenge is None:
+            continue
+        extra = challenge[(challenge["score"] == "gap_closed")
+                          | challenge["claim"].str.startswith("positive control")]
+        for c in extra.itertuples():
+            rows.append(dict(environment=env_id, profile=profile, score=c.score,
+                             claim=short_claim(c.claim), ours=c.ours, ci_low=c.ci_low,
+                             ci_high=c.ci_high, ci90_low=c.ci90_low, ci90_high=c.ci90_high,
+                             verdict=c.verdict, equivalent=bool(c.equivalent), basis=c.basis))
+    return pd.DataFrame(rows, columns=COLUMNS)
 
 
 def normalised_robustness(folders: dict) -> pd.DataFrame:
@@ -96,7 +136,10 @@ def challenge_reach(folders: dict) -> pd.DataFrame:
     with their ranges and defaults, the share of cells where some agent solves (the
     joint return >= the environment's solved return) and the share where every agent
     fails (the joint return within ``FAILED`` of the span above the worst return); how
-    many of RL-All's agents solved in training ("3 of 3")."""
+    many of RL-All's agents solved in training ("3 of 3"); where step 10 ran, its deciding
+    cells, whether the challenge discriminates, and the calibrated grid's ranges with the
+    shares of its cells every reference leaves at the floor (dead) and the floor solves
+    (free)."""
     rows = []
     for env_id, folder in folders.items():
         if not has_study(folder):
@@ -105,27 +148,44 @@ def challenge_reach(folders: dict) -> pd.DataFrame:
         env = grid.env
         joint = np.max([np.max(f, axis=0) for f in fits.values()], axis=0)  # (n_0, n_1)
         worst, best = env.return_bounds
-        axes = "; ".join(f"{a.symbol} ∈ [{grid.ranges[a.name][0]:g}, "
-                         f"{grid.ranges[a.name][1]:g}] (default {a.default:g})"
-                         for a in env.axes)
         agents = pd.read_csv(Path(folder) / layout.rl_agents())
         kept = agents[agents["kept"].astype(bool)]
-        rows.append((env_id, axes, "×".join(map(str, grid.shape)),
-                     float(np.mean(joint >= env.solved_return)),
-                     float(np.mean(joint <= worst + FAILED * (best - worst))),
-                     f"{int(kept['solved'].astype(bool).sum())} of {len(kept)}"))
+        row = dict(environment=env_id, axes=axes_text(env, grid.ranges),
+                   cells="×".join(map(str, grid.shape)),
+                   solved_somewhere=float(np.mean(joint >= env.solved_return)),
+                   failed_by_all=float(np.mean(joint <= worst + FAILED * (best - worst))),
+                   rl_solved=f"{int(kept['solved'].astype(bool).sum())} of {len(kept)}")
+        record = read_json(Path(folder) / layout.CHALLENGE_RECORD) if has_challenge(folder) \
+            else None
+        if record is not None:
+            cal = record["calibrated_grid"]
+            row.update(deciding=f"{record['challenge_grid']['deciding']} of "
+                                f"{record['challenge_grid']['cells']}",
+                       discriminates=record["discriminates"],
+                       calibrated=axes_text(env, cal), calibrated_dead=cal["dead_share"],
+                       calibrated_free=cal["free_share"])
+        rows.append(row)
     return pd.DataFrame(rows, columns=["environment", "axes", "cells", "solved_somewhere",
-                                       "failed_by_all", "rl_solved"])
+                                       "failed_by_all", "rl_solved", "deciding",
+                                       "discriminates", "calibrated", "calibrated_dead",
+                                       "calibrated_free"])
+
+
+def axes_text(env, ranges: dict) -> str:
+    """"g ∈ [0, 100] (default 9.8); l ∈ [0, 10] (default 1)" of ``ranges`` by axis name."""
+    return "; ".join(f"{a.symbol} ∈ [{ranges[a.name][0]:.3g}, {ranges[a.name][1]:.3g}] "
+                     f"(default {a.default:g})" for a in env.axes)
 
 
 def interval(v, lo, hi) -> str:
     return "n/a" if not np.isfinite(v) else f"{v:.2f} [{lo:.2f}, {hi:.2f}]"
 
 
-def plain_words(table: pd.DataFrame) -> list[str]:
-    """Sentences from the verdicts: where each claim holds, fails, or is undecided."""
-    ran = table[table["verdict"] != "not run"]
-    envs = list(dict.fromkeys(ran["environment"]))
+def plain_words(table: pd.DataFrame, score: str = "paper") -> list[str]:
+    """Sentences from the verdicts on ``score``: where each claim holds, fails, is
+    equivalent or undecided."""
+    ran = table[(table["verdict"] != "not run") & (table["score"] == score)]
+    envs = list(dict.fromkeys(table["environment"][table["verdict"] != "not run"]))
     missing = sorted(set(table["environment"]) - set(envs))
     lines = []
     first = ran[ran["claim"] == SHORT_CLAIMS[0]]
@@ -134,57 +194,114 @@ def plain_words(table: pd.DataFrame) -> list[str]:
     lines.append(f"CVT-Sig is more robust than ME-Last (the ratio's interval above 1) on "
                  f"{len(above)} of {len(envs)} environments ({', '.join(above) or 'none'})"
                  + (f", less robust on {', '.join(below)}" if below else "") + ".")
-    for short in SHORT_CLAIMS:
+    for short in dict.fromkeys(ran["claim"]):
         rows = ran[ran["claim"] == short]
         parts = [f"{v} on {', '.join(rows[rows['verdict'] == v]['environment'])}"
-                 for v in ("supported", "contradicted", "inconclusive")
+                 for v in ("supported", "equivalent", "contradicted", "inconclusive")
                  if (rows["verdict"] == v).any()]
-        lines.append(f"*{short}*: {'; '.join(parts)}.")
+        alike = rows[rows["equivalent"].astype(object).eq(True)
+                     & (rows["verdict"] != "equivalent")]["environment"].tolist()
+        lines.append(f"*{short}*: {'; '.join(parts)}"
+                     + (f" (no difference, the 90% CI within the margin: {', '.join(alike)})"
+                        if alike else "") + ".")
     if missing:
         lines.append(f"Not run yet: {', '.join(missing)} (their profiles' results are not "
                      f"in this checkout).")
     return lines
 
 
+def gap_closed_scores(folders: dict) -> pd.DataFrame:
+    """{environment: results folder} -> step 10's gap closed per environment and population
+    (estimate, 95% CI, basis), where it ran."""
+    rows = []
+    for env_id, folder in folders.items():
+        if has_study(folder) and has_challenge(folder):
+            s = pd.read_csv(Path(folder) / layout.CHALLENGE_SCORES)
+            rows.append(s[s["score"] == "gap_closed"].assign(environment=env_id))
+    columns = ["environment", "population", "estimate", "ci_low", "ci_high", "basis"]
+    return pd.concat(rows, ignore_index=True)[columns] if rows else pd.DataFrame(columns=columns)
+
+
+def _cell(r) -> str:
+    if r["verdict"] == "not run":
+        return "not run"
+    alike = " (alike)" if r["equivalent"] is True and r["verdict"] != "equivalent" else ""
+    return f"{interval(r['ours'], r['ci_low'], r['ci_high'])} **{r['verdict']}**{alike}"
+
+
+def claims_table(table: pd.DataFrame, score: str) -> pd.DataFrame:
+    """One score's claims as environment rows x claim columns of "ratio [CI] **verdict**"."""
+    rows = table[table["score"] == score]
+    wide = rows.assign(cell=[_cell(r) for _, r in rows.iterrows()]).pivot(
+        index="environment", columns="claim", values="cell")
+    envs = [e for e in dict.fromkeys(table["environment"]) if e in wide.index]
+    return wide.loc[envs, list(dict.fromkeys(rows["claim"]))].fillna("")
+
+
+def _wide_scores(scores: pd.DataFrame, value: str) -> pd.DataFrame:
+    cells = scores.assign(cell=[interval(v, lo, hi) for v, lo, hi in zip(
+        scores[value], scores["ci_low"], scores["ci_high"])])
+    wide = cells.pivot(index="environment", columns="population", values="cell")
+    return wide.loc[list(dict.fromkeys(scores["environment"])), list(POPULATIONS)]
+
+
 def report(table: pd.DataFrame, normalised: pd.DataFrame, title: str,
-           reach: pd.DataFrame | None = None) -> str:
-    """Markdown: plain words first, then the claims per environment, the normalised
-    robustness scores and (``challenge_reach``) how hard each challenge is."""
-    wide = table.assign(cell=[
-        ("not run" if v == "not run" else f"{interval(o, lo, hi)} **{v}**")
-        for o, lo, hi, v in zip(table["ours"], table["ci_low"], table["ci_high"],
-                                table["verdict"])])
-    claims = wide.pivot(index="environment", columns="claim", values="cell")
-    claims = claims.loc[list(dict.fromkeys(table["environment"])), list(SHORT_CLAIMS)]
-    basis = table.groupby("environment", sort=False)["basis"].first()
-    claims["seeds"] = [b.split(" paired")[0] if b else "" for b in basis.loc[claims.index]]
-    lines = [f"# {title}", "", *[f"- {s}" for s in plain_words(table)], "",
-             "## The paper's claims per environment", "",
-             "Each cell: our ratio [95% CI] and its verdict (the CIs as in step 07: over "
-             "seeds for ME-Last and CVT-Sig, by stratified bootstrap for RL-All).", "",
-             markdown(claims.rename_axis("environment")), ""]
+           reach: pd.DataFrame | None = None, gap: pd.DataFrame | None = None) -> str:
+    """Markdown: plain words first, then the claims per environment on the paper's score
+    and on gap closed, both scores per population and (``challenge_reach``) how hard each
+    challenge is."""
+    claims = claims_table(table, "paper")
+    basis = table[table["score"] == "paper"].groupby("environment", sort=False)["basis"].first()
+    claims["seeds"] = [b.split(" paired")[0] if isinstance(b, str) else ""
+                       for b in basis.loc[claims.index]]
+    lines = [f"# {title}", "", *[f"- {s}" for s in plain_words(table)], ""]
+    gap_rows = table[table["score"] == "gap_closed"]
+    if len(gap_rows):
+        lines += ["On the gap-closed score (step 10: the share of ceiling − floor a population "
+                  "covers over the cells that decide):", "",
+                  *[f"- {s}" for s in plain_words(table, "gap_closed")], ""]
+    lines += ["## The paper's claims per environment, the paper's score", "",
+              "Each cell: our ratio [95% CI] and its verdict (the CIs as in step 07: over "
+              "seeds for ME-Last and CVT-Sig, by stratified bootstrap for RL-All); "
+              "*equivalent*: the 90% CI inside the claim's region (TOST), *(alike)*: the "
+              "90% CI inside 0.9–1.1, no difference.", "",
+              markdown(claims.rename_axis("environment")), ""]
+    if len(gap_rows):
+        lines += ["## The robustness claims and the positive controls on gap closed", "",
+                  "The same reading on step 10's gap-closed score; the positive controls "
+                  "(robustness-aware ME-Last-DR and CVT-Sig-DR against the plain runs, paired "
+                  "seeds) must come out above 1 for the challenge to discriminate.", "",
+                  markdown(claims_table(table, "gap_closed").rename_axis("environment")), ""]
     if len(normalised):
-        n = normalised.assign(cell=[interval(v, lo, hi) for v, lo, hi in zip(
-            normalised["normalised"], normalised["ci_low"], normalised["ci_high"])])
-        wide_n = n.pivot(index="environment", columns="population", values="cell")
-        wide_n = wide_n.loc[list(dict.fromkeys(normalised["environment"])), list(POPULATIONS)]
         lines += ["## Robustness scores normalised to [0, 1]", "",
-                  "The joint profile's mean return, 0 at the environment's worst return and "
-                  "1 at its best, comparable across environments.", "",
-                  markdown(wide_n.rename_axis("environment")), ""]
+                  "The paper's score: the joint profile's mean return, 0 at the environment's "
+                  "worst return and 1 at its best, comparable across environments.", "",
+                  markdown(_wide_scores(normalised, "normalised").rename_axis("environment")),
+                  ""]
+    if gap is not None and len(gap):
+        lines += ["## Gap closed", "",
+                  "Step 10's score: 0 is the floor (doing nothing) in every deciding cell, 1 "
+                  "the best return known there.", "",
+                  markdown(_wide_scores(gap, "estimate").rename_axis("environment")), ""]
     if reach is not None and len(reach):
-        shown = reach.assign(solved_somewhere=[f"{v:.0%}" for v in reach["solved_somewhere"]],
-                             failed_by_all=[f"{v:.0%}" for v in reach["failed_by_all"]])
+        shown = reach.assign(**{k: [f"{v:.0%}" if isinstance(v, float) and np.isfinite(v)
+                                    else ("" if not isinstance(v, str) else v) for v in reach[k]]
+                                for k in ("solved_somewhere", "failed_by_all",
+                                          "calibrated_dead", "calibrated_free")})
+        shown = shown.astype(object).where(shown.notna(), "")
         lines += ["## How hard is each challenge?", "",
                   "The grid's axes and their ranges (each includes the default); the share "
                   "of its cells where some agent of the three populations solves (its "
                   "return reaches the environment's solved return), and where every agent "
-                  f"fails (within {FAILED:.0%} of the return span above the worst): the "
-                  "challenge reaches from where agents solve to where all of them fail; "
-                  "and how many of RL-All's agents solved the default environment in "
-                  "training (the paper's RL-All: all of them).", "",
+                  f"fails (within {FAILED:.0%} of the return span above the worst); how many "
+                  "of RL-All's agents solved the default environment in training; step 10's "
+                  "deciding cells and whether a positive control tells populations apart; "
+                  "and the calibrated grid with its dead cells (every reference at the floor) "
+                  "and free cells (the floor solves).", "",
                   markdown(shown.set_index("environment").rename(columns={
                       "solved_somewhere": "cells some agent solves",
                       "failed_by_all": "cells every agent fails",
-                      "rl_solved": "RL-All agents solved"})), ""]
+                      "rl_solved": "RL-All agents solved", "deciding": "deciding cells",
+                      "discriminates": "discriminates", "calibrated": "calibrated grid",
+                      "calibrated_dead": "dead", "calibrated_free": "free"})), ""]
     return "\n".join(lines)

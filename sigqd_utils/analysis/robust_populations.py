@@ -424,14 +424,35 @@ def stepping_answers(rows: pd.DataFrame, rl_pop: Population, rl_fit,
 
 # ---- robustness-aware search ----------------------------------------------------------------
 
-def randomised_config(settings: Settings, kind: str, seed: int,
+def randomised_config(settings: study.StudySettings, kind: str, seed: int,
                       max_env_steps: int = 0) -> qd.QDConfig:
     """The robustness-aware ``QDConfig`` of ``kind`` and study seed ``seed``: the study's
-    settings with physics drawn from the grid's ranges, stopped after ``max_env_steps``
+    settings with physics drawn from its grid's ranges, stopped after ``max_env_steps``
     environment steps (0: the profile's generations)."""
-    base = settings.study.config(kind, seed)
-    return qd.QDConfig(**dict(asdict(base), randomise=settings.ranges,
-                              max_env_steps=max_env_steps))
+    base = settings.config(kind, seed)
+    ranges = tuple(settings.grid.ranges[a] for a in settings.grid.env.axis_names)
+    return qd.QDConfig(**dict(asdict(base), randomise=ranges, max_env_steps=max_env_steps))
+
+
+def randomised_run(settings: study.StudySettings, kind: str, seed: int, data_dir, folder,
+                   max_env_steps: int = 0, threads: int | None = None):
+    """One robustness-aware run of ``kind`` and seed ``seed`` (CVT-Sig on that seed's own
+    centroids, from ``data_dir`` or its seed study) and its robustness profiles, saved in
+    ``folder`` as ``<kind>_dr`` (``_equal_steps`` when stopped at ``max_env_steps``) and
+    reused when made -> (Population, (P, n_g, n_l) profiles). ``threads``: numba's."""
+    if threads is not None:
+        study.set_threads(threads)
+    data_dir, folder = Path(data_dir), Path(folder)
+    config = randomised_config(settings, kind, seed, max_env_steps)
+    name = f"{kind}_dr" + ("_equal_steps" if max_env_steps else "")
+    centroids = None
+    if kind == "cvt_sig":
+        where = data_dir if seed == settings.seed else \
+            study.seed_dir(data_dir / layout.SEEDS, seed)
+        centroids = qd.cvt_centroids(config, where / layout.CENTROIDS, progress=False)
+    pop = qd.run(config, folder, name=name, centroids=centroids, progress=False,
+                 reuse=True, keep_main=False)
+    return pop, _profiles(pop, folder / f"{name}_profiles", settings)
 
 
 RANDOMISED = {False: "{label}-DR", True: "{label}-DR (PPO's steps)"}
@@ -453,19 +474,11 @@ def run_randomised(runs: dict, rl_pop: Population, rl_fit, settings: Settings, d
     pool = ppo_pool(settings, out_dir / "ppo_dr", executor)
     pool_steps = int(sum(pool.meta["timesteps"]))  # PPO rounds up to whole rollouts
     rows.append(_row(s.seed, "PPO-DR", pool, _profiles(pool, out_dir / "ppo_dr_profiles",
-                                                       settings), pool_steps))
+                                                       s), pool_steps))
     bar.update(1)
     for seed, kind, eq in jobs:
-        folder = out_dir / f"seed_{seed}"
-        config = randomised_config(settings, kind, seed, pool_steps if eq else 0)
-        name = f"{kind}_dr" + ("_equal_steps" if eq else "")
-        centroids = None
-        if kind == "cvt_sig":
-            where = data_dir if seed == s.seed else study.seed_dir(data_dir / layout.SEEDS, seed)
-            centroids = qd.cvt_centroids(config, where / layout.CENTROIDS, progress=False)
-        pop = qd.run(config, folder, name=name, centroids=centroids, progress=False,
-                     reuse=True, keep_main=False)
-        fit = _profiles(pop, folder / f"{name}_profiles", settings)
+        pop, fit = randomised_run(s, kind, seed, data_dir, out_dir / f"seed_{seed}",
+                                  pool_steps if eq else 0)
         rows.append(_row(seed, RANDOMISED[eq].format(label=NAMES[kind]), pop, fit,
                          pop.meta.get("env_steps")))
         base_pop, base_fit = runs[seed][kind]
@@ -506,16 +519,16 @@ def load_pool_profiles(out_dir) -> np.ndarray:
         return z["fit"]
 
 
-def _profiles(pop: Population, path: Path, settings: Settings) -> np.ndarray:
+def _profiles(pop: Population, path: Path, settings: study.StudySettings) -> np.ndarray:
     """The profiles of ``pop`` at ``path`` (.npz), computed unless saved for this pop."""
     marker = dict(agents=len(pop), params_sum=float(pop.params.sum()),
-                  grid=settings.study.grid.record(), rollouts=settings.study.rollouts)
+                  grid=settings.grid.record(), rollouts=settings.rollouts)
     saved = read_json(path.with_suffix(".json"))
     if saved == plain(marker) and path.with_suffix(".npz").exists():
         with np.load(path.with_suffix(".npz"), allow_pickle=False) as z:
             return z["fit"]
-    fit = population_profiles(pop, settings.study.grid, settings.study.rollouts,
-                              seed=settings.study.seed, episode=settings.study.episode)
+    fit = population_profiles(pop, settings.grid, settings.rollouts,
+                              seed=settings.seed, episode=settings.episode)
     write_npz_compressed(path.with_suffix(".npz"), fit=fit)
     write_json(path.with_suffix(".json"), marker)
     return fit

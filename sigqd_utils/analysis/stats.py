@@ -16,7 +16,8 @@ task and ten seeds, this same percentile bootstrap.
   b-th stratified resample of RL-All.
 - Verdicts (``table.verdict``): *supported* when the CI lies in the claim's
   region, *contradicted* when it excludes both the region and the paper's
-  value, *inconclusive* otherwise.
+  value, *inconclusive* otherwise. "Alike" is an equivalence test (``equivalent``):
+  the 90% CI inside a stated margin (TOST at 5%), used by ``analysis.discrimination``.
 """
 
 from __future__ import annotations
@@ -32,6 +33,9 @@ from sigqd_utils.evaluation import table
 from sigqd_utils.evaluation.robustness import summarize
 
 CONFIDENCE = 0.95
+# "alike" (issue 36): two one-sided tests at 5% read as the 90% CI inside the margin
+EQUIVALENCE_CONFIDENCE = 0.90
+EQUIVALENCE_MARGIN = (0.9, 1.1)  # a ratio this close to 1 counts as no difference
 RESAMPLES = 10_000  # bootstrap resamples over seeds
 RL_RESAMPLES = 2_000  # stratified resamples of RL-All's agents
 QUANTITIES = table.COLUMNS[1:]  # Table 1's numeric columns
@@ -103,6 +107,13 @@ def probability_of_improvement_ci(x, y, confidence: float = CONFIDENCE,
                         n_resamples=resamples, method="percentile", rng=_rng(seed))
     lo, hi = res.confidence_interval
     return float(lo), float(hi)
+
+
+def equivalent(ci90, margin=EQUIVALENCE_MARGIN) -> bool:
+    """Whether a ratio's 90% CI lies inside ``margin``: both one-sided tests (TOST) reject
+    a difference beyond the margin at 5%."""
+    lo, hi = ci90
+    return bool(np.isfinite(lo) and np.isfinite(hi) and margin[0] <= lo and hi <= margin[1])
 
 
 def bootstrap_means(x, resamples: int, seed: int = 0) -> np.ndarray:

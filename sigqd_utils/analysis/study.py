@@ -194,7 +194,7 @@ def evolve(settings: StudySettings, kind: str, seed: int, study_dir,
     folder -> its seconds and agents. A population this checkout's QD run made with these
     settings (it has its run record) is reused: a study killed during robustness tasks
     does not evolve again."""
-    _set_threads(threads)
+    set_threads(threads)
     out = seed_dir(study_dir, seed)
     config = settings.config(kind, seed)
     t0 = time.perf_counter()
@@ -218,7 +218,7 @@ def profile_agents(settings: StudySettings, kind: str, seed: int, study_dir, sta
     """A robustness task: agents start:stop of an evolved job on the grid ->
     ((stop - start, n_g, n_l) profiles, seconds). Every agent meets the same starts, so
     the tasks' profiles, concatenated, are the whole population's."""
-    _set_threads(threads)
+    set_threads(threads)
     t0 = time.perf_counter()
     pop = Population.load(seed_dir(study_dir, seed) / kind).subset(slice(start, stop))
     fit = population_profiles(pop, settings.grid, settings.rollouts, seed=settings.seed,
@@ -240,7 +240,8 @@ def save_job(settings: StudySettings, kind: str, seed: int, study_dir, evolved: 
     return dict(seed=seed, kind=kind, **seconds)
 
 
-def _set_threads(threads: int | None) -> None:
+def set_threads(threads: int | None) -> None:
+    """numba's threads in this process (None: leave them)."""
     if threads is not None:
         numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
 

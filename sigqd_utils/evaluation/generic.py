@@ -87,28 +87,40 @@ def profile(policy, env_id: str, axes: dict, shape=(20, 20), rollouts: int = 10,
         raise ValueError(f"{env_id}'s env.unwrapped has no attribute {missing[0]!r}")
     grid, centres = cells(axes, shape)
     seeds = episode_seeds(seed, (len(grid), rollouts))
-    episodes = [(e, r) for e in range(len(grid)) for r in range(rollouts)]
+    attributes = [dict(zip(names, map(float, cell))) for cell in grid]
+    with progress_bar(total=grid.shape[0] * rollouts, desc=f"{env_id} (gymnasium)",
+                      unit="episode", disable=not progress) as bar:
+        returns = episode_returns(policy, partial(gym.make, env_id, max_episode_steps=max_steps),
+                                  attributes, seeds, batch, bar)
+    return dict(profile=returns.mean(axis=1).reshape(shape), centres=centres,
+                attribute_names=np.array(names), attribute_values=grid, reset_seeds=seeds)
+
+
+def episode_returns(policy, make, attributes: list[dict], seeds: np.ndarray, batch: int = 512,
+                    bar=None) -> np.ndarray:
+    """Returns of ``policy`` in gymnasium, cell by cell: ``attributes[e]`` (set on
+    ``env.unwrapped`` as Python floats) and reset seeds ``seeds[e, r]`` -> (cells, rollouts)
+    float64. ``make`` builds one environment; ``batch`` episodes share a SyncVectorEnv;
+    ``bar`` (a progress bar) moves by the episodes done."""
+    seeds = np.asarray(seeds)
+    episodes = [(e, r) for e in range(seeds.shape[0]) for r in range(seeds.shape[1])]
     returns = np.zeros(len(episodes))
-    make = partial(gym.make, env_id, max_episode_steps=max_steps)
-    with progress_bar(total=len(episodes), desc=f"{env_id} (gymnasium)", unit="episode",
-                      disable=not progress) as bar:
-        for lo in range(0, len(episodes), batch):
-            chunk = episodes[lo:lo + batch]
-            envs = gym.vector.SyncVectorEnv([make] * len(chunk),
-                                            autoreset_mode=gym.vector.AutoresetMode.NEXT_STEP)
-            for i, (e, _) in enumerate(chunk):
-                for name, value in zip(names, grid[e]):
-                    setattr(envs.envs[i].unwrapped, name, float(value))
-            obs, _ = envs.reset(seed=[int(seeds[e, r]) for e, r in chunk])
-            done = np.zeros(len(chunk), dtype=bool)
-            total = np.zeros(len(chunk))
-            while not done.all():
-                obs, reward, terminated, truncated, _ = envs.step(policy(obs))
-                total += np.where(done, 0.0, reward)
-                done |= terminated | truncated
-            envs.close()
-            returns[lo:lo + len(chunk)] = total
+    for lo in range(0, len(episodes), batch):
+        chunk = episodes[lo:lo + batch]
+        envs = gym.vector.SyncVectorEnv([make] * len(chunk),
+                                        autoreset_mode=gym.vector.AutoresetMode.NEXT_STEP)
+        for i, (e, _) in enumerate(chunk):
+            for name, value in attributes[e].items():
+                setattr(envs.envs[i].unwrapped, name, float(value))
+        obs, _ = envs.reset(seed=[int(seeds[e, r]) for e, r in chunk])
+        done = np.zeros(len(chunk), dtype=bool)
+        total = np.zeros(len(chunk))
+        while not done.all():
+            obs, reward, terminated, truncated, _ = envs.step(policy(obs))
+            total += np.where(done, 0.0, reward)
+            done |= terminated | truncated
+        envs.close()
+        returns[lo:lo + len(chunk)] = total
+        if bar is not None:
             bar.update(len(chunk))
-    return dict(profile=returns.reshape(len(grid), rollouts).mean(axis=1).reshape(shape),
-                centres=centres, attribute_names=np.array(names), attribute_values=grid,
-                reset_seeds=seeds)
+    return returns.reshape(seeds.shape)

@@ -23,7 +23,7 @@ PROFILES = "profiles"  # .npz (arrays) and .json (grid, seeds)
 TABLE1_CSV = "table1.csv"
 TABLE1_MD = "table1.md"
 SEEDS = "seeds"  # the seed study's folder
-GENERALISE_CSV = "generalise.csv"  # step 10: the paper's claims on every environment
+GENERALISE_CSV = "generalise.csv"  # step 11: the paper's claims on every environment
 GENERALISE_MD = "generalise.md"
 SEED_TABLE = "table1_seeds.csv"  # Table 1 of every seed, in a seed study's folder
 PROTOCOLS = "protocols"  # the protocol sweep's folder (issue 11)
@@ -35,6 +35,16 @@ STEPPING_STONES = "stepping_stones"  # fine-tuned teams and their profiles, step
 RANDOMISED = "randomised"  # robustness-aware runs, the PPO-DR pool, randomised.csv
 ROBUST_REPORT = "robust_populations.md"
 ROBUST_ANSWERS = "robust_answers.csv"  # every question of step 09: estimate, CI, verdict
+# step 10's folder (issue 36): floor, references, calibration, ceiling, both scores' claims
+CHALLENGE = "challenge"
+CHALLENGE_CLAIMS = f"{CHALLENGE}/claims.csv"
+CHALLENGE_RECORD = f"{CHALLENGE}/calibration.json"
+CHALLENGE_SCORES = f"{CHALLENGE}/scores.csv"
+CHALLENGE_ARRAYS = f"{CHALLENGE}/challenge.npz"  # floor, ceiling, deciding, reference_<name>
+CHALLENGE_CALIBRATED = f"{CHALLENGE}/calibrated.npz"  # floor, reference_<name> on that grid
+CHALLENGE_SEARCH = f"{CHALLENGE}/search.npz"  # the same on the calibration's search grid
+CHALLENGE_REPORT = f"{CHALLENGE}/summary.md"
+CHALLENGE_CONTROLS = f"{CHALLENGE}/controls"  # step 10's own positive controls, by seed
 
 
 def step_record(step: str) -> str:
@@ -66,10 +76,16 @@ def rl_agents(name: str = RL) -> str:
     return f"{name}_agents.csv"
 
 
-# what step 10 reads of every environment's profile: its seed study, its profiles (grid and
-# returns) and RL-All's training records (how many of its agents solved)
-GENERALISE_READS = (f"{SEEDS}/claims.csv", f"{SEEDS}/summary.csv", f"{PROFILES}.npz",
+# what step 11 reads of every environment's profile: its seed study, its profiles (grid and
+# returns), RL-All's training records (how many of its agents solved) and step 10's challenge
+GENERALISE_STUDY = (f"{SEEDS}/claims.csv", f"{SEEDS}/summary.csv", f"{PROFILES}.npz",
                     rl_agents())
+GENERALISE_CHALLENGE = (CHALLENGE_CLAIMS, CHALLENGE_SCORES, CHALLENGE_RECORD)
+GENERALISE_READS = (*GENERALISE_STUDY, *GENERALISE_CHALLENGE)
+# what step 10 reads of its own profile (glob patterns), hashed as the files are: steps 05's
+# profiles, RL-All, step 07's seeds and step 09's robustness-aware runs where they exist
+CHALLENGE_USES = (*pair(PROFILES), *pair(RL), f"{SEEDS}/seed_*/*_profiles.npz",
+                  f"{RANDOMISED}/seed_*/*_dr_profiles.npz")
 
 
 def rl_summary(name: str = RL) -> str:

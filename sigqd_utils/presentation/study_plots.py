@@ -136,31 +136,99 @@ def robustness_maps(mean_joints: dict, rl_joint, difference, grid, n_seeds: int)
     return fig
 
 
-def generalise_forest(claims):
-    """The two robustness claims' ratios on every environment (``generalise.gather``):
-    one panel per claim, one row per environment, estimate and 95% CI, the claim's region
-    (green) and the verdict on the right; environments not run are left empty."""
-    shorts = list(dict.fromkeys(claims["claim"]))[:2]
+SCORE_COLORS = {"paper": "k", "gap_closed": "C3"}
+SCORE_LABELS = {"paper": "paper's score", "gap_closed": "gap closed"}
+
+
+def _interval_coloured(ax, at, r, color, label):
+    if r["verdict"] == "not run" or not np.isfinite(r["ours"]):
+        return
+    lo, hi = np.clip([r["ci_low"], r["ci_high"]], 1e-30, 1e30)
+    ax.hlines(at, lo, hi, color=color, lw=1.5, zorder=3)
+    ax.vlines([v for v in (r["ci_low"], r["ci_high"]) if np.isfinite(v)], at - 0.08, at + 0.08,
+              color=color, lw=1.5, zorder=3)
+    ax.plot(r["ours"], at, "o", color=color, ms=5, zorder=4, label=label)
+
+
+def generalise_forest(claims, reach=None):
+    """The two robustness claims' ratios on every environment (``generalise.gather``), on
+    the paper's score (black) and on gap closed (red, where step 10 ran): one panel per
+    claim, two rows per environment, estimate and 95% CI, the claim's region (green) and
+    the verdicts on the right; ``reach`` (``generalise.challenge_reach``) labels each
+    environment with its deciding cells and whether its challenge discriminates."""
+    from sigqd_utils.analysis.generalise import SHORT_CLAIMS
     envs = list(dict.fromkeys(claims["environment"]))
-    fig, axes = plt.subplots(1, 2, figsize=(11, 0.6 * len(envs) + 1.6), sharey=True)
-    for ax, short, claim in zip(axes, shorts, table.CLAIMS):
-        rows = claims[claims["claim"] == short].set_index("environment").loc[envs]
-        lo, hi = _ratio_axis(ax, rows[["ci_low", "ci_high"]].to_numpy(float), 1.3,
-                             (0.3, 0.5, 0.7, 1, 1.5, 2, 3), include=(0.8, 1.6))
+    scores = [s for s in SCORE_COLORS if (claims["score"] == s).any()]
+    fig, axes = plt.subplots(1, 2, figsize=(12, 0.45 * len(envs) * len(scores) + 1.8),
+                             sharey=True)
+    rows_of = {(r["environment"], r["score"], r["claim"]): r for _, r in claims.iterrows()}
+    positions = {(e, s): (len(envs) - 1 - i) * (len(scores) + 0.6) + (len(scores) - 1 - j)
+                 for i, e in enumerate(envs) for j, s in enumerate(scores)}
+    for ax, short, claim in zip(axes, SHORT_CLAIMS[:2], table.CLAIMS):
+        shown = [rows_of[k] for k in ((e, s, short) for e in envs for s in scores) if k in rows_of]
+        lo, hi = _ratio_axis(ax, [[r["ci_low"], r["ci_high"]] for r in shown], 1.3,
+                             (0.3, 0.5, 0.7, 0.9, 1, 1.1, 1.5, 2, 3), include=(0.8, 1.6))
         ax.axvspan(max(claim.low, lo), min(claim.high, hi), color="tab:green", alpha=0.15,
                    lw=0, label="the claim's region")
-        for y, env in enumerate(envs):
-            r = rows.loc[env]
-            at = len(envs) - 1 - y
-            if r["verdict"] != "not run":
-                _interval(ax, at, r["ours"], r["ci_low"], r["ci_high"], vertical=False,
-                          label="ours, 95% CI" if y == 0 else None)
+        labelled = set()
+        for (env, score), at in positions.items():
+            r = rows_of.get((env, score, short))
+            if r is None:
+                continue
+            label = SCORE_LABELS[score] + ", 95% CI" if score not in labelled else None
+            labelled.add(score)
+            _interval_coloured(ax, at, r, SCORE_COLORS[score], label)
             ax.text(1.01, at, r["verdict"], transform=ax.get_yaxis_transform(), va="center",
-                    fontsize=8, weight="bold")
+                    fontsize=7, weight="bold", color=SCORE_COLORS[score])
         ax.axvline(1, color="k", lw=0.5, ls=":")
         ax.set_title(short, fontsize=9)
-    axes[0].set_yticks(range(len(envs)), envs[::-1], fontsize=8)
-    axes[0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(0, -0.3), ncol=2)
-    fig.suptitle("Does it generalise? CVT-Sig's robustness against ME-Last's and RL-All's")
+    names = {e: e for e in envs}
+    if reach is not None and "deciding" in reach:
+        for r in reach.itertuples():
+            if isinstance(r.deciding, str):
+                names[r.environment] = (f"{r.environment}\n{r.deciding} cells decide; "
+                                        f"discriminates: {r.discriminates}")
+    centres = [np.mean([positions[(e, s)] for s in scores]) for e in envs]
+    axes[0].set_yticks(centres, [names[e] for e in envs], fontsize=7)
+    axes[0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(0, -0.25), ncol=3)
+    fig.suptitle("Does it generalise? CVT-Sig's robustness against ME-Last's and RL-All's, "
+                 "on both scores")
+    fig.tight_layout()
+    return fig
+
+
+def challenge_maps(arrays: dict, grid, search, on_search: dict, record: dict):
+    """Step 10's figure: the floor, the ceiling and the deciding cells on the profile's
+    challenge grid, and the search grid the calibration chose in (the best reference's
+    return, dead cells hatched, the chosen rectangle outlined)."""
+    fig, axes = plt.subplots(1, 4, figsize=(17, 4.4))
+    plots.robustness_heatmap(arrays["floor"], grid, "floor: " + record["policies"]["floor"],
+                             ax=axes[0], ticks=False)
+    plots.robustness_heatmap(arrays["ceiling"], grid, "ceiling: best return known",
+                             ax=axes[1], ticks=False)
+    room = np.where(arrays["deciding"], arrays["ceiling"] - arrays["floor"], np.nan)
+    n = int(arrays["deciding"].sum())
+    plots.robustness_heatmap(room + grid.env.return_bounds[0], grid,
+                             f"ceiling − floor where a cell decides ({n} of "
+                             f"{arrays['deciding'].size})", ax=axes[2], ticks=False)
+    best = np.max([v for k, v in on_search.items() if k != "floor"], axis=0)
+    plots.robustness_heatmap(best, search, "search grid: best reference (x: dead)",
+                             ax=axes[3], ticks=False)
+    dead = best - on_search["floor"] <= record["rule"]["deciding"] * np.ptp(
+        grid.env.return_bounds)
+    ys, xs = np.nonzero(dead)
+    axes[3].scatter(xs + 0.5, ys + 0.5, marker="x", color="white", s=12, lw=0.8)
+    i0, i1, j0, j1 = record["rectangle"]
+    axes[3].add_patch(plt.Rectangle((j0, i0), j1 - j0 + 1, i1 - i0 + 1, fill=False,
+                                    ec="red", lw=2, label="calibrated grid"))
+    first, second = grid.env.axes
+    for ax, g in zip(axes, (grid, grid, grid, search)):
+        ax.set_xlabel(f"{second.label} [{g.ranges[second.name][0]:g}, "
+                      f"{g.ranges[second.name][1]:g}]", fontsize=8)
+        ax.set_ylabel(f"{first.label} [{g.ranges[first.name][0]:g}, "
+                      f"{g.ranges[first.name][1]:g}]", fontsize=8)
+    axes[3].legend(loc="lower right", fontsize=7)
+    fig.suptitle(f"{grid.env.id}: what the challenge leaves agents to decide "
+                 f"(discriminates: {record['discriminates']})")
     fig.tight_layout()
     return fig

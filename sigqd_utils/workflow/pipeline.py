@@ -155,6 +155,10 @@ class Pipeline:
                                     f"changed or went missing since {upstream} ran: rerun "
                                     f"{upstream} first (drop --only, or --only {upstream})")
             h.update(stamp["result_hash"].encode())
+        data_dir = Path(params["data_dir"])
+        for pattern in step.uses:  # read as they are (Step.uses)
+            for f in sorted(data_dir.glob(pattern)):
+                h.update(f"{f.relative_to(data_dir)} {file_hash(f)}".encode())
         if params.get("reuse_profile"):  # this step copies its outputs from another profile
             other = params["reuse_profile"]
             stamp = read_json(root / "data" / other / layout.step_record(step.name))
@@ -164,7 +168,7 @@ class Pipeline:
                                     f"PROFILE={other}` first")
             h.update(stamp["output_hash"].encode())
         others = [params["compare_profile"]] if params.get("compare_profile") else []
-        others += list((params.get("compare_profiles") or {}).values())  # step 10
+        others += list((params.get("compare_profiles") or {}).values())  # step 11
         for other in others:
             for name in step.compares:
                 f = root / "data" / other / name

@@ -36,6 +36,9 @@ class Step:
     # files of params["compare_profile"] (or of every profile params["compare_profiles"]
     # names) read when present
     compares: tuple[str, ...] = ()
+    # files of this profile's results (glob patterns) read as they are, without the stamps
+    # of the steps that wrote them: the step runs on results committed by another checkout
+    uses: tuple[str, ...] = ()
 
 
 QD = ("02_me_last", "03_cvt_sig")
@@ -85,10 +88,15 @@ STEPS = (
          computes=("analysis.robust_populations",),
          draws=("presentation.population_plots",),
          reads=(*POPULATION_STEPS, "05_robustness", "07_seeds")),
+    # issue 36: floors, reference controllers, calibrated grids, the gap-closed score and the
+    # positive controls of the profile's challenge
+    Step("10_challenge", (layout.CHALLENGE, *figure("challenge")),
+         computes=("analysis.discrimination",), draws=("presentation.study_plots",),
+         uses=layout.CHALLENGE_USES),
     # issue 17: the claims on every environment, from each environment's profile (its own
     # among them: their seed studies' files are hashed as they are, so it runs on results
     # committed by another checkout)
-    Step("10_generalise", (layout.GENERALISE_CSV, layout.GENERALISE_MD, *figure("generalise")),
+    Step("11_generalise", (layout.GENERALISE_CSV, layout.GENERALISE_MD, *figure("generalise")),
          computes=("analysis.generalise",), draws=("presentation.study_plots",),
          compares=layout.GENERALISE_READS),
 )

@@ -1,0 +1,360 @@
+"""Can the challenge tell populations apart? Both scores over seeds, positive controls,
+equivalence (issue 36; docs/design.md, "A challenge that can tell populations apart").
+
+A profile's contestants are its seed study's ME-Last and CVT-Sig joint profiles (seed 0
+from step 05, the others from step 07), RL-All's agents (trained once: a stratified
+bootstrap over them, as step 07), and, where step 09 ran, the robustness-aware (domain-
+randomised) ME-Last-DR and CVT-Sig-DR of every seed: the **positive controls**, populations
+that should come out more robust than their plain counterparts. Each is scored two ways
+(``SCORES``): the paper's robustness score (the joint profile's sum above the worst
+return) and the gap closed (``evaluation.calibration``). Every ratio gets its 95% interval
+and its 90% one: the verdicts read the first as step 07 does; *equivalent* (TOST at 5%)
+means the 90% interval lies inside ``stats.EQUIVALENCE_MARGIN``. The challenge
+*discriminates* when a positive control's 95% interval on gap closed lies above 1.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from sigqd_utils.analysis import stats, study
+from sigqd_utils.analysis.robust_populations import RANDOMISED as DR_LABEL
+from sigqd_utils.analysis.robust_populations import randomised_run, verdict
+from sigqd_utils.core.population import NAMES, Population
+from sigqd_utils.envs import environment
+from sigqd_utils.evaluation import calibration, table
+from sigqd_utils.evaluation.calibration import calibrate, calibrated_grid, search_grid
+from sigqd_utils.evaluation.references import floor_policy, policy_profile, reference_policies
+from sigqd_utils.evaluation.robustness import Grid, ProfileSettings, load_profiles
+from sigqd_utils.plumbing import layout, parallel
+from sigqd_utils.plumbing.progress import bar as progress_bar
+from sigqd_utils.plumbing.provenance import read_json, write_json, write_npz, write_text
+
+SCORES = ("paper", "gap_closed")
+CONTROL_REGION = (1.0, np.inf)  # a positive control should be more robust: ratio > 1
+
+
+@dataclass
+class Contestants:
+    """A profile's populations on its challenge grid: per-seed joint profiles {name: (S,
+    n_0, n_1)} of the QD populations (``seeds`` in order), RL-All's agents' profiles (P,
+    n_0, n_1) with their method labels, and the positive controls {name: (baseline, their
+    seeds (some of ``seeds``), (S_c, n_0, n_1))}."""
+
+    env: str
+    seeds: list
+    joints: dict
+    rl_fit: np.ndarray
+    rl_labels: np.ndarray
+    controls: dict = field(default_factory=dict)
+
+    def best(self) -> np.ndarray:
+        """The best return of any of their agents in every cell (n_0, n_1)."""
+        parts = [j.max(axis=0) for j in self.joints.values()] + [self.rl_fit.max(axis=0)]
+        parts += [j.max(axis=0) for _, _, j in self.controls.values()]
+        return np.max(parts, axis=0)
+
+    def baseline(self, control: str) -> tuple[np.ndarray, np.ndarray]:
+        """A control's joints and its baseline's, paired by seed: ((S_c, ...), (S_c, ...))."""
+        name, seeds, joints = self.controls[control]
+        return joints, self.joints[name][[self.seeds.index(s) for s in seeds]]
+
+
+def load_contestants(data_dir, seeds, controls_dir=None) -> tuple[Contestants, object]:
+    """A profile's contestants from its results folder (steps 05 and 07; the positive
+    controls of step 09's ``randomised/``, or else of step 10's ``challenge/controls/`` in
+    ``controls_dir``, default ``data_dir``) -> (Contestants, the challenge's Grid)."""
+    data_dir = Path(data_dir)
+    fits, grid = load_profiles(data_dir / layout.PROFILES)
+    seeds = study.check_seeds(seeds)
+    study_dir = data_dir / layout.SEEDS
+    joints = {}
+    for kind in study.KINDS:
+        per_seed = []
+        for s in seeds:
+            if s == seeds[0]:
+                per_seed.append(fits[kind].max(axis=0))
+                continue
+            path = study.profiles_path(study_dir, s, kind).with_suffix(".npz")
+            if not path.exists():
+                raise ValueError(f"{path} is missing: run step 07 (the seed study) first")
+            with np.load(path, allow_pickle=False) as z:
+                per_seed.append(z["fit"].max(axis=0))
+        joints[NAMES[kind]] = np.stack(per_seed)
+    controls = {}
+    for kind in study.KINDS:
+        found = control_profiles(data_dir, controls_dir or data_dir, kind, seeds)
+        if found is not None:
+            controls[DR_LABEL[False].format(label=NAMES[kind])] = (NAMES[kind], *found)
+    rl = Population.load(data_dir / layout.RL)
+    return Contestants(grid.env.id, seeds, joints, fits[layout.RL], np.asarray(rl.labels),
+                       controls), grid
+
+
+def control_profiles(data_dir, controls_dir, kind: str, seeds):
+    """A positive control's (seeds, (S_c, n_0, n_1) joints), or None: step 09's
+    robustness-aware runs of every study seed (``data_dir/randomised/``) where they exist,
+    else step 10's own (``controls_dir/challenge/controls/``, ``run_controls``) for the
+    seeds it ran (``controls_dir`` None: step 09's only)."""
+    places = [(Path(data_dir) / layout.RANDOMISED, seeds)]
+    if controls_dir is not None:
+        places.append((Path(controls_dir) / layout.CHALLENGE_CONTROLS, None))
+    for folder, wanted in places:
+        paths = {s: folder / f"seed_{s}" / f"{kind}_dr_profiles.npz" for s in seeds}
+        have = [s for s, p in paths.items() if p.exists()]
+        if have and (wanted is None or have == list(wanted)):
+            joints = []
+            for s in have:
+                with np.load(paths[s], allow_pickle=False) as z:
+                    joints.append(z["fit"].max(axis=0))
+            return have, np.stack(joints)
+    return None
+
+
+def run_controls(settings: study.StudySettings, seeds, data_dir, out_dir,
+                 workers: int | None = None, progress: bool = True) -> None:
+    """Step 10's own positive controls (where step 09 did not run): the robustness-aware
+    ME-Last-DR and CVT-Sig-DR of each of ``seeds`` (``robust_populations.randomised_run``:
+    the study's settings with physics drawn from its grid's ranges, each seed's own CVT
+    centroids) with their profiles, in ``out_dir/challenge/controls/seed_<s>/`` on local
+    processes (finished runs reused, an interrupted one resumed)."""
+    seeds = study.check_seeds(seeds)
+    threads = study.local_threads(None, workers)
+    folder = Path(out_dir) / layout.CHALLENGE_CONTROLS
+    jobs = [(settings, kind, s, data_dir, folder / f"seed_{s}", 0, threads)
+            for s in seeds for kind in study.KINDS]
+    with parallel.executor(workers=workers) as pool, \
+            progress_bar(total=len(jobs), desc="positive controls", unit="run",
+                         disable=not progress) as bar:
+        for future in as_completed([pool.submit(randomised_run, *job) for job in jobs]):
+            future.result()
+            bar.update(1)
+
+
+def scorer(score: str, floor, ceiling, env):
+    """Joint profiles (..., n_0, n_1) -> (...,) under ``score`` (one of SCORES)."""
+    if score == "paper":
+        worst = environment(env).return_bounds[0]
+        return lambda joint: (np.asarray(joint, dtype=np.float64) - worst).sum(axis=(-2, -1))
+    if score == "gap_closed":
+        return lambda joint: calibration.gap_closed(joint, floor, ceiling, env)
+    raise ValueError(f"score must be one of {', '.join(SCORES)}, got {score!r}")
+
+
+def _intervals(samples) -> dict:
+    lo, hi = stats.percentile_ci(samples, stats.CONFIDENCE)
+    lo90, hi90 = stats.percentile_ci(samples, stats.EQUIVALENCE_CONFIDENCE)
+    return dict(ci_low=lo, ci_high=hi, ci90_low=lo90, ci90_high=hi90)
+
+
+def paired_ratio(x, y) -> dict:
+    """mean(x) / mean(y) of seeds paired by index, its 95% and 90% paired-bootstrap CIs."""
+    lo, hi = stats.paired_ci(x, y, stats.ratio_of_means, stats.CONFIDENCE)
+    lo90, hi90 = stats.paired_ci(x, y, stats.ratio_of_means, stats.EQUIVALENCE_CONFIDENCE)
+    return dict(ours=float(np.mean(x) / np.mean(y)), ci_low=lo, ci_high=hi, ci90_low=lo90,
+                ci90_high=hi90, basis=f"{len(x)} paired seeds")
+
+
+def rl_scores(c: Contestants, score_of, resamples: int = stats.RL_RESAMPLES,
+              seed: int = 0) -> tuple[float, np.ndarray]:
+    """RL-All's score and its stratified bootstrap (resamples,), as step 07's."""
+    boot = [score_of(c.rl_fit[idx].max(axis=0))
+            for idx in stats.stratified_resamples(c.rl_labels, resamples, seed)]
+    return float(score_of(c.rl_fit.max(axis=0))), np.asarray(boot, dtype=np.float64)
+
+
+def scores(c: Contestants, score: str, floor, ceiling,
+           resamples: int = stats.RL_RESAMPLES) -> pd.DataFrame:
+    """Every population's score with its 95% CI (over seeds; RL-All by stratified
+    bootstrap) -> rows: score, population, estimate, ci_low, ci_high, basis."""
+    score_of = scorer(score, floor, ceiling, c.env)
+    rows = []
+    for name, joints in {**c.joints, **{k: j for k, (_, _, j) in c.controls.items()}}.items():
+        x = score_of(joints)
+        lo, hi = stats.mean_ci(x)
+        rows.append((score, name, float(x.mean()), lo, hi, f"{len(x)} seeds"))
+    point, boot = rl_scores(c, score_of, resamples)
+    rows.append((score, "RL-All", point, *stats.percentile_ci(boot),
+                 f"{len(boot)} stratified resamples of {len(c.rl_labels)} agents"))
+    return pd.DataFrame(rows, columns=["score", "population", "estimate", "ci_low", "ci_high",
+                                       "basis"])
+
+
+def claim_rows(c: Contestants, score: str, floor, ceiling,
+               resamples: int = stats.RL_RESAMPLES) -> pd.DataFrame:
+    """The paper's two robustness claims and the positive controls under ``score`` ->
+    rows: score, claim, ours, ci_low, ci_high, ci90_low, ci90_high, basis, verdict,
+    equivalent (the 90% CI inside the margin: "no difference")."""
+    score_of = scorer(score, floor, ceiling, c.env)
+    cvt, me = score_of(c.joints["CVT-Sig"]), score_of(c.joints["ME-Last"])
+    rows = []
+    first, second = table.CLAIMS[0], table.CLAIMS[1]
+    r = paired_ratio(cvt, me)
+    rows.append(dict(claim=first.text, **r, verdict=table.verdict(first, (r["ci_low"],
+                                                                         r["ci_high"]))))
+    point, boot = rl_scores(c, score_of, resamples)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = stats.bootstrap_means(cvt, len(boot)) / boot
+    r = dict(ours=float(cvt.mean() / point), **_intervals(ratio),
+             basis=f"{len(cvt)} seeds x {len(boot)} RL-All resamples")
+    rows.append(dict(claim=second.text, **r, verdict=on_par(second, r)))
+    for name, (baseline, _, _) in c.controls.items():
+        joints, base = c.baseline(name)
+        r = paired_ratio(score_of(joints), score_of(base))
+        rows.append(dict(claim=control_claim(name, baseline), **r,
+                         verdict=verdict((r["ci_low"], r["ci_high"]), CONTROL_REGION)))
+    out = pd.DataFrame(rows)
+    out["equivalent"] = [stats.equivalent((lo, hi)) for lo, hi in
+                         zip(out["ci90_low"], out["ci90_high"])]
+    out.insert(0, "score", score)
+    return out
+
+
+def control_claim(name: str, baseline: str) -> str:
+    return f"positive control: {name} / {baseline} robustness > 1"
+
+
+def on_par(claim: table.Claim, r: dict) -> str:
+    """An "on par" claim: *equivalent* when the 90% CI lies in the claim's region (TOST),
+    else step 07's reading of the 95% CI (contradicted or inconclusive)."""
+    if stats.equivalent((r["ci90_low"], r["ci90_high"]), (claim.low, claim.high)):
+        return "equivalent"
+    return table.verdict(claim, (r["ci_low"], r["ci_high"]))
+
+
+def discriminates(claims: pd.DataFrame) -> str:
+    """Whether the challenge tells populations apart on gap closed: "yes" when a positive
+    control is supported (its 95% CI above 1), "no" when controls ran and none is, "no
+    control" when the profile has none (its verdicts are then untested)."""
+    rows = claims[(claims["score"] == "gap_closed")
+                  & claims["claim"].str.startswith("positive control")]
+    if rows.empty:
+        return "no control"
+    return "yes" if (rows["verdict"] == "supported").any() else "no"
+
+
+def challenge(data_dir, out_dir, seeds, search_shape=calibration.SEARCH_SHAPE,
+              search_rollouts: int = 5, controls: tuple = (), progress: bool = True) -> dict:
+    """Step 10: the floor and the references on the profile's challenge grid (step 05's),
+    the calibration (search grid, rule, calibrated grid with the floor and references on
+    it), the ceiling over every contestant and reference, and both scores with their
+    claims -> dict(record, grid, arrays, calibrated, search, scores, claims), written into
+    ``out_dir`` (the results folder: ``layout.CHALLENGE_*``). ``controls``: (StudySettings,
+    seeds) of step 10's own positive controls (``run_controls``), run first unless step 09
+    made them."""
+    if controls and not all(control_profiles(data_dir, None, k, seeds) for k in study.KINDS):
+        run_controls(*controls, data_dir, out_dir, progress=progress)
+    contestants, grid = load_contestants(data_dir, seeds, controls_dir=out_dir)
+    settings = ProfileSettings.of(read_json(Path(data_dir) / f"{layout.PROFILES}.json") or {},
+                                  grid)
+    env = grid.env.id
+
+    def run(policy, on: Grid, rollouts: int):
+        return policy_profile(policy, on, rollouts, settings.seed, settings.protocol, progress)
+
+    policies = (floor_policy(env), *reference_policies(env))
+    on_grid = {p.name: run(p, grid, settings.rollouts) for p in policies}
+    search = search_grid(env, search_shape)
+    on_search = {p.name: run(p, search, search_rollouts) for p in policies}
+    refs = {k: v for k, v in on_search.items() if k != "floor"}
+    record = calibrate(on_search["floor"], refs, search)
+    calibrated = calibrated_grid(record, grid.shape)
+    on_calibrated = {p.name: run(p, calibrated, settings.rollouts) for p in policies}
+    references = {k: v for k, v in on_grid.items() if k != "floor"}
+    ceiling = np.max([contestants.best(), *references.values()], axis=0)
+    floor = on_grid["floor"]
+    arrays = dict(floor=floor, ceiling=ceiling, deciding=calibration.deciding(floor, ceiling, env),
+                  **{f"reference_{k}": v for k, v in references.items()})
+    cal_refs = {k: v for k, v in on_calibrated.items() if k != "floor"}
+    record.update(
+        policies={p.name: p.description for p in policies},
+        challenge_grid=dict(grid.record(), **calibration.grid_numbers(
+            floor, references, ceiling, grid)),
+        calibrated_grid=dict(calibrated.record(), **calibration.grid_numbers(
+            on_calibrated["floor"], cal_refs, np.max(list(cal_refs.values()), axis=0),
+            calibrated)),
+        rollouts=settings.rollouts, search_rollouts=search_rollouts, seeds=contestants.seeds,
+        controls=sorted(contestants.controls))
+    scored = pd.concat([scores(contestants, s, floor, ceiling) for s in SCORES],
+                       ignore_index=True)
+    claims = pd.concat([claim_rows(contestants, s, floor, ceiling) for s in SCORES],
+                       ignore_index=True)
+    record["discriminates"] = discriminates(claims)
+    out = Path(out_dir)
+    write_npz(out / layout.CHALLENGE_ARRAYS, **arrays, **grid.arrays())
+    write_npz(out / layout.CHALLENGE_CALIBRATED, floor=on_calibrated["floor"],
+              **{f"reference_{k}": v for k, v in cal_refs.items()}, **calibrated.arrays())
+    write_npz(out / layout.CHALLENGE_SEARCH, floor=on_search["floor"],
+              **{f"reference_{k}": v for k, v in refs.items()}, **search.arrays())
+    write_text(out / layout.CHALLENGE_SCORES, scored.to_csv(index=False, float_format="%.6g"))
+    write_text(out / layout.CHALLENGE_CLAIMS, claims.to_csv(index=False, float_format="%.6g"))
+    write_json(out / layout.CHALLENGE_RECORD, record)
+    return dict(record=record, grid=grid, arrays=arrays, calibrated=(calibrated, on_calibrated),
+                search=(search, on_search), scores=scored, claims=claims)
+
+
+def _ranges(grid_record: dict, env) -> str:
+    env = environment(env)
+    return "; ".join(f"{a.symbol} ∈ [{grid_record[a.name][0]:.4g}, {grid_record[a.name][1]:.4g}]"
+                     for a in env.axes)
+
+
+def _grid_row(name: str, g: dict, env) -> str:
+    return (f"| {name} | {_ranges(g, env)} | {g['deciding']} of {g['cells']} | "
+            f"{g['dead_share']:.0%} | {g['free_share']:.0%} | {g['solved_share']:.0%} |")
+
+
+def report(result: dict, title: str) -> str:
+    """Markdown of ``challenge``'s result: the policies, both grids' numbers, whether the
+    challenge discriminates, every population's two scores and the claims."""
+    rec, env = result["record"], result["record"]["env"]
+    fmt = {"paper": lambda v: table.number(v, whole=True), "gap_closed": lambda v: f"{v:.3f}"}
+    lines = [f"# {title}", "",
+             f"- Floor: {rec['policies']['floor']}; reference controllers: "
+             + ", ".join(v for k, v in rec["policies"].items() if k != "floor")
+             + " (the default physics' gains in every cell).",
+             f"- Discriminates (a positive control's 95% CI on gap closed above 1): "
+             f"**{rec['discriminates']}**"
+             + (f" ({', '.join(rec['controls'])})." if rec["controls"] else
+                " (no positive control has run on this profile: its verdicts are untested)."),
+             f"- Calibration rule: the largest rectangle of the search grid (each axis 0 to "
+             f"{rec['rule']['search_factor']:g}× its default, "
+             f"{'×'.join(map(str, rec['search']['shape']))} cells, {rec['search_rollouts']} "
+             f"rollouts) holding the default with at most {rec['rule']['dead_max']:.0%} dead "
+             f"and {rec['rule']['free_max']:.0%} free cells: on the search grid the targets "
+             f"are {'met' if rec['targets_met'] else 'missed'}, on the calibrated grid "
+             f"{'met' if rec['calibrated_grid']['targets_met'] else 'missed'} (its default "
+             f"cell solved by a reference: "
+             f"{'yes' if rec['calibrated_grid']['default_solved'] else 'no'}).", "",
+             "| grid | ranges | deciding cells | dead (every reference at the floor) | "
+             "free (the floor solves) | a reference solves |", "|---|---|---|---|---|---|",
+             _grid_row("challenge (step 05)", rec["challenge_grid"], env),
+             _grid_row("calibrated", rec["calibrated_grid"], env), "",
+             "Deciding cells: the ceiling (every agent of every population and seed, and the "
+             "references) clears the floor by more than "
+             f"{rec['rule']['deciding']:.0%} of the return span; on the calibrated grid, the "
+             "references' ceiling.", "", "## Scores", "",
+             "| population | paper's robustness score | gap closed | basis |", "|---|---|---|---|"]
+    s = result["scores"]
+    for pop in dict.fromkeys(s["population"]):
+        cells = []
+        for score in SCORES:
+            r = s[(s["population"] == pop) & (s["score"] == score)].iloc[0]
+            cells.append(f"{fmt[score](r['estimate'])} [{fmt[score](r['ci_low'])}, "
+                         f"{fmt[score](r['ci_high'])}]")
+        lines.append(f"| {pop} | {' | '.join(cells)} | {r['basis']} |")
+    lines += ["", "## Claims on both scores", "",
+              "95% CI for the verdict; 90% CI for equivalence (TOST: inside "
+              f"{stats.EQUIVALENCE_MARGIN[0]:g}–{stats.EQUIVALENCE_MARGIN[1]:g}).", "",
+              "| score | claim | ours | 95% CI | 90% CI | verdict | equivalent |",
+              "|---|---|---|---|---|---|---|"]
+    for r in result["claims"].itertuples():
+        lines.append(f"| {r.score} | {r.claim} | {r.ours:.3f} | [{r.ci_low:.3f}, "
+                     f"{r.ci_high:.3f}] | [{r.ci90_low:.3f}, {r.ci90_high:.3f}] | "
+                     f"**{r.verdict}** | {'yes' if r.equivalent else 'no'} |")
+    return "\n".join(lines + [""])
