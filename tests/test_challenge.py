@@ -77,6 +77,21 @@ def test_a_flat_vector_file(tmp_path):
     assert pop.params.shape == (1, params.size) and pop.hidden == (6,)
 
 
+def test_an_agent_of_another_environment_ranks_against_that_environments_profile(
+        tmp_path, capsys):
+    """``--against`` defaults to the environment's own profile (Pendulum-v1: pendulum),
+    not CartPole's paper, whose grid could never match."""
+    from sigqd_utils.envs import environment
+    env = environment("Pendulum-v1")
+    mlp = MLP(n_inputs=env.obs_dim, n_outputs=env.n_actions)
+    params = np.random.default_rng(2).normal(0, 0.3, mlp.n_params)
+    np.save(tmp_path / "swing.npy", params)
+    assert challenge.main([str(tmp_path / "swing.npy"), "--env", env.id, "--out",
+                           str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "agents of profile pendulum" in out and "no ranking" not in out
+
+
 @pytest.mark.parametrize("make, message", [
     (lambda p: p.write_bytes(b"not a zip"), "not a model saved by stable-baselines3"),
     (lambda p: saved(p.parent, "PPO", net_arch=[])[0].rename(p), "the engine runs MLPs"),

@@ -1,7 +1,7 @@
 """Your own agent through the robustness challenge: its profile, heat map, score and rank.
 
     sigqd robustness MODEL [--env CartPole-v1] [--grid 20x20] [--rollouts 10] [--seed 0]
-                           [--episode terminate] [--against paper] [--out DIR]
+                           [--episode terminate] [--against PROFILE] [--out DIR]
 
 MODEL is an SB3 / sb3-contrib model zip (PPO, A2C, TRPO, ARS, DQN, QR-DQN, SAC, TD3 or
 TQC with an MLP policy of any widths, tanh or ReLU; read as plain weights, nothing in it
@@ -12,7 +12,8 @@ the engine's environments (``sigqd_utils.envs``). Writes ``<name>_profile.npz`` 
 attributes set on ``env.unwrapped`` per cell and the episodes' reset seeds),
 ``<name>_robustness.png/.pdf`` (the heat map of Figure 2) and ``<name>_score.json``,
 and prints how the agent's robustness score ranks among the agents of the committed
-populations of ``--against`` (when that profile's environment, grid, rollouts and
+populations of ``--against`` (default: the environment's own profile,
+``generalise.ENVIRONMENT_PROFILES``; when that profile's environment, grid, rollouts and
 protocol are the same).
 
 A presentation module (it draws), so the robustness step does not depend on it.
@@ -26,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sigqd_utils.analysis.generalise import ENVIRONMENT_PROFILES
 from sigqd_utils.core.population import NAMES, Population
 from sigqd_utils.engine.policy import HIDDEN
 from sigqd_utils.envs import DEFAULT, ENVIRONMENTS, environment
@@ -203,7 +205,8 @@ def main(argv=None) -> int:
     ap.add_argument("--rollouts", type=int, default=10, help="episodes per cell (10)")
     ap.add_argument("--seed", type=int, default=0, help="episode seed (0, as the paper runs)")
     ap.add_argument("--episode", default="terminate", help="terminate or fixed_horizon")
-    ap.add_argument("--against", default="paper", help="rank against this profile's agents")
+    ap.add_argument("--against", help="rank against this profile's agents (default: the "
+                    "environment's own profile, paper for CartPole-v1)")
     ap.add_argument("--hidden", default="16,16", help="hidden widths of a flat vector")
     ap.add_argument("--activation", default="tanh", help="tanh or relu (flat vector)")
     ap.add_argument("--out", default=".", help="folder for the profile, heat map and score")
@@ -225,6 +228,7 @@ def main(argv=None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     name, out = Path(args.model).stem, Path(args.out)
+    args.against = args.against or ENVIRONMENT_PROFILES.get(env.id, "paper")
     score = float(robustness_scores(fit[None], env)[0])  # returns above the worst, summed
     against = ROOT / "data" / args.against
     rank = ranks(score, against, grid, args.rollouts, args.seed, args.episode)

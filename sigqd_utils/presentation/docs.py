@@ -1,4 +1,5 @@
-"""Keep the numbers and tables of README.md and BENCHMARKS.md equal to the files they come from.
+"""Keep the numbers and tables of README.md, BENCHMARKS.md and docs/ pages (``FILES``) equal
+to the files they come from.
 
     sigqd docs [--check]
 
@@ -30,7 +31,7 @@ from sigqd_utils.plumbing.provenance import ROOT, write_text
 
 BLOCK = re.compile(r"(<!-- from: (?P<src>[^ #]+)(?:#(?P<key>[^ ]+))? -->\n?)(?P<body>.*?)"
                    r"(<!-- end -->)", re.S)
-FILES = ("README.md", "BENCHMARKS.md")
+FILES = ("README.md", "BENCHMARKS.md", "docs/challenge.md")
 
 
 def value_text(src: Path, key: str) -> str:
