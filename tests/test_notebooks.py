@@ -284,11 +284,11 @@ def test_10_challenge(out):
     fits, grid = load_profiles(out / "profiles")
     with np.load(out / layout.CHALLENGE_ARRAYS) as z:
         arrays = {k: z[k] for k in z.files}
-    assert {"floor", "ceiling", "deciding", "reference_pd"} <= set(arrays)
+    assert {"floor", "ceiling", "deciding", "reference_lqr"} <= set(arrays)
     assert arrays["floor"].shape == grid.shape
     for fit in [*fits.values()]:
         assert (arrays["ceiling"] >= fit.max(axis=0)).all()
-    assert (arrays["ceiling"] >= arrays["reference_pd"]).all()
+    assert (arrays["ceiling"] >= arrays["reference_lqr"]).all()
     record = read_json(out / layout.CHALLENGE_RECORD)
     assert record["search"]["shape"] == params["search_shape"]
     assert record["calibrated_grid"]["shape"] == list(grid.shape)

@@ -7,8 +7,8 @@ that can tell populations apart"):
   environment has such an action (Acrobot, MountainCar, Pendulum), else a uniformly random
   action each step (CartPole, whose two actions both push);
 - a **reference controller**: a hand-written policy that knows the default physics only
-  (the same gains in every cell, as an agent has the same weights): CartPole's linear
-  PD rule on the pole and cart, energy pumping on MountainCar and Acrobot (the force or
+  (the same gains in every cell, as an agent has the same weights): CartPole's
+  bang-bang LQR (the default physics' gain), energy pumping on MountainCar and Acrobot (the force or
   the torque along the velocity it acts on: the largest power into the system), and
   Pendulum's energy-pumping swing-up with a PD catch near the top.
 
@@ -23,11 +23,12 @@ Python) and exact by construction.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import partial
+from functools import lru_cache, partial
 
 import gymnasium as gym
 import numpy as np
 
+from sigqd_utils.envs import cartpole
 from sigqd_utils.envs.base import episode_seeds
 from sigqd_utils.evaluation.generic import episode_returns
 from sigqd_utils.evaluation.robustness import Grid, Protocol
@@ -60,10 +61,31 @@ def _zero_torque(obs, rng):
     return np.zeros((len(obs), 1), dtype=F32)
 
 
-def cartpole_pd(obs, rng):
-    """Push right when θ + 0.5 θ̇ + 0.05 x + 0.2 ẋ > 0 (obs: x, ẋ, θ, θ̇)."""
-    x, x_dot, theta, theta_dot = np.asarray(obs, dtype=np.float64).T
-    return (theta + 0.5 * theta_dot + 0.05 * x + 0.2 * x_dot > 0).astype(np.int64)
+CARTPOLE_LQR_WEIGHTS = (np.diag([1.0, 1.0, 10.0, 1.0]), 1.0)  # Q on (x, ẋ, θ, θ̇), R on u
+
+
+@lru_cache(maxsize=1)
+def cartpole_lqr_gain() -> np.ndarray:
+    """The LQR gain K (4,) of default CartPole-v1 linearised about upright (gymnasium's
+    equations: θ̈ = (g θ − u/M) / d, d = l (4/3 − m/M), ẍ = u/M − m l θ̈ / M, with l its
+    half length, M the total mass), for ``CARTPOLE_LQR_WEIGHTS``: u = −K s."""
+    from scipy.linalg import solve_continuous_are
+    m, mass, g, half = cartpole.MASSPOLE, cartpole.TOTAL_MASS, cartpole.GRAVITY, \
+        cartpole.POLE_LENGTH / 2
+    d = half * (4.0 / 3.0 - m / mass)
+    a, b = np.zeros((4, 4)), np.zeros((4, 1))
+    a[0, 1] = a[2, 3] = 1.0
+    a[3, 2], b[3, 0] = g / d, -1.0 / (mass * d)
+    a[1, 2], b[1, 0] = -m * half * a[3, 2] / mass, 1.0 / mass - m * half * b[3, 0] / mass
+    q, r = CARTPOLE_LQR_WEIGHTS
+    p = solve_continuous_are(a, b, q, np.array([[r]]))
+    return (b.T @ p / r)[0]
+
+
+def cartpole_lqr(obs, rng):
+    """Bang-bang LQR: push right (action 1) when −K s > 0, K the default physics' gain
+    (``cartpole_lqr_gain``; obs s: x, ẋ, θ, θ̇)."""
+    return (np.asarray(obs, dtype=np.float64) @ -cartpole_lqr_gain() > 0).astype(np.int64)
 
 
 # at rest (|v| below MOUNTAIN_CAR_REST) the car first pushes left right of MOUNTAIN_CAR_TURN,
@@ -116,7 +138,7 @@ FLOORS = {
     "Pendulum-v1": Policy("floor", "zero torque", _zero_torque),
 }
 REFERENCES = {
-    "CartPole-v1": (Policy("pd", "PD rule on pole and cart", cartpole_pd),),
+    "CartPole-v1": (Policy("lqr", "bang-bang LQR of the default physics", cartpole_lqr),),
     "Acrobot-v1": (Policy("pump", "energy pumping (torque along θ̇2)", acrobot_pump),),
     "MountainCar-v0": (Policy("pump", "energy pumping (push along v)", mountain_car_pump),),
     "Pendulum-v1": (Policy("swing_up", "energy swing-up + PD catch", pendulum_swing_up),),
