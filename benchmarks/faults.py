@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import signal
 import subprocess
@@ -96,6 +97,38 @@ def child(step: str, out: Path) -> tuple[subprocess.Popen, float]:
     return proc, time.perf_counter() - t0
 
 
+def descendants(pid: int) -> list[int]:
+    """The pids of every process below ``pid`` (children, theirs, ...), from /proc."""
+    parents = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        parents.setdefault(int(fields[1]), []).append(int(stat.parent.name))
+    found, todo = [], [pid]
+    while todo:
+        kids = parents.get(todo.pop(), [])
+        found += kids
+        todo += kids
+    return found
+
+
+def alive(pid: int) -> bool:
+    try:
+        return "zombie" not in Path(f"/proc/{pid}/status").read_text().lower()
+    except OSError:
+        return False
+
+
+def survivors(family: list[int], seconds: float = 10.0) -> list[int]:
+    """The processes of ``family`` still alive ``seconds`` after a kill."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline and any(alive(p) for p in family):
+        time.sleep(0.2)
+    return [p for p in family if alive(p)]
+
+
 def finish(step: str, out: Path) -> tuple[float, float]:
     """Run the step to its end -> (its seconds of work, its seconds in all)."""
     t0 = time.perf_counter()
@@ -131,18 +164,24 @@ def main(argv=None) -> int:
                     proc.wait(timeout=at)
                     killed = False  # it finished before the kill
                 except subprocess.TimeoutExpired:
+                    family = descendants(proc.pid)  # its pool workers, if any
                     proc.send_signal(signal.SIGKILL)
                     proc.wait()
                     killed = True
+                    left_alive = survivors(family)
+                    for pid in left_alive:  # reported below; not left to run on
+                        os.kill(pid, signal.SIGKILL)
                 left = sorted(str(f.relative_to(out)) for f in out.rglob("*") if f.is_file()) \
                     if out.exists() else []
                 rerun = finish(step, out)[1]
                 same = results(out) == reference
                 trials.append(dict(kill_after_s=round(at, 2), killed=killed,
                                    files_after_kill=len(left), rerun_s=round(rerun, 1),
-                                   reproduced=same))
+                                   reproduced=same,
+                                   alive_after_10s=len(left_alive) if killed else 0))
                 print(f"{step:10s} killed {at:6.1f} s into {work:.1f} s of work: {len(left)} files "
-                      f"left; rerun {rerun:.1f} s; reproduced: {same}", flush=True)
+                      f"left, {trials[-1]['alive_after_10s']} processes alive 10 s later; "
+                      f"rerun {rerun:.1f} s; reproduced: {same}", flush=True)
                 shutil.rmtree(out)
             rows.append(dict(step=step, what=STEPS[step][0], reference_s=round(seconds, 1),
                              work_s=round(work, 1),

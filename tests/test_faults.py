@@ -126,3 +126,46 @@ def test_a_dask_worker_killed_mid_study_reruns_its_job_with_the_same_result(tmp_
         f.relative_to(killed_dir) for f in sorted(killed_dir.rglob("*.npz"))]
     for a in calm:
         assert a.read_bytes() == (killed_dir / a.relative_to(tmp_path / "calm")).read_bytes()
+
+
+KEEPS_A_WORKER_BUSY = """
+import os, sys, time
+from sigqd_utils.plumbing import parallel
+
+def busy(path):
+    with open(path, "w") as f:
+        f.write(str(os.getpid()))
+    time.sleep(600)
+
+if __name__ == "__main__":
+    with parallel.executor(workers=1) as pool:
+        pool.submit(busy, sys.argv[1]).result()
+"""
+
+
+def test_a_killed_run_leaves_no_pool_worker_alive(tmp_path):
+    """kill -9 of the process that made a pool (a run's kernel): its workers exit with it
+    (``parallel.die_with_parent``), none is alive 10 s later."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    script, marker = tmp_path / "busy.py", tmp_path / "worker.pid"
+    script.write_text(KEEPS_A_WORKER_BUSY)
+    parent = subprocess.Popen([sys.executable, str(script), str(marker)])
+    try:
+        deadline = time.monotonic() + 120
+        while not (marker.exists() and marker.read_text()) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        worker = int(marker.read_text())
+        os.kill(parent.pid, signal.SIGKILL)
+        parent.wait()
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and os.path.exists(f"/proc/{worker}"):
+            time.sleep(0.2)
+        alive = os.path.exists(f"/proc/{worker}") and "zombie" not in \
+            open(f"/proc/{worker}/status").read().lower()
+        assert not alive, f"pool worker {worker} outlived its killed parent"
+    finally:
+        parent.kill()

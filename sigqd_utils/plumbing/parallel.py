@@ -1,7 +1,8 @@
 """One Executor for independent jobs: local processes, or a Dask cluster.
 
 ``executor()`` yields a ``concurrent.futures.Executor``: a process pool with
-one worker per core by default, or ``distributed.Client(address).get_executor()``
+one worker per core by default (each worker exits when the process that made the pool
+dies, ``die_with_parent``), or ``distributed.Client(address).get_executor()``
 when a scheduler address is given (argument, or the environment variable
 SIGQD_DASK_SCHEDULER, which ``sigqd reproduce --scheduler``
 sets). Jobs must be importable functions of picklable arguments, and must not
@@ -10,14 +11,39 @@ depend on where they run: the same job gives the same result on either.
 
 from __future__ import annotations
 
+import ctypes
 import multiprocessing
 import os
+import signal
+import sys
+import threading
+import time
 from concurrent.futures import Executor, ProcessPoolExecutor
 from contextlib import contextmanager
 
 from sigqd_utils.plumbing.checks import check_int
 
 SCHEDULER_ENV = "SIGQD_DASK_SCHEDULER"
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+WATCH_SECONDS = 1.0  # how often a worker without prctl looks for its parent
+
+
+def die_with_parent(parent: int) -> None:
+    """A pool worker's initializer: exit when the process that made the pool dies (a
+    ``kill -9`` of a run leaves no worker computing on). Linux: the kernel's parent-death
+    signal (SIGKILL); elsewhere a daemon thread that polls the parent's pid."""
+    if sys.platform.startswith("linux"):
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0:
+            if os.getppid() != parent:  # it died before the signal was armed
+                os._exit(1)
+            return
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(WATCH_SECONDS)
+        os._exit(1)
+    threading.Thread(target=watch, daemon=True).start()
 
 
 def scheduler_address(scheduler: str | None = None) -> str | None:
@@ -45,9 +71,11 @@ def executor(scheduler: str | None = None, workers: int | None = None):
     if address is None:
         if workers is not None:
             check_int("workers", workers)
-        # spawn: a fresh interpreter per worker, safe with torch and numba threads
+        # spawn: a fresh interpreter per worker, safe with torch and numba threads; each
+        # worker dies with this process (die_with_parent)
         pool = ProcessPoolExecutor(max_workers=workers or os.cpu_count(),
-                                   mp_context=multiprocessing.get_context("spawn"))
+                                   mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=die_with_parent, initargs=(os.getpid(),))
         with pool:
             yield pool
         return
