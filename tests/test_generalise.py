@@ -149,3 +149,17 @@ def test_the_claims_forest_takes_an_infinite_end():
                                        "supported"]})
     lo, hi = study_plots.claims_forest(claims).axes[0].get_xlim()
     assert np.isfinite([lo, hi]).all() and lo < 0.05 and hi > 1.74
+
+
+def test_control_reading_says_yes_reversed_no_or_no_control():
+    def claims(*verdicts):
+        return pd.DataFrame({"score": "gap_closed", "verdict": list(verdicts),
+                             "claim": [f"positive control: {i}" for i in range(len(verdicts))]})
+    assert generalise.control_reading(claims("supported", "contradicted")) == "yes"
+    assert generalise.control_reading(claims("contradicted", "contradicted")) == "reversed"
+    assert generalise.control_reading(claims("inconclusive", "contradicted")) == "no"
+    assert generalise.control_reading(claims()) == "no control"
+    reach = pd.DataFrame({"environment": ["A", "B", "C"], "discriminates": ["yes", "reversed",
+                                                                             "no control"]})
+    words = generalise.discrimination_words(reach)[0]
+    assert "more robust on A" in words and "less robust on B" in words and "absent on C" in words

@@ -161,7 +161,8 @@ def challenge_reach(folders: dict) -> pd.DataFrame:
             cal = record["calibrated_grid"]
             row.update(deciding=f"{record['challenge_grid']['deciding']} of "
                                 f"{record['challenge_grid']['cells']}",
-                       discriminates=record["discriminates"],
+                       discriminates=control_reading(
+                           pd.read_csv(Path(folder) / layout.CHALLENGE_CLAIMS)),
                        calibrated=axes_text(env, cal), calibrated_dead=cal["dead_share"],
                        calibrated_free=cal["free_share"])
         rows.append(row)
@@ -169,6 +170,20 @@ def challenge_reach(folders: dict) -> pd.DataFrame:
                                        "failed_by_all", "rl_solved", "deciding",
                                        "discriminates", "calibrated", "calibrated_dead",
                                        "calibrated_free"])
+
+
+def control_reading(claims: pd.DataFrame) -> str:
+    """Whether a profile's challenge tells populations apart, from step 10's claims on gap
+    closed: "yes" (a positive control's 95% CI above 1), "reversed" (every control's CI
+    below 1: the challenge resolves a difference, but the robustness-aware populations are
+    the less robust, so they do not control it), "no" (the CIs reach 1), or "no control"."""
+    rows = claims[(claims["score"] == "gap_closed")
+                  & claims["claim"].str.startswith("positive control")]
+    if rows.empty:
+        return "no control"
+    if (rows["verdict"] == "supported").any():
+        return "yes"
+    return "reversed" if (rows["verdict"] == "contradicted").all() else "no"
 
 
 def axes_text(env, ranges: dict) -> str:
@@ -179,6 +194,26 @@ def axes_text(env, ranges: dict) -> str:
 
 def interval(v, lo, hi) -> str:
     return "n/a" if not np.isfinite(v) else f"{v:.2f} [{lo:.2f}, {hi:.2f}]"
+
+
+def discrimination_words(reach: pd.DataFrame) -> list[str]:
+    """One sentence on where the challenge tells populations apart (``challenge_reach``)."""
+    if reach is None or "discriminates" not in reach or reach["discriminates"].isna().all():
+        return []
+    by = {v: reach[reach["discriminates"] == v]["environment"].tolist()
+          for v in ("yes", "reversed", "no", "no control")}
+    parts = [f"the positive controls are more robust on {', '.join(by['yes'])}"] if by["yes"] \
+        else []
+    if by["reversed"]:
+        parts.append(f"less robust on {', '.join(by['reversed'])} (the challenge resolves the "
+                     f"difference, but the control does not control it)")
+    if by["no"]:
+        parts.append(f"not distinguishable on {', '.join(by['no'])}")
+    if by["no control"]:
+        parts.append(f"absent on {', '.join(by['no control'])}")
+    return [f"Does the challenge discriminate (gap closed, step 10)? {'; '.join(parts)}. Where "
+            f"it does not, that environment's verdicts are untested: they could not have "
+            f"said yes."]
 
 
 def plain_words(table: pd.DataFrame, score: str = "paper") -> list[str]:
@@ -254,7 +289,8 @@ def report(table: pd.DataFrame, normalised: pd.DataFrame, title: str,
     basis = table[table["score"] == "paper"].groupby("environment", sort=False)["basis"].first()
     claims["seeds"] = [b.split(" paired")[0] if isinstance(b, str) else ""
                        for b in basis.loc[claims.index]]
-    lines = [f"# {title}", "", *[f"- {s}" for s in plain_words(table)], ""]
+    lines = [f"# {title}", "", *[f"- {s}" for s in plain_words(table)],
+             *[f"- {s}" for s in discrimination_words(reach)], ""]
     gap_rows = table[table["score"] == "gap_closed"]
     if len(gap_rows):
         lines += ["On the gap-closed score (step 10: the share of ceiling − floor a population "
