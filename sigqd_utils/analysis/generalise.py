@@ -178,7 +178,7 @@ def control_reading(claims: pd.DataFrame) -> str:
     below 1: the challenge resolves a difference, but the robustness-aware populations are
     the less robust, so they do not control it), "no" (the CIs reach 1), or "no control"."""
     rows = claims[(claims["score"] == "gap_closed")
-                  & claims["claim"].str.startswith("positive control")]
+                  & claims["claim"].astype(str).str.startswith("positive control")]
     if rows.empty:
         return "no control"
     if (rows["verdict"] == "supported").any():
