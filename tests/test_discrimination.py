@@ -179,6 +179,14 @@ def test_a_control_that_is_better_makes_the_challenge_discriminate():
     assert set(second["verdict"]) <= {"equivalent", "inconclusive"}
 
 
+def test_a_control_that_is_worse_reads_reversed():
+    c = constructed(shift_control=-60.0)
+    claims = discrimination.claim_rows(c, "gap_closed", np.zeros((4, 5)), c.best(),
+                                       resamples=200)
+    assert discrimination.discriminates(claims) == "reversed"
+    assert discrimination.discriminates(claims.iloc[:0]) == "no control"
+
+
 def test_a_control_no_better_leaves_the_challenge_blind():
     c = constructed(shift_control=0.0)
     claims = discrimination.claim_rows(c, "gap_closed", np.zeros((4, 5)), c.best(),

@@ -151,14 +151,7 @@ def test_the_claims_forest_takes_an_infinite_end():
     assert np.isfinite([lo, hi]).all() and lo < 0.05 and hi > 1.74
 
 
-def test_control_reading_says_yes_reversed_no_or_no_control():
-    def claims(*verdicts):
-        return pd.DataFrame({"score": "gap_closed", "verdict": list(verdicts),
-                             "claim": [f"positive control: {i}" for i in range(len(verdicts))]})
-    assert generalise.control_reading(claims("supported", "contradicted")) == "yes"
-    assert generalise.control_reading(claims("contradicted", "contradicted")) == "reversed"
-    assert generalise.control_reading(claims("inconclusive", "contradicted")) == "no"
-    assert generalise.control_reading(claims()) == "no control"
+def test_plain_words_say_where_the_challenge_discriminates():
     reach = pd.DataFrame({"environment": ["A", "B", "C"], "discriminates": ["yes", "reversed",
                                                                              "no control"]})
     words = generalise.discrimination_words(reach)[0]

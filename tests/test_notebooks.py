@@ -260,7 +260,7 @@ def test_steps_02_to_07_on_another_environment(tmp_path):
         ["supported", "contradicted", "inconclusive"]).all()
     # step 10 with its own positive controls (no step 09 on this profile)
     record = read_json(tmp_path / layout.CHALLENGE_RECORD)
-    assert record["env"] == env.id and record["discriminates"] in ("yes", "no")
+    assert record["env"] == env.id and record["discriminates"] in ("yes", "reversed", "no")
     assert record["controls"] == ["CVT-Sig-DR", "ME-Last-DR"]
     for kind in NAMES.keys() - {"rl_all"}:
         for s in cfg["notebooks"]["10_challenge"]["control_seeds"]:
@@ -293,7 +293,7 @@ def test_10_challenge(out):
     assert record["search"]["shape"] == params["search_shape"]
     assert record["calibrated_grid"]["shape"] == list(grid.shape)
     assert record["controls"] == ["CVT-Sig-DR", "ME-Last-DR"]
-    assert record["discriminates"] in ("yes", "no")
+    assert record["discriminates"] in ("yes", "reversed", "no")
     scores = pd.read_csv(out / layout.CHALLENGE_SCORES)
     assert set(scores["score"]) == {"paper", "gap_closed"}
     assert set(scores["population"]) == {"ME-Last", "CVT-Sig", "RL-All", "ME-Last-DR",

@@ -228,14 +228,18 @@ def on_par(claim: table.Claim, r: dict) -> str:
 
 
 def discriminates(claims: pd.DataFrame) -> str:
-    """Whether the challenge tells populations apart on gap closed: "yes" when a positive
-    control is supported (its 95% CI above 1), "no" when controls ran and none is, "no
-    control" when the profile has none (its verdicts are then untested)."""
+    """Whether the challenge tells populations apart, from the positive controls on gap
+    closed: "yes" (a control's 95% CI above 1), "reversed" (every control's CI below 1: the
+    challenge resolves a difference, but the robustness-aware populations are the less
+    robust, so they do not control it), "no" (the CIs reach 1), or "no control" (none ran:
+    the profile's verdicts are untested)."""
     rows = claims[(claims["score"] == "gap_closed")
-                  & claims["claim"].str.startswith("positive control")]
+                  & claims["claim"].astype(str).str.startswith("positive control")]
     if rows.empty:
         return "no control"
-    return "yes" if (rows["verdict"] == "supported").any() else "no"
+    if (rows["verdict"] == "supported").any():
+        return "yes"
+    return "reversed" if (rows["verdict"] == "contradicted").all() else "no"
 
 
 def challenge(data_dir, out_dir, seeds, search_shape=calibration.SEARCH_SHAPE,

@@ -161,8 +161,7 @@ def challenge_reach(folders: dict) -> pd.DataFrame:
             cal = record["calibrated_grid"]
             row.update(deciding=f"{record['challenge_grid']['deciding']} of "
                                 f"{record['challenge_grid']['cells']}",
-                       discriminates=control_reading(
-                           pd.read_csv(Path(folder) / layout.CHALLENGE_CLAIMS)),
+                       discriminates=record["discriminates"],
                        calibrated=axes_text(env, cal), calibrated_dead=cal["dead_share"],
                        calibrated_free=cal["free_share"])
         rows.append(row)
@@ -170,20 +169,6 @@ def challenge_reach(folders: dict) -> pd.DataFrame:
                                        "failed_by_all", "rl_solved", "deciding",
                                        "discriminates", "calibrated", "calibrated_dead",
                                        "calibrated_free"])
-
-
-def control_reading(claims: pd.DataFrame) -> str:
-    """Whether a profile's challenge tells populations apart, from step 10's claims on gap
-    closed: "yes" (a positive control's 95% CI above 1), "reversed" (every control's CI
-    below 1: the challenge resolves a difference, but the robustness-aware populations are
-    the less robust, so they do not control it), "no" (the CIs reach 1), or "no control"."""
-    rows = claims[(claims["score"] == "gap_closed")
-                  & claims["claim"].astype(str).str.startswith("positive control")]
-    if rows.empty:
-        return "no control"
-    if (rows["verdict"] == "supported").any():
-        return "yes"
-    return "reversed" if (rows["verdict"] == "contradicted").all() else "no"
 
 
 def axes_text(env, ranges: dict) -> str:
