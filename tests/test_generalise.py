@@ -132,10 +132,11 @@ def test_gap_closed_rows_join_the_table_where_step_10_ran(tmp_path):
                                      "control: ME-Last-DR / ME-Last robustness > 1"]
     reach = generalise.challenge_reach(folders)
     assert reach.iloc[0]["deciding"] == "17 of 20" and reach.iloc[0]["discriminates"] == "yes"
+    assert reach.iloc[0]["headroom"] == 2.0  # ME-Last closes half the gap: at most twice it
     text = generalise.report(table, generalise.normalised_robustness(folders), "T", reach,
                              generalise.gap_closed_scores(folders))
     assert "on gap closed" in text and "## Gap closed" in text and "0.50 [0.40, 0.60]" in text
-    assert "g ∈ [0, 50] (default 9.8)" in text
+    assert "g ∈ [0, 50] (default 9.8)" in text and "≤ 2.00" in text
 
 
 def test_the_claims_forest_takes_an_infinite_end():

@@ -137,9 +137,10 @@ def challenge_reach(folders: dict) -> pd.DataFrame:
     joint return >= the environment's solved return) and the share where every agent
     fails (the joint return within ``FAILED`` of the span above the worst return); how
     many of RL-All's agents solved in training ("3 of 3"); where step 10 ran, its deciding
-    cells, whether the challenge discriminates, and the calibrated grid's ranges with the
-    shares of its cells every reference leaves at the floor (dead) and the floor solves
-    (free)."""
+    cells, whether the challenge discriminates, its headroom (the largest CVT-Sig / ME-Last
+    ratio gap closed allows: 1 over ME-Last's gap closed), and the calibrated grid's
+    ranges with the shares of its cells every reference leaves at the floor (dead) and the
+    floor solves (free)."""
     rows = []
     for env_id, folder in folders.items():
         if not has_study(folder):
@@ -158,6 +159,9 @@ def challenge_reach(folders: dict) -> pd.DataFrame:
         record = read_json(Path(folder) / layout.CHALLENGE_RECORD) if has_challenge(folder) \
             else None
         if record is not None:
+            scores = pd.read_csv(Path(folder) / layout.CHALLENGE_SCORES)
+            gap = scores[scores["score"] == "gap_closed"].set_index("population")["estimate"]
+            row["headroom"] = 1.0 / float(gap["ME-Last"])  # gap closed's ceiling is 1
             cal = record["calibrated_grid"]
             row.update(deciding=f"{record['challenge_grid']['deciding']} of "
                                 f"{record['challenge_grid']['cells']}",
@@ -167,8 +171,8 @@ def challenge_reach(folders: dict) -> pd.DataFrame:
         rows.append(row)
     return pd.DataFrame(rows, columns=["environment", "axes", "cells", "solved_somewhere",
                                        "failed_by_all", "rl_solved", "deciding",
-                                       "discriminates", "calibrated", "calibrated_dead",
-                                       "calibrated_free"])
+                                       "discriminates", "headroom", "calibrated",
+                                       "calibrated_dead", "calibrated_free"])
 
 
 def axes_text(env, ranges: dict) -> str:
@@ -308,7 +312,9 @@ def report(table: pd.DataFrame, normalised: pd.DataFrame, title: str,
         shown = reach.assign(**{k: [f"{v:.0%}" if isinstance(v, float) and np.isfinite(v)
                                     else ("" if not isinstance(v, str) else v) for v in reach[k]]
                                 for k in ("solved_somewhere", "failed_by_all",
-                                          "calibrated_dead", "calibrated_free")})
+                                          "calibrated_dead", "calibrated_free")},
+                             headroom=[f"≤ {v:.2f}" if np.isfinite(v) else ""
+                                       for v in reach["headroom"].astype(float)])
         shown = shown.astype(object).where(shown.notna(), "")
         lines += ["## How hard is each challenge?", "",
                   "The grid's axes and their ranges (each includes the default); the share "
@@ -316,13 +322,16 @@ def report(table: pd.DataFrame, normalised: pd.DataFrame, title: str,
                   "return reaches the environment's solved return), and where every agent "
                   f"fails (within {FAILED:.0%} of the return span above the worst); how many "
                   "of RL-All's agents solved the default environment in training; step 10's "
-                  "deciding cells and whether a positive control tells populations apart; "
-                  "and the calibrated grid with its dead cells (every reference at the floor) "
-                  "and free cells (the floor solves).", "",
+                  "deciding cells, whether a positive control tells populations apart, and the "
+                  "headroom: the largest CVT-Sig / ME-Last ratio gap closed allows (ME-Last "
+                  "already covers 1 / headroom of the gap: a claim of \"almost double\" needs "
+                  "a headroom of at least 1.5); and the calibrated grid with its dead cells "
+                  "(every reference at the floor) and free cells (the floor solves).", "",
                   markdown(shown.set_index("environment").rename(columns={
                       "solved_somewhere": "cells some agent solves",
                       "failed_by_all": "cells every agent fails",
                       "rl_solved": "RL-All agents solved", "deciding": "deciding cells",
-                      "discriminates": "discriminates", "calibrated": "calibrated grid",
+                      "discriminates": "discriminates", "headroom": "headroom",
+                      "calibrated": "calibrated grid",
                       "calibrated_dead": "dead", "calibrated_free": "free"})), ""]
     return "\n".join(lines)
