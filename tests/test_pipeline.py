@@ -27,15 +27,16 @@ def test_profiles_exist():
 
 
 def test_a_profile_runs_the_steps_it_lists():
-    """Another environment's profile lists steps 02-07: those run (and are verified), the
-    rest do not; --only a step it does not list is one clear error."""
+    """Another environment's profile lists steps 02-07 and 10: those run (and are
+    verified), the rest do not; --only a step it does not list is one clear error."""
     cfg = CHECKOUT.load_profile("acrobot")
     names = [s.name for s in CHECKOUT.profile_steps(cfg)]
     assert names == ["02_me_last", "03_cvt_sig", "04_rl_baselines", "05_robustness",
-                     "06_table1", "07_seeds"]
+                     "06_table1", "07_seeds", "10_challenge"]
     assert cfg["common"]["env"] == "Acrobot-v1"
     files = {p.name for p in CHECKOUT.result_files("acrobot")}
     assert "table1.csv" in files and "fig1_signatures.npz" not in files
+    assert "calibration.json" in files  # step 10's folder, expanded
     assert [s.name for s in CHECKOUT.profile_steps(CHECKOUT.load_profile("paper"))] == [
         s.name for s in STEPS]
     with pytest.raises(PipelineError, match="profile 'acrobot' does not run step "

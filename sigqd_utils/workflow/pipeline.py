@@ -155,7 +155,7 @@ class Pipeline:
                                     f"changed or went missing since {upstream} ran: rerun "
                                     f"{upstream} first (drop --only, or --only {upstream})")
             h.update(stamp["result_hash"].encode())
-        data_dir = Path(params["data_dir"])
+        data_dir = Path(params.get("data_dir", root))
         for pattern in step.uses:  # read as they are (Step.uses)
             for f in sorted(data_dir.glob(pattern)):
                 h.update(f"{f.relative_to(data_dir)} {file_hash(f)}".encode())
