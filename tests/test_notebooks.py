@@ -312,6 +312,13 @@ def test_10_challenge(out):
             assert np.isclose(paper.loc[c.claim, "ci_low"], c.ci_low)
     assert "Discriminates" in (out / layout.CHALLENGE_REPORT).read_text()
     assert (out / "figures" / "challenge.png").stat().st_size > 10_000
+    # a redraw reads it all back (reuse=True)
+    from sigqd_utils.analysis import discrimination
+    loaded = discrimination.load_challenge(out)
+    assert loaded["record"] == record and loaded["grid"] == grid
+    assert np.array_equal(loaded["arrays"]["ceiling"], arrays["ceiling"])
+    assert set(loaded["search"][1]) == {"floor", "lqr"}
+    assert loaded["claims"].equals(claims)
 
 
 def test_11_generalise(out):

@@ -302,6 +302,31 @@ def challenge(data_dir, out_dir, seeds, search_shape=calibration.SEARCH_SHAPE,
                 search=(search, on_search), scores=scored, claims=claims)
 
 
+def load_challenge(out_dir) -> dict:
+    """What ``challenge`` wrote into ``out_dir``, read back as it returned it (a redraw)."""
+    out = Path(out_dir)
+
+    def arrays(name):
+        with np.load(out / name, allow_pickle=False) as z:
+            found = {k: z[k] for k in z.files}
+        return {k: v for k, v in found.items() if not k.startswith("grid_")}, \
+            Grid.from_arrays(found)
+    record = read_json(out / layout.CHALLENGE_RECORD)
+    if record is None:
+        raise ValueError(f"{out / layout.CHALLENGE_RECORD} is missing: run step 10 first")
+    main, grid = arrays(layout.CHALLENGE_ARRAYS)
+    calibrated, cal_grid = arrays(layout.CHALLENGE_CALIBRATED)
+    search, search_grid_ = arrays(layout.CHALLENGE_SEARCH)
+
+    def by_policy(found):  # {"floor": ..., "reference_<name>": ...} -> {"floor", "<name>"}
+        return {k.removeprefix("reference_"): v for k, v in found.items()}
+    return dict(record=record, grid=grid, arrays=main,
+                calibrated=(cal_grid, by_policy(calibrated)),
+                search=(search_grid_, by_policy(search)),
+                scores=pd.read_csv(out / layout.CHALLENGE_SCORES),
+                claims=pd.read_csv(out / layout.CHALLENGE_CLAIMS))
+
+
 def _ranges(grid_record: dict, env) -> str:
     env = environment(env)
     return "; ".join(f"{a.symbol} ∈ [{grid_record[a.name][0]:.4g}, {grid_record[a.name][1]:.4g}]"

@@ -206,11 +206,13 @@ def challenge_maps(arrays: dict, grid, search, on_search: dict, record: dict):
                              ax=axes[0], ticks=False)
     plots.robustness_heatmap(arrays["ceiling"], grid, "ceiling: best return known",
                              ax=axes[1], ticks=False)
+    import seaborn as sns
     room = np.where(arrays["deciding"], arrays["ceiling"] - arrays["floor"], np.nan)
     n = int(arrays["deciding"].sum())
-    plots.robustness_heatmap(room + grid.env.return_bounds[0], grid,
-                             f"ceiling − floor where a cell decides ({n} of "
-                             f"{arrays['deciding'].size})", ax=axes[2], ticks=False)
+    sns.heatmap(room, ax=axes[2], vmin=0, vmax=float(np.ptp(grid.env.return_bounds)),
+                cmap="magma", xticklabels=False, yticklabels=False,
+                cbar_kws={"label": "ceiling − floor (return; blank: decides nothing)"})
+    axes[2].set_title(f"room to decide: {n} of {arrays['deciding'].size} cells", fontsize=8)
     best = np.max([v for k, v in on_search.items() if k != "floor"], axis=0)
     plots.robustness_heatmap(best, search, "search grid: best reference (x: dead)",
                              ax=axes[3], ticks=False)
