@@ -308,8 +308,9 @@ def test_10_challenge(out):
     paper = claims[claims["score"] == "paper"].set_index("claim")
     for c in own.itertuples():
         if c.claim in paper.index:
-            assert np.isclose(paper.loc[c.claim, "ours"], c.ours)
-            assert np.isclose(paper.loc[c.claim, "ci_low"], c.ci_low)
+            # step 07 writes three decimals
+            assert abs(paper.loc[c.claim, "ours"] - c.ours) <= 5e-4
+            assert abs(paper.loc[c.claim, "ci_low"] - c.ci_low) <= 5e-4
     assert "Discriminates" in (out / layout.CHALLENGE_REPORT).read_text()
     assert (out / "figures" / "challenge.png").stat().st_size > 10_000
     # a redraw reads it all back (reuse=True)
