@@ -22,6 +22,7 @@ Python) and exact by construction.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache, partial
 
@@ -44,9 +45,9 @@ class Policy:
     discrete environment, (N, 1) float32 for Pendulum); ``rng`` is a numpy Generator, drawn
     from only by a random policy."""
 
-    name: str  # a key of the challenge's npz ("floor", "pd")
+    name: str  # a key of the challenge's npz ("floor", "lqr")
     description: str  # for tables and figures
-    act: object
+    act: Callable
 
 
 def _random(n_actions: int):
