@@ -24,7 +24,7 @@ import pandas as pd
 
 from sigqd_utils.analysis import stats, study
 from sigqd_utils.analysis.robust_populations import RANDOMISED as DR_LABEL
-from sigqd_utils.analysis.robust_populations import randomised_run, verdict
+from sigqd_utils.analysis.robust_populations import randomised_run, seed_ratio, verdict
 from sigqd_utils.core.population import NAMES, Population
 from sigqd_utils.envs import environment
 from sigqd_utils.evaluation import calibration, table
@@ -37,6 +37,7 @@ from sigqd_utils.plumbing.provenance import read_json, write_json, write_npz, wr
 
 SCORES = ("paper", "gap_closed")
 CONTROL_REGION = (1.0, np.inf)  # a positive control should be more robust: ratio > 1
+CONTROL = "positive control: "  # how a control's claim begins (``control_claim``)
 
 
 @dataclass
@@ -154,10 +155,10 @@ def _intervals(samples) -> dict:
 
 def paired_ratio(x, y) -> dict:
     """mean(x) / mean(y) of seeds paired by index, its 95% and 90% paired-bootstrap CIs."""
-    lo, hi = stats.paired_ci(x, y, stats.ratio_of_means, stats.CONFIDENCE)
-    lo90, hi90 = stats.paired_ci(x, y, stats.ratio_of_means, stats.EQUIVALENCE_CONFIDENCE)
-    return dict(ours=float(np.mean(x) / np.mean(y)), ci_low=lo, ci_high=hi, ci90_low=lo90,
-                ci90_high=hi90, basis=f"{len(x)} paired seeds")
+    ours, (lo, hi) = seed_ratio(x, y, stats.CONFIDENCE)
+    _, (lo90, hi90) = seed_ratio(x, y, stats.EQUIVALENCE_CONFIDENCE)
+    return dict(ours=ours, ci_low=lo, ci_high=hi, ci90_low=lo90, ci90_high=hi90,
+                basis=f"{len(x)} paired seeds")
 
 
 def rl_scores(c: Contestants, score_of, resamples: int = stats.RL_RESAMPLES,
@@ -216,7 +217,12 @@ def claim_rows(c: Contestants, score: str, floor, ceiling,
 
 
 def control_claim(name: str, baseline: str) -> str:
-    return f"positive control: {name} / {baseline} robustness > 1"
+    return f"{CONTROL}{name} / {baseline} robustness > 1"
+
+
+def is_control(claims: pd.DataFrame) -> pd.Series:
+    """Which rows of a claims table are positive controls (bool, by row)."""
+    return claims["claim"].astype(str).str.startswith(CONTROL)
 
 
 def on_par(claim: table.Claim, r: dict) -> str:
@@ -233,8 +239,7 @@ def discriminates(claims: pd.DataFrame) -> str:
     challenge resolves a difference, but the robustness-aware populations are the less
     robust, so they do not control it), "no" (the CIs reach 1), or "no control" (none ran:
     the profile's verdicts are untested)."""
-    rows = claims[(claims["score"] == "gap_closed")
-                  & claims["claim"].astype(str).str.startswith("positive control")]
+    rows = claims[(claims["score"] == "gap_closed") & is_control(claims)]
     if rows.empty:
         return "no control"
     if (rows["verdict"] == "supported").any():
@@ -305,18 +310,13 @@ def challenge(data_dir, out_dir, seeds, search_shape=calibration.SEARCH_SHAPE,
 def load_challenge(out_dir) -> dict:
     """What ``challenge`` wrote into ``out_dir``, read back as it returned it (a redraw)."""
     out = Path(out_dir)
-
-    def arrays(name):
-        with np.load(out / name, allow_pickle=False) as z:
-            found = {k: z[k] for k in z.files}
-        return {k: v for k, v in found.items() if not k.startswith("grid_")}, \
-            Grid.from_arrays(found)
     record = read_json(out / layout.CHALLENGE_RECORD)
     if record is None:
         raise ValueError(f"{out / layout.CHALLENGE_RECORD} is missing: run step 10 first")
-    main, grid = arrays(layout.CHALLENGE_ARRAYS)
-    calibrated, cal_grid = arrays(layout.CHALLENGE_CALIBRATED)
-    search, search_grid_ = arrays(layout.CHALLENGE_SEARCH)
+    # arrays beside their grid, as robustness profiles are saved
+    main, grid = load_profiles(out / layout.CHALLENGE_ARRAYS)
+    calibrated, cal_grid = load_profiles(out / layout.CHALLENGE_CALIBRATED)
+    search, search_grid_ = load_profiles(out / layout.CHALLENGE_SEARCH)
 
     def by_policy(found):  # {"floor": ..., "reference_<name>": ...} -> {"floor", "<name>"}
         return {k.removeprefix("reference_"): v for k, v in found.items()}

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from sigqd_utils.analysis.discrimination import CONTROL, is_control
 from sigqd_utils.envs import environment
 from sigqd_utils.evaluation.robustness import load_profiles
 from sigqd_utils.evaluation.table import CLAIMS, markdown
@@ -60,7 +61,7 @@ def short_claim(text: str) -> str:
     """The table's short name of a claim of ``table.CLAIMS`` or of a positive control."""
     full = [c.text for c in CLAIMS]
     return SHORT_CLAIMS[full.index(text)] if text in full else text.replace(
-        "positive control: ", "control: ")
+        CONTROL, "control: ")
 
 
 def gather(folders: dict) -> pd.DataFrame:
@@ -96,8 +97,7 @@ def gather(folders: dict) -> pd.DataFrame:
             rows.append(row)
         if challenge is None:
             continue
-        extra = challenge[(challenge["score"] == "gap_closed")
-                          | challenge["claim"].str.startswith("positive control")]
+        extra = challenge[(challenge["score"] == "gap_closed") | is_control(challenge)]
         for c in extra.itertuples():
             rows.append(dict(environment=env_id, profile=profile, score=c.score,
                              claim=short_claim(c.claim), ours=c.ours, ci_low=c.ci_low,

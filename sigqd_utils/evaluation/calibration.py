@@ -109,7 +109,7 @@ def calibrate(floor, references: dict, grid: Grid) -> dict:
                                  indexing="ij")
     cells = (i1 - i0 + 1) * (j1 - j0 + 1)
     di, dj = default_cell(grid)
-    valid = (i0 <= di) & (di <= i1) & (j0 <= dj) & (dj <= j1) & (cells > 0)
+    valid = (i0 <= di) & (di <= i1) & (j0 <= dj) & (dj <= j1)
     with np.errstate(invalid="ignore", divide="ignore"):
         excess = (np.clip(n_dead / cells - DEAD_MAX, 0, None)
                   + np.clip(n_free / cells - FREE_MAX, 0, None))

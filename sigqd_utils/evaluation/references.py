@@ -29,7 +29,7 @@ from functools import lru_cache, partial
 import gymnasium as gym
 import numpy as np
 
-from sigqd_utils.envs import cartpole
+from sigqd_utils.envs import cartpole, pendulum
 from sigqd_utils.envs.base import episode_seeds
 from sigqd_utils.evaluation.generic import episode_returns
 from sigqd_utils.evaluation.robustness import Grid, Protocol
@@ -113,23 +113,22 @@ def acrobot_pump(obs, rng):
 
 PENDULUM_CATCH = 0.85  # cos θ above which the PD catch holds the pendulum up
 PENDULUM_GAINS = (10.0, 2.0)  # the catch's proportional and derivative gains
-
-
-PENDULUM_STIFFNESS = 1.5 * 10.0 / 1.0  # 3 g / (2 l) of the default pendulum (g 10, l 1)
+PENDULUM_STIFFNESS = 1.5 * pendulum.GRAVITY / pendulum.LENGTH  # 3 g / (2 l), the default's
 
 
 def pendulum_swing_up(obs, rng):
-    """Pump energy (the full torque 2 along θ̇) until the default pendulum's energy
+    """Pump energy (the full torque along θ̇) until the default pendulum's energy
     ½ θ̇² + 3g/(2l) (cos θ − 1) (θ̈ = 3g/(2l) sin θ + 3/(ml²) u, so it is conserved without
     torque and 0 at rest upright) reaches 0, damp it beyond; near the top (cos θ >
     PENDULUM_CATCH) a PD catch -(10 θ + 2 θ̇); clipped to ±2 (obs: cos θ, sin θ, θ̇)."""
     c, s, w = np.asarray(obs, dtype=np.float64).T
     theta = np.arctan2(s, c)
     energy = 0.5 * w * w + PENDULUM_STIFFNESS * (c - 1.0)
-    pump = np.where(energy < 0, 2.0 * np.where(w >= 0, 1.0, -1.0), -0.5 * w)
+    top = pendulum.MAX_TORQUE
+    pump = np.where(energy < 0, top * np.where(w >= 0, 1.0, -1.0), -0.5 * w)
     kp, kd = PENDULUM_GAINS
     u = np.where(c > PENDULUM_CATCH, -(kp * theta + kd * w), pump)
-    return np.clip(u, -2.0, 2.0).astype(F32)[:, None]
+    return np.clip(u, -top, top).astype(F32)[:, None]
 
 
 FLOORS = {
@@ -164,13 +163,10 @@ def reference_policies(env_id: str) -> tuple[Policy, ...]:
 def grid_attributes(grid: Grid, protocol: Protocol | None = None) -> list[dict]:
     """Every cell's env.unwrapped attributes, axis-0-major (as ``Grid.physics``), as
     ``Environment.oracle`` sets them: [{attribute: float}, ...]."""
-    env = grid.env
-    protocol = protocol or Protocol.of(env)
-    a, b = np.meshgrid(grid.centres(0), grid.centres(1), indexing="ij")
-    first, second = env.axis_names
-    values = env.check_values({first: a.ravel(), second: b.ravel()})
-    attrs = env.cell_attributes(values, env.check_options(**protocol.options(env)))
-    return [{k: float(v[e]) for k, v in attrs.items()} for e in range(a.size)]
+    protocol = protocol or Protocol.of(grid.env)
+    physics = grid.physics(**protocol.options(grid.env))
+    attrs = physics.attributes()
+    return [{k: float(v[e]) for k, v in attrs.items()} for e in range(len(physics))]
 
 
 def policy_profile(policy: Policy, grid: Grid, rollouts: int = 10, seed: int = 0,
