@@ -25,8 +25,8 @@ notebooks:
                    stepping: {seeds: [0, 1, 2, 3, 4], timesteps: 10240},
                    randomised: {seeds: *seeds, ppo_agents: 4, ppo_timesteps: 100000}}
   # issue 36: floors, reference controllers, the calibrated grid, gap closed, positive controls
-  10_challenge: {seeds: *seeds, me_last: *me_last, cvt_sig: *cvt_sig,
-                 robustness: *robustness}
+  10_challenge: {seeds: *seeds, calibrated_seeds: [0, 1, 2, 3, 4], me_last: *me_last,
+                 cvt_sig: *cvt_sig, robustness: *robustness}
   # issue 17: the claims on every environment (each environment's own profile: steps 02-07)
   11_generalise: {compare_profiles: {CartPole-v1: paper, Acrobot-v1: acrobot,
                                      MountainCar-v0: mountain_car, Pendulum-v1: pendulum}}

@@ -20,6 +20,7 @@ notebooks:
                    randomised: {seeds: [0, 1], ppo_agents: 2, ppo_timesteps: 64},
                    rl_resamples: 200}
   # issue 36: floors, reference controllers, the calibrated grid, gap closed, positive controls
-  10_challenge: {seeds: *seeds, search_shape: [3, 3], search_rollouts: 1, me_last: *me_last,
-                 cvt_sig: *cvt_sig, robustness: *robustness}
+  10_challenge: {seeds: *seeds, search_shape: [3, 3], search_rollouts: 1,
+                 calibrated_seeds: *seeds, me_last: *me_last, cvt_sig: *cvt_sig,
+                 robustness: *robustness}
   11_generalise: {compare_profiles: {CartPole-v1: smoke, Pendulum-v1: smoke_envs}}

@@ -15,4 +15,5 @@ notebooks:
   07_seeds: {seeds: [0, 1], me_last: *me_last, cvt_sig: *cvt_sig, robustness: *robustness}
   # issue 36: floors, reference controllers, the calibrated grid, gap closed, positive controls
   10_challenge: {seeds: [0, 1], search_shape: [3, 3], search_rollouts: 1, control_seeds: [0, 1],
+                 calibrated_seeds: [0, 1],
                  me_last: *me_last, cvt_sig: *cvt_sig, robustness: *robustness}

@@ -108,19 +108,23 @@ def test_gap_closed_rows_join_the_table_where_step_10_ran(tmp_path):
     (tmp_path / "a" / layout.CHALLENGE).mkdir()
     texts = [CLAIMS[0].text, CLAIMS[1].text, "positive control: ME-Last-DR / ME-Last "
              "robustness > 1"]
-    rows = [(score, t, 1.0, 0.95, 1.05, 0.96, 1.04, "10 paired seeds", v, True)
-            for score in ("paper", "gap_closed")
+    rows = [(score, grid, t, 1.0, 0.95, 1.05, 0.96, 1.04, "10 paired seeds", v, True)
+            for score, grid in (("paper", "challenge"), ("gap_closed", "challenge"),
+                                ("paper", "calibrated"), ("gap_closed", "calibrated"))
             for t, v in zip(texts, ("contradicted", "equivalent", "supported"))]
-    pd.DataFrame(rows, columns=["score", "claim", "ours", "ci_low", "ci_high", "ci90_low",
-                                "ci90_high", "basis", "verdict", "equivalent"]).to_csv(
-        tmp_path / "a" / layout.CHALLENGE_CLAIMS, index=False)
-    pd.DataFrame([("gap_closed", p, 0.5, 0.4, 0.6, "10 seeds") for p in generalise.POPULATIONS],
-                 columns=["score", "population", "estimate", "ci_low", "ci_high", "basis"]
-                 ).to_csv(tmp_path / "a" / layout.CHALLENGE_SCORES, index=False)
+    pd.DataFrame(rows, columns=["score", "grid", "claim", "ours", "ci_low", "ci_high",
+                                "ci90_low", "ci90_high", "basis", "verdict", "equivalent"]
+                 ).to_csv(tmp_path / "a" / layout.CHALLENGE_CLAIMS, index=False)
+    pd.DataFrame([("gap_closed", g, p, v, v - 0.1, v + 0.1, "10 seeds")
+                  for g, v in (("challenge", 0.5), ("calibrated", 0.7))
+                  for p in generalise.POPULATIONS],
+                 columns=["score", "grid", "population", "estimate", "ci_low", "ci_high",
+                          "basis"]).to_csv(tmp_path / "a" / layout.CHALLENGE_SCORES, index=False)
     write_json(tmp_path / "a" / layout.CHALLENGE_RECORD, dict(
         discriminates="yes", challenge_grid=dict(deciding=17, cells=20),
         calibrated_grid=dict(gravity=[0, 50], pole_length=[0, 5], dead_share=0.05,
-                             free_share=0.0)))
+                             free_share=0.0),
+        calibrated_challenge=dict(seeds=[0, 1], deciding=15, cells=20, discriminates="no")))
     folders = {"CartPole-v1": tmp_path / "a"}
     table = generalise.gather(folders)
     paper = table[table["score"] == "paper"].set_index("claim")
@@ -128,15 +132,22 @@ def test_gap_closed_rows_join_the_table_where_step_10_ran(tmp_path):
     assert paper.loc[generalise.SHORT_CLAIMS[0], "equivalent"] == True  # noqa: E712
     assert np.isnan(paper.loc[generalise.SHORT_CLAIMS[2], "ci90_low"])  # not a score claim
     gap = table[table["score"] == "gap_closed"]
-    assert gap["claim"].tolist() == [*generalise.SHORT_CLAIMS[:2],
-                                     "control: ME-Last-DR / ME-Last robustness > 1"]
+    controls = [*generalise.SHORT_CLAIMS[:2], "control: ME-Last-DR / ME-Last robustness > 1"]
+    assert gap["claim"].tolist() == controls * 2  # on step 05's grid, then the calibrated
+    assert gap["grid"].tolist() == ["challenge"] * 3 + ["calibrated"] * 3
     reach = generalise.challenge_reach(folders)
     assert reach.iloc[0]["deciding"] == "17 of 20" and reach.iloc[0]["discriminates"] == "yes"
     assert reach.iloc[0]["headroom"] == 2.0  # ME-Last closes half the gap: at most twice it
+    assert reach.iloc[0]["calibrated_deciding"] == "15 of 20"
+    assert reach.iloc[0]["calibrated_discriminates"] == "no"
     text = generalise.report(table, generalise.normalised_robustness(folders), "T", reach,
                              generalise.gap_closed_scores(folders))
     assert "on gap closed" in text and "## Gap closed" in text and "0.50 [0.40, 0.60]" in text
     assert "g ∈ [0, 50] (default 9.8)" in text and "≤ 2.00" in text
+    assert "## The calibrated challenge, gap closed" in text
+    assert "On the calibrated grids" in text and "CartPole-v1 no" in text
+    # every table of the report at most eight columns wide (a row: nine bars)
+    assert max(line.count("|") for line in text.splitlines() if line.startswith("|")) <= 9
 
 
 def test_the_claims_forest_takes_an_infinite_end():

@@ -270,6 +270,13 @@ def test_steps_02_to_07_on_another_environment(tmp_path):
                                                           for a in env.axis_names]
     with np.load(tmp_path / layout.CHALLENGE_ARRAYS) as z:
         assert z["floor"].shape == (4, 5) and "reference_swing_up" in z.files
+    # the calibrated challenge's controls draw their physics from the calibrated grid's ranges
+    cal = record["calibrated_grid"]
+    for s in cfg["notebooks"]["10_challenge"]["calibrated_seeds"]:
+        dr = Population.load(tmp_path / layout.CHALLENGE_CALIBRATED_RUNS / f"seed_{s}"
+                             / "me_last_dr")
+        assert dr.meta["parameters"]["randomise"] == [cal[a] for a in env.axis_names]
+    assert record["calibrated_challenge"]["discriminates"] in ("yes", "reversed", "no")
 
 
 def test_10_challenge(out):
@@ -279,7 +286,9 @@ def test_10_challenge(out):
     claims with the positive controls of step 09's robustness-aware runs."""
     import pandas as pd
 
-    from sigqd_utils.evaluation.robustness import load_profiles
+    from sigqd_utils.analysis import discrimination
+    from sigqd_utils.evaluation import calibration
+    from sigqd_utils.evaluation.robustness import load_profiles, population_profiles
     params = ran("10_challenge", out)
     fits, grid = load_profiles(out / "profiles")
     with np.load(out / layout.CHALLENGE_ARRAYS) as z:
@@ -294,13 +303,16 @@ def test_10_challenge(out):
     assert record["calibrated_grid"]["shape"] == list(grid.shape)
     assert record["controls"] == ["CVT-Sig-DR", "ME-Last-DR"]
     assert record["discriminates"] in ("yes", "reversed", "no")
-    scores = pd.read_csv(out / layout.CHALLENGE_SCORES)
+    everything = pd.read_csv(out / layout.CHALLENGE_SCORES)
+    assert set(everything["grid"]) == {"challenge", "calibrated"}
+    scores = discrimination.on_grid(everything)
     assert set(scores["score"]) == {"paper", "gap_closed"}
     assert set(scores["population"]) == {"ME-Last", "CVT-Sig", "RL-All", "ME-Last-DR",
                                          "CVT-Sig-DR"}
     gap = scores[scores["score"] == "gap_closed"]["estimate"]
     assert ((gap >= 0) & (gap <= 1)).all()
-    claims = pd.read_csv(out / layout.CHALLENGE_CLAIMS)
+    all_claims = pd.read_csv(out / layout.CHALLENGE_CLAIMS)
+    claims = discrimination.on_grid(all_claims)
     assert len(claims) == 2 * 4  # two claims and two controls on each score
     assert claims["verdict"].isin(["supported", "contradicted", "inconclusive",
                                    "equivalent"]).all()
@@ -313,13 +325,33 @@ def test_10_challenge(out):
             assert abs(paper.loc[c.claim, "ci_low"] - c.ci_low) <= 5e-4
     assert "Discriminates" in (out / layout.CHALLENGE_REPORT).read_text()
     assert (out / "figures" / "challenge.png").stat().st_size > 10_000
+    # the calibrated challenge: every population of its seeds on the calibrated grid, its
+    # controls' runs on that grid's ranges, the ceiling above them all and the references
+    contest = record["calibrated_challenge"]
+    assert contest["seeds"] == params["calibrated_seeds"]
+    assert contest["discriminates"] in ("yes", "reversed", "no")
+    cal_claims = discrimination.on_grid(all_claims, "calibrated")
+    assert len(cal_claims) == 2 * 4
+    assert set(discrimination.on_grid(everything, "calibrated")["population"]) == set(
+        scores["population"])
+    cal_grid = calibration.calibrated_grid(record, grid.shape)
+    with np.load(out / layout.CHALLENGE_CALIBRATED) as z:
+        cal = {k: z[k] for k in z.files}
+    me_last = Population.load(out / "me_last")  # seed 0's run, profiled here on that grid
+    joint = population_profiles(me_last, cal_grid, params["robustness"]["rollouts"]).max(axis=0)
+    runs = out / layout.CHALLENGE_CALIBRATED_RUNS / "seed_0"
+    with np.load(runs / "me_last_joint.npz") as z:
+        assert np.array_equal(z["joint"], joint)
+    assert (cal["ceiling"] >= joint).all() and (cal["ceiling"] >= cal["reference_lqr"]).all()
+    dr = Population.load(runs / "cvt_sig_dr")
+    assert dr.meta["parameters"]["randomise"] == [record["calibrated_grid"][a]
+                                                  for a in grid.env.axis_names]
     # a redraw reads it all back (reuse=True)
-    from sigqd_utils.analysis import discrimination
     loaded = discrimination.load_challenge(out)
     assert loaded["record"] == record and loaded["grid"] == grid
     assert np.array_equal(loaded["arrays"]["ceiling"], arrays["ceiling"])
     assert set(loaded["search"][1]) == {"floor", "lqr"}
-    assert loaded["claims"].equals(claims)
+    assert loaded["claims"].equals(all_claims)
 
 
 def test_11_generalise(out):
@@ -336,8 +368,10 @@ def test_11_generalise(out):
         ["supported", "contradicted", "inconclusive", "equivalent"]).all()
     own = pd.read_csv(out / "seeds" / "claims.csv")
     assert np.allclose(paper["ours"][:4], own["ours"])
-    gap = cart[cart["score"] == "gap_closed"]
+    gap = cart[(cart["score"] == "gap_closed") & (cart["grid"] == "challenge")]
     assert len(gap) == 4 and gap["ci90_low"].notna().all()  # two claims, two controls
+    calibrated = cart[cart["grid"] == "calibrated"]  # the same on the calibrated grid
+    assert len(calibrated) == 4 and set(calibrated["score"]) == {"gap_closed"}
     text = (out / "generalise.md").read_text()
     assert "CVT-Sig is more robust than ME-Last" in text and "| CartPole-v1 |" in text
     assert (out / "figures" / "generalise.png").stat().st_size > 10_000

@@ -24,12 +24,20 @@ import pandas as pd
 
 from sigqd_utils.analysis import stats, study
 from sigqd_utils.analysis.robust_populations import RANDOMISED as DR_LABEL
-from sigqd_utils.analysis.robust_populations import randomised_run, seed_ratio, verdict
+from sigqd_utils.analysis.robust_populations import (
+    cached_profiles,
+    randomised_name,
+    randomised_population,
+    randomised_run,
+    seed_ratio,
+    study_folder,
+    verdict,
+)
 from sigqd_utils.core.population import NAMES, Population
 from sigqd_utils.envs import environment
 from sigqd_utils.evaluation import calibration, table
 from sigqd_utils.evaluation.calibration import calibrate, calibrated_grid, search_grid
-from sigqd_utils.evaluation.references import floor_policy, policy_profile, reference_policies
+from sigqd_utils.evaluation.references import floor_policy, named_profile, reference_policies
 from sigqd_utils.evaluation.robustness import Grid, ProfileSettings, load_profiles
 from sigqd_utils.plumbing import layout, parallel
 from sigqd_utils.plumbing.progress import bar as progress_bar
@@ -135,6 +143,50 @@ def run_controls(settings: study.StudySettings, seeds, data_dir, out_dir,
         for future in as_completed([pool.submit(randomised_run, *job) for job in jobs]):
             future.result()
             bar.update(1)
+
+
+def calibrated_job(settings: study.StudySettings, kind: str, seed: int, data_dir, folder,
+                   grid: Grid, threads: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """One seed and kind of the calibrated challenge -> the joint profiles (n_0, n_1) on
+    ``grid`` of the plain run and of a robustness-aware run drawing its physics from
+    ``grid``'s ranges (made in ``folder``; all three saved there and reused)."""
+    study.set_threads(threads)
+    folder = Path(folder)
+    plain_run = Population.load(study_folder(settings, seed, data_dir) / kind)
+    joint = cached_profiles(plain_run, folder / f"{kind}_joint", settings, grid, joint=True)
+    dr = randomised_population(settings, kind, seed, data_dir, folder, grid=grid)
+    dr_joint = cached_profiles(dr, folder / f"{randomised_name(kind)}_joint", settings, grid,
+                               joint=True)
+    return joint, dr_joint
+
+
+def calibrated_contestants(settings: study.StudySettings, seeds, data_dir, out_dir,
+                           grid: Grid, workers: int | None = None,
+                           progress: bool = True) -> Contestants:
+    """The contestants on the calibrated ``grid`` (the second challenge): ME-Last's and
+    CVT-Sig's joint profiles of ``seeds``, RL-All's agents, and as positive controls the
+    robustness-aware runs of the same seeds on ``grid``'s own ranges (``calibrated_job``
+    on local processes, in ``out_dir/challenge/calibrated/``; finished work reused)."""
+    seeds = study.check_seeds(seeds)
+    folder = Path(out_dir) / layout.CHALLENGE_CALIBRATED_RUNS
+    threads = study.local_threads(None, workers)
+    jobs = {(kind, s): (settings, kind, s, data_dir, folder / f"seed_{s}", grid, threads)
+            for s in seeds for kind in study.KINDS}
+    done = {}
+    with parallel.executor(workers=workers) as pool, \
+            progress_bar(total=len(jobs), desc="calibrated challenge", unit="run",
+                         disable=not progress) as bar:
+        futures = {pool.submit(calibrated_job, *job): key for key, job in jobs.items()}
+        for future in as_completed(futures):
+            done[futures[future]] = future.result()
+            bar.update(1)
+    rl = Population.load(Path(data_dir) / layout.RL)
+    rl_fit = cached_profiles(rl, folder / f"{layout.RL}_profiles", settings, grid)
+    joints = {NAMES[k]: np.stack([done[k, s][0] for s in seeds]) for k in study.KINDS}
+    controls = {DR_LABEL[False].format(label=NAMES[k]):
+                (NAMES[k], seeds, np.stack([done[k, s][1] for s in seeds]))
+                for k in study.KINDS}
+    return Contestants(grid.env.id, seeds, joints, rl_fit, np.asarray(rl.labels), controls)
 
 
 def scorer(score: str, floor, ceiling, env):
@@ -248,32 +300,33 @@ def discriminates(claims: pd.DataFrame) -> str:
 
 
 def challenge(data_dir, out_dir, seeds, search_shape=calibration.SEARCH_SHAPE,
-              search_rollouts: int = 5, controls: tuple = (), progress: bool = True) -> dict:
+              search_rollouts: int = 5, controls: tuple = (), calibrated_seeds=(),
+              settings: study.StudySettings | None = None, progress: bool = True) -> dict:
     """Step 10: the floor and the references on the profile's challenge grid (step 05's),
     the calibration (search grid, rule, calibrated grid with the floor and references on
     it), the ceiling over every contestant and reference, and both scores with their
     claims -> dict(record, grid, arrays, calibrated, search, scores, claims), written into
     ``out_dir`` (the results folder: ``layout.CHALLENGE_*``). ``controls``: (StudySettings,
     seeds) of step 10's own positive controls (``run_controls``), run first unless step 09
-    made them."""
+    made them. ``calibrated_seeds`` (with the study's ``settings``): the second challenge,
+    on the calibrated grid (``calibrated_contestants``); its rows in ``scores`` and
+    ``claims`` have ``grid`` "calibrated", the others "challenge"."""
     if controls and not all(control_profiles(data_dir, None, k, seeds) for k in study.KINDS):
         run_controls(*controls, data_dir, out_dir, progress=progress)
     contestants, grid = load_contestants(data_dir, seeds, controls_dir=out_dir)
-    settings = ProfileSettings.of(read_json(Path(data_dir) / f"{layout.PROFILES}.json") or {},
-                                  grid)
+    made = ProfileSettings.of(read_json(Path(data_dir) / f"{layout.PROFILES}.json") or {}, grid)
     env = grid.env.id
 
-    def run(policy, on: Grid, rollouts: int):
-        return policy_profile(policy, on, rollouts, settings.seed, settings.protocol, progress)
-
     policies = (floor_policy(env), *reference_policies(env))
-    on_grid = {p.name: run(p, grid, settings.rollouts) for p in policies}
     search = search_grid(env, search_shape)
-    on_search = {p.name: run(p, search, search_rollouts) for p in policies}
+    on_grid, on_search = reference_profiles(
+        env, [p.name for p in policies], [(grid, made.rollouts), (search, search_rollouts)],
+        made, progress)
     refs = {k: v for k, v in on_search.items() if k != "floor"}
     record = calibrate(on_search["floor"], refs, search)
     calibrated = calibrated_grid(record, grid.shape)
-    on_calibrated = {p.name: run(p, calibrated, settings.rollouts) for p in policies}
+    on_calibrated, = reference_profiles(env, [p.name for p in policies],
+                                        [(calibrated, made.rollouts)], made, progress)
     references = {k: v for k, v in on_grid.items() if k != "floor"}
     ceiling = np.max([contestants.best(), *references.values()], axis=0)
     floor = on_grid["floor"]
@@ -287,24 +340,76 @@ def challenge(data_dir, out_dir, seeds, search_shape=calibration.SEARCH_SHAPE,
         calibrated_grid=dict(calibrated.record(), **calibration.grid_numbers(
             on_calibrated["floor"], cal_refs, np.max(list(cal_refs.values()), axis=0),
             calibrated)),
-        rollouts=settings.rollouts, search_rollouts=search_rollouts, seeds=contestants.seeds,
+        rollouts=made.rollouts, search_rollouts=search_rollouts, seeds=contestants.seeds,
         controls=sorted(contestants.controls))
-    scored = pd.concat([scores(contestants, s, floor, ceiling) for s in SCORES],
-                       ignore_index=True)
-    claims = pd.concat([claim_rows(contestants, s, floor, ceiling) for s in SCORES],
-                       ignore_index=True)
+    scored, claims = both_scores(contestants, floor, ceiling, "challenge")
     record["discriminates"] = discriminates(claims)
+    cal_arrays = dict(floor=on_calibrated["floor"],
+                      **{f"reference_{k}": v for k, v in cal_refs.items()})
+    if calibrated_seeds:
+        if settings is None:
+            raise ValueError("calibrated_seeds need the seed study's settings (settings=)")
+        cal = calibrated_contestants(settings, calibrated_seeds, data_dir, out_dir, calibrated,
+                                     progress=progress)
+        cal_ceiling = np.max([cal.best(), *cal_refs.values()], axis=0)
+        cal_arrays.update(ceiling=cal_ceiling, deciding=calibration.deciding(
+            on_calibrated["floor"], cal_ceiling, env))
+        cal_scored, cal_claims = both_scores(cal, on_calibrated["floor"], cal_ceiling,
+                                             "calibrated")
+        scored = pd.concat([scored, cal_scored], ignore_index=True)
+        claims = pd.concat([claims, cal_claims], ignore_index=True)
+        record["calibrated_challenge"] = dict(
+            seeds=cal.seeds, controls=sorted(cal.controls), discriminates=discriminates(cal_claims),
+            deciding=int(cal_arrays["deciding"].sum()), cells=int(cal_arrays["deciding"].size))
     out = Path(out_dir)
     write_npz(out / layout.CHALLENGE_ARRAYS, **arrays, **grid.arrays())
-    write_npz(out / layout.CHALLENGE_CALIBRATED, floor=on_calibrated["floor"],
-              **{f"reference_{k}": v for k, v in cal_refs.items()}, **calibrated.arrays())
+    write_npz(out / layout.CHALLENGE_CALIBRATED, **cal_arrays, **calibrated.arrays())
     write_npz(out / layout.CHALLENGE_SEARCH, floor=on_search["floor"],
               **{f"reference_{k}": v for k, v in refs.items()}, **search.arrays())
     write_text(out / layout.CHALLENGE_SCORES, scored.to_csv(index=False, float_format="%.6g"))
     write_text(out / layout.CHALLENGE_CLAIMS, claims.to_csv(index=False, float_format="%.6g"))
     write_json(out / layout.CHALLENGE_RECORD, record)
     return dict(record=record, grid=grid, arrays=arrays, calibrated=(calibrated, on_calibrated),
+                calibrated_arrays=cal_arrays,
                 search=(search, on_search), scores=scored, claims=claims)
+
+
+def reference_profiles(env: str, names, grids, made: ProfileSettings,
+                       progress: bool = True) -> list[dict]:
+    """The floor's and references' profiles (``names``) on each of ``grids`` [(Grid,
+    rollouts)] in gymnasium, one profile per task on local processes (gymnasium steps in
+    Python, one core each) -> [{name: (n_0, n_1)} per grid]."""
+    tasks = [(i, name) for i in range(len(grids)) for name in names]
+    out = [{} for _ in grids]
+    with parallel.executor() as pool, \
+            progress_bar(total=len(tasks), desc=f"{env} floor and references", unit="profile",
+                         disable=not progress) as bar:
+        futures = {pool.submit(named_profile, env, name, grids[i][0], grids[i][1], made.seed,
+                               made.protocol): (i, name) for i, name in tasks}
+        for future in as_completed(futures):
+            i, name = futures[future]
+            out[i][name] = future.result()
+            bar.update(1)
+    return [{name: found[name] for name in names} for found in out]
+
+
+def both_scores(c: Contestants, floor, ceiling, grid: str) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """``scores`` and ``claim_rows`` of every score in SCORES, each row marked with ``grid``
+    (which challenge: "challenge" or "calibrated")."""
+    scored = pd.concat([scores(c, s, floor, ceiling) for s in SCORES], ignore_index=True)
+    claims = pd.concat([claim_rows(c, s, floor, ceiling) for s in SCORES], ignore_index=True)
+    return scored.assign(grid=grid), claims.assign(grid=grid)
+
+
+def on_grid(table_: pd.DataFrame, grid: str = "challenge") -> pd.DataFrame:
+    """The rows of a step 10 scores or claims table on ``grid`` ("challenge": step 05's)."""
+    return table_[table_["grid"] == grid].reset_index(drop=True)
+
+
+def read_grid(path, grid: str = "challenge") -> pd.DataFrame:
+    """A step 10 scores or claims CSV (``layout.CHALLENGE_SCORES``, ``CHALLENGE_CLAIMS``),
+    its rows on ``grid`` only."""
+    return on_grid(pd.read_csv(path), grid)
 
 
 def load_challenge(out_dir) -> dict:
@@ -319,9 +424,10 @@ def load_challenge(out_dir) -> dict:
     search, search_grid_ = load_profiles(out / layout.CHALLENGE_SEARCH)
 
     def by_policy(found):  # {"floor": ..., "reference_<name>": ...} -> {"floor", "<name>"}
-        return {k.removeprefix("reference_"): v for k, v in found.items()}
+        return {k.removeprefix("reference_"): v for k, v in found.items()
+                if k == "floor" or k.startswith("reference_")}
     return dict(record=record, grid=grid, arrays=main,
-                calibrated=(cal_grid, by_policy(calibrated)),
+                calibrated=(cal_grid, by_policy(calibrated)), calibrated_arrays=calibrated,
                 search=(search_grid_, by_policy(search)),
                 scores=pd.read_csv(out / layout.CHALLENGE_SCORES),
                 claims=pd.read_csv(out / layout.CHALLENGE_CLAIMS))
@@ -367,23 +473,31 @@ def report(result: dict, title: str) -> str:
              "Deciding cells: the ceiling (every agent of every population and seed, and the "
              "references) clears the floor by more than "
              f"{rec['rule']['deciding']:.0%} of the return span; on the calibrated grid, the "
-             "references' ceiling.", "", "## Scores", "",
-             "| population | paper's robustness score | gap closed | basis |", "|---|---|---|---|"]
+             "references' ceiling.", ""]
+    cal = rec.get("calibrated_challenge")
+    if cal:
+        lines += [f"- The calibrated challenge (the populations of seeds "
+                  f"{', '.join(map(str, cal['seeds']))} profiled on the calibrated grid, against "
+                  f"robustness-aware runs of the same seeds drawing their physics from its "
+                  f"ranges): {cal['deciding']} of {cal['cells']} cells decide (the ceiling over "
+                  f"these and the references); discriminates: **{cal['discriminates']}**.", ""]
+    lines += ["## Scores", "", "| grid | population | paper's robustness score | gap closed | "
+              "basis |", "|---|---|---|---|---|"]
     s = result["scores"]
-    for pop in dict.fromkeys(s["population"]):
+    for (grid, pop), rows in s.groupby(["grid", "population"], sort=False):
         cells = []
         for score in SCORES:
-            r = s[(s["population"] == pop) & (s["score"] == score)].iloc[0]
+            r = rows[rows["score"] == score].iloc[0]
             cells.append(f"{fmt[score](r['estimate'])} [{fmt[score](r['ci_low'])}, "
                          f"{fmt[score](r['ci_high'])}]")
-        lines.append(f"| {pop} | {' | '.join(cells)} | {r['basis']} |")
+        lines.append(f"| {grid} | {pop} | {' | '.join(cells)} | {r['basis']} |")
     lines += ["", "## Claims on both scores", "",
               "95% CI for the verdict; 90% CI for equivalence (TOST: inside "
               f"{stats.EQUIVALENCE_MARGIN[0]:g}–{stats.EQUIVALENCE_MARGIN[1]:g}).", "",
-              "| score | claim | ours | 95% CI | 90% CI | verdict | equivalent |",
-              "|---|---|---|---|---|---|---|"]
+              "| grid | score | claim | ours | 95% CI | 90% CI | verdict | equivalent |",
+              "|---|---|---|---|---|---|---|---|"]
     for r in result["claims"].itertuples():
-        lines.append(f"| {r.score} | {r.claim} | {r.ours:.3f} | [{r.ci_low:.3f}, "
+        lines.append(f"| {r.grid} | {r.score} | {r.claim} | {r.ours:.3f} | [{r.ci_low:.3f}, "
                      f"{r.ci_high:.3f}] | [{r.ci90_low:.3f}, {r.ci90_high:.3f}] | "
                      f"**{r.verdict}** | {'yes' if r.equivalent else 'no'} |")
     return "\n".join(lines + [""])

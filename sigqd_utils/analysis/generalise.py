@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from sigqd_utils.analysis.discrimination import CONTROL, is_control
+from sigqd_utils.analysis.discrimination import CONTROL, is_control, read_grid
 from sigqd_utils.envs import environment
 from sigqd_utils.evaluation.robustness import load_profiles
 from sigqd_utils.evaluation.table import CLAIMS, markdown
@@ -33,8 +33,8 @@ ENVIRONMENT_PROFILES = {"CartPole-v1": "paper", "Acrobot-v1": "acrobot",
 SHORT_CLAIMS = ("CVT-Sig / ME-Last robustness ≥ 1.5", "CVT-Sig / RL-All robustness in 0.9–1.1",
                 "CVT-Sig has fewer solutions", "CVT-Sig has fewer contributors")
 POPULATIONS = ("ME-Last", "CVT-Sig", "RL-All")
-COLUMNS = ["environment", "profile", "score", "claim", "ours", "ci_low", "ci_high", "ci90_low",
-           "ci90_high", "verdict", "equivalent", "basis"]
+COLUMNS = ["environment", "profile", "score", "grid", "claim", "ours", "ci_low", "ci_high",
+           "ci90_low", "ci90_high", "verdict", "equivalent", "basis"]
 
 
 def has_study(profile_dir) -> bool:
@@ -73,18 +73,19 @@ def gather(folders: dict) -> pd.DataFrame:
     for env_id, folder in folders.items():
         profile = Path(folder).name
         found = study(folder)
-        challenge = (pd.read_csv(Path(folder) / layout.CHALLENGE_CLAIMS)
+        challenge = (read_grid(Path(folder) / layout.CHALLENGE_CLAIMS)
                      if found is not None and has_challenge(folder) else None)
         for i, short in enumerate(SHORT_CLAIMS):
             if found is None:
                 rows.append(dict(environment=env_id, profile=profile, score="paper",
-                                 claim=short, verdict="not run"))
+                                 grid="challenge", claim=short, verdict="not run"))
                 continue
             c = found[0].iloc[i]
             if c["claim"] != CLAIMS[i].text:
                 raise ValueError(f"{profile}: claim {i} is {c['claim']!r}, expected "
                                  f"{CLAIMS[i].text!r}: rerun its step 07")
-            row = dict(environment=env_id, profile=profile, score="paper", claim=short,
+            row = dict(environment=env_id, profile=profile, score="paper", grid="challenge",
+                       claim=short,
                        ours=c["ours"], ci_low=c["ci_low"], ci_high=c["ci_high"],
                        verdict=c["verdict"], basis=c["basis"])
             same = None if challenge is None else challenge[
@@ -97,9 +98,11 @@ def gather(folders: dict) -> pd.DataFrame:
             rows.append(row)
         if challenge is None:
             continue
-        extra = challenge[(challenge["score"] == "gap_closed") | is_control(challenge)]
+        calibrated = read_grid(Path(folder) / layout.CHALLENGE_CLAIMS, "calibrated")
+        extra = pd.concat([challenge[(challenge["score"] == "gap_closed") | is_control(challenge)],
+                           calibrated[calibrated["score"] == "gap_closed"]])
         for c in extra.itertuples():
-            rows.append(dict(environment=env_id, profile=profile, score=c.score,
+            rows.append(dict(environment=env_id, profile=profile, score=c.score, grid=c.grid,
                              claim=short_claim(c.claim), ours=c.ours, ci_low=c.ci_low,
                              ci_high=c.ci_high, ci90_low=c.ci90_low, ci90_high=c.ci90_high,
                              verdict=c.verdict, equivalent=bool(c.equivalent), basis=c.basis))
@@ -159,20 +162,27 @@ def challenge_reach(folders: dict) -> pd.DataFrame:
         record = read_json(Path(folder) / layout.CHALLENGE_RECORD) if has_challenge(folder) \
             else None
         if record is not None:
-            scores = pd.read_csv(Path(folder) / layout.CHALLENGE_SCORES)
+            scores = read_grid(Path(folder) / layout.CHALLENGE_SCORES)
             gap = scores[scores["score"] == "gap_closed"].set_index("population")["estimate"]
             row["headroom"] = 1.0 / float(gap["ME-Last"])  # gap closed's ceiling is 1
             cal = record["calibrated_grid"]
+            contest = record.get("calibrated_challenge", {})
             row.update(deciding=f"{record['challenge_grid']['deciding']} of "
                                 f"{record['challenge_grid']['cells']}",
                        discriminates=record["discriminates"],
                        calibrated=axes_text(env, cal), calibrated_dead=cal["dead_share"],
-                       calibrated_free=cal["free_share"])
+                       calibrated_free=cal["free_share"],
+                       calibrated_deciding=f"{contest['deciding']} of {contest['cells']}"
+                       if contest else None,
+                       calibrated_discriminates=contest.get("discriminates"))
         rows.append(row)
-    return pd.DataFrame(rows, columns=["environment", "axes", "cells", "solved_somewhere",
-                                       "failed_by_all", "rl_solved", "deciding",
-                                       "discriminates", "headroom", "calibrated",
-                                       "calibrated_dead", "calibrated_free"])
+    return pd.DataFrame(rows, columns=REACH_COLUMNS)
+
+
+REACH_COLUMNS = ["environment", "axes", "cells", "solved_somewhere", "failed_by_all",
+                 "rl_solved", "deciding", "discriminates", "headroom", "calibrated",
+                 "calibrated_dead", "calibrated_free", "calibrated_deciding",
+                 "calibrated_discriminates"]
 
 
 def axes_text(env, ranges: dict) -> str:
@@ -200,15 +210,22 @@ def discrimination_words(reach: pd.DataFrame) -> list[str]:
         parts.append(f"not distinguishable on {', '.join(by['no'])}")
     if by["no control"]:
         parts.append(f"absent on {', '.join(by['no control'])}")
-    return [f"Does the challenge discriminate (gap closed, step 10)? {'; '.join(parts)}. Where "
-            f"it does not, that environment's verdicts are untested: they could not have "
-            f"said yes."]
+    lines = [f"Does the challenge discriminate (gap closed, step 10)? {'; '.join(parts)}. Where "
+             f"it does not, that environment's verdicts are untested: they could not have "
+             f"said yes."]
+    if "calibrated_discriminates" in reach and reach["calibrated_discriminates"].notna().any():
+        ran = reach[reach["calibrated_discriminates"].notna()]
+        lines.append("On the calibrated grids (robustness-aware runs on their ranges as the "
+                     "controls): " + "; ".join(f"{r.environment} {r.calibrated_discriminates}"
+                                               for r in ran.itertuples()) + ".")
+    return lines
 
 
-def plain_words(table: pd.DataFrame, score: str = "paper") -> list[str]:
-    """Sentences from the verdicts on ``score``: where each claim holds, fails, is
-    equivalent or undecided."""
-    ran = table[(table["verdict"] != "not run") & (table["score"] == score)]
+def plain_words(table: pd.DataFrame, score: str = "paper", grid: str = "challenge") -> list[str]:
+    """Sentences from the verdicts on ``score`` and ``grid``: where each claim holds, fails,
+    is equivalent or undecided."""
+    ran = table[(table["verdict"] != "not run") & (table["score"] == score)
+                & (table["grid"] == grid)]
     envs = list(dict.fromkeys(table["environment"][table["verdict"] != "not run"]))
     missing = sorted(set(table["environment"]) - set(envs))
     lines = []
@@ -234,13 +251,13 @@ def plain_words(table: pd.DataFrame, score: str = "paper") -> list[str]:
     return lines
 
 
-def gap_closed_scores(folders: dict) -> pd.DataFrame:
-    """{environment: results folder} -> step 10's gap closed per environment and population
-    (estimate, 95% CI, basis), where it ran."""
+def gap_closed_scores(folders: dict, grid: str = "challenge") -> pd.DataFrame:
+    """{environment: results folder} -> step 10's gap closed on ``grid`` per environment and
+    population (estimate, 95% CI, basis), where it ran."""
     rows = []
     for env_id, folder in folders.items():
         if has_study(folder) and has_challenge(folder):
-            s = pd.read_csv(Path(folder) / layout.CHALLENGE_SCORES)
+            s = read_grid(Path(folder) / layout.CHALLENGE_SCORES, grid)
             rows.append(s[s["score"] == "gap_closed"].assign(environment=env_id))
     columns = ["environment", "population", "estimate", "ci_low", "ci_high", "basis"]
     return pd.concat(rows, ignore_index=True)[columns] if rows else pd.DataFrame(columns=columns)
@@ -253,9 +270,10 @@ def _cell(r) -> str:
     return f"{interval(r['ours'], r['ci_low'], r['ci_high'])} **{r['verdict']}**{alike}"
 
 
-def claims_table(table: pd.DataFrame, score: str) -> pd.DataFrame:
-    """One score's claims as environment rows x claim columns of "ratio [CI] **verdict**"."""
-    rows = table[table["score"] == score]
+def claims_table(table: pd.DataFrame, score: str, grid: str = "challenge") -> pd.DataFrame:
+    """One score's claims on one grid as environment rows x claim columns of "ratio [CI]
+    **verdict**"."""
+    rows = table[(table["score"] == score) & (table["grid"] == grid)]
     wide = rows.assign(cell=[_cell(r) for _, r in rows.iterrows()]).pivot(
         index="environment", columns="claim", values="cell")
     envs = [e for e in dict.fromkeys(table["environment"]) if e in wide.index]
@@ -308,30 +326,56 @@ def report(table: pd.DataFrame, normalised: pd.DataFrame, title: str,
                   "Step 10's score: 0 is the floor (doing nothing) in every deciding cell, 1 "
                   "the best return known there.", "",
                   markdown(_wide_scores(gap, "estimate").rename_axis("environment")), ""]
+    cal_rows = table[table["grid"] == "calibrated"]
+    if len(cal_rows):
+        lines += ["## The calibrated challenge, gap closed", "",
+                  "Each environment's populations (five seeds) on its calibrated grid, against "
+                  "robustness-aware runs of the same seeds drawing their physics from that "
+                  "grid's ranges (the positive controls); gap closed up to the best return "
+                  "known there.", "",
+                  *[f"- {s}" for s in plain_words(table, "gap_closed", "calibrated")], "",
+                  markdown(claims_table(table, "gap_closed", "calibrated")
+                           .rename_axis("environment")), ""]
     if reach is not None and len(reach):
-        shown = reach.assign(**{k: [f"{v:.0%}" if isinstance(v, float) and np.isfinite(v)
-                                    else ("" if not isinstance(v, str) else v) for v in reach[k]]
-                                for k in ("solved_somewhere", "failed_by_all",
-                                          "calibrated_dead", "calibrated_free")},
-                             headroom=[f"≤ {v:.2f}" if np.isfinite(v) else ""
-                                       for v in reach["headroom"].astype(float)])
-        shown = shown.astype(object).where(shown.notna(), "")
-        lines += ["## How hard is each challenge?", "",
-                  "The grid's axes and their ranges (each includes the default); the share "
-                  "of its cells where some agent of the three populations solves (its "
-                  "return reaches the environment's solved return), and where every agent "
-                  f"fails (within {FAILED:.0%} of the return span above the worst); how many "
-                  "of RL-All's agents solved the default environment in training; step 10's "
-                  "deciding cells, whether a positive control tells populations apart, and the "
-                  "headroom: the largest CVT-Sig / ME-Last ratio gap closed allows (ME-Last "
-                  "already covers 1 / headroom of the gap: a claim of \"almost double\" needs "
-                  "a headroom of at least 1.5); and the calibrated grid with its dead cells "
-                  "(every reference at the floor) and free cells (the floor solves).", "",
-                  markdown(shown.set_index("environment").rename(columns={
+        lines += reach_tables(reach)
+    return "\n".join(lines)
+
+
+def _shares(reach: pd.DataFrame, *columns) -> dict:
+    return {k: [f"{v:.0%}" if isinstance(v, float) and np.isfinite(v) else
+                ("" if not isinstance(v, str) else v) for v in reach[k]] for k in columns}
+
+
+def reach_tables(reach: pd.DataFrame) -> list[str]:
+    """Markdown lines of ``challenge_reach``: how hard each challenge grid is, and its
+    calibrated grid (two tables of at most eight columns)."""
+    shown = reach.assign(**_shares(reach, "solved_somewhere", "failed_by_all", "calibrated_dead",
+                                   "calibrated_free"),
+                         headroom=[f"≤ {v:.2f}" if np.isfinite(v) else ""
+                                   for v in reach["headroom"].astype(float)])
+    shown = shown.astype(object).where(shown.notna(), "").set_index("environment")
+    hard = shown[["axes", "solved_somewhere", "failed_by_all", "rl_solved", "deciding",
+                  "discriminates", "headroom"]].rename(columns={
                       "solved_somewhere": "cells some agent solves",
                       "failed_by_all": "cells every agent fails",
-                      "rl_solved": "RL-All agents solved", "deciding": "deciding cells",
-                      "discriminates": "discriminates", "headroom": "headroom",
-                      "calibrated": "calibrated grid",
-                      "calibrated_dead": "dead", "calibrated_free": "free"})), ""]
-    return "\n".join(lines)
+                      "rl_solved": "RL-All agents solved", "deciding": "deciding cells"})
+    calibrated = shown[["calibrated", "calibrated_dead", "calibrated_free", "calibrated_deciding",
+                        "calibrated_discriminates"]].rename(columns={
+                            "calibrated": "calibrated grid", "calibrated_dead": "dead",
+                            "calibrated_free": "free", "calibrated_deciding": "deciding cells",
+                            "calibrated_discriminates": "discriminates"})
+    return ["## How hard is each challenge?", "",
+            f"The grid's axes and their ranges (each includes the default; "
+            f"{' or '.join(dict.fromkeys(reach['cells']))} cells); the "
+            "share of its cells where some agent of the three populations solves (its return "
+            "reaches the environment's solved return), and where every agent fails (within "
+            f"{FAILED:.0%} of the return span above the worst); how many of RL-All's agents "
+            "solved the default environment in training; step 10's deciding cells, whether a "
+            "positive control tells populations apart, and the headroom: the largest CVT-Sig "
+            "/ ME-Last ratio gap closed allows (ME-Last already covers 1 / headroom of the "
+            "gap: a claim of \"almost double\" needs a headroom of at least 1.5).", "",
+            markdown(hard), "",
+            "The calibrated grid (chosen from the floor and the references alone) with its "
+            "dead cells (every reference at the floor) and free cells (the floor solves), and "
+            "the calibrated challenge run on it: its deciding cells and whether its positive "
+            "controls tell populations apart.", "", markdown(calibrated), ""]

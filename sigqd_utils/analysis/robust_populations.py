@@ -33,7 +33,7 @@ from sigqd_utils.analysis import agents, stats, study, teams
 from sigqd_utils.core.population import NAMES, Population
 from sigqd_utils.core.rollout import rollout
 from sigqd_utils.engine.policy import MLP
-from sigqd_utils.evaluation.robustness import population_profiles, summarize
+from sigqd_utils.evaluation.robustness import Grid, population_profiles, summarize
 from sigqd_utils.methods import ppo, qd
 from sigqd_utils.plumbing import layout
 from sigqd_utils.plumbing.checks import check_int
@@ -425,34 +425,55 @@ def stepping_answers(rows: pd.DataFrame, rl_pop: Population, rl_fit,
 # ---- robustness-aware search ----------------------------------------------------------------
 
 def randomised_config(settings: study.StudySettings, kind: str, seed: int,
-                      max_env_steps: int = 0) -> qd.QDConfig:
+                      max_env_steps: int = 0, grid: Grid | None = None) -> qd.QDConfig:
     """The robustness-aware ``QDConfig`` of ``kind`` and study seed ``seed``: the study's
-    settings with physics drawn from its grid's ranges, stopped after ``max_env_steps``
-    environment steps (0: the profile's generations)."""
+    settings with physics drawn from the ranges of ``grid`` (default: the study's), stopped
+    after ``max_env_steps`` environment steps (0: the profile's generations)."""
     base = settings.config(kind, seed)
-    ranges = tuple(settings.grid.ranges[a] for a in settings.grid.env.axis_names)
+    grid = grid or settings.grid
+    ranges = tuple(grid.ranges[a] for a in grid.env.axis_names)
     return qd.QDConfig(**dict(asdict(base), randomise=ranges, max_env_steps=max_env_steps))
+
+
+def randomised_population(settings: study.StudySettings, kind: str, seed: int, data_dir,
+                          folder, max_env_steps: int = 0, grid: Grid | None = None
+                          ) -> Population:
+    """One robustness-aware run of ``kind`` and seed ``seed`` (physics from ``grid``'s ranges,
+    default the study's; CVT-Sig on that seed's own centroids, from ``data_dir`` or its
+    seed study), saved in ``folder`` as ``<kind>_dr`` (``_equal_steps`` when stopped at
+    ``max_env_steps``) and reused when made."""
+    data_dir = Path(data_dir)
+    config = randomised_config(settings, kind, seed, max_env_steps, grid)
+    centroids = None
+    if kind == "cvt_sig":
+        centroids = qd.cvt_centroids(config, study_folder(settings, seed, data_dir)
+                                     / layout.CENTROIDS, progress=False)
+    return qd.run(config, Path(folder), name=randomised_name(kind, max_env_steps),
+                  centroids=centroids, progress=False, reuse=True, keep_main=False)
+
+
+def randomised_name(kind: str, max_env_steps: int = 0) -> str:
+    """The file name (no suffix) of a robustness-aware run of ``kind``."""
+    return f"{kind}_dr" + ("_equal_steps" if max_env_steps else "")
+
+
+def study_folder(settings: study.StudySettings, seed: int, data_dir) -> Path:
+    """Where seed ``seed``'s plain runs are: the profile's folder for its own seed, else
+    the seed study's folder of that seed."""
+    data_dir = Path(data_dir)
+    return data_dir if seed == settings.seed else study.seed_dir(data_dir / layout.SEEDS, seed)
 
 
 def randomised_run(settings: study.StudySettings, kind: str, seed: int, data_dir, folder,
                    max_env_steps: int = 0, threads: int | None = None):
-    """One robustness-aware run of ``kind`` and seed ``seed`` (CVT-Sig on that seed's own
-    centroids, from ``data_dir`` or its seed study) and its robustness profiles, saved in
-    ``folder`` as ``<kind>_dr`` (``_equal_steps`` when stopped at ``max_env_steps``) and
-    reused when made -> (Population, (P, n_g, n_l) profiles). ``threads``: numba's."""
+    """``randomised_population`` on the study's ranges and its robustness profiles on the
+    study's grid, saved beside it -> (Population, (P, n_g, n_l) profiles). ``threads``:
+    numba's."""
     if threads is not None:
         study.set_threads(threads)
-    data_dir, folder = Path(data_dir), Path(folder)
-    config = randomised_config(settings, kind, seed, max_env_steps)
-    name = f"{kind}_dr" + ("_equal_steps" if max_env_steps else "")
-    centroids = None
-    if kind == "cvt_sig":
-        where = data_dir if seed == settings.seed else \
-            study.seed_dir(data_dir / layout.SEEDS, seed)
-        centroids = qd.cvt_centroids(config, where / layout.CENTROIDS, progress=False)
-    pop = qd.run(config, folder, name=name, centroids=centroids, progress=False,
-                 reuse=True, keep_main=False)
-    return pop, _profiles(pop, folder / f"{name}_profiles", settings)
+    pop = randomised_population(settings, kind, seed, data_dir, folder, max_env_steps)
+    path = Path(folder) / f"{randomised_name(kind, max_env_steps)}_profiles"
+    return pop, cached_profiles(pop, path, settings)
 
 
 RANDOMISED = {False: "{label}-DR", True: "{label}-DR (PPO's steps)"}
@@ -473,8 +494,8 @@ def run_randomised(runs: dict, rl_pop: Population, rl_fit, settings: Settings, d
                        disable=not progress)
     pool = ppo_pool(settings, out_dir / "ppo_dr", executor)
     pool_steps = int(sum(pool.meta["timesteps"]))  # PPO rounds up to whole rollouts
-    rows.append(_row(s.seed, "PPO-DR", pool, _profiles(pool, out_dir / "ppo_dr_profiles",
-                                                       s), pool_steps))
+    pool_fit = cached_profiles(pool, out_dir / "ppo_dr_profiles", s)
+    rows.append(_row(s.seed, "PPO-DR", pool, pool_fit, pool_steps))
     bar.update(1)
     for seed, kind, eq in jobs:
         pop, fit = randomised_run(s, kind, seed, data_dir, out_dir / f"seed_{seed}",
@@ -519,17 +540,25 @@ def load_pool_profiles(out_dir) -> np.ndarray:
         return z["fit"]
 
 
-def _profiles(pop: Population, path: Path, settings: study.StudySettings) -> np.ndarray:
-    """The profiles of ``pop`` at ``path`` (.npz), computed unless saved for this pop."""
+def cached_profiles(pop: Population, path: Path, settings: study.StudySettings,
+                    grid: Grid | None = None, joint: bool = False) -> np.ndarray:
+    """The robustness profiles of ``pop`` on ``grid`` (default: the study's) at ``path``
+    (.npz), computed unless saved for this pop -> (P, n_0, n_1), or with ``joint`` only
+    their maximum over agents (n_0, n_1), which is all that is saved then."""
+    grid = grid or settings.grid
     marker = dict(agents=len(pop), params_sum=float(pop.params.sum()),
-                  grid=settings.grid.record(), rollouts=settings.rollouts)
+                  grid=grid.record(), rollouts=settings.rollouts)
+    key = "joint" if joint else "fit"
     saved = read_json(path.with_suffix(".json"))
     if saved == plain(marker) and path.with_suffix(".npz").exists():
         with np.load(path.with_suffix(".npz"), allow_pickle=False) as z:
-            return z["fit"]
-    fit = population_profiles(pop, settings.grid, settings.rollouts,
+            if key in z.files:
+                return z[key]
+    fit = population_profiles(pop, grid, settings.rollouts,
                               seed=settings.seed, episode=settings.episode)
-    write_npz_compressed(path.with_suffix(".npz"), fit=fit)
+    if joint:
+        fit = fit.max(axis=0)
+    write_npz_compressed(path.with_suffix(".npz"), **{key: fit})
     write_json(path.with_suffix(".json"), marker)
     return fit
 

@@ -187,3 +187,13 @@ def policy_profile(policy: Policy, grid: Grid, rollouts: int = 10, seed: int = 0
         returns = episode_returns(lambda obs: policy.act(obs, rng), make, attributes, seeds,
                                   bar=bar)
     return returns.mean(axis=1).reshape(grid.shape)
+
+
+def named_profile(env_id: str, name: str, grid: Grid, rollouts: int = 10, seed: int = 0,
+                  protocol: Protocol | None = None) -> np.ndarray:
+    """``policy_profile`` of the floor or reference ``name`` of ``env_id`` -> (n_0, n_1):
+    what a worker process runs (a Policy's ``act`` is a closure, which does not pickle)."""
+    for policy in (floor_policy(env_id), *reference_policies(env_id)):
+        if policy.name == name:
+            return policy_profile(policy, grid, rollouts, seed, protocol)
+    raise ValueError(f"{env_id} has no floor or reference called {name!r}")

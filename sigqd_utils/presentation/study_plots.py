@@ -136,8 +136,14 @@ def robustness_maps(mean_joints: dict, rl_joint, difference, grid, n_seeds: int)
     return fig
 
 
-SCORE_COLORS = {"paper": "k", "gap_closed": "C3"}
-SCORE_LABELS = {"paper": "paper's score", "gap_closed": "gap closed"}
+# a claims row's series: its score on step 05's grid, or gap closed on the calibrated grid
+SCORE_COLORS = {"paper": "k", "gap_closed": "C3", "gap_closed@calibrated": "C0"}
+SCORE_LABELS = {"paper": "paper's score", "gap_closed": "gap closed",
+                "gap_closed@calibrated": "gap closed, calibrated grid"}
+
+
+def _series(r) -> str:
+    return r["score"] if r.get("grid", "challenge") == "challenge" else f"{r['score']}@{r['grid']}"
 
 
 def _interval_coloured(ax, at, r, color, label):
@@ -158,10 +164,11 @@ def generalise_forest(claims, reach=None):
     environment with its deciding cells and whether its challenge discriminates."""
     from sigqd_utils.analysis.generalise import SHORT_CLAIMS
     envs = list(dict.fromkeys(claims["environment"]))
-    scores = [s for s in SCORE_COLORS if (claims["score"] == s).any()]
+    series = [_series(r) for _, r in claims.iterrows()]
+    scores = [s for s in SCORE_COLORS if s in series]
     fig, axes = plt.subplots(1, 2, figsize=(12, 0.45 * len(envs) * len(scores) + 1.8),
                              sharey=True)
-    rows_of = {(r["environment"], r["score"], r["claim"]): r for _, r in claims.iterrows()}
+    rows_of = {(r["environment"], _series(r), r["claim"]): r for _, r in claims.iterrows()}
     positions = {(e, s): (len(envs) - 1 - i) * (len(scores) + 0.6) + (len(scores) - 1 - j)
                  for i, e in enumerate(envs) for j, s in enumerate(scores)}
     for ax, short, claim in zip(axes, SHORT_CLAIMS[:2], table.CLAIMS):
