@@ -91,8 +91,15 @@ $(PEERS_STAMP): benchmarks/peers.txt pyproject.toml
 peers: $(PEERS_STAMP)
 	$(PEERS)/bin/python benchmarks/peers.py $(if $(QUICK),--quick)
 
+# JupyterLab without its "get notified about Jupyter news?" pop-up: the project's JupyterLab
+# (the venv's) has news and update checks preset off (overrides.json), as the browser tests
+LAB_OVERRIDES = $(VENV)/share/jupyter/lab/settings/overrides.json
 lab: $(STAMP)
-	$(VENV)/bin/jupyter lab notebooks $(if $(filter 0,$(shell id -u)),--allow-root)
+	@mkdir -p $(dir $(LAB_OVERRIDES))
+	@echo '{"@jupyterlab/apputils-extension:notification": {"fetchNews": "false", "checkForUpdates": false}}' > $(LAB_OVERRIDES)
+	$(VENV)/bin/jupyter lab notebooks --LabApp.news_url=None \
+	  --LabApp.check_for_updates_class=jupyterlab.handlers.announcements.NeverCheckForUpdate \
+	  $(if $(filter 0,$(shell id -u)),--allow-root)
 
 # the explorer as a page of its own (Voila), on http://localhost:8866/
 app: $(STAMP)

@@ -1,4 +1,4 @@
-"""Single agents: who is robust, and what goes with it (issue 22).
+"""Single agents: who is robust, and what goes with it.
 
 An agent's robustness score is the sum of its own profile (P, n_g, n_l) over the grid,
 as a team of one. ``spearman`` and ``term_rhos`` are Spearman's rho between per-agent

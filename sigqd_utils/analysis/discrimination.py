@@ -409,7 +409,11 @@ def on_grid(table_: pd.DataFrame, grid: str = "challenge") -> pd.DataFrame:
 def read_grid(path, grid: str = "challenge") -> pd.DataFrame:
     """A step 10 scores or claims CSV (``layout.CHALLENGE_SCORES``, ``CHALLENGE_CLAIMS``),
     its rows on ``grid`` only."""
-    return on_grid(pd.read_csv(path), grid)
+    found = pd.read_csv(path)
+    if "grid" not in found:
+        raise ValueError(f"{path} has no grid column: it was written before the calibrated "
+                         f"challenge; rerun that profile's step 10")
+    return on_grid(found, grid)
 
 
 def load_challenge(out_dir) -> dict:

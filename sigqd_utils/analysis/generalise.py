@@ -379,3 +379,39 @@ def reach_tables(reach: pd.DataFrame) -> list[str]:
             "dead cells (every reference at the floor) and free cells (the floor solves), and "
             "the calibrated challenge run on it: its deciding cells and whether its positive "
             "controls tell populations apart.", "", markdown(calibrated), ""]
+
+
+def glance(folders: dict, table: pd.DataFrame, reach: pd.DataFrame | None = None) -> str:
+    """The verdict at a glance (the README's, Markdown): the paper's four claims on the first
+    environment (CartPole-v1), each with the published ratio, ours with its 95% CI and the
+    verdict; then one line per other environment: its two robustness claims and whether
+    its challenge discriminates."""
+    first, *others = list(folders)
+    found = study(folders[first])
+    if found is None:
+        return f"{first}: not run yet (`make reproduce`).\n"
+    published = found[0]["paper"].tolist()
+    rows = table[(table["environment"] == first) & (table["score"] == "paper")
+                 & (table["claim"].isin(SHORT_CLAIMS))]
+    lines = [f"| claim ({first}) | paper | ours [95% CI] | verdict |", "|---|---|---|---|"]
+    for r, paper in zip(rows.itertuples(), published):
+        lines.append(f"| {r.claim} | {paper:.2f} | {interval(r.ours, r.ci_low, r.ci_high)} | "
+                     f"**{r.verdict}** |")
+    lines.append("")
+    says = {} if reach is None else reach.set_index("environment").to_dict("index")
+    for env in others:
+        rows = table[(table["environment"] == env) & (table["score"] == "paper")
+                     & (table["claim"].isin(SHORT_CLAIMS[:2]))]
+        if (rows["verdict"] == "not run").all():
+            lines.append(f"- {env}: not run yet.")
+            continue
+        parts = [f"{r.claim}: {interval(r.ours, r.ci_low, r.ci_high)} {r.verdict}"
+                 + (" (alike)" if r.equivalent is True and r.verdict != "equivalent" else "")
+                 for r in rows.itertuples()]
+        said = says.get(env, {})
+        if isinstance(said.get("discriminates"), str):
+            parts.append(f"the challenge discriminates: {said['discriminates']}"
+                         + (f" (calibrated grid: {said['calibrated_discriminates']})"
+                            if isinstance(said.get("calibrated_discriminates"), str) else ""))
+        lines.append(f"- {env}: " + "; ".join(parts) + ".")
+    return "\n".join(lines) + "\n"

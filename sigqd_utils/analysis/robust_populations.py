@@ -1,4 +1,4 @@
-"""Robust populations (issue 22): the paper's section-6 questions, answered per profile.
+"""Robust populations: the paper's section-6 questions, answered per profile.
 
 Four parts, each over seeds, each answer a verdict from intervals (``verdict``):
 

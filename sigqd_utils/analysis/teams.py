@@ -1,4 +1,4 @@
-"""Teams: the joint robustness of k agents of a population (issue 22).
+"""Teams: the joint robustness of k agents of a population.
 
 A team's joint robustness is the sum over the grid's cells of its best member's mean
 return there (``robustness.summarize`` of the team). Choosing the best team of k is

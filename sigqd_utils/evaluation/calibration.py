@@ -1,4 +1,4 @@
-"""What a robustness challenge leaves agents to decide (issue 36; docs/design.md, "A
+"""What a robustness challenge leaves agents to decide (docs/design.md, "A
 challenge that can tell populations apart"): floors, ceilings, deciding cells, the
 gap-closed score, and grids calibrated from reference controllers.
 

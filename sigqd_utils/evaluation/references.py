@@ -1,4 +1,4 @@
-"""Reference policies of the robustness challenge (issue 36), run in gymnasium itself.
+"""Reference policies of the robustness challenge, run in gymnasium itself.
 
 Two kinds, per environment (``FLOORS``, ``REFERENCES``; docs/design.md, "A challenge
 that can tell populations apart"):

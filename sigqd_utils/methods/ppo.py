@@ -1,4 +1,4 @@
-"""PPO beyond RL-All (issue 22): fine-tuning an agent from its own weights, and training
+"""PPO beyond RL-All: fine-tuning an agent from its own weights, and training
 under randomised physics.
 
 *Stepping stones* (paper, section 6): an agent of any population (an MLP 4 -> 16 -> 16

@@ -25,6 +25,7 @@ TABLE1_MD = "table1.md"
 SEEDS = "seeds"  # the seed study's folder
 GENERALISE_CSV = "generalise.csv"  # step 11: the paper's claims on every environment
 GENERALISE_MD = "generalise.md"
+GENERALISE_GLANCE = "glance.md"  # the verdict at a glance (the README's)
 SEED_TABLE = "table1_seeds.csv"  # Table 1 of every seed, in a seed study's folder
 PROTOCOLS = "protocols"  # the protocol sweep's folder (issue 11)
 RL = "rl_all"

@@ -14,7 +14,9 @@ and one number inside a sentence as
     <!-- from: data/paper/table1.csv#RL-All.robustness_score -->183,962<!-- end -->
 
 (a CSV's row, named by its first column or as ``@<index>``, and column; or a JSON
-file's dotted key). ``sigqd docs`` rewrites every block and number from its file;
+file's dotted key); ``<!-- from: sigqd_utils#modules -->`` is the package's module table,
+each module with the first sentence of its docstring. ``sigqd docs`` rewrites every block
+and number from its file;
 ``--check`` only says which are stale (exit 1), as the tests do.
 """
 
@@ -31,7 +33,8 @@ from sigqd_utils.plumbing.provenance import ROOT, write_text
 
 BLOCK = re.compile(r"(<!-- from: (?P<src>[^ #]+)(?:#(?P<key>[^ ]+))? -->\n?)(?P<body>.*?)"
                    r"(<!-- end -->)", re.S)
-FILES = ("README.md", "BENCHMARKS.md", "docs/challenge.md")
+FILES = ("README.md", "BENCHMARKS.md",
+         *sorted(str(f.relative_to(ROOT)) for f in (ROOT / "docs").glob("*.md")))
 
 
 def value_text(src: Path, key: str) -> str:
@@ -59,6 +62,28 @@ def value_text(src: Path, key: str) -> str:
         return str(value)
 
 
+def first_sentence(docstring: str | None) -> str:
+    """A docstring's first sentence, on one line (its first paragraph if it has no full stop)."""
+    paragraph = " ".join((docstring or "").strip().split("\n\n")[0].split())
+    found = re.search(r"^(.+?[.!?])(?:\s|$)", paragraph)
+    return (found[1] if found else paragraph).replace("|", "\\|")
+
+
+def module_table(package: Path) -> str:
+    """Markdown: every module of ``package`` by layer (``plumbing.modules.LAYERS``, top
+    first), with the first sentence of its docstring."""
+    import ast
+
+    from sigqd_utils.plumbing.modules import LAYERS
+    rows = ["| layer | module | what it holds |", "|---|---|---|"]
+    for layer in reversed(LAYERS):
+        for path in sorted((package / layer).glob("*.py")):
+            if path.name != "__init__.py":
+                doc = ast.get_docstring(ast.parse(path.read_text()))
+                rows.append(f"| `{layer}` | `{path.stem}` | {first_sentence(doc)} |")
+    return "\n".join(rows) + "\n"
+
+
 def block_text(src: Path, demote: int = 2) -> str:
     """A generated file's text as the README shows it: without its first # heading, the
     other headings ``demote`` levels deeper (## -> ####), so they nest under the README's."""
@@ -77,7 +102,10 @@ def render(text: str, root: Path = ROOT) -> tuple[str, list[str]]:
 
     def fill(m):
         src = root / m["src"]
-        body = value_text(src, m["key"]) if m["key"] else block_text(src)
+        if m["key"] == "modules" and src.is_dir():
+            body = module_table(src)
+        else:
+            body = value_text(src, m["key"]) if m["key"] else block_text(src)
         if body != m["body"]:
             stale.append(m["src"] + (f"#{m['key']}" if m["key"] else ""))
         return m[1] + body + m[5]

@@ -1,4 +1,4 @@
-"""The reproduction as a static site: a profile's executed notebooks and the README's results.
+"""The reproduction as a static site: the documentation pages and a profile's executed notebooks.
 
     sigqd book [--profile paper] [--out build/book/paper]
                                [--screenshot figures/book_page.png]
@@ -7,8 +7,11 @@ Sphinx with MyST-NB (``book/conf.py``) renders the notebooks exactly as the
 pipeline executed them into ``data/<profile>/executed/`` (nothing runs at
 build time), each page headed by the profile, seed and code revision that made
 it (from the step's stamp), with progress-bar widgets and stderr left out of the
-page (not out of the record). The front page holds the README's sections on the
-results, the seed study and reproducing, with their figures and tables.
+page (not out of the record). The front page is ``docs/index.md``; every page of
+``docs/`` and the project's BENCHMARKS.md, CONTRIBUTING.md and CHANGELOG.md are pages of
+the site, their images copied in, links between them kept, links to other files of the
+checkout shown as their paths. Sphinx runs with ``-W``: a broken cross-reference or a
+missing figure fails the build.
 """
 
 from __future__ import annotations
@@ -27,15 +30,20 @@ from sigqd_utils.workflow.steps import CHECKOUT, PipelineError, Project
 
 CONFIG = ROOT / "book"  # conf.py
 BUILD = ROOT / "build" / "book"
-README_SECTIONS = ("Results", "Does the result hold?", "Reproducing the paper")
+DOCS = ROOT / "docs"
+ROOT_PAGES = ("BENCHMARKS.md", "CONTRIBUTING.md", "CHANGELOG.md")  # beside docs/ in the site
+LINK = re.compile(r"(?<!!)\[([^\]]*)\]\(([^)\s]+)\)")
 WIDGET = "application/vnd.jupyter.widget-view+json"  # tqdm's notebook bars
 IMAGE = re.compile(r"!\[([^\]]*)\]\(([^)\s]+\.(?:png|svg|jpg))\)")
 
 
 def executed(profile: str, project: Project = CHECKOUT) -> dict[str, Path]:
-    """{step: executed notebook} of ``profile``, or one error naming what to run."""
-    data_dir, _ = project.dirs_for(profile, project.load_profile(profile))
-    found = {s.name: data_dir / layout.EXECUTED / f"{s.name}.ipynb" for s in project.steps}
+    """{step: executed notebook} of the steps ``profile`` runs, or one error naming what to
+    run."""
+    cfg = project.load_profile(profile)
+    data_dir, _ = project.dirs_for(profile, cfg)
+    found = {s.name: data_dir / layout.EXECUTED / f"{s.name}.ipynb"
+             for s in project.profile_steps(cfg)}
     missing = [n for n, p in found.items() if not p.exists()]
     if missing:
         raise PipelineError(f"profile {profile!r} has not been run in this checkout "
@@ -71,25 +79,33 @@ def short(revision: str | None) -> str:
     return revision[:12] + ("-dirty" if revision.endswith("-dirty") else "")
 
 
-def readme_sections(text: str, titles=README_SECTIONS) -> str:
-    """The README's ``## `` sections whose titles start with one of ``titles``, in order."""
-    parts = re.split(r"(?m)^(?=## )", text)
-    kept = [p for t in titles for p in parts if p.startswith(f"## {t}")]
-    return "\n".join(kept)
-
-
-def copy_images(markdown: str, src: Path) -> str:
-    """Copy the images a Markdown text shows (paths relative to the checkout) into ``src``."""
+def copy_images(markdown: str, src: Path, base: Path) -> str:
+    """Copy the images a Markdown text shows (paths relative to ``base``, the page's folder
+    in the checkout) into ``src/images`` and point the text at the copies."""
     def copy(m):
-        image = ROOT / m[2]
+        image = (base / m[2]).resolve()
         if not image.exists():
-            raise PipelineError(f"README shows {m[2]}, which is missing: run the step that "
-                                f"draws it")
-        target = src / "images" / m[2].replace("/", "_")
+            raise PipelineError(f"{m[2]} (shown by a page in {base}) is missing: run the step "
+                                f"that draws it")
+        target = src / "images" / str(image.relative_to(ROOT)).replace("/", "_")
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(image, target)
         return f"![{m[1]}](images/{target.name})"
     return IMAGE.sub(copy, markdown)
+
+
+def site_links(markdown: str, base: Path, pages: dict[Path, str]) -> str:
+    """Links of a page (relative to ``base``): to another page of the site, that page's name
+    (its anchor kept); to anything else of the checkout, its path as code; the web as is."""
+    def link(m):
+        target, _, anchor = m[2].partition("#")
+        if not target or re.match(r"[a-z]+:", target):
+            return m[0]
+        path = (base / target).resolve()
+        if path in pages:
+            return f"[{m[1]}]({pages[path]}{'#' + anchor if anchor else ''})"
+        return f"{m[1]} (`{path.relative_to(ROOT) if path.is_relative_to(ROOT) else target}`)"
+    return LINK.sub(link, markdown)
 
 
 def sources(profile: str, src: Path, project: Project = CHECKOUT) -> list[str]:
@@ -103,18 +119,35 @@ def sources(profile: str, src: Path, project: Project = CHECKOUT) -> list[str]:
         stamp = read_json(data_dir / layout.step_record(step))
         nb = page(json.loads(path.read_text()), stamp, profile, step)
         write_text(src / "notebooks" / f"{step}.ipynb", json.dumps(nb))
-    readme = (ROOT / "README.md").read_text()
-    revision = (read_json(data_dir / layout.step_record(project.steps[0].name)) or {}).get(
-        "git_revision")
-    toc = "\n".join(f"notebooks/{s}" for s in notebooks)
-    index = (f"# sigqd: *Generalizing Diversity with the Signature Transform*, reproduced\n\n"
-             f"The notebooks of profile `{profile}` as the pipeline executed them (code "
-             f"revision `{short(revision)}`), and the results they produce. Built by "
-             f"`make book`; nothing is executed to build it.\n\n"
-             f"```{{toctree}}\n:maxdepth: 1\n:caption: The notebooks\n\n{toc}\n```\n\n"
-             + copy_images(readme_sections(readme), src))
-    write_text(src / "index.md", index)
+    docs = sorted(DOCS.glob("*.md"))
+    pages = {p.resolve(): p.name for p in docs}
+    pages.update({(ROOT / name).resolve(): name for name in ROOT_PAGES})
+    for path, name in pages.items():
+        text = copy_images(site_links(path.read_text(), path.parent, pages), src, path.parent)
+        if name == "index.md":
+            text += index_toc(profile, notebooks, [n for n in pages.values() if n != name],
+                              project)
+        write_text(src / name, text)
     return list(notebooks)
+
+
+def index_toc(profile: str, notebooks: dict, pages: list[str], project: Project) -> str:
+    """The front page's tables of contents: the documentation pages, then the profile's
+    executed notebooks, and which steps the profile does not run."""
+    revision = (read_json(project.dirs_for(profile, project.load_profile(profile))[0]
+                          / layout.step_record(next(iter(notebooks), ""))) or {}).get(
+        "git_revision") if notebooks else None
+    left = [s.name for s in project.steps if s.name not in notebooks]
+    toc = "\n".join(p.removesuffix(".md") for p in pages)
+    nbs = "\n".join(f"notebooks/{s}" for s in notebooks)
+    return (f"\n## The site\n\n"
+            f"The pages above, and the notebooks of profile `{profile}` as the pipeline "
+            f"executed them (code revision `{short(revision)}`); nothing is executed to build "
+            f"it (`make book`)."
+            + (f" This profile does not run {', '.join(left)}: those notebooks are not here."
+               if left else "")
+            + f"\n\n```{{toctree}}\n:maxdepth: 1\n:caption: Documentation\n\n{toc}\n```\n\n"
+            f"```{{toctree}}\n:maxdepth: 1\n:caption: The notebooks\n\n{nbs}\n```\n")
 
 
 def build(profile: str = "paper", out: Path | None = None, project: Project = CHECKOUT) -> Path:
@@ -124,7 +157,8 @@ def build(profile: str = "paper", out: Path | None = None, project: Project = CH
     out = Path(out or BUILD / profile)
     src = out.parent / f"{out.name}_src"
     sources(profile, src, project)
-    code = build_main(["-b", "html", "-q", "-c", str(CONFIG), str(src), str(out)])
+    code = build_main(["-b", "html", "-q", "-W", "--keep-going", "-c", str(CONFIG), str(src),
+                       str(out)])
     if code:
         raise PipelineError(f"sphinx-build failed (exit {code}) on {src}")
     return out / "index.html"

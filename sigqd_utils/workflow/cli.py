@@ -45,7 +45,7 @@ COMMANDS = {
     "verify": (_verify, "compare a profile's result files with the committed ones"),
     "robustness": (_robustness, "put your own agent (SB3 zip or parameters) through the challenge"),
     "book": (_book, "build the site of a profile's executed notebooks"),
-    "docs": (_docs, "refill README.md and BENCHMARKS.md from the result files"),
+    "docs": (_docs, "refill README.md, BENCHMARKS.md and docs/ from the result files"),
 }
 
 

@@ -96,7 +96,8 @@ STEPS = (
     # issue 17: the claims on every environment, from each environment's profile (its own
     # among them: their seed studies' files are hashed as they are, so it runs on results
     # committed by another checkout)
-    Step("11_generalise", (layout.GENERALISE_CSV, layout.GENERALISE_MD, *figure("generalise")),
+    Step("11_generalise", (layout.GENERALISE_CSV, layout.GENERALISE_MD, layout.GENERALISE_GLANCE,
+                           *figure("generalise")),
          computes=("analysis.generalise",), draws=("presentation.study_plots",),
          compares=layout.GENERALISE_READS),
 )

@@ -82,12 +82,14 @@ def test_every_page_loads_with_its_images_and_links(site, browser):
     root, _ = site
     pages = crawl(browser, root)
     names = {urlparse(u).path.rsplit("/", 1)[-1] for u in pages}
-    assert {f"{s.name}.html" for s in CHECKOUT.steps} <= names
+    steps = CHECKOUT.profile_steps(CHECKOUT.load_profile("smoke"))
+    assert {f"{s.name}.html" for s in steps} <= names
+    assert {"results.html", "tutorial.html", "design.html", "BENCHMARKS.html"} <= names
     for url, facts in pages.items():
         bad = [src for src, ok in facts["images"] if not ok]
         assert not bad, f"{url}: images that do not render: {bad}"
     data_dir, _ = CHECKOUT.dirs_for("smoke", CHECKOUT.load_profile("smoke"))
-    for step in CHECKOUT.steps:
+    for step in steps:
         cells = json.loads((data_dir / layout.EXECUTED / f"{step.name}.ipynb").read_text())
         figures = sum("image/png" in o.get("data", {}) for c in cells["cells"]
                       for o in c.get("outputs", []))
@@ -104,9 +106,14 @@ def test_pages_say_what_produced_them_and_tables_are_html(site, browser):
     assert "profile smoke" in text and "seed 0" in text and "code revision" in text
     assert view.locator("article table").count() >= 3  # Table 1 and the claims, as HTML
     assert "it/s" not in text and "HBox" not in text  # no progress-bar residue
-    view.goto(urljoin(root, "index.html"))
-    assert view.locator("article table").count() >= 2 and "Reproducing the paper" in \
-        view.inner_text("article")
+    view.goto(urljoin(root, "index.html"))  # the docs' index: follow it to a results page
+    assert "How-to guides" in view.inner_text("article")
+    view.click("article a[href$='results.html']")
+    view.wait_for_load_state("load")
+    assert view.url.endswith("results.html") and view.locator("article table").count() >= 2
+    drawn = view.eval_on_selector_all("article img", "xs => xs.filter(i => i.complete && "
+                                      "i.naturalWidth > 0).length")
+    assert drawn >= 3  # Figure 2's three heat maps
     view.close()
 
 
