@@ -20,7 +20,7 @@ def rank(name: str) -> int:
 
 def test_every_module_is_in_a_layer_or_is_an_entry_point():
     top = sorted(m for m in GRAPH if modules.layer_of(m) == "")
-    assert top == ["", "__main__", "book", "docs", "pipeline", "robustness", "verify"]
+    assert top == ["", "__main__"]  # the package and `python -m sigqd_utils`
 
 
 def test_no_module_imports_from_a_layer_above_its_own():
@@ -80,8 +80,8 @@ def test_the_public_api_imports_from_the_top_level():
 
 
 @pytest.mark.parametrize("argv", [["-m", "sigqd_utils", "--help"],
-                                  ["-m", "sigqd_utils.verify", "--help"],
-                                  ["-m", "sigqd_utils.robustness", "--help"]])
+                                  ["-m", "sigqd_utils", "verify", "--help"],
+                                  ["-m", "sigqd_utils", "robustness", "--help"]])
 def test_the_command_and_its_python_m_forms(argv):
     out = subprocess.run([sys.executable, *argv], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
