@@ -109,6 +109,25 @@ def test_notebooks_are_committed_without_outputs():
         assert any("parameters" in c.get("metadata", {}).get("tags", []) for c in cells), nb.name
 
 
+@pytest.mark.parametrize("step", [s.name for s in CHECKOUT.steps])
+def test_a_parameters_cell_holds_the_profile_it_names(step):
+    """Each step's parameters cell says whose values it holds (the quick profile's, or the
+    paper's for a step quick does not run); every setting it declares equals that
+    profile's (common settings included), so a notebook run by hand is that profile."""
+    cells = json.loads(CHECKOUT.notebook(step).read_text())["cells"]
+    cell = next(c for c in cells if "parameters" in c.get("metadata", {}).get("tags", []))
+    source = "".join(cell["source"])
+    declared = {}
+    exec(source, declared)  # the project's own notebook: assignments of literals
+    profile = declared["profile"]
+    assert f"the {profile} profile's" in source.splitlines()[0], source.splitlines()[0]
+    cfg = CHECKOUT.load_profile(profile)
+    wanted = {**(cfg.get("common") or {}), **(cfg["notebooks"][step] or {})}
+    differ = {k: (declared[k], v) for k, v in wanted.items()
+              if k in declared and declared[k] != v}
+    assert not differ, f"{step}'s parameters cell differs from params/{profile}.yaml: {differ}"
+
+
 def test_07_seeds(out, tmp_path):
     params = ran("07_seeds", out)
     import pandas as pd

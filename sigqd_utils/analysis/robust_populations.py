@@ -81,11 +81,13 @@ class Settings:
         """The settings of step 09's parameters (as the pipeline injects them)."""
         s = study.StudySettings.from_parameters(params)
         step, rand = params.get("stepping", {}), params.get("randomised", {})
+        given = dict(finetune_timesteps=step.get("timesteps"), team_limit=step.get("team_limit"),
+                     ppo_agents=rand.get("ppo_agents"), ppo_timesteps=rand.get("ppo_timesteps"),
+                     rl_resamples=params.get("rl_resamples"))
+        # what the parameters leave out takes the dataclass's default (one source for it)
         return cls(s, params["seeds"], step.get("seeds", [s.seed]),
-                   step.get("timesteps", 10_240), step.get("team_limit"),
-                   rand.get("seeds", [s.seed]), rand.get("ppo_agents", 4),
-                   rand.get("ppo_timesteps", 100_000),
-                   params.get("rl_resamples", stats.RL_RESAMPLES))
+                   randomised_seeds=rand.get("seeds", [s.seed]),
+                   **{k: v for k, v in given.items() if v is not None})
 
     @property
     def ranges(self) -> tuple:
