@@ -17,8 +17,9 @@ notebooks:
              robustness: *robustness}
   # issue 36: floors, reference controllers, the calibrated grid, gap closed, and this
   # profile's positive controls (no step 09 here): robustness-aware runs of five seeds;
-  # the calibrated challenge: five seeds on the calibrated grid, against robustness-aware
-  # runs on its ranges
+  # the calibrated challenge: three seeds on the calibrated grid (Acrobot's profiles cost
+  # the most: five would take about an hour here), against robustness-aware runs on its
+  # ranges
   10_challenge: {seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9], control_seeds: [0, 1, 2, 3, 4],
-                 calibrated_seeds: [0, 1, 2, 3, 4], me_last: *me_last, cvt_sig: *cvt_sig,
+                 calibrated_seeds: [0, 1, 2], me_last: *me_last, cvt_sig: *cvt_sig,
                  robustness: *robustness}
