@@ -238,3 +238,38 @@ def test_corrupt_population(tmp_path):
         Population.load(tmp_path / "x")
     with pytest.raises(ValueError, match="missing"):
         Population.load(tmp_path / "y")
+
+
+def test_cvt_sig_fit_centroids_come_from_the_warm_ups_signatures(centroids):
+    """CVT-Sig-fit: k-means on every offspring's signature of a short run of the paper's
+    CVT-Sig (its own rollout seeds), reproducible from the seed, its steps counted."""
+    from sigqd_utils.methods import cvt_fit
+    config = dataclasses.replace(CVT, centroids=20)
+    small = centroids[:20]
+    fitted, steps = cvt_fit.fit_centroids(config, 2, small)
+    again, steps_again = cvt_fit.fit_centroids(config, 2, small)
+    assert fitted.shape == (20, 155) and np.array_equal(fitted, again) and steps == steps_again
+    # the warm-up is the paper's search itself: its offspring's signatures, every step counted
+    sigs, counted = cvt_fit.warm_up_signatures(config, 2, small)
+    scheduler = qd.make_scheduler(config, small)
+    timings = dict(rollouts=0.0, descriptors=0.0)
+    for g in range(2):
+        sols = scheduler.ask()
+        obj, meas = qd.objectives_and_measures(config, sols, cvt_fit.warm_up_seed(3, g), timings)
+        scheduler.tell(obj, meas)
+        assert np.array_equal(meas, sigs[g * config.batch_size:(g + 1) * config.batch_size])
+    assert counted == steps == timings["env_steps"] > 0
+    assert cvt_fit.warm_up_seed(3, 0) != qd.generation_seed(3, 0)  # not the run's episodes
+    # every centroid is a mean of signatures: inside their bounding box
+    assert (fitted >= sigs.min(0) - 1e-12).all() and (fitted <= sigs.max(0) + 1e-12).all()
+    # the signatures sit nearer the fitted centroids than the uniform ones
+    def spread(c):
+        return ((sigs[:, None] - c[None]) ** 2).sum(-1).min(1).mean()
+    assert spread(fitted) < spread(small)
+    # occupancy as pyribs' archive assigns cells
+    archive = qd.make_scheduler(config, fitted).archive
+    assert cvt_fit.occupied(sigs, fitted) == len(np.unique(archive.index_of(sigs)))
+    with pytest.raises(ValueError, match="fewer than the 625 centroids"):
+        cvt_fit.fit_centroids(CVT, 1, centroids)
+    with pytest.raises(ValueError, match="kind must be cvt_sig"):
+        cvt_fit.warm_up_signatures(ME, 1, centroids)

@@ -1,0 +1,76 @@
+"""CVT-Sig-fit: CVT centroids fitted to the signatures a search reaches (docs/design.md).
+
+The paper's CVT-Sig places its centroids by k-means on uniform samples of [-1, 1]^d; the
+elites' signatures lie far outside the ball those centroids fill, so a few outer centroids
+take most of them and most cells are never reached. Here the centroids are k-means on the
+signatures of every offspring of a short **warm-up**: ``generations`` generations of the
+paper's CVT-Sig itself (its uniform centroids, emitter and settings), on rollout seeds of
+their own (``warm_up_seed``), so the main run's episodes are not replayed. The warm-up's
+environment steps are returned: a run on the fitted centroids is charged for them.
+
+k-means is scikit-learn's (one initialisation, the run's seed) with its threads pinned as
+``qd.cvt_centroids`` pins them, so the centroids are the same on every machine with two or
+more cores.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from sklearn.cluster import KMeans
+from threadpoolctl import threadpool_limits
+
+from sigqd_utils.methods import qd
+from sigqd_utils.plumbing.checks import check_int
+
+WARM_UP = 1  # the warm-up's rollout seeds: SeedSequence([seed, WARM_UP, generation])
+
+
+def warm_up_seed(seed: int, generation: int) -> int:
+    """The rollout seed of one warm-up generation (never one of the run's own)."""
+    return int(np.random.SeedSequence([seed, WARM_UP, generation]).generate_state(
+        1, np.uint64)[0])
+
+
+def warm_up_signatures(config: qd.QDConfig, generations: int,
+                       uniform_centroids: np.ndarray) -> tuple[np.ndarray, int]:
+    """Every offspring's descriptor over ``generations`` generations of the paper's CVT-Sig
+    -> ((generations x batch_size, measure_dim) signatures, environment steps taken)."""
+    if config.kind != "cvt_sig":
+        raise ValueError(f"centroids are fitted to signatures: kind must be cvt_sig, got "
+                         f"{config.kind!r}")
+    check_int("generations", generations)
+    scheduler = qd.make_scheduler(config, uniform_centroids)
+    timings = dict(rollouts=0.0, descriptors=0.0)
+    found = []
+    for g in range(generations):
+        solutions = scheduler.ask()
+        objective, measures = qd.objectives_and_measures(
+            config, solutions, warm_up_seed(config.seed, g), timings)
+        scheduler.tell(objective, measures)
+        found.append(measures)
+    return np.concatenate(found), int(timings["env_steps"])
+
+
+def fit_centroids(config: qd.QDConfig, generations: int,
+                  uniform_centroids: np.ndarray) -> tuple[np.ndarray, int]:
+    """CVT-Sig-fit's centroids -> ((config.centroids, measure_dim) k-means centroids of the
+    warm-up's signatures, the warm-up's environment steps)."""
+    signatures, steps = warm_up_signatures(config, generations, uniform_centroids)
+    distinct = len(np.unique(signatures, axis=0))
+    if distinct < config.centroids:
+        raise ValueError(f"the warm-up found {distinct} distinct signatures, fewer than the "
+                         f"{config.centroids} centroids: give it more generations (each has "
+                         f"{config.batch_size} offspring)")
+    with threadpool_limits(limits=qd.KMEANS_THREADS, user_api="openmp"):
+        kmeans = KMeans(n_clusters=config.centroids, n_init=1, random_state=config.seed)
+        centroids = kmeans.fit(signatures).cluster_centers_
+    return np.ascontiguousarray(centroids, dtype=np.float64), steps
+
+
+def occupied(pop_descriptors: np.ndarray, centroids: np.ndarray) -> int:
+    """How many of ``centroids`` (C, d) hold one of the descriptors (N, d): the cells a
+    population occupies (each its nearest centroid, as pyribs' CVTArchive assigns them)."""
+    d = np.asarray(pop_descriptors, dtype=np.float64)
+    c = np.asarray(centroids, dtype=np.float64)
+    nearest = ((d[:, None, :] - c[None]) ** 2).sum(-1).argmin(1) if len(d) else np.empty(0)
+    return int(len(np.unique(nearest)))
