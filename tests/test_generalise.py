@@ -140,6 +140,7 @@ def test_gap_closed_rows_join_the_table_where_step_10_ran(tmp_path):
     assert reach.iloc[0]["headroom"] == 2.0  # ME-Last closes half the gap: at most twice it
     assert reach.iloc[0]["calibrated_deciding"] == "15 of 20"
     assert reach.iloc[0]["calibrated_discriminates"] == "no"
+    assert np.isclose(reach.iloc[0]["calibrated_headroom"], 1 / 0.7)  # ME-Last's 0.7 there
     text = generalise.report(table, generalise.normalised_robustness(folders), "T", reach,
                              generalise.gap_closed_scores(folders))
     assert "on gap closed" in text and "## Gap closed" in text and "0.50 [0.40, 0.60]" in text

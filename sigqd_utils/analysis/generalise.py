@@ -162,9 +162,7 @@ def challenge_reach(folders: dict) -> pd.DataFrame:
         record = read_json(Path(folder) / layout.CHALLENGE_RECORD) if has_challenge(folder) \
             else None
         if record is not None:
-            scores = read_grid(Path(folder) / layout.CHALLENGE_SCORES)
-            gap = scores[scores["score"] == "gap_closed"].set_index("population")["estimate"]
-            row["headroom"] = 1.0 / float(gap["ME-Last"])  # gap closed's ceiling is 1
+            row["headroom"] = headroom(folder)
             cal = record["calibrated_grid"]
             contest = record.get("calibrated_challenge", {})
             row.update(deciding=f"{record['challenge_grid']['deciding']} of "
@@ -174,15 +172,24 @@ def challenge_reach(folders: dict) -> pd.DataFrame:
                        calibrated_free=cal["free_share"],
                        calibrated_deciding=f"{contest['deciding']} of {contest['cells']}"
                        if contest else None,
-                       calibrated_discriminates=contest.get("discriminates"))
+                       calibrated_discriminates=contest.get("discriminates"),
+                       calibrated_headroom=headroom(folder, "calibrated") if contest else np.nan)
         rows.append(row)
     return pd.DataFrame(rows, columns=REACH_COLUMNS)
+
+
+def headroom(folder, grid: str = "challenge") -> float:
+    """The largest CVT-Sig / ME-Last ratio gap closed allows on ``grid``: 1 over ME-Last's
+    gap closed (gap closed's ceiling is 1)."""
+    scores = read_grid(Path(folder) / layout.CHALLENGE_SCORES, grid)
+    gap = scores[scores["score"] == "gap_closed"].set_index("population")["estimate"]
+    return 1.0 / float(gap["ME-Last"])
 
 
 REACH_COLUMNS = ["environment", "axes", "cells", "solved_somewhere", "failed_by_all",
                  "rl_solved", "deciding", "discriminates", "headroom", "calibrated",
                  "calibrated_dead", "calibrated_free", "calibrated_deciding",
-                 "calibrated_discriminates"]
+                 "calibrated_discriminates", "calibrated_headroom"]
 
 
 def axes_text(env, ranges: dict) -> str:
@@ -351,8 +358,9 @@ def reach_tables(reach: pd.DataFrame) -> list[str]:
     calibrated grid (two tables of at most eight columns)."""
     shown = reach.assign(**_shares(reach, "solved_somewhere", "failed_by_all", "calibrated_dead",
                                    "calibrated_free"),
-                         headroom=[f"≤ {v:.2f}" if np.isfinite(v) else ""
-                                   for v in reach["headroom"].astype(float)])
+                         **{k: [f"≤ {v:.2f}" if np.isfinite(v) else ""
+                                for v in reach[k].astype(float)]
+                            for k in ("headroom", "calibrated_headroom")})
     shown = shown.astype(object).where(shown.notna(), "").set_index("environment")
     hard = shown[["axes", "solved_somewhere", "failed_by_all", "rl_solved", "deciding",
                   "discriminates", "headroom"]].rename(columns={
@@ -360,10 +368,11 @@ def reach_tables(reach: pd.DataFrame) -> list[str]:
                       "failed_by_all": "cells every agent fails",
                       "rl_solved": "RL-All agents solved", "deciding": "deciding cells"})
     calibrated = shown[["calibrated", "calibrated_dead", "calibrated_free", "calibrated_deciding",
-                        "calibrated_discriminates"]].rename(columns={
+                        "calibrated_discriminates", "calibrated_headroom"]].rename(columns={
                             "calibrated": "calibrated grid", "calibrated_dead": "dead",
                             "calibrated_free": "free", "calibrated_deciding": "deciding cells",
-                            "calibrated_discriminates": "discriminates"})
+                            "calibrated_discriminates": "discriminates",
+                            "calibrated_headroom": "headroom"})
     return ["## How hard is each challenge?", "",
             f"The grid's axes and their ranges (each includes the default; "
             f"{' or '.join(dict.fromkeys(reach['cells']))} cells); the "
@@ -377,8 +386,8 @@ def reach_tables(reach: pd.DataFrame) -> list[str]:
             markdown(hard), "",
             "The calibrated grid (chosen from the floor and the references alone) with its "
             "dead cells (every reference at the floor) and free cells (the floor solves), and "
-            "the calibrated challenge run on it: its deciding cells and whether its positive "
-            "controls tell populations apart.", "", markdown(calibrated), ""]
+            "the calibrated challenge run on it: its deciding cells, whether its positive "
+            "controls tell populations apart, and its headroom.", "", markdown(calibrated), ""]
 
 
 def glance(folders: dict, table: pd.DataFrame, reach: pd.DataFrame | None = None) -> str:
