@@ -27,6 +27,7 @@ import csv
 import json
 import re
 import sys
+import textwrap
 from pathlib import Path
 
 from sigqd_utils.plumbing.provenance import ROOT, write_text
@@ -92,8 +93,22 @@ def block_text(src: Path, demote: int = 2) -> str:
     lines = src.read_text().strip("\n").splitlines()
     if lines and lines[0].startswith("# "):
         lines = lines[1:]
-    lines = ["#" * demote + line if line.startswith("#") else line for line in lines]
+    lines = ["#" * demote + line if line.startswith("#") else wrapped(line) for line in lines]
     return "\n".join(lines).strip("\n") + "\n"
+
+
+WIDTH = 100  # a generated paragraph's lines, so that the pages read as text
+
+
+def wrapped(line: str) -> str:
+    """A long line of prose (or a bullet) wrapped at ``WIDTH``, a bullet's continuation
+    lines indented under its text; table rows, headings and short lines as they are."""
+    if len(line) <= WIDTH or line.startswith(("|", "#", "    ", "```", "<")):
+        return line
+    bullet = re.match(r"(\s*(?:[-*]|\d+\.)\s+)", line)
+    indent = " " * len(bullet[1]) if bullet else ""
+    return textwrap.fill(line, WIDTH, subsequent_indent=indent, break_long_words=False,
+                         break_on_hyphens=False)
 
 
 def render(text: str, root: Path = ROOT) -> tuple[str, list[str]]:
