@@ -105,3 +105,18 @@ def test_the_module_table_is_the_package_with_its_docstrings():
     assert {(r[0].strip("| `"), r[1].strip("`")) for r in rows} == expected
     assert all(r[2].strip(" |") for r in rows), "a module without a docstring"
     assert docs.first_sentence("One. Two.\n\nThree.") == "One."
+
+
+@pytest.mark.parametrize("name", sorted(str(p.relative_to(ROOT))
+                                        for p in (ROOT / "docs").glob("*.md")))
+def test_a_docs_page_reads_as_text(name):
+    """Numbers come in whole blocks or tables, not one marker per number; lines stay short."""
+    text = (ROOT / name).read_text()
+    marked = sum(len(m) for m in MARKERS.findall(text))
+    assert marked <= 0.02 * len(text), f"markers are {marked / len(text):.1%} of {name}"
+    fence, long = False, []
+    for n, line in enumerate(text.splitlines(), 1):
+        fence ^= line.startswith("```")
+        if not fence and len(line) > 120 and not line.startswith("|"):
+            long.append(n)
+    assert not long, f"{name}: lines over 120 characters outside tables: {long}"
