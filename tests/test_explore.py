@@ -57,6 +57,20 @@ def test_signatures_and_last_states_are_the_archives_descriptors(results):
     # computed as CVT-Sig computes them for agents of other populations
     sig = results.signature("me_last", 0)
     assert sig.shape == cvt.descriptors.shape[1:] and np.isfinite(sig).all()
+    # the recipe written out: the run's evaluations at the default physics, the run's seed
+    from sigqd_utils.core.rollout import Physics, rollout
+    from sigqd_utils.core.signature import signature
+    config = results.configs["cvt_sig"]
+    mlp, params = results.agent("me_last", 0)
+    out = rollout(mlp, params[None], Physics.default(config.environment),
+                  rollouts=config.evaluations, keep_paths=True, seed=config.seed,
+                  episode=config.episode, max_steps=config.max_steps)
+    assert np.array_equal(sig, signature(out.paths[:, 0], out.lengths[:, 0], config.depth,
+                                         config.sig_time, config.sig_basepoint,
+                                         config.environment).mean(axis=1)[0])
+    last = config.environment.descriptor.of(out.paths[0, 0, :, -1]).mean(axis=0)
+    assert np.array_equal(results.last_state("cvt_sig", 0), results.descriptor(
+        "me_last", "cvt_sig", 0)) and results.last_state("cvt_sig", 0).shape == last.shape
     near = results.neighbours(cvt.descriptors[5], exclude=5)
     d = np.linalg.norm(cvt.descriptors - cvt.descriptors[5], axis=1)
     d[5] = np.inf

@@ -22,7 +22,6 @@ import numpy as np
 from sigqd_utils.analysis import teams
 from sigqd_utils.core.population import NAMES, Population
 from sigqd_utils.core.rollout import Physics, rollout
-from sigqd_utils.core.signature import signature
 from sigqd_utils.engine.policy import HIDDEN
 from sigqd_utils.envs import DEFAULT, ENVIRONMENTS
 from sigqd_utils.envs.base import episode_seeds
@@ -33,6 +32,7 @@ from sigqd_utils.evaluation.robustness import (
     population_profiles,
     robustness_scores,
 )
+from sigqd_utils.methods import qd
 from sigqd_utils.methods.qd import QDConfig, load_history
 from sigqd_utils.plumbing import layout
 from sigqd_utils.plumbing.provenance import read_json
@@ -40,7 +40,6 @@ from sigqd_utils.plumbing.provenance import read_json
 # where the heat map's axes sit in its figure (left, bottom, width, height), fixed so that a
 # browser test can click a cell: see ``cell_position``
 HEATMAP_AXES = (0.13, 0.12, 0.62, 0.78)
-SIGNATURE_EPISODES = 3  # as CVT-Sig's descriptor: the mean over 3 episodes of CartPole-v1
 NEIGHBOURS = 3
 SHOWN_PROFILES = 8  # agents at a cell whose own profiles are drawn
 TEAM_SHARE = 0.9  # the team shown first: the smallest with this share of the joint robustness
@@ -174,37 +173,30 @@ class Results:
         return dict(states=out.paths[0, 0, 0, :steps + 1], ret=float(out.returns[0, 0, 0]),
                     values=values, steps=steps, episode=s.episode)
 
-    def signature(self, key: str, k: int) -> np.ndarray:
-        """Agent k's expected depth-3 signature (CartPole: 155): CVT-Sig's descriptor, as
-        archived for CVT-Sig's agents, computed as CVT-Sig does (3 episodes at the default
-        physics) for others."""
-        if key == "cvt_sig":
+    def descriptor(self, kind: str, key: str, k: int) -> np.ndarray:
+        """Agent k of population ``key`` described as archive ``kind`` ("me_last": the mean
+        final state's two coordinates; "cvt_sig": the expected depth-3 signature): archived
+        for that archive's own agents, else computed by ``qd.descriptors`` with that run's
+        recorded settings (its evaluations, protocol and signature path) from the agent's own
+        episodes at the default physics."""
+        if key == kind:
             return self.populations[key].descriptors[k]
-        if ("signature", key, k) not in self._computed:
-            config = self.configs.get("cvt_sig", QDConfig(kind="cvt_sig", env=self.grid.env.id))
-            mlp, params = self.agent(key, k)
-            out = rollout(mlp, params[None], Physics.default(config.environment),
-                          rollouts=SIGNATURE_EPISODES, keep_paths=True, seed=config.seed,
-                          episode=config.episode, max_steps=config.max_steps)
-            self._computed["signature", key, k] = signature(
-                out.paths[:, 0], out.lengths[:, 0], config.depth, config.sig_time,
-                config.sig_basepoint, config.environment).mean(axis=1)[0]
-        return self._computed["signature", key, k]
-
-    def last_state(self, key: str, k: int) -> np.ndarray:
-        """Agent k's ME-Last descriptor (CartPole: mean final x_T, θ_T), archived or
-        computed as ME-Last does."""
-        if key == "me_last":
-            return self.populations[key].descriptors[k]
-        if ("last", key, k) not in self._computed:
-            config = self.configs.get("me_last", QDConfig(env=self.grid.env.id))
+        if (kind, key, k) not in self._computed:
+            config = self.configs.get(kind, QDConfig(kind=kind, env=self.grid.env.id))
             mlp, params = self.agent(key, k)
             out = rollout(mlp, params[None], Physics.default(config.environment),
                           rollouts=config.evaluations, keep_paths=True, seed=config.seed,
                           episode=config.episode, max_steps=config.max_steps)
-            self._computed["last", key, k] = config.environment.descriptor.of(
-                out.paths[0, 0, :, -1]).mean(axis=0)
-        return self._computed["last", key, k]
+            self._computed[kind, key, k] = qd.descriptors(config, out)[0]
+        return self._computed[kind, key, k]
+
+    def signature(self, key: str, k: int) -> np.ndarray:
+        """Agent k's expected depth-3 signature (CartPole: 155), as CVT-Sig describes it."""
+        return self.descriptor("cvt_sig", key, k)
+
+    def last_state(self, key: str, k: int) -> np.ndarray:
+        """Agent k's ME-Last descriptor (CartPole: mean final x_T, θ_T)."""
+        return self.descriptor("me_last", key, k)
 
     def neighbours(self, sig: np.ndarray, exclude: int | None = None) -> np.ndarray:
         """The NEIGHBOURS CVT-Sig agents whose descriptors are nearest ``sig`` (Euclidean)."""
