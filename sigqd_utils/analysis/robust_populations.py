@@ -34,6 +34,7 @@ from sigqd_utils.core.population import NAMES, Population
 from sigqd_utils.core.rollout import rollout
 from sigqd_utils.engine.policy import MLP
 from sigqd_utils.evaluation.robustness import Grid, population_profiles, summarize
+from sigqd_utils.evaluation.table import write_csv
 from sigqd_utils.methods import ppo, qd
 from sigqd_utils.plumbing import layout
 from sigqd_utils.plumbing.checks import check_int
@@ -167,10 +168,28 @@ def greedy_matrix(table: pd.DataFrame, population: str, k_max: int) -> np.ndarra
     return np.array(rows)
 
 
-def team_answers(table: pd.DataFrame, rl_pop: Population, rl_fit, settings: Settings):
-    """(needed, versus, answers, extent, boot): agents needed per share; CVT-Sig's team of
-    k / RL-All's and / ME-Last's per k with CIs; the questions' rows; the k where CVT-Sig
-    beats or loses to RL-All; RL-All's bootstrap of greedy team scores (resamples, k)."""
+@dataclass
+class TeamAnswers:
+    """Step 09's teams: the agents each population needs per share of its joint robustness,
+    CVT-Sig's team of k against RL-All's and ME-Last's per k with CIs (``versus``), the
+    questions' rows, the k where CVT-Sig beats or loses to RL-All (``extent``: beats, loses)
+    and RL-All's bootstrap of greedy team scores (``boot``: (resamples, k))."""
+
+    needed: pd.DataFrame
+    versus: pd.DataFrame
+    answers: pd.DataFrame
+    extent: dict
+    boot: np.ndarray
+
+    def save(self, folder) -> None:
+        """``needed.csv`` and ``versus.csv`` in ``folder`` (``layout.TEAMS``)."""
+        write_csv(self.needed.set_index("population"), Path(folder) / "needed.csv")
+        write_csv(self.versus.set_index("k"), Path(folder) / "versus.csv")
+
+
+def team_answers(table: pd.DataFrame, rl_pop: Population, rl_fit,
+                 settings: Settings) -> TeamAnswers:
+    """The teams' answers (``TeamAnswers``) from ``team_table``'s rows."""
     k_max = int(table["k"].max())
     greedy = {p: greedy_matrix(table, p, k_max) for p in ("ME-Last", "CVT-Sig", "RL-All")}
     boot = teams.rl_bootstrap(rl_fit, rl_pop.labels, k_max, settings.rl_resamples,
@@ -204,8 +223,8 @@ def team_answers(table: pd.DataFrame, rl_pop: Population, rl_fit, settings: Sett
                         f"RL-All agents", r.cvt_sig_over_rl_all, (r.ci_low, r.ci_high),
                         f"{len(greedy['CVT-Sig'])} seeds x {len(boot)} RL-All resamples")
                for k, r in zip(versus.k, versus.itertuples()) if k in (1, 2, 3, 5, 10)]
-    return (pd.DataFrame(needed), versus, pd.DataFrame(answers), dict(beats=beats, loses=loses),
-            boot)
+    return TeamAnswers(pd.DataFrame(needed), versus, pd.DataFrame(answers),
+                       dict(beats=beats, loses=loses), boot)
 
 
 # ---- single agents -----------------------------------------------------------------------
@@ -223,11 +242,28 @@ def agent_table(runs: dict, rl_pop: Population, rl_fit) -> pd.DataFrame:
     return pd.concat(frames, ignore_index=True)
 
 
+@dataclass
+class SingleAnswers:
+    """Step 09's single agents: every agent's objective and robustness (``agents``), the most
+    robust agent per population against RL-All's best (``best``), Spearman's rho of objective
+    and robustness (``correlations``) and of every descriptor term (``terms``), each a mean
+    over seeds with its CI, and the questions' rows."""
+
+    agents: pd.DataFrame
+    best: pd.DataFrame
+    correlations: pd.DataFrame
+    terms: pd.DataFrame
+    answers: pd.DataFrame
+
+    def save(self, folder) -> None:
+        """``agents.csv``, ``best.csv``, ``correlations.csv``, ``terms.csv`` in ``folder``."""
+        for name in ("agents", "best", "correlations", "terms"):
+            write_csv(getattr(self, name).set_index("population"), Path(folder) / f"{name}.csv")
+
+
 def single_answers(table: pd.DataFrame, runs: dict, rl_pop: Population, rl_fit,
-                   settings: Settings):
-    """(best, correlations, terms, answers): the most robust agent per population and seed
-    against RL-All's best; Spearman's rho of objective and robustness per seed, mean with a
-    CI over seeds; rho of every descriptor term per seed, mean with a CI over seeds."""
+                   settings: Settings) -> SingleAnswers:
+    """The single agents' answers (``SingleAnswers``) from ``agent_table``'s rows."""
     rl_scores = agents.robustness_scores(rl_fit)
     boot_best = rl_best_bootstrap(rl_scores, rl_pop.labels, settings.rl_resamples,
                                   settings.study.seed)
@@ -271,7 +307,8 @@ def single_answers(table: pd.DataFrame, runs: dict, rl_pop: Population, rl_fit,
     terms = terms.assign(size=terms.rho.abs()).sort_values(  # per population, largest |rho|
         ["population", "size"], ascending=[False, False], na_position="last", kind="stable")
     terms = terms.drop(columns="size").reset_index(drop=True)
-    return pd.DataFrame(best), pd.DataFrame(corr), terms, pd.DataFrame(answers)
+    return SingleAnswers(table, pd.DataFrame(best), pd.DataFrame(corr), terms,
+                         pd.DataFrame(answers))
 
 
 def rl_best_bootstrap(scores, labels, resamples: int, seed: int = 0) -> np.ndarray:
