@@ -119,7 +119,7 @@ class Grid:
 
 @dataclass(frozen=True)
 class Protocol:
-    """How the robustness rollouts are run (issue 11's switches; the defaults are today's):
+    """How the robustness rollouts are run (the protocol sweep's switches; the defaults are ours):
     ``pole_length_mode`` (``cartpole.POLE_LENGTH_MODES``), ``rl_actions`` ("deterministic"
     or "sampled": RL-All's PPO, A2C and TRPO agents draw their actions, ARS never),
     ``max_steps`` (the episodes' TimeLimit)."""

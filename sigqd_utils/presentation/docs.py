@@ -14,9 +14,11 @@ and one number inside a sentence as
     <!-- from: data/paper/table1.csv#RL-All.robustness_score -->183,962<!-- end -->
 
 (a CSV's row, named by its first column or as ``@<index>``, and column; or a JSON
-file's dotted key); ``<!-- from: sigqd_utils#modules -->`` is the package's module table,
-each module with the first sentence of its docstring. ``sigqd docs`` rewrites every block
-and number from its file;
+file's dotted key). Three blocks come from the package itself (``PACKAGE_BLOCKS``):
+``<!-- from: sigqd_utils#modules -->`` its module table (each module with the first sentence
+of its docstring), ``#api`` the public names with their signatures and docstrings, ``#cli``
+every ``sigqd`` subcommand's ``--help``. ``sigqd docs`` rewrites every block and number from
+its file;
 ``--check`` only says which are stale (exit 1), as the tests do.
 """
 
@@ -85,6 +87,58 @@ def module_table(package: Path) -> str:
     return "\n".join(rows) + "\n"
 
 
+def api_reference(package: Path) -> str:
+    """Markdown: every name of ``sigqd_utils.__all__``, its module, its signature (one
+    parameter a line when long) and its docstring's first paragraph, as written."""
+    import importlib
+    import inspect
+
+    import sigqd_utils
+    parts = []
+    for name in sigqd_utils.__all__:
+        module = sigqd_utils.API[name]
+        obj = getattr(importlib.import_module(module), name)
+        parts.append(f"#### `{name}`\n\n`{module}`")
+        if callable(obj):
+            params = [str(q) for q in inspect.signature(obj).parameters.values()]
+            one = f"{name}({', '.join(params)})"
+            sig = one if len(one) <= 96 else f"{name}(\n" + "".join(
+                f"    {q},\n" for q in params) + ")"
+            doc = " ".join((inspect.getdoc(obj) or "").split("\n\n")[0].split())
+            parts.append(f"```python\n{sig}\n```\n\n{wrapped(doc)}")
+        else:
+            parts.append(f"A {type(obj).__name__}: " + ", ".join(f"`{k}`" for k in obj) + ".")
+    return "\n\n".join(parts) + "\n"
+
+
+def cli_reference(package: Path) -> str:
+    """Markdown: the ``sigqd`` command's usage and every subcommand's ``--help`` (at 100
+    columns, so the text is the same on every terminal)."""
+    import contextlib
+    import io
+    import os
+
+    from sigqd_utils.workflow import cli
+    old = os.environ.get("COLUMNS")
+    os.environ["COLUMNS"] = "100"
+    try:
+        blocks = [f"```text\n{cli.usage()}\n```"]
+        for name, (run, _) in cli.COMMANDS.items():
+            out = io.StringIO()
+            with contextlib.redirect_stdout(out), contextlib.suppress(SystemExit):
+                run(["--help"])
+            blocks.append(f"#### `sigqd {name}`\n\n```text\n{out.getvalue().strip()}\n```")
+    finally:
+        if old is None:
+            os.environ.pop("COLUMNS", None)
+        else:
+            os.environ["COLUMNS"] = old
+    return "\n\n".join(blocks) + "\n"
+
+
+PACKAGE_BLOCKS = {"modules": module_table, "api": api_reference, "cli": cli_reference}
+
+
 def block_text(src: Path, demote: int = 2) -> str:
     """A generated file's text as the README shows it: without its first # heading, the
     other headings ``demote`` levels deeper (## -> ####), so they nest under the README's."""
@@ -117,8 +171,8 @@ def render(text: str, root: Path = ROOT) -> tuple[str, list[str]]:
 
     def fill(m):
         src = root / m["src"]
-        if m["key"] == "modules" and src.is_dir():
-            body = module_table(src)
+        if m["key"] in PACKAGE_BLOCKS and src.is_dir():
+            body = PACKAGE_BLOCKS[m["key"]](src)
         else:
             body = value_text(src, m["key"]) if m["key"] else block_text(src)
         if body != m["body"]:
