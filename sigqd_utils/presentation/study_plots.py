@@ -193,8 +193,11 @@ def generalise_forest(claims, reach=None):
     if reach is not None and "deciding" in reach:
         for r in reach.itertuples():
             if isinstance(r.deciding, str):
-                names[r.environment] = (f"{r.environment}\n{r.deciding} cells decide; "
-                                        f"discriminates: {r.discriminates}")
+                calibrated = getattr(r, "calibrated_discriminates", None)
+                names[r.environment] = (
+                    f"{r.environment}\n{r.deciding} cells decide; discriminates: "
+                    f"{r.discriminates}" + (f"\n(calibrated grid: {calibrated})"
+                                            if isinstance(calibrated, str) else ""))
     centres = [np.mean([positions[(e, s)] for s in scores]) for e in envs]
     axes[0].set_yticks(centres, [names[e] for e in envs], fontsize=7)
     axes[0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(0, -0.25), ncol=3)
