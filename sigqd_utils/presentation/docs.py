@@ -87,16 +87,26 @@ def module_table(package: Path) -> str:
     return "\n".join(rows) + "\n"
 
 
+def public_api(package: Path) -> dict:
+    """``sigqd_utils.API`` ({public name: module}) as the package's ``__init__.py`` writes it,
+    read from the source (this layer does not import the package's top)."""
+    import ast
+    tree = ast.parse((package / "__init__.py").read_text())
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and [t.id for t in node.targets
+                                             if isinstance(t, ast.Name)] == ["API"]:
+            return ast.literal_eval(node.value)
+    raise ValueError(f"{package / '__init__.py'} has no API mapping")
+
+
 def api_reference(package: Path) -> str:
-    """Markdown: every name of ``sigqd_utils.__all__``, its module, its signature (one
+    """Markdown: every public name (``public_api``), its module, its signature (one
     parameter a line when long) and its docstring's first paragraph, as written."""
     import importlib
     import inspect
 
-    import sigqd_utils
     parts = []
-    for name in sigqd_utils.__all__:
-        module = sigqd_utils.API[name]
+    for name, module in sorted(public_api(package).items()):
         obj = getattr(importlib.import_module(module), name)
         parts.append(f"#### `{name}`\n\n`{module}`")
         if callable(obj):
@@ -112,27 +122,22 @@ def api_reference(package: Path) -> str:
 
 
 def cli_reference(package: Path) -> str:
-    """Markdown: the ``sigqd`` command's usage and every subcommand's ``--help`` (at 100
-    columns, so the text is the same on every terminal)."""
-    import contextlib
-    import io
+    """Markdown: the ``sigqd`` command's usage and every subcommand's ``--help``, as
+    ``python -m sigqd_utils`` prints them at 100 columns (the same text on every terminal;
+    run, not imported: the command is the layer above this one)."""
     import os
+    import subprocess
 
-    from sigqd_utils.workflow import cli
-    old = os.environ.get("COLUMNS")
-    os.environ["COLUMNS"] = "100"
-    try:
-        blocks = [f"```text\n{cli.usage()}\n```"]
-        for name, (run, _) in cli.COMMANDS.items():
-            out = io.StringIO()
-            with contextlib.redirect_stdout(out), contextlib.suppress(SystemExit):
-                run(["--help"])
-            blocks.append(f"#### `sigqd {name}`\n\n```text\n{out.getvalue().strip()}\n```")
-    finally:
-        if old is None:
-            os.environ.pop("COLUMNS", None)
-        else:
-            os.environ["COLUMNS"] = old
+    def run(*args) -> str:
+        out = subprocess.run([sys.executable, "-m", package.name, *args], capture_output=True,
+                             text=True, cwd=package.parent, timeout=300,
+                             env=dict(os.environ, COLUMNS="100"))
+        return (out.stdout or out.stderr).strip()
+    usage = run("--help")
+    commands = re.findall(r"(?m)^  ([a-z]+)  ", usage)
+    blocks = [f"```text\n{usage}\n```"]
+    blocks += [f"#### `sigqd {name}`\n\n```text\n{run(name, '--help')}\n```"
+               for name in commands]
     return "\n\n".join(blocks) + "\n"
 
 
