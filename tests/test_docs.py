@@ -120,3 +120,20 @@ def test_a_docs_page_reads_as_text(name):
         if not fence and len(line) > 120 and not line.startswith("|"):
             long.append(n)
     assert not long, f"{name}: lines over 120 characters outside tables: {long}"
+    widest = max([line.count("|") - 1 for line in text.splitlines() if line.startswith("|")]
+                 or [0])
+    assert widest <= docs.COLUMNS, f"{name}: a table of {widest} columns"
+
+
+def test_a_wide_generated_table_is_transposed_or_split():
+    wide = ["| k | " + " | ".join(f"c{i}" for i in range(10)) + " |", "|" + "---|" * 11,
+            "| a | " + " | ".join(str(i) for i in range(10)) + " |"]
+    transposed = docs.narrow(["before", *wide, "after"])
+    assert transposed[0] == "before" and transposed[-1] == "after"
+    assert transposed[1] == "| k | a |" and transposed[3] == "| c0 | 0 |"
+    long = wide + [f"| r{j} | " + " | ".join("x" * 10) + " |" for j in range(9)]
+    split = docs.narrow(long)
+    tables = [t for t in "\n".join(split).split("\n\n")]
+    assert len(tables) == 2 and all(line.count("|") - 1 <= docs.COLUMNS
+                                    for line in split if line.startswith("|"))
+    assert split[0] == "| k | c0 | c1 | c2 | c3 | c4 | c5 | c6 |"

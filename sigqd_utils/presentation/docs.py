@@ -153,10 +153,48 @@ def block_text(src: Path, demote: int = 2) -> str:
     if lines and lines[0].startswith("# "):
         lines = lines[1:]
     lines = ["#" * demote + line if line.startswith("#") else wrapped(line) for line in lines]
-    return "\n".join(lines).strip("\n") + "\n"
+    return "\n".join(narrow(lines)).strip("\n") + "\n"
 
 
 WIDTH = 100  # a generated paragraph's lines, so that the pages read as text
+COLUMNS = 8  # a generated table's columns at most, so that it does not scroll sideways
+
+
+def cells(row: str) -> list[str]:
+    return [c.strip() for c in row.strip().strip("|").split("|")]
+
+
+def table_text(rows: list[list[str]]) -> list[str]:
+    return ["| " + " | ".join(rows[0]) + " |", "|" + "---|" * len(rows[0]),
+            *("| " + " | ".join(r) + " |" for r in rows[1:])]
+
+
+def narrow(lines: list[str]) -> list[str]:
+    """Every Markdown table of ``lines`` wider than ``COLUMNS``: transposed when it has
+    fewer rows than ``COLUMNS`` (Table 1's populations become its columns), else split into
+    tables of its first column and ``COLUMNS`` - 1 others; the rest as it is."""
+    out, i = [], 0
+    while i < len(lines):
+        if not (lines[i].startswith("|") and i + 1 < len(lines)
+                and re.match(r"^\|(\s*:?-+:?\s*\|)+\s*$", lines[i + 1])):
+            out.append(lines[i])
+            i += 1
+            continue
+        j = i + 2
+        while j < len(lines) and lines[j].startswith("|"):
+            j += 1
+        rows = [cells(lines[i])] + [cells(r) for r in lines[i + 2:j]]
+        if len(rows[0]) <= COLUMNS:
+            out += lines[i:j]
+        elif len(rows) <= COLUMNS:
+            out += table_text([list(col) for col in zip(*rows)])
+        else:
+            step = COLUMNS - 1
+            for k in range(1, len(rows[0]), step):
+                out += table_text([[r[0], *r[k:k + step]] for r in rows]) + [""]
+            out.pop()
+        i = j
+    return out
 
 
 def wrapped(line: str) -> str:
