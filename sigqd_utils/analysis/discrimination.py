@@ -15,7 +15,6 @@ means the 90% interval lies inside ``stats.EQUIVALENCE_MARGIN``. The challenge
 
 from __future__ import annotations
 
-from concurrent.futures import as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -30,7 +29,6 @@ from sigqd_utils.analysis.robust_populations import (
     randomised_population,
     randomised_run,
     seed_ratio,
-    study_folder,
     verdict,
 )
 from sigqd_utils.core.population import NAMES, Population
@@ -140,9 +138,7 @@ def run_controls(settings: study.StudySettings, seeds, data_dir, out_dir,
     with parallel.executor(workers=workers) as pool, \
             progress_bar(total=len(jobs), desc="positive controls", unit="run",
                          disable=not progress) as bar:
-        for future in as_completed([pool.submit(randomised_run, *job) for job in jobs]):
-            future.result()
-            bar.update(1)
+        parallel.run_jobs(pool, randomised_run, jobs, bar)
 
 
 def calibrated_job(settings: study.StudySettings, kind: str, seed: int, data_dir, folder,
@@ -152,7 +148,7 @@ def calibrated_job(settings: study.StudySettings, kind: str, seed: int, data_dir
     ``grid``'s ranges (made in ``folder``; all three saved there and reused)."""
     study.set_threads(threads)
     folder = Path(folder)
-    plain_run = Population.load(study_folder(settings, seed, data_dir) / kind)
+    plain_run = Population.load(study.seed_folder(settings, seed, data_dir) / kind)
     joint = cached_profiles(plain_run, folder / f"{kind}_joint", settings, grid, joint=True)
     dr = randomised_population(settings, kind, seed, data_dir, folder, grid=grid)
     dr_joint = cached_profiles(dr, folder / f"{randomised_name(kind)}_joint", settings, grid,
@@ -172,14 +168,10 @@ def calibrated_contestants(settings: study.StudySettings, seeds, data_dir, out_d
     threads = study.local_threads(None, workers)
     jobs = {(kind, s): (settings, kind, s, data_dir, folder / f"seed_{s}", grid, threads)
             for s in seeds for kind in study.KINDS}
-    done = {}
     with parallel.executor(workers=workers) as pool, \
             progress_bar(total=len(jobs), desc="calibrated challenge", unit="run",
                          disable=not progress) as bar:
-        futures = {pool.submit(calibrated_job, *job): key for key, job in jobs.items()}
-        for future in as_completed(futures):
-            done[futures[future]] = future.result()
-            bar.update(1)
+        done = dict(zip(jobs, parallel.run_jobs(pool, calibrated_job, jobs.values(), bar)))
     rl = Population.load(Path(data_dir) / layout.RL)
     rl_fit = cached_profiles(rl, folder / f"{layout.RL}_profiles", settings, grid)
     joints = {NAMES[k]: np.stack([done[k, s][0] for s in seeds]) for k in study.KINDS}
@@ -318,15 +310,15 @@ def challenge(data_dir, out_dir, seeds, search_shape=calibration.SEARCH_SHAPE,
     env = grid.env.id
 
     policies = (floor_policy(env), *reference_policies(env))
+    names = [p.name for p in policies]
     search = search_grid(env, search_shape)
     on_grid, on_search = reference_profiles(
-        env, [p.name for p in policies], [(grid, made.rollouts), (search, search_rollouts)],
-        made, progress)
+        env, names, [(grid, made.rollouts), (search, search_rollouts)], made, progress)
     refs = {k: v for k, v in on_search.items() if k != "floor"}
     record = calibrate(on_search["floor"], refs, search)
     calibrated = calibrated_grid(record, grid.shape)
-    on_calibrated, = reference_profiles(env, [p.name for p in policies],
-                                        [(calibrated, made.rollouts)], made, progress)
+    on_calibrated, = reference_profiles(env, names, [(calibrated, made.rollouts)], made,
+                                        progress)
     references = {k: v for k, v in on_grid.items() if k != "floor"}
     ceiling = np.max([contestants.best(), *references.values()], axis=0)
     floor = on_grid["floor"]
@@ -379,18 +371,13 @@ def reference_profiles(env: str, names, grids, made: ProfileSettings,
     """The floor's and references' profiles (``names``) on each of ``grids`` [(Grid,
     rollouts)] in gymnasium, one profile per task on local processes (gymnasium steps in
     Python, one core each) -> [{name: (n_0, n_1)} per grid]."""
-    tasks = [(i, name) for i in range(len(grids)) for name in names]
-    out = [{} for _ in grids]
+    jobs = [(env, name, on, rollouts, made.seed, made.protocol)
+            for on, rollouts in grids for name in names]
     with parallel.executor() as pool, \
-            progress_bar(total=len(tasks), desc=f"{env} floor and references", unit="profile",
+            progress_bar(total=len(jobs), desc=f"{env} floor and references", unit="profile",
                          disable=not progress) as bar:
-        futures = {pool.submit(named_profile, env, name, grids[i][0], grids[i][1], made.seed,
-                               made.protocol): (i, name) for i, name in tasks}
-        for future in as_completed(futures):
-            i, name = futures[future]
-            out[i][name] = future.result()
-            bar.update(1)
-    return [{name: found[name] for name in names} for found in out]
+        found = iter(parallel.run_jobs(pool, named_profile, jobs, bar))
+    return [{name: next(found) for name in names} for _ in grids]
 
 
 def both_scores(c: Contestants, floor, ceiling, grid: str) -> tuple[pd.DataFrame, pd.DataFrame]:
@@ -406,14 +393,14 @@ def on_grid(table_: pd.DataFrame, grid: str = "challenge") -> pd.DataFrame:
     return table_[table_["grid"] == grid].reset_index(drop=True)
 
 
-def read_grid(path, grid: str = "challenge") -> pd.DataFrame:
+def read_grid(path, grid: str | None = "challenge") -> pd.DataFrame:
     """A step 10 scores or claims CSV (``layout.CHALLENGE_SCORES``, ``CHALLENGE_CLAIMS``),
-    its rows on ``grid`` only."""
+    its rows on ``grid`` only (None: every row, for ``on_grid`` to split)."""
     found = pd.read_csv(path)
     if "grid" not in found:
         raise ValueError(f"{path} has no grid column: it was written before the calibrated "
                          f"challenge; rerun that profile's step 10")
-    return on_grid(found, grid)
+    return found if grid is None else on_grid(found, grid)
 
 
 def load_challenge(out_dir) -> dict:

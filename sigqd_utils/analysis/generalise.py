@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from sigqd_utils.analysis.discrimination import CONTROL, is_control, read_grid
+from sigqd_utils.analysis.discrimination import CONTROL, is_control, on_grid, read_grid
 from sigqd_utils.envs import environment
 from sigqd_utils.evaluation.robustness import load_profiles
 from sigqd_utils.evaluation.table import CLAIMS, markdown
@@ -33,6 +33,7 @@ ENVIRONMENT_PROFILES = {"CartPole-v1": "paper", "Acrobot-v1": "acrobot",
 SHORT_CLAIMS = ("CVT-Sig / ME-Last robustness ≥ 1.5", "CVT-Sig / RL-All robustness in 0.9–1.1",
                 "CVT-Sig has fewer solutions", "CVT-Sig has fewer contributors")
 POPULATIONS = ("ME-Last", "CVT-Sig", "RL-All")
+SHORT_CONTROL = "control: "  # how a positive control's short claim begins (``short_claim``)
 COLUMNS = ["environment", "profile", "score", "grid", "claim", "ours", "ci_low", "ci_high",
            "ci90_low", "ci90_high", "verdict", "equivalent", "basis"]
 
@@ -61,7 +62,7 @@ def short_claim(text: str) -> str:
     """The table's short name of a claim of ``table.CLAIMS`` or of a positive control."""
     full = [c.text for c in CLAIMS]
     return SHORT_CLAIMS[full.index(text)] if text in full else text.replace(
-        CONTROL, "control: ")
+        CONTROL, SHORT_CONTROL)
 
 
 def gather(folders: dict) -> pd.DataFrame:
@@ -73,8 +74,9 @@ def gather(folders: dict) -> pd.DataFrame:
     for env_id, folder in folders.items():
         profile = Path(folder).name
         found = study(folder)
-        challenge = (read_grid(Path(folder) / layout.CHALLENGE_CLAIMS)
-                     if found is not None and has_challenge(folder) else None)
+        both = (read_grid(Path(folder) / layout.CHALLENGE_CLAIMS, None)
+                if found is not None and has_challenge(folder) else None)
+        challenge = None if both is None else on_grid(both)
         for i, short in enumerate(SHORT_CLAIMS):
             if found is None:
                 rows.append(dict(environment=env_id, profile=profile, score="paper",
@@ -98,7 +100,7 @@ def gather(folders: dict) -> pd.DataFrame:
             rows.append(row)
         if challenge is None:
             continue
-        calibrated = read_grid(Path(folder) / layout.CHALLENGE_CLAIMS, "calibrated")
+        calibrated = on_grid(both, "calibrated")
         extra = pd.concat([challenge[(challenge["score"] == "gap_closed") | is_control(challenge)],
                            calibrated[calibrated["score"] == "gap_closed"]])
         for c in extra.itertuples():
@@ -162,7 +164,8 @@ def challenge_reach(folders: dict) -> pd.DataFrame:
         record = read_json(Path(folder) / layout.CHALLENGE_RECORD) if has_challenge(folder) \
             else None
         if record is not None:
-            row["headroom"] = headroom(folder)
+            scores = read_grid(Path(folder) / layout.CHALLENGE_SCORES, None)
+            row["headroom"] = headroom(on_grid(scores))
             cal = record["calibrated_grid"]
             contest = record.get("calibrated_challenge", {})
             row.update(deciding=f"{record['challenge_grid']['deciding']} of "
@@ -173,15 +176,15 @@ def challenge_reach(folders: dict) -> pd.DataFrame:
                        calibrated_deciding=f"{contest['deciding']} of {contest['cells']}"
                        if contest else None,
                        calibrated_discriminates=contest.get("discriminates"),
-                       calibrated_headroom=headroom(folder, "calibrated") if contest else np.nan)
+                       calibrated_headroom=headroom(on_grid(scores, "calibrated"))
+                       if contest else np.nan)
         rows.append(row)
     return pd.DataFrame(rows, columns=REACH_COLUMNS)
 
 
-def headroom(folder, grid: str = "challenge") -> float:
-    """The largest CVT-Sig / ME-Last ratio gap closed allows on ``grid``: 1 over ME-Last's
-    gap closed (gap closed's ceiling is 1)."""
-    scores = read_grid(Path(folder) / layout.CHALLENGE_SCORES, grid)
+def headroom(scores: pd.DataFrame) -> float:
+    """The largest CVT-Sig / ME-Last ratio gap closed allows, from one grid's rows of step
+    10's scores: 1 over ME-Last's gap closed (gap closed's ceiling is 1)."""
     gap = scores[scores["score"] == "gap_closed"].set_index("population")["estimate"]
     return 1.0 / float(gap["ME-Last"])
 
@@ -335,11 +338,14 @@ def report(table: pd.DataFrame, normalised: pd.DataFrame, title: str,
                   markdown(_wide_scores(gap, "estimate").rename_axis("environment")), ""]
     cal_rows = table[table["grid"] == "calibrated"]
     if len(cal_rows):
+        controls = cal_rows[cal_rows["claim"].astype(str).str.startswith(SHORT_CONTROL)]
+        seeds = ", ".join(f"{env} {basis.split(' paired')[0]}" for env, basis in
+                          controls.groupby("environment", sort=False)["basis"].first().items())
         lines += ["## The calibrated challenge, gap closed", "",
-                  "Each environment's populations (five seeds) on its calibrated grid, against "
-                  "robustness-aware runs of the same seeds drawing their physics from that "
-                  "grid's ranges (the positive controls); gap closed up to the best return "
-                  "known there.", "",
+                  f"Each environment's populations (seeds: {seeds}) on its calibrated grid, "
+                  "against robustness-aware runs of the same seeds drawing their physics from "
+                  "that grid's ranges (the positive controls); gap closed up to the best "
+                  "return known there.", "",
                   *[f"- {s}" for s in plain_words(table, "gap_closed", "calibrated")], "",
                   markdown(claims_table(table, "gap_closed", "calibrated")
                            .rename_axis("environment")), ""]

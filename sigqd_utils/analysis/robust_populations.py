@@ -485,7 +485,7 @@ def randomised_population(settings: study.StudySettings, kind: str, seed: int, d
     config = randomised_config(settings, kind, seed, max_env_steps, grid)
     centroids = None
     if kind == "cvt_sig":
-        centroids = qd.cvt_centroids(config, study_folder(settings, seed, data_dir)
+        centroids = qd.cvt_centroids(config, study.seed_folder(settings, seed, data_dir)
                                      / layout.CENTROIDS, progress=False)
     return qd.run(config, Path(folder), name=randomised_name(kind, max_env_steps),
                   centroids=centroids, progress=False, reuse=True, keep_main=False)
@@ -496,20 +496,12 @@ def randomised_name(kind: str, max_env_steps: int = 0) -> str:
     return f"{kind}_dr" + ("_equal_steps" if max_env_steps else "")
 
 
-def study_folder(settings: study.StudySettings, seed: int, data_dir) -> Path:
-    """Where seed ``seed``'s plain runs are: the profile's folder for its own seed, else
-    the seed study's folder of that seed."""
-    data_dir = Path(data_dir)
-    return data_dir if seed == settings.seed else study.seed_dir(data_dir / layout.SEEDS, seed)
-
-
 def randomised_run(settings: study.StudySettings, kind: str, seed: int, data_dir, folder,
                    max_env_steps: int = 0, threads: int | None = None):
     """``randomised_population`` on the study's ranges and its robustness profiles on the
     study's grid, saved beside it -> (Population, (P, n_g, n_l) profiles). ``threads``:
     numba's."""
-    if threads is not None:
-        study.set_threads(threads)
+    study.set_threads(threads)
     pop = randomised_population(settings, kind, seed, data_dir, folder, max_env_steps)
     path = Path(folder) / f"{randomised_name(kind, max_env_steps)}_profiles"
     return pop, cached_profiles(pop, path, settings)

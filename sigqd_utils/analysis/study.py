@@ -349,6 +349,13 @@ def _run_here(fn, *args) -> Future:
     return future
 
 
+def seed_folder(settings: StudySettings, seed: int, data_dir) -> Path:
+    """Where seed ``seed``'s plain runs are: the profile's folder for its own seed, else the
+    seed study's folder of that seed."""
+    data_dir = Path(data_dir)
+    return data_dir if seed == settings.seed else seed_dir(data_dir / layout.SEEDS, seed)
+
+
 def load_seed(settings: StudySettings, seed: int, study_dir, data_dir) -> dict:
     """{kind: (Population, (P, n_g, n_l) profiles)} of one study seed."""
     if seed == settings.seed:

@@ -18,7 +18,7 @@ import signal
 import sys
 import threading
 import time
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
 
 from sigqd_utils.plumbing.checks import check_int
@@ -90,8 +90,19 @@ def executor(scheduler: str | None = None, workers: int | None = None):
         yield client.get_executor(pure=False)
 
 
-def run_jobs(pool: Executor | None, fn, jobs) -> list:
-    """[fn(*args) for args in jobs], through ``pool`` (or here, when None), in order."""
+def run_jobs(pool: Executor | None, fn, jobs, bar=None) -> list:
+    """[fn(*args) for args in jobs], through ``pool`` (or here, when None), in order;
+    ``bar`` (a progress bar, or None) counts each job as it finishes."""
+    def tick():
+        if bar is not None:
+            bar.update(1)
     if pool is None:
-        return [fn(*args) for args in jobs]
-    return [f.result() for f in [pool.submit(fn, *args) for args in jobs]]
+        out = []
+        for args in jobs:
+            out.append(fn(*args))
+            tick()
+        return out
+    futures = [pool.submit(fn, *args) for args in jobs]
+    for _ in as_completed(futures):
+        tick()
+    return [f.result() for f in futures]

@@ -65,9 +65,14 @@ def value_text(src: Path, key: str) -> str:
         return str(value)
 
 
+def first_paragraph(docstring: str | None) -> str:
+    """A docstring's first paragraph, on one line."""
+    return " ".join((docstring or "").strip().split("\n\n")[0].split())
+
+
 def first_sentence(docstring: str | None) -> str:
     """A docstring's first sentence, on one line (its first paragraph if it has no full stop)."""
-    paragraph = " ".join((docstring or "").strip().split("\n\n")[0].split())
+    paragraph = first_paragraph(docstring)
     found = re.search(r"^(.+?[.!?])(?:\s|$)", paragraph)
     return (found[1] if found else paragraph).replace("|", "\\|")
 
@@ -114,8 +119,7 @@ def api_reference(package: Path) -> str:
             one = f"{name}({', '.join(params)})"
             sig = one if len(one) <= 96 else f"{name}(\n" + "".join(
                 f"    {q},\n" for q in params) + ")"
-            doc = " ".join((inspect.getdoc(obj) or "").split("\n\n")[0].split())
-            parts.append(f"```python\n{sig}\n```\n\n{wrapped(doc)}")
+            parts.append(f"```python\n{sig}\n```\n\n{wrapped(first_paragraph(inspect.getdoc(obj)))}")
         else:
             parts.append(f"A {type(obj).__name__}: " + ", ".join(f"`{k}`" for k in obj) + ".")
     return "\n\n".join(parts) + "\n"

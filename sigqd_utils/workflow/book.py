@@ -115,8 +115,10 @@ def sources(profile: str, src: Path, project: Project = CHECKOUT) -> list[str]:
         shutil.rmtree(src)
     (src / "notebooks").mkdir(parents=True)
     data_dir, _ = project.dirs_for(profile, project.load_profile(profile))
+    revisions = []
     for step, path in notebooks.items():
         stamp = read_json(data_dir / layout.step_record(step))
+        revisions.append((stamp or {}).get("git_revision"))
         nb = page(json.loads(path.read_text()), stamp, profile, step)
         write_text(src / "notebooks" / f"{step}.ipynb", json.dumps(nb))
     docs = sorted(DOCS.glob("*.md"))
@@ -126,17 +128,16 @@ def sources(profile: str, src: Path, project: Project = CHECKOUT) -> list[str]:
         text = copy_images(site_links(path.read_text(), path.parent, pages), src, path.parent)
         if name == "index.md":
             text += index_toc(profile, notebooks, [n for n in pages.values() if n != name],
-                              project)
+                              project, next(iter(revisions), None))
         write_text(src / name, text)
     return list(notebooks)
 
 
-def index_toc(profile: str, notebooks: dict, pages: list[str], project: Project) -> str:
+def index_toc(profile: str, notebooks: dict, pages: list[str], project: Project,
+              revision: str | None = None) -> str:
     """The front page's tables of contents: the documentation pages, then the profile's
-    executed notebooks, and which steps the profile does not run."""
-    revision = (read_json(project.dirs_for(profile, project.load_profile(profile))[0]
-                          / layout.step_record(next(iter(notebooks), ""))) or {}).get(
-        "git_revision") if notebooks else None
+    executed notebooks (made at code ``revision``, its first step's), and which steps the
+    profile does not run."""
     left = [s.name for s in project.steps if s.name not in notebooks]
     toc = "\n".join(p.removesuffix(".md") for p in pages)
     nbs = "\n".join(f"notebooks/{s}" for s in notebooks)
