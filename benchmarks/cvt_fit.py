@@ -34,10 +34,11 @@ def probe(profile: str, warm_up: int, scratch: Path) -> dict:
     """One profile's CVT-Sig (committed) against CVT-Sig-fit (run here) -> a table row."""
     data = layout.profile_dir(profile)
     base = Population.load(data / "cvt_sig")
-    config = qd.QDConfig.from_record(base.meta["parameters"])
+    config = qd.QDConfig.from_record(base.meta["parameters"], kind="cvt_sig_fit",
+                                     warm_up=warm_up)
     uniform = np.load(data / layout.CENTROIDS)
     t0 = time.perf_counter()
-    fitted, warm_steps = cvt_fit.fit_centroids(config, warm_up, uniform)
+    fitted, warm_steps = cvt_fit.fit_centroids(config, uniform)
     fit_s = time.perf_counter() - t0
     pop = qd.run(config, scratch / profile, name="cvt_sig_fit", centroids=fitted,
                  progress=False, keep_main=False)

@@ -26,7 +26,8 @@ notebooks:
                    randomised: {seeds: *seeds, ppo_agents: 4, ppo_timesteps: 100000}}
   # issue 36: floors, reference controllers, the calibrated grid, gap closed, positive controls
   10_challenge: {seeds: *seeds, calibrated_seeds: [0, 1, 2, 3, 4], me_last: *me_last,
-                 cvt_sig: *cvt_sig, robustness: *robustness}
+                 cvt_sig: *cvt_sig, robustness: *robustness,
+                 cvt_sig_fit: {warm_up: 100}}
   # issue 17: the claims on every environment (each environment's own profile: steps 02-07)
   11_generalise: {compare_profiles: {CartPole-v1: paper, Acrobot-v1: acrobot,
                                      MountainCar-v0: mountain_car, Pendulum-v1: pendulum}}

@@ -21,4 +21,5 @@ notebooks:
   # runs on its ranges
   10_challenge: {seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9], control_seeds: [0, 1, 2, 3, 4],
                  calibrated_seeds: [0, 1, 2, 3, 4], me_last: *me_last, cvt_sig: *cvt_sig,
-                 robustness: *robustness}
+                 robustness: *robustness,
+                 cvt_sig_fit: {warm_up: 100}}

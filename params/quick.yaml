@@ -20,4 +20,5 @@ notebooks:
                    randomised: {seeds: [0, 1, 2], ppo_agents: 2, ppo_timesteps: 20000}}
   # issue 36: floors, reference controllers, the calibrated grid, gap closed, positive controls
   10_challenge: {seeds: *seeds, me_last: *me_last, cvt_sig: *cvt_sig,
-                 robustness: *robustness}
+                 robustness: *robustness,
+                 cvt_sig_fit: {warm_up: 100}}

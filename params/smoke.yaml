@@ -22,5 +22,6 @@ notebooks:
   # issue 36: floors, reference controllers, the calibrated grid, gap closed, positive controls
   10_challenge: {seeds: *seeds, search_shape: [3, 3], search_rollouts: 1,
                  calibrated_seeds: *seeds, me_last: *me_last, cvt_sig: *cvt_sig,
-                 robustness: *robustness}
+                 robustness: *robustness,
+                 cvt_sig_fit: {warm_up: 40}}
   11_generalise: {compare_profiles: {CartPole-v1: smoke, Pendulum-v1: smoke_envs}}

@@ -16,4 +16,5 @@ notebooks:
   # issue 36: floors, reference controllers, the calibrated grid, gap closed, positive controls
   10_challenge: {seeds: [0, 1], search_shape: [3, 3], search_rollouts: 1, control_seeds: [0, 1],
                  calibrated_seeds: [0, 1],
-                 me_last: *me_last, cvt_sig: *cvt_sig, robustness: *robustness}
+                 me_last: *me_last, cvt_sig: *cvt_sig, robustness: *robustness,
+                 cvt_sig_fit: {warm_up: 40}}

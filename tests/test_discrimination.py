@@ -215,3 +215,53 @@ def test_scores_give_every_population_both_scores_with_intervals():
     assert ((s["ci_low"] <= s["estimate"] + 1e-12) & (s["estimate"] <= 1)).all()
     with pytest.raises(ValueError, match="score must be one of"):
         discrimination.scorer("median", None, None, "CartPole-v1")
+
+
+def specialists(cells: int = 20, seeds: int = 6) -> list[np.ndarray]:
+    """Per seed, ``cells`` agents each solving one cell of a 4 x 5 CartPole grid (500 there,
+    0 elsewhere): a team needs all of them for the joint profile."""
+    rng = np.random.default_rng(1)
+    out = []
+    for _ in range(seeds):
+        fit = np.zeros((cells, 4, 5))
+        fit.reshape(cells, -1)[np.arange(cells), rng.permutation(20)[:cells]] = 500.0
+        out.append(fit)
+    return out
+
+
+def test_claims_at_equal_team_size_see_what_whole_populations_hide():
+    """A positive control for the equal-size claims: CVT-Sig's agents each solve every cell
+    (one is as good as all), ME-Last's each one cell (its joint profile needs all 20).
+    Whole, the two are equal; at k = 1 CVT-Sig is 20 times ME-Last, at k = 5 four times,
+    at k = 10 twice, and a team of k from a population of fewer agents is all of it."""
+    from sigqd_utils.analysis import equal_standing
+    me = specialists()
+    cvt = [np.full((3, 4, 5), 500.0) for _ in me]
+    joints = {"ME-Last": np.stack([f.max(0) for f in me]),
+              "CVT-Sig": np.stack([f.max(0) for f in cvt])}
+    rl = np.full((4, 4, 5), 500.0)
+    c = discrimination.Contestants("CartPole-v1", list(range(len(me))), joints, rl,
+                                   np.array(["PPO"] * 2 + ["A2C"] * 2),
+                                   profiles={"ME-Last": me, "CVT-Sig": cvt})
+    claims = discrimination.claim_rows(c, "paper", np.zeros((4, 5)), c.best(), resamples=100)
+    first = claims[claims["claim"] == discrimination.table.CLAIMS[0].text].set_index("k")
+    whole = first[first.index.isna()].iloc[0]
+    assert whole["ours"] == pytest.approx(1.0) and whole["verdict"] == "contradicted"
+    teams = first[first.index.notna()]
+    assert list(teams.index) == [1, 5, 10]
+    assert teams["ours"].tolist() == pytest.approx([20.0, 4.0, 2.0])
+    assert (teams["verdict"] == "supported").all()
+    # against RL-All, whose every agent solves every cell: on par at every k
+    second = claims[claims["claim"] == discrimination.table.CLAIMS[1].text]
+    assert second["ours"].tolist() == pytest.approx([1.0] * 4)
+    assert (second["verdict"] == "equivalent").all()
+    # one agent of three is the team of 10: the whole population
+    assert np.array_equal(equal_standing.team_joint(cvt[0], cvt[0], 10), cvt[0].max(0))
+    # the gap-closed score chooses its own team: the cells that decide, above the floor
+    floor = np.full((4, 5), 100.0)
+    values = equal_standing.cell_values("gap_closed", floor, c.best(), "CartPole-v1")(me[0])
+    assert values.max() == 400.0 and values.min() == 0.0
+    # CVT-Sig-fit's claims read as CVT-Sig's, of CVT-Sig-fit
+    fit = equal_standing.claim_for(discrimination.table.CLAIMS[0], "CVT-Sig-fit")
+    assert fit.text.startswith("CVT-Sig-fit's robustness is almost double") and \
+        fit.numerator == "CVT-Sig-fit"

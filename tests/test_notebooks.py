@@ -326,13 +326,20 @@ def test_10_challenge(out):
     assert set(everything["grid"]) == {"challenge", "calibrated"}
     scores = discrimination.on_grid(everything)
     assert set(scores["score"]) == {"paper", "gap_closed"}
-    assert set(scores["population"]) == {"ME-Last", "CVT-Sig", "RL-All", "ME-Last-DR",
-                                         "CVT-Sig-DR"}
+    assert set(scores["population"]) == {"ME-Last", "CVT-Sig", "CVT-Sig-fit", "RL-All",
+                                         "ME-Last-DR", "CVT-Sig-DR"}
     gap = scores[scores["score"] == "gap_closed"]["estimate"]
     assert ((gap >= 0) & (gap <= 1)).all()
     all_claims = pd.read_csv(out / layout.CHALLENGE_CLAIMS)
     claims = discrimination.on_grid(all_claims)
-    assert len(claims) == 2 * 4  # two claims and two controls on each score
+    whole, teams = claims[claims["k"].isna()], claims[claims["k"].notna()]
+    # on each score: two claims of CVT-Sig, two of CVT-Sig-fit, two controls; and the four
+    # claims again at each team size
+    assert len(whole) == 2 * 6 and len(teams) == 2 * 3 * 4
+    assert sorted(set(teams["k"])) == [1, 5, 10]
+    assert whole["claim"].str.contains("CVT-Sig-fit").sum() == 2 * 2
+    check_cvt_sig_fit(out, params, record, scores, teams)
+    claims = whole
     assert claims["verdict"].isin(["supported", "contradicted", "inconclusive",
                                    "equivalent"]).all()
     own = pd.read_csv(out / "seeds" / "claims.csv")  # the paper's score: step 07's ratios
@@ -350,9 +357,9 @@ def test_10_challenge(out):
     assert contest["seeds"] == params["calibrated_seeds"]
     assert contest["discriminates"] in ("yes", "reversed", "no")
     cal_claims = discrimination.on_grid(all_claims, "calibrated")
-    assert len(cal_claims) == 2 * 4
+    assert len(cal_claims) == 2 * 4 and cal_claims["k"].isna().all()
     assert set(discrimination.on_grid(everything, "calibrated")["population"]) == set(
-        scores["population"])
+        scores["population"]) - {"CVT-Sig-fit"}
     cal_grid = calibration.calibrated_grid(record, grid.shape)
     with np.load(out / layout.CHALLENGE_CALIBRATED) as z:
         cal = {k: z[k] for k in z.files}
@@ -373,6 +380,59 @@ def test_10_challenge(out):
     assert loaded["claims"].equals(all_claims)
 
 
+def check_cvt_sig_fit(out, params, record, scores, teams):
+    """Step 10's CVT-Sig-fit on the smoke profile: every seed's run on centroids fitted to
+    its warm-up (the stated budget, reproducible from the seed, its steps counted), the
+    cells beside CVT-Sig's, and the claims at k = 1 from each population's best agent."""
+    import dataclasses
+
+    import pandas as pd
+
+    from sigqd_utils.analysis import study
+    from sigqd_utils.methods import cvt_fit, qd
+    folder = out / layout.CVT_FIT
+    settings = study.StudySettings.from_parameters(params)
+    assert record["cvt_sig_fit"]["warm_up"] == params["cvt_sig_fit"]["warm_up"] == 40
+    cells = pd.read_csv(out / layout.CVT_FIT_OCCUPANCY)
+    assert len(cells) == 2 * len(params["seeds"])
+    for s in params["seeds"]:
+        pop = Population.load(folder / f"seed_{s}" / "cvt_sig_fit")
+        config = settings.config("cvt_sig_fit", s)
+        assert pop.meta["parameters"] == config.record() and config.warm_up == 40
+        with np.load(folder / f"seed_{s}" / layout.FIT_CENTROIDS) as z:
+            fitted, steps = z["centroids"], int(z["warm_up_env_steps"])
+        uniform_dir = out if s == params["seed"] else out / "seeds" / f"seed_{s}"
+        again, again_steps = cvt_fit.fit_centroids(config, np.load(uniform_dir / layout.CENTROIDS))
+        assert np.array_equal(again, fitted) and again_steps == steps > 0
+        job = read_json(folder / f"seed_{s}" / "cvt_sig_fit_profiles.json")
+        assert job["env_steps"]["warm_up"] == steps and job["env_steps"]["run"] > 0
+        row = cells[(cells["seed"] == s) & (cells["population"] == "CVT-Sig-fit")].iloc[0]
+        assert row["occupied"] == len(pop) and row["warm_up_env_steps"] == steps
+        assert row["offspring"] == config.generations * config.batch_size
+        plain = cells[(cells["seed"] == s) & (cells["population"] == "CVT-Sig")].iloc[0]
+        assert plain["warm_up_env_steps"] == 0
+        assert dataclasses.replace(config, kind="cvt_sig", warm_up=0) == settings.config(
+            "cvt_sig", s)  # CVT-Sig's settings but the centroids
+    assert qd.ARCHIVE_KINDS["cvt_sig_fit"] in set(scores["population"])
+    # k = 1: each population's best agent per seed (greedy's first pick), on the paper's score
+    from sigqd_utils.envs import environment
+    worst = environment(settings.env).return_bounds[0]
+
+    def best_agent(fit):
+        return (fit - worst).sum(axis=(1, 2)).max()
+    with np.load(out / "profiles.npz") as z:
+        main = {k: z[k] for k in ("me_last", "cvt_sig")}
+    per_seed = {k: [best_agent(main[k])] for k in main}
+    for s in params["seeds"][1:]:
+        for k in main:
+            with np.load(out / "seeds" / f"seed_{s}" / f"{k}_profiles.npz") as z:
+                per_seed[k].append(best_agent(z["fit"]))
+    first = teams[(teams["k"] == 1) & (teams["score"] == "paper")].iloc[0]
+    assert first["claim"].startswith("CVT-Sig's robustness is almost double")
+    assert abs(first["ours"] - np.mean(per_seed["cvt_sig"]) / np.mean(per_seed["me_last"])) \
+        <= 1e-5 * first["ours"]
+
+
 def test_11_generalise(out):
     """Step 10 on the smoke profile: its own seed study (CartPole) beside smoke_envs'
     (Pendulum; "not run" when this checkout has not run that profile), one row per
@@ -382,15 +442,21 @@ def test_11_generalise(out):
     claims = pd.read_csv(out / "generalise.csv")
     assert claims["environment"].drop_duplicates().tolist() == ["CartPole-v1", "Pendulum-v1"]
     cart = claims[claims["environment"] == "CartPole-v1"]
+    teams = cart[cart["k"].notna()]  # four robustness claims at k = 1, 5, 10, both scores
+    assert len(teams) == 4 * 3 * 2 and sorted(set(teams["k"])) == [1, 5, 10]
+    cart = cart[cart["k"].isna()]
     paper = cart[cart["score"] == "paper"]
-    assert len(paper) == 4 + 2 and paper["verdict"].isin(  # + the two positive controls
+    # + the two positive controls and CVT-Sig-fit's two robustness claims
+    assert len(paper) == 4 + 2 + 2 and paper["verdict"].isin(
         ["supported", "contradicted", "inconclusive", "equivalent"]).all()
+    assert paper["claim"].str.startswith("CVT-Sig-fit /").sum() == 2
     own = pd.read_csv(out / "seeds" / "claims.csv")
     assert np.allclose(paper["ours"][:4], own["ours"])
     gap = cart[(cart["score"] == "gap_closed") & (cart["grid"] == "challenge")]
-    assert len(gap) == 4 and gap["ci90_low"].notna().all()  # two claims, two controls
+    assert len(gap) == 4 + 2 and gap["ci90_low"].notna().all()  # two claims, two controls, fit
     calibrated = cart[cart["grid"] == "calibrated"]  # the same on the calibrated grid
     assert len(calibrated) == 4 and set(calibrated["score"]) == {"gap_closed"}
     text = (out / "generalise.md").read_text()
     assert "CVT-Sig is more robust than ME-Last" in text and "| CartPole-v1 |" in text
+    assert "## At equal team size, gap closed" in text and "| k = 10 |" in text
     assert (out / "figures" / "generalise.png").stat().st_size > 10_000

@@ -240,22 +240,31 @@ def test_corrupt_population(tmp_path):
         Population.load(tmp_path / "y")
 
 
-def test_cvt_sig_fit_centroids_come_from_the_warm_ups_signatures(centroids):
+def test_cvt_sig_fit_centroids_come_from_the_warm_ups_signatures(centroids, tmp_path):
     """CVT-Sig-fit: k-means on every offspring's signature of a short run of the paper's
     CVT-Sig (its own rollout seeds), reproducible from the seed, its steps counted."""
     from sigqd_utils.methods import cvt_fit
-    config = dataclasses.replace(CVT, centroids=20)
+    paper = dataclasses.replace(CVT, centroids=20)
+    config = dataclasses.replace(paper, kind="cvt_sig_fit", warm_up=2)
     small = centroids[:20]
-    fitted, steps = cvt_fit.fit_centroids(config, 2, small)
-    again, steps_again = cvt_fit.fit_centroids(config, 2, small)
+    fitted, steps = cvt_fit.fit_centroids(config, small)
+    again, steps_again = cvt_fit.fit_centroids(config, small)
     assert fitted.shape == (20, 155) and np.array_equal(fitted, again) and steps == steps_again
+    # saved with the warm-up's steps and generations, loaded back, refitted for another warm-up
+    saved, saved_steps = cvt_fit.fitted_centroids(config, small, tmp_path / "fit.npz")
+    with np.load(tmp_path / "fit.npz") as z:
+        assert int(z["warm_up_env_steps"]) == steps and int(z["warm_up_generations"]) == 2
+    assert np.array_equal(saved, fitted) and saved_steps == steps
+    longer, longer_steps = cvt_fit.fitted_centroids(
+        dataclasses.replace(config, warm_up=3), small, tmp_path / "fit.npz")
+    assert longer_steps > steps and not np.array_equal(longer, fitted)
     # the warm-up is the paper's search itself: its offspring's signatures, every step counted
-    sigs, counted = cvt_fit.warm_up_signatures(config, 2, small)
-    scheduler = qd.make_scheduler(config, small)
+    sigs, counted = cvt_fit.warm_up_signatures(config, small)
+    scheduler = qd.make_scheduler(paper, small)
     timings = dict(rollouts=0.0, descriptors=0.0)
     for g in range(2):
         sols = scheduler.ask()
-        obj, meas = qd.objectives_and_measures(config, sols, cvt_fit.warm_up_seed(3, g), timings)
+        obj, meas = qd.objectives_and_measures(paper, sols, cvt_fit.warm_up_seed(3, g), timings)
         scheduler.tell(obj, meas)
         assert np.array_equal(meas, sigs[g * config.batch_size:(g + 1) * config.batch_size])
     assert counted == steps == timings["env_steps"] > 0
@@ -270,6 +279,10 @@ def test_cvt_sig_fit_centroids_come_from_the_warm_ups_signatures(centroids):
     archive = qd.make_scheduler(config, fitted).archive
     assert cvt_fit.occupied(sigs, fitted) == len(np.unique(archive.index_of(sigs)))
     with pytest.raises(ValueError, match="fewer than the 625 centroids"):
-        cvt_fit.fit_centroids(CVT, 1, centroids)
-    with pytest.raises(ValueError, match="kind must be cvt_sig"):
-        cvt_fit.warm_up_signatures(ME, 1, centroids)
+        cvt_fit.fit_centroids(dataclasses.replace(CVT, kind="cvt_sig_fit", warm_up=1), centroids)
+    with pytest.raises(ValueError, match="kind must be cvt_sig_fit"):
+        cvt_fit.warm_up_signatures(CVT, centroids)
+    with pytest.raises(ValueError, match="warm_up"):
+        dataclasses.replace(CVT, kind="cvt_sig_fit")
+    with pytest.raises(ValueError, match="warm_up"):
+        dataclasses.replace(CVT, warm_up=5)

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from sigqd_utils.analysis import stats, study
+from sigqd_utils.analysis import equal_standing, stats, study
 from sigqd_utils.analysis.robust_populations import RANDOMISED as DR_LABEL
 from sigqd_utils.analysis.robust_populations import (
     cached_profiles,
@@ -50,8 +50,9 @@ CONTROL = "positive control: "  # how a control's claim begins (``control_claim`
 class Contestants:
     """A profile's populations on its challenge grid: per-seed joint profiles {name: (S,
     n_0, n_1)} of the QD populations (``seeds`` in order), RL-All's agents' profiles (P,
-    n_0, n_1) with their method labels, and the positive controls {name: (baseline, their
-    seeds (some of ``seeds``), (S_c, n_0, n_1))}."""
+    n_0, n_1) with their method labels, the positive controls {name: (baseline, their
+    seeds (some of ``seeds``), (S_c, n_0, n_1))}, and where the claims are also made at
+    equal team size, the QD populations' agents' profiles {name: [(P, n_0, n_1) per seed]}."""
 
     env: str
     seeds: list
@@ -59,6 +60,7 @@ class Contestants:
     rl_fit: np.ndarray
     rl_labels: np.ndarray
     controls: dict = field(default_factory=dict)
+    profiles: dict = field(default_factory=dict)
 
     def best(self) -> np.ndarray:
         """The best return of any of their agents in every cell (n_0, n_1)."""
@@ -75,24 +77,30 @@ class Contestants:
 def load_contestants(data_dir, seeds, controls_dir=None) -> tuple[Contestants, object]:
     """A profile's contestants from its results folder (steps 05 and 07; the positive
     controls of step 09's ``randomised/``, or else of step 10's ``challenge/controls/`` in
-    ``controls_dir``, default ``data_dir``) -> (Contestants, the challenge's Grid)."""
+    ``controls_dir``, default ``data_dir``; CVT-Sig-fit where step 10 ran it for every seed,
+    in ``controls_dir``) -> (Contestants, the challenge's Grid)."""
     data_dir = Path(data_dir)
     fits, grid = load_profiles(data_dir / layout.PROFILES)
     seeds = study.check_seeds(seeds)
     study_dir = data_dir / layout.SEEDS
-    joints = {}
+    profiles = {}
     for kind in study.KINDS:
         per_seed = []
         for s in seeds:
             if s == seeds[0]:
-                per_seed.append(fits[kind].max(axis=0))
+                per_seed.append(fits[kind])
                 continue
             path = study.profiles_path(study_dir, s, kind).with_suffix(".npz")
             if not path.exists():
                 raise ValueError(f"{path} is missing: run step 07 (the seed study) first")
             with np.load(path, allow_pickle=False) as z:
-                per_seed.append(z["fit"].max(axis=0))
-        joints[NAMES[kind]] = np.stack(per_seed)
+                per_seed.append(z["fit"])
+        profiles[NAMES[kind]] = per_seed
+    fitted = equal_standing.fit_profiles(controls_dir or data_dir, seeds)
+    if fitted is not None:
+        profiles[equal_standing.FIT_LABEL] = fitted
+    joints = {name: np.stack([f.max(axis=0) for f in per_seed])
+              for name, per_seed in profiles.items()}
     controls = {}
     for kind in study.KINDS:
         found = control_profiles(data_dir, controls_dir or data_dir, kind, seeds)
@@ -100,7 +108,7 @@ def load_contestants(data_dir, seeds, controls_dir=None) -> tuple[Contestants, o
             controls[DR_LABEL[False].format(label=NAMES[kind])] = (NAMES[kind], *found)
     rl = Population.load(data_dir / layout.RL)
     return Contestants(grid.env.id, seeds, joints, fits[layout.RL], np.asarray(rl.labels),
-                       controls), grid
+                       controls, profiles), grid
 
 
 def control_profiles(data_dir, controls_dir, kind: str, seeds):
@@ -230,33 +238,55 @@ def scores(c: Contestants, score: str, floor, ceiling,
                                        "basis"])
 
 
+def paper_claims(seed_scores: dict, rl: tuple[float, np.ndarray]) -> list[dict]:
+    """The paper's two robustness claims of CVT-Sig and, where it ran, of CVT-Sig-fit, from
+    per-seed scores {population: (S,)} (ME-Last's among them) and RL-All's (score, its
+    bootstrap) -> rows: claim, ours, ci_low, ci_high, ci90_low, ci90_high, basis, verdict."""
+    me, (point, boot) = seed_scores["ME-Last"], rl
+    rows = []
+    for name in ("CVT-Sig", equal_standing.FIT_LABEL):
+        if name not in seed_scores:
+            continue
+        x = seed_scores[name]
+        first, second = (equal_standing.claim_for(c, name) for c in table.CLAIMS[:2])
+        r = paired_ratio(x, me)
+        rows.append(dict(claim=first.text, **r, verdict=table.verdict(first, (r["ci_low"],
+                                                                             r["ci_high"]))))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = stats.bootstrap_means(x, len(boot)) / boot
+        r = dict(ours=float(x.mean() / point), **_intervals(ratio),
+                 basis=f"{len(x)} seeds x {len(boot)} RL-All resamples")
+        rows.append(dict(claim=second.text, **r, verdict=on_par(second, r)))
+    return rows
+
+
 def claim_rows(c: Contestants, score: str, floor, ceiling,
                resamples: int = stats.RL_RESAMPLES) -> pd.DataFrame:
-    """The paper's two robustness claims and the positive controls under ``score`` ->
-    rows: score, claim, ours, ci_low, ci_high, ci90_low, ci90_high, basis, verdict,
-    equivalent (the 90% CI inside the margin: "no difference")."""
+    """The paper's two robustness claims (``paper_claims``) and the positive controls under
+    ``score``, and where ``c`` has its agents' profiles the paper's claims at equal team size
+    (``equal_standing.KS``) -> rows: score, claim, k (the team size; empty: whole
+    populations), ours, ci_low, ci_high, ci90_low, ci90_high, basis, verdict, equivalent
+    (the 90% CI inside the margin: "no difference")."""
     score_of = scorer(score, floor, ceiling, c.env)
-    cvt, me = score_of(c.joints["CVT-Sig"]), score_of(c.joints["ME-Last"])
-    rows = []
-    first, second = table.CLAIMS[0], table.CLAIMS[1]
-    r = paired_ratio(cvt, me)
-    rows.append(dict(claim=first.text, **r, verdict=table.verdict(first, (r["ci_low"],
-                                                                         r["ci_high"]))))
-    point, boot = rl_scores(c, score_of, resamples)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = stats.bootstrap_means(cvt, len(boot)) / boot
-    r = dict(ours=float(cvt.mean() / point), **_intervals(ratio),
-             basis=f"{len(cvt)} seeds x {len(boot)} RL-All resamples")
-    rows.append(dict(claim=second.text, **r, verdict=on_par(second, r)))
+    rows = paper_claims({name: score_of(j) for name, j in c.joints.items()},
+                        rl_scores(c, score_of, resamples))
     for name, (baseline, _, _) in c.controls.items():
         joints, base = c.baseline(name)
         r = paired_ratio(score_of(joints), score_of(base))
         rows.append(dict(claim=control_claim(name, baseline), **r,
                          verdict=verdict((r["ci_low"], r["ci_high"]), CONTROL_REGION)))
     out = pd.DataFrame(rows)
+    if c.profiles:
+        out = pd.concat([out, equal_standing.equal_size_claims(
+            c.profiles, c.rl_fit, c.rl_labels, equal_standing.cell_values(
+                score, floor, ceiling, c.env), score_of, paper_claims,
+            resamples=resamples)], ignore_index=True)
+    else:
+        out["k"] = np.nan
     out["equivalent"] = [stats.equivalent((lo, hi)) for lo, hi in
                          zip(out["ci90_low"], out["ci90_high"])]
     out.insert(0, "score", score)
+    out.insert(2, "k", out.pop("k").astype("Int64"))
     return out
 
 
@@ -302,9 +332,22 @@ def challenge(data_dir, out_dir, seeds, search_shape=calibration.SEARCH_SHAPE,
     seeds) of step 10's own positive controls (``run_controls``), run first unless step 09
     made them. ``calibrated_seeds`` (with the study's ``settings``): the second challenge,
     on the calibrated grid (``calibrated_contestants``); its rows in ``scores`` and
-    ``claims`` have ``grid`` "calibrated", the others "challenge"."""
+    ``claims`` have ``grid`` "calibrated", the others "challenge". Where ``settings`` have
+    ``cvt_sig_fit`` (issue 37), CVT-Sig-fit runs for every seed first
+    (``equal_standing.run_cvt_fit``; its cells beside CVT-Sig's in
+    ``layout.CVT_FIT_OCCUPANCY``) and is a contestant on the challenge grid."""
     if controls and not all(control_profiles(data_dir, None, k, seeds) for k in study.KINDS):
         run_controls(*controls, data_dir, out_dir, progress=progress)
+    fit_record = {}
+    if settings is not None and settings.cvt_sig_fit:
+        equal_standing.run_cvt_fit(settings, seeds, data_dir, out_dir, progress=progress)
+        cells = equal_standing.occupancy(settings, seeds, data_dir, out_dir)
+        write_text(Path(out_dir) / layout.CVT_FIT_OCCUPANCY,
+                   cells.to_csv(index=False, float_format="%.6g"))
+        fit_record = dict(cvt_sig_fit=dict(
+            seeds=study.check_seeds(seeds), warm_up=settings.config(study.FIT, 0).warm_up,
+            occupied=cells.groupby("population")["occupied"].mean().to_dict(),
+            new_cell_share=cells.groupby("population")["new_cell_share"].mean().to_dict()))
     contestants, grid = load_contestants(data_dir, seeds, controls_dir=out_dir)
     made = ProfileSettings.of(read_json(Path(data_dir) / f"{layout.PROFILES}.json") or {}, grid)
     env = grid.env.id
@@ -333,7 +376,8 @@ def challenge(data_dir, out_dir, seeds, search_shape=calibration.SEARCH_SHAPE,
             on_calibrated["floor"], cal_refs, np.max(list(cal_refs.values()), axis=0),
             calibrated)),
         rollouts=made.rollouts, search_rollouts=search_rollouts, seeds=contestants.seeds,
-        controls=sorted(contestants.controls))
+        controls=sorted(contestants.controls), team_sizes=list(equal_standing.KS),
+        **fit_record)
     scored, claims = both_scores(contestants, floor, ceiling, "challenge")
     record["discriminates"] = discriminates(claims)
     cal_arrays = dict(floor=on_calibrated["floor"],
@@ -363,7 +407,15 @@ def challenge(data_dir, out_dir, seeds, search_shape=calibration.SEARCH_SHAPE,
     write_json(out / layout.CHALLENGE_RECORD, record)
     return dict(record=record, grid=grid, arrays=arrays, calibrated=(calibrated, on_calibrated),
                 calibrated_arrays=cal_arrays,
-                search=(search, on_search), scores=scored, claims=claims)
+                search=(search, on_search), scores=scored, claims=claims,
+                occupancy=read_occupancy(out))
+
+
+def read_occupancy(out_dir) -> pd.DataFrame | None:
+    """CVT-Sig's and CVT-Sig-fit's cells per seed (``equal_standing.occupancy``), or None
+    where CVT-Sig-fit did not run."""
+    path = Path(out_dir) / layout.CVT_FIT_OCCUPANCY
+    return pd.read_csv(path) if path.exists() else None
 
 
 def reference_profiles(env: str, names, grids, made: ProfileSettings,
@@ -421,7 +473,8 @@ def load_challenge(out_dir) -> dict:
                 calibrated=(cal_grid, by_policy(calibrated)), calibrated_arrays=calibrated,
                 search=(search_grid_, by_policy(search)),
                 scores=pd.read_csv(out / layout.CHALLENGE_SCORES),
-                claims=pd.read_csv(out / layout.CHALLENGE_CLAIMS))
+                claims=pd.read_csv(out / layout.CHALLENGE_CLAIMS),
+                occupancy=read_occupancy(out))
 
 
 def _ranges(grid_record: dict, env) -> str:
@@ -482,13 +535,29 @@ def report(result: dict, title: str) -> str:
             cells.append(f"{fmt[score](r['estimate'])} [{fmt[score](r['ci_low'])}, "
                          f"{fmt[score](r['ci_high'])}]")
         lines.append(f"| {grid} | {pop} | {' | '.join(cells)} | {r['basis']} |")
+    cells = result.get("occupancy")
+    if cells is not None:
+        lines += ["", "## CVT-Sig-fit's cells beside CVT-Sig's", "",
+                  f"Centroids occupied and the share of offspring that landed in an empty cell, "
+                  f"mean over {cells['seed'].nunique()} seeds (lowest–highest); CVT-Sig-fit's "
+                  f"centroids come from a warm-up of {rec['cvt_sig_fit']['warm_up']} "
+                  f"generations, whose environment steps it is charged.", "",
+                  "| population | centroids occupied | offspring in a new cell | "
+                  "warm-up environment steps |", "|---|---|---|---|"]
+        for pop, rows in cells.groupby("population", sort=False):
+            occ, new = rows["occupied"], rows["new_cell_share"]
+            lines.append(f"| {pop} | {occ.mean():.0f} of {rows['centroids'].iloc[0]} "
+                         f"({occ.min()}–{occ.max()}) | {new.mean():.2%} ({new.min():.2%}–"
+                         f"{new.max():.2%}) | {rows['warm_up_env_steps'].mean():,.0f} |")
     lines += ["", "## Claims on both scores", "",
               "95% CI for the verdict; 90% CI for equivalence (TOST: inside "
-              f"{stats.EQUIVALENCE_MARGIN[0]:g}–{stats.EQUIVALENCE_MARGIN[1]:g}).", "",
-              "| grid | score | claim | ours | 95% CI | 90% CI | verdict | equivalent |",
+              f"{stats.EQUIVALENCE_MARGIN[0]:g}–{stats.EQUIVALENCE_MARGIN[1]:g}); k: every "
+              "population cut to its greedy team of k agents (empty: whole populations).", "",
+              "| grid, score | claim | k | ours | 95% CI | 90% CI | verdict | equivalent |",
               "|---|---|---|---|---|---|---|---|"]
     for r in result["claims"].itertuples():
-        lines.append(f"| {r.grid} | {r.score} | {r.claim} | {r.ours:.3f} | [{r.ci_low:.3f}, "
-                     f"{r.ci_high:.3f}] | [{r.ci90_low:.3f}, {r.ci90_high:.3f}] | "
-                     f"**{r.verdict}** | {'yes' if r.equivalent else 'no'} |")
+        k = "" if pd.isna(r.k) else int(r.k)
+        lines.append(f"| {r.grid}, {r.score} | {r.claim} | {k} | {r.ours:.3f} | "
+                     f"[{r.ci_low:.3f}, {r.ci_high:.3f}] | [{r.ci90_low:.3f}, "
+                     f"{r.ci90_high:.3f}] | **{r.verdict}** | {'yes' if r.equivalent else 'no'} |")
     return "\n".join(lines + [""])

@@ -22,6 +22,7 @@ import numpy as np
 import pandas as pd
 
 from sigqd_utils.analysis.discrimination import CONTROL, is_control, on_grid, read_grid
+from sigqd_utils.analysis.equal_standing import FIT_LABEL, KS, claim_for
 from sigqd_utils.envs import environment
 from sigqd_utils.evaluation.robustness import load_profiles
 from sigqd_utils.evaluation.table import CLAIMS, markdown
@@ -32,10 +33,13 @@ ENVIRONMENT_PROFILES = {"CartPole-v1": "paper", "Acrobot-v1": "acrobot",
                         "MountainCar-v0": "mountain_car", "Pendulum-v1": "pendulum"}
 SHORT_CLAIMS = ("CVT-Sig / ME-Last robustness ≥ 1.5", "CVT-Sig / RL-All robustness in 0.9–1.1",
                 "CVT-Sig has fewer solutions", "CVT-Sig has fewer contributors")
+# the two robustness claims of CVT-Sig-fit (issue 37), short
+SHORT_FIT_CLAIMS = tuple(c.replace("CVT-Sig", FIT_LABEL, 1) for c in SHORT_CLAIMS[:2])
 POPULATIONS = ("ME-Last", "CVT-Sig", "RL-All")
 SHORT_CONTROL = "control: "  # how a positive control's short claim begins (``short_claim``)
-COLUMNS = ["environment", "profile", "score", "grid", "claim", "ours", "ci_low", "ci_high",
-           "ci90_low", "ci90_high", "verdict", "equivalent", "basis"]
+# k: the team size of a claim at equal team size (empty: whole populations)
+COLUMNS = ["environment", "profile", "score", "grid", "claim", "k", "ours", "ci_low",
+           "ci_high", "ci90_low", "ci90_high", "verdict", "equivalent", "basis"]
 
 
 def has_study(profile_dir) -> bool:
@@ -60,16 +64,22 @@ def study(profile_dir) -> tuple[pd.DataFrame, pd.DataFrame, tuple] | None:
 
 def short_claim(text: str) -> str:
     """The table's short name of a claim of ``table.CLAIMS`` or of a positive control."""
-    full = [c.text for c in CLAIMS]
-    return SHORT_CLAIMS[full.index(text)] if text in full else text.replace(
-        CONTROL, SHORT_CONTROL)
+    full = [c.text for c in CLAIMS] + [claim_for(c, FIT_LABEL).text for c in CLAIMS[:2]]
+    short = [*SHORT_CLAIMS, *SHORT_FIT_CLAIMS]
+    return short[full.index(text)] if text in full else text.replace(CONTROL, SHORT_CONTROL)
+
+
+def whole_populations(table: pd.DataFrame) -> pd.DataFrame:
+    """The rows of whole populations (``gather``'s without a team size k)."""
+    return table[table["k"].isna()] if "k" in table else table
 
 
 def gather(folders: dict) -> pd.DataFrame:
     """{environment: its profile's results folder} -> rows (``COLUMNS``): per environment
     the four claims on the paper's score (step 07's verdicts; an "on par" claim *equivalent*
     where step 10's 90% CI lies in its region), then step 10's rows on gap closed and the
-    positive controls on both scores; an environment without results: "not run"."""
+    positive controls on both scores, CVT-Sig-fit's claims on both, and every claim at
+    equal team size (``k``); an environment without results: "not run"."""
     rows = []
     for env_id, folder in folders.items():
         profile = Path(folder).name
@@ -77,6 +87,9 @@ def gather(folders: dict) -> pd.DataFrame:
         both = (read_grid(Path(folder) / layout.CHALLENGE_CLAIMS, None)
                 if found is not None and has_challenge(folder) else None)
         challenge = None if both is None else on_grid(both)
+        teams = None if challenge is None or "k" not in challenge else challenge[
+            challenge["k"].notna()]
+        challenge = None if challenge is None else whole_populations(challenge)
         for i, short in enumerate(SHORT_CLAIMS):
             if found is None:
                 rows.append(dict(environment=env_id, profile=profile, score="paper",
@@ -100,15 +113,22 @@ def gather(folders: dict) -> pd.DataFrame:
             rows.append(row)
         if challenge is None:
             continue
-        calibrated = on_grid(both, "calibrated")
-        extra = pd.concat([challenge[(challenge["score"] == "gap_closed") | is_control(challenge)],
-                           calibrated[calibrated["score"] == "gap_closed"]])
+        calibrated = whole_populations(on_grid(both, "calibrated"))
+        fit = challenge["claim"].str.startswith(FIT_LABEL)
+        extra = pd.concat([challenge[((challenge["score"] == "gap_closed") & ~fit)
+                                     | is_control(challenge)],
+                           calibrated[calibrated["score"] == "gap_closed"], challenge[fit],
+                           teams])
         for c in extra.itertuples():
+            k = getattr(c, "k", np.nan)
             rows.append(dict(environment=env_id, profile=profile, score=c.score, grid=c.grid,
-                             claim=short_claim(c.claim), ours=c.ours, ci_low=c.ci_low,
+                             claim=short_claim(c.claim), k=None if pd.isna(k) else int(k),
+                             ours=c.ours, ci_low=c.ci_low,
                              ci_high=c.ci_high, ci90_low=c.ci90_low, ci90_high=c.ci90_high,
                              verdict=c.verdict, equivalent=bool(c.equivalent), basis=c.basis))
-    return pd.DataFrame(rows, columns=COLUMNS)
+    out = pd.DataFrame(rows, columns=COLUMNS)
+    out["k"] = out["k"].astype("Int64")
+    return out
 
 
 def normalised_robustness(folders: dict) -> pd.DataFrame:
@@ -234,6 +254,7 @@ def discrimination_words(reach: pd.DataFrame) -> list[str]:
 def plain_words(table: pd.DataFrame, score: str = "paper", grid: str = "challenge") -> list[str]:
     """Sentences from the verdicts on ``score`` and ``grid``: where each claim holds, fails,
     is equivalent or undecided."""
+    table = whole_populations(table)
     ran = table[(table["verdict"] != "not run") & (table["score"] == score)
                 & (table["grid"] == grid)]
     envs = list(dict.fromkeys(table["environment"][table["verdict"] != "not run"]))
@@ -283,6 +304,7 @@ def _cell(r) -> str:
 def claims_table(table: pd.DataFrame, score: str, grid: str = "challenge") -> pd.DataFrame:
     """One score's claims on one grid as environment rows x claim columns of "ratio [CI]
     **verdict**"."""
+    table = whole_populations(table)
     rows = table[(table["score"] == score) & (table["grid"] == grid)]
     wide = rows.assign(cell=[_cell(r) for _, r in rows.iterrows()]).pivot(
         index="environment", columns="claim", values="cell")
@@ -290,11 +312,29 @@ def claims_table(table: pd.DataFrame, score: str, grid: str = "challenge") -> pd
     return wide.loc[envs, list(dict.fromkeys(rows["claim"]))].fillna("")
 
 
+def equal_size_table(table: pd.DataFrame, score: str) -> pd.DataFrame:
+    """The robustness claims of CVT-Sig and CVT-Sig-fit on ``score`` (challenge grid), whole
+    and at each team size: rows (environment, claim) x columns "whole", "k = 1", ..."""
+    claims = [*SHORT_CLAIMS[:2], *SHORT_FIT_CLAIMS]
+    rows = table[(table["score"] == score) & (table["grid"] == "challenge")
+                 & table["claim"].isin(claims) & (table["verdict"] != "not run")]
+    if "k" not in rows or rows["k"].isna().all():
+        return pd.DataFrame()
+    size = ["whole" if pd.isna(k) else f"k = {k}" for k in rows["k"]]
+    wide = rows.assign(size=size, cell=[_cell(r) for _, r in rows.iterrows()]).pivot(
+        index=["environment", "claim"], columns="size", values="cell")
+    order = [(e, c) for e in dict.fromkeys(rows["environment"]) for c in claims
+             if (e, c) in wide.index]
+    return wide.loc[order, [c for c in ["whole", *(f"k = {k}" for k in KS)]
+                            if c in wide.columns]].fillna("")
+
+
 def _wide_scores(scores: pd.DataFrame, value: str) -> pd.DataFrame:
     cells = scores.assign(cell=[interval(v, lo, hi) for v, lo, hi in zip(
         scores[value], scores["ci_low"], scores["ci_high"])])
     wide = cells.pivot(index="environment", columns="population", values="cell")
-    return wide.loc[list(dict.fromkeys(scores["environment"])), list(POPULATIONS)]
+    shown = [p for p in (*POPULATIONS[:2], FIT_LABEL, *POPULATIONS[2:]) if p in wide.columns]
+    return wide.loc[list(dict.fromkeys(scores["environment"])), shown].fillna("not run")
 
 
 def report(table: pd.DataFrame, normalised: pd.DataFrame, title: str,
@@ -349,6 +389,15 @@ def report(table: pd.DataFrame, normalised: pd.DataFrame, title: str,
                   *[f"- {s}" for s in plain_words(table, "gap_closed", "calibrated")], "",
                   markdown(claims_table(table, "gap_closed", "calibrated")
                            .rename_axis("environment")), ""]
+    for score, name in (("gap_closed", "gap closed"), ("paper", "the paper's score")):
+        sizes = equal_size_table(table, score)
+        if len(sizes):
+            lines += [f"## At equal team size, {name}", "",
+                      "Every population cut to its greedy team of k agents per seed (the team "
+                      "this score ranks best; a population of k agents or fewer counts whole), "
+                      "RL-All's chosen anew in each stratified resample; CVT-Sig-fit: CVT-Sig "
+                      "on centroids fitted to its warm-up's signatures (step 10).", "",
+                      markdown(sizes.reset_index().set_index("environment")), ""]
     if reach is not None and len(reach):
         lines += reach_tables(reach)
     return "\n".join(lines)
@@ -401,6 +450,7 @@ def glance(folders: dict, table: pd.DataFrame, reach: pd.DataFrame | None = None
     environment (CartPole-v1), each with the published ratio, ours with its 95% CI and the
     verdict; then one line per other environment: its two robustness claims and whether
     its challenge discriminates."""
+    table = whole_populations(table)
     first, *others = list(folders)
     found = study(folders[first])
     if found is None:

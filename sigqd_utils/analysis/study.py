@@ -47,7 +47,7 @@ from sigqd_utils.evaluation.robustness import (
     population_profiles,
 )
 from sigqd_utils.evaluation.table import table1
-from sigqd_utils.methods import qd
+from sigqd_utils.methods import cvt_fit, qd
 from sigqd_utils.plumbing import layout, lock
 from sigqd_utils.plumbing.checks import check_int
 from sigqd_utils.plumbing.parallel import scheduler_address
@@ -63,6 +63,8 @@ from sigqd_utils.plumbing.provenance import (
 )
 
 KINDS = tuple(qd.KINDS)  # ("me_last", "cvt_sig")
+FIT = "cvt_sig_fit"  # CVT-Sig-fit (issue 37): its jobs are step 10's, every seed one
+LABELS = qd.ARCHIVE_KINDS  # kind -> label
 
 
 class StudyError(Exception):
@@ -95,6 +97,8 @@ class StudySettings:
     objective: str = "mean"
     me_last: dict = field(default_factory=dict)  # e.g. {"generations": 3000}
     cvt_sig: dict = field(default_factory=dict)  # e.g. {"generations": 3000, "cvt_samples": ...}
+    # CVT-Sig-fit's (issue 37; step 10 runs it): cvt_sig's settings and ``warm_up``; {}: none
+    cvt_sig_fit: dict = field(default_factory=dict)
     rollouts: int = 10
     grid_shape: tuple[int, int] = (20, 20)
     gravity_range: tuple[float, float] = CARTPOLE_RANGES["gravity_range"]
@@ -106,11 +110,12 @@ class StudySettings:
         check_int("rollouts", self.rollouts)
         if isinstance(self.grid_shape, list):
             object.__setattr__(self, "grid_shape", tuple(self.grid_shape))
-        for kind in KINDS:
+        for kind in (*KINDS, FIT):
             if not isinstance(getattr(self, kind), dict):
                 raise ValueError(f"study settings for {kind} must be a mapping of QD "
                                  f"settings, got {getattr(self, kind)!r}")
-            self.config(kind, self.seed)  # one clear error for a bad QD setting
+            if kind in KINDS or self.cvt_sig_fit:
+                self.config(kind, self.seed)  # one clear error for a bad QD setting
         _ = self.grid  # and for a bad grid
 
     @classmethod
@@ -119,6 +124,7 @@ class StudySettings:
         return cls(seed=params["seed"], env=params.get("env", DEFAULT),
                    episode=params["episode"], objective=params["objective"],
                    me_last=params["me_last"], cvt_sig=params["cvt_sig"],
+                   cvt_sig_fit=params.get("cvt_sig_fit", {}),
                    **robustness_settings(params["robustness"]))
 
     @property
@@ -127,8 +133,9 @@ class StudySettings:
                               self.pole_length_range)
 
     def config(self, kind: str, seed: int) -> qd.QDConfig:
-        """The ``QDConfig`` of ``kind`` for study seed ``seed``."""
-        extra = dict(getattr(self, kind))
+        """The ``QDConfig`` of ``kind`` for study seed ``seed`` (CVT-Sig-fit's: CVT-Sig's
+        settings and its own)."""
+        extra = dict(getattr(self, kind)) if kind != FIT else {**self.cvt_sig, **self.cvt_sig_fit}
         unknown = (set(extra) - set(qd.QDConfig.__dataclass_fields__)) | (
             set(extra) & {"kind", "seed", "env"})
         if unknown:
@@ -178,39 +185,59 @@ AGENTS_PER_TASK = 32  # a job's robustness runs as tasks of this many agents (lo
 
 
 def run_job(settings: StudySettings, kind: str, seed: int, study_dir,
-            threads: int | None = None) -> dict:
+            threads: int | None = None, data_dir=None) -> dict:
     """One (seed, population), here: centroids, QD run, robustness profiles -> timings (s).
 
     ``threads``: numba threads for this job (local pools run one job per core).
     """
-    evolved = evolve(settings, kind, seed, study_dir, threads)
+    evolved = evolve(settings, kind, seed, study_dir, threads, data_dir)
     fit, seconds = profile_agents(settings, kind, seed, study_dir, 0, evolved["agents"], threads)
     return save_job(settings, kind, seed, study_dir, evolved, [fit], seconds, threads)
 
 
 def evolve(settings: StudySettings, kind: str, seed: int, study_dir,
-           threads: int | None = None) -> dict:
-    """A job's first task: its CVT centroids (CVT-Sig) and QD run, saved in its seed's
-    folder -> its seconds and agents. A population this checkout's QD run made with these
-    settings (it has its run record) is reused: a study killed during robustness tasks
-    does not evolve again."""
+           threads: int | None = None, data_dir=None) -> dict:
+    """A job's first task: its CVT centroids (CVT-Sig: uniform; CVT-Sig-fit: fitted to a
+    warm-up on the uniform ones of the seed's CVT-Sig in ``data_dir``) and QD run, saved in
+    its seed's folder -> its seconds and agents. A population this checkout's QD run made
+    with these settings (it has its run record) is reused: a study killed during robustness
+    tasks does not evolve again."""
     set_threads(threads)
     out = seed_dir(study_dir, seed)
     config = settings.config(kind, seed)
     t0 = time.perf_counter()
     pop = Population.saved(out / kind, parameters=config.record()) \
         if read_run(out, kind) is not None else None
-    centroids = qd.cvt_centroids(config, out / layout.CENTROIDS, progress=False) \
-        if kind == "cvt_sig" and pop is None else None
+    centroids = None
+    if kind == "cvt_sig" and pop is None:
+        centroids = qd.cvt_centroids(config, out / layout.CENTROIDS, progress=False)
+    if kind == FIT:
+        centroids, warm_up_steps = fitted(settings, seed, out, data_dir)
     t1 = time.perf_counter()
     # the main archive is kept by the main steps only (issue 11's population switch)
     pop = pop or qd.run(config, out, name=kind, centroids=centroids, progress=False,
                         keep_main=False)
     t2 = time.perf_counter()
-    split = read_run(out, kind)["seconds_split"]
+    run = read_run(out, kind)
+    split = run["seconds_split"]
+    steps = dict(env_steps=dict(warm_up=warm_up_steps, run=run["env_steps"])) \
+        if kind == FIT else {}
     return dict(agents=len(pop), centroids=t1 - t0, evolution=t2 - t1,
                 evolution_rollouts=split["rollouts"],
-                evolution_descriptors=split["descriptors"], evolution_pyribs=split["archive"])
+                evolution_descriptors=split["descriptors"], evolution_pyribs=split["archive"],
+                **steps)
+
+
+def fitted(settings: StudySettings, seed: int, out, data_dir) -> tuple[np.ndarray, int]:
+    """CVT-Sig-fit's centroids of one seed (``cvt_fit.fitted_centroids``, saved in ``out``),
+    fitted on the uniform centroids of the seed's CVT-Sig run (its file in ``data_dir``, or
+    built as it built them) -> (centroids, the warm-up's environment steps)."""
+    uniform_file = seed_folder(settings, seed, data_dir) / layout.CENTROIDS
+    paper = settings.config("cvt_sig", seed)
+    uniform = qd.cvt_centroids(paper, uniform_file if uniform_file.exists() else None,
+                               progress=False)
+    return cvt_fit.fitted_centroids(settings.config(FIT, seed), uniform,
+                                    Path(out) / layout.FIT_CENTROIDS)
 
 
 def profile_agents(settings: StudySettings, kind: str, seed: int, study_dir, start: int,
@@ -229,13 +256,14 @@ def profile_agents(settings: StudySettings, kind: str, seed: int, study_dir, sta
 def save_job(settings: StudySettings, kind: str, seed: int, study_dir, evolved: dict, fits,
              robustness: float, threads: int | None) -> dict:
     """A job's profiles (its tasks' ``fits`` in agent order) and records -> its timings."""
-    seconds = {k: v for k, v in evolved.items() if k != "agents"}
+    seconds = {k: v for k, v in evolved.items() if k not in ("agents", "env_steps")}
     seconds["robustness"] = robustness
     path = profiles_path(study_dir, seed, kind)
     job = settings.job_record(kind, seed)
+    steps = {k: evolved[k] for k in ("env_steps",) if k in evolved}  # CVT-Sig-fit's
     write_npz_compressed(path.with_suffix(".npz"), fit=np.concatenate(fits))
     write_json(path.with_suffix(".json"), dict(job=job, agents=evolved["agents"],
-                                               versions=versions()))
+                                               versions=versions(), **steps))
     record_run(path.parent, path.name, job=job, seconds=seconds, threads=threads)  # done marker
     return dict(seed=seed, kind=kind, **seconds)
 
@@ -272,10 +300,11 @@ def check_main_run(settings: StudySettings, data_dir) -> None:
 
 
 def run(settings: StudySettings, seeds, study_dir, data_dir, executor=None,
-        threads: int | None = None, progress: bool = True) -> list[dict]:
+        threads: int | None = None, progress: bool = True, kinds=KINDS) -> list[dict]:
     """Compute every (seed, population) job not yet done; returns the timings of those run.
 
-    The profile's own seed comes from ``data_dir`` (checked, not recomputed).
+    The profile's own seed of ME-Last and CVT-Sig comes from ``data_dir`` (checked, not
+    recomputed); ``kinds`` may name CVT-Sig-fit (``FIT``), whose every seed is a job.
     ``executor``: a concurrent.futures Executor (None: here, one job after another).
     Failed jobs are collected and reported together (StudyError) after the others
     finish, so a rerun only redoes those. Holds the profile's lock (``plumbing.lock``).
@@ -284,14 +313,15 @@ def run(settings: StudySettings, seeds, study_dir, data_dir, executor=None,
     if settings.seed in seeds:
         check_main_run(settings, data_dir)
     with lock.holding(layout.lock_folder(study_dir), "seed study"):
-        return _run(settings, seeds, study_dir, data_dir, executor, threads, progress)
+        return _run(settings, seeds, study_dir, data_dir, executor, threads, progress, kinds)
 
 
-def _run(settings, seeds, study_dir, data_dir, executor, threads, progress) -> list[dict]:
+def _run(settings, seeds, study_dir, data_dir, executor, threads, progress,
+         kinds) -> list[dict]:
     """Each job's ``evolve`` task, then (when it has finished) its ``profile_agents`` tasks
     of AGENTS_PER_TASK agents, all on ``executor``; a job is saved when its last task is in.
     Short last tasks keep every worker busy to the end."""
-    jobs = [(s, k) for s in seeds if s != settings.seed for k in KINDS]
+    jobs = [(s, k) for s in seeds for k in kinds if s != settings.seed or k not in KINDS]
     todo = [(s, k) for s, k in jobs if not is_done(settings, study_dir, s, k)]
     done, failures = [], {}
     # tasks: the QD runs first, each run's robustness tasks counted once it has finished
@@ -299,7 +329,7 @@ def _run(settings, seeds, study_dir, data_dir, executor, threads, progress) -> l
     saved = len(jobs) - len(todo)
     submit = executor.submit if executor is not None else _run_here
     evolved, fits, robustness = {}, {}, {}
-    pending = {submit(evolve, settings, k, s, study_dir, threads): (s, k, None)
+    pending = {submit(evolve, settings, k, s, study_dir, threads, data_dir): (s, k, None)
                for s, k in todo}
     while pending:
         finished, _ = wait(pending, return_when=FIRST_COMPLETED)
@@ -311,7 +341,7 @@ def _run(settings, seeds, study_dir, data_dir, executor, threads, progress) -> l
             try:
                 res = fut.result()
             except Exception as err:  # noqa: BLE001 (reported with its seed and traceback)
-                failures[s, k] = (f"seed {s} {NAMES[k]}: {type(err).__name__}: {err}\n"
+                failures[s, k] = (f"seed {s} {LABELS[k]}: {type(err).__name__}: {err}\n"
                                   + "".join(traceback.format_exception(err)))
                 continue
             if start is None:  # evolved: its robustness tasks
@@ -330,7 +360,7 @@ def _run(settings, seeds, study_dir, data_dir, executor, threads, progress) -> l
                            [fits[s, k][a] for a in sorted(fits[s, k])], robustness[s, k],
                            threads)
             done.append(res)
-            bar.set_postfix_str(f"{saved + len(done)} of {len(jobs)} jobs; seed {s} {NAMES[k]} "
+            bar.set_postfix_str(f"{saved + len(done)} of {len(jobs)} jobs; seed {s} {LABELS[k]} "
                                 f"in {res['evolution'] + res['robustness']:.0f} s", refresh=False)
     bar.close()
     if failures:

@@ -58,6 +58,13 @@ def gap_closed(joint, floor, ceiling, env: str | Environment) -> np.ndarray:
     return closed / room if room > 0 else np.full(closed.shape, np.nan)
 
 
+def closed_cells(profiles, floor, ceiling, env: str | Environment) -> np.ndarray:
+    """Profiles (..., n_0, n_1) -> each cell's part of the gap they close (same shape): the
+    return above the floor in the deciding cells, 0 elsewhere and below the floor."""
+    profiles = np.asarray(profiles, dtype=np.float64)
+    return np.where(deciding(floor, ceiling, env), np.clip(profiles - floor, 0.0, None), 0.0)
+
+
 def search_grid(env: str | Environment, shape=SEARCH_SHAPE) -> Grid:
     """The grid ``calibrate`` chooses within: each axis from 0 to ``SEARCH_FACTOR`` times
     its default."""

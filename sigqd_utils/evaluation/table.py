@@ -92,14 +92,15 @@ VERDICTS = ("supported", "contradicted", "inconclusive")
 
 def verdict(claim: Claim, ci: tuple[float, float]) -> str:
     """*supported*: the CI lies in the claim's region; *contradicted*: it excludes both the
-    region and the paper's value; *inconclusive*: otherwise (or no CI: NaN). An end may
-    be infinite (a ratio over resamples whose denominator is 0)."""
+    region and the paper's value (a claim of a population the paper did not run, such as
+    CVT-Sig-fit, has none: the region alone); *inconclusive*: otherwise (or no CI: NaN). An
+    end may be infinite (a ratio over resamples whose denominator is 0)."""
     lo, hi = ci
     if np.isnan(lo) or np.isnan(hi):
         return "inconclusive"
     if claim.low <= lo and hi <= claim.high:
         return "supported"
-    paper = claim.ratio(PAPER)
+    paper = claim.ratio(PAPER) if claim.numerator in PAPER.index else np.nan
     if (hi < claim.low or lo > claim.high) and not lo <= paper <= hi:
         return "contradicted"
     return "inconclusive"

@@ -3,10 +3,12 @@
 The paper's CVT-Sig places its centroids by k-means on uniform samples of [-1, 1]^d; the
 elites' signatures lie far outside the ball those centroids fill, so a few outer centroids
 take most of them and most cells are never reached. Here the centroids are k-means on the
-signatures of every offspring of a short **warm-up**: ``generations`` generations of the
-paper's CVT-Sig itself (its uniform centroids, emitter and settings), on rollout seeds of
+signatures of every offspring of a short **warm-up**: ``config.warm_up`` generations of
+the paper's CVT-Sig itself (its uniform centroids, emitter and settings), on rollout seeds of
 their own (``warm_up_seed``), so the main run's episodes are not replayed. The warm-up's
-environment steps are returned: a run on the fitted centroids is charged for them.
+environment steps are returned and saved with the centroids: a run on the fitted centroids
+is charged for them. A run is ``qd.run`` of a ``QDConfig(kind="cvt_sig_fit", warm_up=...)``
+on ``fitted_centroids``.
 
 k-means is scikit-learn's (one initialisation, the run's seed) with its threads pinned as
 ``qd.cvt_centroids`` pins them, so the centroids are the same on every machine with two or
@@ -15,12 +17,15 @@ more cores.
 
 from __future__ import annotations
 
+from dataclasses import replace
+from pathlib import Path
+
 import numpy as np
 from sklearn.cluster import KMeans
 from threadpoolctl import threadpool_limits
 
 from sigqd_utils.methods import qd
-from sigqd_utils.plumbing.checks import check_int
+from sigqd_utils.plumbing.provenance import write_npz
 
 WARM_UP = 1  # the warm-up's rollout seeds: SeedSequence([seed, WARM_UP, generation])
 
@@ -31,14 +36,20 @@ def warm_up_seed(seed: int, generation: int) -> int:
         1, np.uint64)[0])
 
 
-def warm_up_signatures(config: qd.QDConfig, generations: int,
-                       uniform_centroids: np.ndarray) -> tuple[np.ndarray, int]:
-    """Every offspring's descriptor over ``generations`` generations of the paper's CVT-Sig
-    -> ((generations x batch_size, measure_dim) signatures, environment steps taken)."""
-    if config.kind != "cvt_sig":
-        raise ValueError(f"centroids are fitted to signatures: kind must be cvt_sig, got "
+def paper_config(config: qd.QDConfig) -> qd.QDConfig:
+    """The paper's CVT-Sig of a CVT-Sig-fit run's settings (its warm-up runs it)."""
+    if config.kind != "cvt_sig_fit":
+        raise ValueError(f"centroids are fitted for CVT-Sig-fit: kind must be cvt_sig_fit, got "
                          f"{config.kind!r}")
-    check_int("generations", generations)
+    return replace(config, kind="cvt_sig", warm_up=0)
+
+
+def warm_up_signatures(config: qd.QDConfig,
+                       uniform_centroids: np.ndarray) -> tuple[np.ndarray, int]:
+    """Every offspring's descriptor over the ``config.warm_up`` generations of the paper's
+    CVT-Sig -> ((warm_up x batch_size, measure_dim) signatures, environment steps taken)."""
+    generations = config.warm_up
+    config = paper_config(config)
     scheduler = qd.make_scheduler(config, uniform_centroids)
     timings = dict(rollouts=0.0, descriptors=0.0)
     found = []
@@ -51,11 +62,11 @@ def warm_up_signatures(config: qd.QDConfig, generations: int,
     return np.concatenate(found), int(timings["env_steps"])
 
 
-def fit_centroids(config: qd.QDConfig, generations: int,
+def fit_centroids(config: qd.QDConfig,
                   uniform_centroids: np.ndarray) -> tuple[np.ndarray, int]:
     """CVT-Sig-fit's centroids -> ((config.centroids, measure_dim) k-means centroids of the
     warm-up's signatures, the warm-up's environment steps)."""
-    signatures, steps = warm_up_signatures(config, generations, uniform_centroids)
+    signatures, steps = warm_up_signatures(config, uniform_centroids)
     distinct = len(np.unique(signatures, axis=0))
     if distinct < config.centroids:
         raise ValueError(f"the warm-up found {distinct} distinct signatures, fewer than the "
@@ -65,6 +76,22 @@ def fit_centroids(config: qd.QDConfig, generations: int,
         kmeans = KMeans(n_clusters=config.centroids, n_init=1, random_state=config.seed)
         centroids = kmeans.fit(signatures).cluster_centers_
     return np.ascontiguousarray(centroids, dtype=np.float64), steps
+
+
+def fitted_centroids(config: qd.QDConfig, uniform_centroids: np.ndarray,
+                     path) -> tuple[np.ndarray, int]:
+    """``fit_centroids``, saved in ``path`` (an npz: ``centroids``, ``warm_up_env_steps``,
+    ``warm_up_generations``) and loaded from it when it was made with ``config.warm_up``."""
+    path = Path(path)
+    if path.exists():
+        with np.load(path, allow_pickle=False) as z:
+            if int(z["warm_up_generations"]) == config.warm_up and z["centroids"].shape == (
+                    config.centroids, config.measure_dim):
+                return z["centroids"], int(z["warm_up_env_steps"])
+    centroids, steps = fit_centroids(config, uniform_centroids)
+    write_npz(path, centroids=centroids, warm_up_env_steps=np.int64(steps),
+              warm_up_generations=np.int64(config.warm_up))
+    return centroids, steps
 
 
 def occupied(pop_descriptors: np.ndarray, centroids: np.ndarray) -> int:

@@ -50,9 +50,12 @@ from sigqd_utils.plumbing.provenance import (
     write_pickle,
 )
 
-KINDS = {k: NAMES[k] for k in ("me_last", "cvt_sig")}
+KINDS = {k: NAMES[k] for k in ("me_last", "cvt_sig")}  # the paper's two
+# every archive kind a run can have: the paper's two and CVT-Sig-fit (issue 37), a CVT-Sig on
+# centroids fitted to a warm-up's signatures (``methods.cvt_fit``; the caller passes them)
+ARCHIVE_KINDS = {**KINDS, "cvt_sig_fit": "CVT-Sig-fit"}
 # recorded only when not their defaults, so that earlier runs keep their records
-EXTENSIONS = ("randomise", "max_env_steps", "env")
+EXTENSIONS = ("randomise", "max_env_steps", "env", "warm_up")
 OBJECTIVES = ("mean", "sum")
 HISTORY_COLUMNS = ("generation", "coverage", "num_elites", "qd_score", "objective_max",
                    "objective_mean")
@@ -92,6 +95,8 @@ class QDConfig:
     # horizon, one below its worst objective: the annealed archive takes a solution into an
     # empty cell only above it, and MountainCar's agents mostly score its worst, -200)
     env: str = DEFAULT
+    # CVT-Sig-fit (kind cvt_sig_fit): the warm-up generations its centroids are fitted from
+    warm_up: int = 0
 
     def __post_init__(self):
         env = environment(self.env)
@@ -102,7 +107,7 @@ class QDConfig:
                               ("threshold_min", self.worst_objective - 1.0)):
                 if getattr(self, name) == fields[name].default:
                     object.__setattr__(self, name, own)
-        check_choice("archive kind", self.kind, tuple(KINDS))
+        check_choice("archive kind", self.kind, tuple(ARCHIVE_KINDS))
         check_choice("objective", self.objective, OBJECTIVES)
         check_episode(self.episode)
         check_depth(self.depth)
@@ -123,6 +128,11 @@ class QDConfig:
         if self.randomise != ():
             check_ranges("randomise", self.randomise, len(env.axes))
         check_int("max_env_steps", self.max_env_steps, minimum=0)
+        check_int("warm_up", self.warm_up, minimum=0)
+        if (self.kind == "cvt_sig_fit") != (self.warm_up > 0):
+            raise ValueError(f"warm_up (generations) is CVT-Sig-fit's and needs kind cvt_sig_fit"
+                             f", and cvt_sig_fit needs warm_up >= 1; got kind {self.kind!r}, "
+                             f"warm_up {self.warm_up}")
 
     def record(self) -> dict:
         """The settings as a population's metadata records them (``parameters``). The
@@ -146,7 +156,7 @@ class QDConfig:
 
     @property
     def label(self) -> str:
-        return KINDS[self.kind]
+        return ARCHIVE_KINDS[self.kind]
 
     @property
     def environment(self) -> Environment:

@@ -18,6 +18,7 @@ FIGURES = "figures"
 EXECUTED = "executed"  # papermill's executed notebooks (git-ignored)
 STEP_RECORDS = f"{RUNS}/steps"  # the pipeline's stamps (git-ignored)
 CENTROIDS = "cvt_centroids.npy"
+FIT_CENTROIDS = "cvt_fit_centroids.npz"  # CVT-Sig-fit's: centroids, warm_up_env_steps, ...
 FIG1 = "fig1_signatures.npz"
 PROFILES = "profiles"  # .npz (arrays) and .json (grid, seeds)
 TABLE1_CSV = "table1.csv"
@@ -49,6 +50,10 @@ CHALLENGE_CONTROLS = f"{CHALLENGE}/controls"  # step 10's own positive controls,
 # the calibrated challenge's runs by seed: each plain run's joint profile on the calibrated
 # grid, the robustness-aware runs on its ranges with theirs; RL-All's agents' profiles
 CHALLENGE_CALIBRATED_RUNS = f"{CHALLENGE}/calibrated"
+# step 10's CVT-Sig-fit (issue 37): seed_<k>/ a folder per seed (its population, centroids,
+# profiles), occupancy.csv (CVT-Sig's and CVT-Sig-fit's cells per seed)
+CVT_FIT = "cvt_sig_fit"
+CVT_FIT_OCCUPANCY = f"{CVT_FIT}/occupancy.csv"
 
 
 def step_record(step: str) -> str:

@@ -162,7 +162,8 @@ def generalise_forest(claims, reach=None):
     claim, two rows per environment, estimate and 95% CI, the claim's region (green) and
     the verdicts on the right; ``reach`` (``generalise.challenge_reach``) labels each
     environment with its deciding cells and whether its challenge discriminates."""
-    from sigqd_utils.analysis.generalise import SHORT_CLAIMS
+    from sigqd_utils.analysis.generalise import SHORT_CLAIMS, whole_populations
+    claims = whole_populations(claims)
     envs = list(dict.fromkeys(claims["environment"]))
     series = [_series(r) for _, r in claims.iterrows()]
     scores = [s for s in SCORE_COLORS if s in series]

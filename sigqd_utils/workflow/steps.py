@@ -90,7 +90,7 @@ STEPS = (
          reads=(*POPULATION_STEPS, "05_robustness", "07_seeds")),
     # issue 36: floors, reference controllers, calibrated grids, the gap-closed score and the
     # positive controls of the profile's challenge
-    Step("10_challenge", (layout.CHALLENGE, *figure("challenge")),
+    Step("10_challenge", (layout.CHALLENGE, layout.CVT_FIT, *figure("challenge")),
          computes=("analysis.discrimination",), draws=("presentation.study_plots",),
          uses=layout.CHALLENGE_USES),
     # issue 17: the claims on every environment, from each environment's profile (its own
