@@ -1,0 +1,110 @@
+"""In which order does torch's CPU Linear add up a float32 layer? (issue 37, item 4: actors that
+act as they were trained)
+
+    python benchmarks/torch_order.py [--rows 20000]
+
+An SB3 actor (TD3's 3 -> 16 -> 16 -> 1, ReLU) computes in float32; the engine computes it in
+float64 from the float32 weights. For each layer of a seeded actor this prints the share of
+outputs that equal torch's, bit for bit, for a batch of ``--rows`` observations and for one
+observation at a time (as ``predict`` on one environment sends them), under candidate orders:
+
+- ``float64``: the engine's today (bias first, the inputs in order, in float64, then rounded);
+- ``f32 sequential``: float32 multiply and add, the inputs in order, then the bias;
+- ``f32 fma``: a fused multiply-add chain over the inputs from the first product (emulated
+  exactly enough in float64: a float32 product is exact there), then the bias;
+- ``f32 fma 8 lanes``: eight such chains side by side, summed as a halving tree, then the bias.
+
+Writes ``benchmarks/results/torch_order.json`` and ``.md``, with the CPU kind: the answer
+is the CPU's (MKL and oneDNN pick their kernels by instruction set).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from sigqd_utils.plumbing.provenance import cpu_model, write_text
+
+RESULTS = Path(__file__).parent / "results"
+SIZES = (3, 16, 16, 1)  # Pendulum's TD3 actor at the pinned 16 x 16
+
+
+def _round(a) -> np.ndarray:
+    return np.asarray(a, dtype=np.float64).astype(np.float32)
+
+
+def orders(x: np.ndarray, w: np.ndarray, b: np.ndarray) -> dict:
+    """Candidate float32 results of x (N, K) @ w.T (K -> M) + b -> {name: (N, M)}."""
+    xd, wd = x.astype(np.float64), w.astype(np.float64)
+    k = x.shape[1]
+    seq = np.zeros((len(x), len(b)), np.float32)
+    for i in range(k):
+        seq = _round(seq + _round(xd[:, i:i + 1] * wd[:, i][None]))
+    fma = _round(xd[:, :1] * wd[:, 0][None])
+    for i in range(1, k):
+        fma = _round(fma.astype(np.float64) + xd[:, i:i + 1] * wd[:, i][None])
+    lanes = []
+    for lane in range(min(8, k)):
+        acc = None
+        for i in range(lane, k, 8):
+            p = xd[:, i:i + 1] * wd[:, i][None]
+            acc = _round(p) if acc is None else _round(acc.astype(np.float64) + p)
+        lanes.append(acc)
+    while len(lanes) > 1:
+        half = len(lanes) // 2
+        lanes = [_round(lanes[j] + lanes[j + half].astype(np.float64)) for j in range(half)] + \
+            lanes[2 * half:]
+    return {"float64": _round(b.astype(np.float64) + xd @ wd.T),
+            "f32 sequential": _round(seq + b), "f32 fma": _round(fma + b),
+            "f32 fma 8 lanes": _round(lanes[0] + b)}
+
+
+def measure(rows: int) -> list[dict]:
+    """Each layer's share of outputs equal to torch's, per order, batch and one at a time."""
+    torch.manual_seed(0)
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(0)
+    theta = rng.uniform(-np.pi, np.pi, rows)
+    x = np.stack([np.cos(theta), np.sin(theta), rng.uniform(-8, 8, rows)], 1).astype(np.float32)
+    out = []
+    for layer, (n_in, n_out) in enumerate(zip(SIZES[:-1], SIZES[1:])):
+        lin = torch.nn.Linear(n_in, n_out)
+        w, b = lin.weight.detach().numpy(), lin.bias.detach().numpy()
+        with torch.no_grad():
+            batch = lin(torch.as_tensor(x)).numpy()
+            single = torch.cat([lin(torch.as_tensor(r[None])) for r in x]).numpy()
+        for name, ours in orders(x, w, b).items():
+            out.append(dict(layer=layer, inputs=n_in, order=name,
+                            batch=float(np.mean(ours == batch)),
+                            one_at_a_time=float(np.mean(ours == single))))
+        x = np.maximum(batch, np.float32(0))  # the next layer's input: ReLU of torch's own
+    return out
+
+
+def markdown(rows: list[dict], cpu: str, n: int) -> str:
+    lines = ["| layer (inputs) | order | equal to torch, batch | one observation at a time |",
+             "|---|---|---:|---:|"]
+    for r in rows:
+        lines.append(f"| {r['layer']} ({r['inputs']}) | {r['order']} | {r['batch']:.1%} | "
+                     f"{r['one_at_a_time']:.1%} |")
+    return "\n".join(lines) + (f"\n\nShares of a layer's float32 outputs bit for bit equal to "
+                               f"torch {torch.__version__}'s `Linear` on {n:,} observations, "
+                               f"one thread; {cpu} (`python benchmarks/torch_order.py`).\n")
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rows", type=int, default=20_000)
+    args = ap.parse_args(argv)
+    rows, cpu = measure(args.rows), cpu_model()
+    write_text(RESULTS / "torch_order.json", json.dumps(dict(cpu=cpu, rows=rows), indent=1) + "\n")
+    write_text(RESULTS / "torch_order.md", markdown(rows, cpu, args.rows))
+    print(markdown(rows, cpu, args.rows))
+
+
+if __name__ == "__main__":
+    main()
