@@ -121,13 +121,14 @@ def test_any_cli_arguments(tmp_path_factory, capsys, grid, rollouts, episode, hi
 @given(st.text(max_size=30) | st.sampled_from(["", ".", "/", "/etc/passwd", "data/quick",
                                                "README.md", "x.zip", "../../x.npy"]))
 def test_any_path_in_the_explorers_own_agent_box(path):
+    from sigqd_utils.presentation.challenge import load_agent
     results = test_any_path_in_the_explorers_own_agent_box.results
     try:
-        results.add_agent(path)
+        results.add_population(load_agent(path))
     except ValueError as err:
         assert str(err) and "\n" not in str(err)
 
 
 def setup_module():
-    from sigqd_utils.presentation.explore import Results
+    from sigqd_utils.analysis.results import Results
     test_any_path_in_the_explorers_own_agent_box.results = Results.load("quick")

@@ -1,8 +1,8 @@
 """The explorer: one profile's results, interactive (``notebooks/explore.ipynb``, ``make app``).
 
 It only reads results (populations, robustness profiles, QD histories), so it
-opens in seconds on any profile that has them. ``Results`` holds them and the
-computations a reader asks for (agents at a cell, one agent's rollout, its
+opens in seconds on any profile that has them. ``analysis.results.Results`` holds them
+and the computations a reader asks for (agents at a cell, one agent's rollout, its
 expected signature and nearest CVT-Sig neighbours, the PCA of CVT-Sig's
 descriptors); ``Explorer`` lays them out as ipywidgets around matplotlib
 figures, which are interactive canvases under ipympl (``%matplotlib widget``)
@@ -13,34 +13,24 @@ explorer also works, and is tested, without a browser).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
 
 from sigqd_utils.analysis import teams
-from sigqd_utils.core.population import NAMES, Population
-from sigqd_utils.core.rollout import Physics, rollout
+from sigqd_utils.analysis.results import (
+    NEIGHBOURS,
+    Results,
+    available_profiles,
+    profile_environment,
+)
 from sigqd_utils.engine.policy import HIDDEN
 from sigqd_utils.envs import DEFAULT, ENVIRONMENTS
-from sigqd_utils.envs.base import episode_seeds
-from sigqd_utils.evaluation.robustness import (
-    Grid,
-    ProfileSettings,
-    load_profiles,
-    population_profiles,
-    robustness_scores,
-)
-from sigqd_utils.methods import qd
-from sigqd_utils.methods.qd import QDConfig, load_history
-from sigqd_utils.plumbing import layout
-from sigqd_utils.plumbing.provenance import read_json
+from sigqd_utils.evaluation.robustness import Grid
 
 # where the heat map's axes sit in its figure (left, bottom, width, height), fixed so that a
 # browser test can click a cell: see ``cell_position``
 HEATMAP_AXES = (0.13, 0.12, 0.62, 0.78)
-NEIGHBOURS = 3
 SHOWN_PROFILES = 8  # agents at a cell whose own profiles are drawn
 TEAM_SHARE = 0.9  # the team shown first: the smallest with this share of the joint robustness
 
@@ -49,223 +39,6 @@ def shown(axis, value: float) -> str:
     """An axis value as a reader sees it, with the unit of the axis's label: "g = 7.5 m/s²"."""
     unit = axis.label.rsplit("(", 1)[1].rstrip(")") if axis.label.endswith(")") else ""
     return f"{axis.symbol} = {value:g}" + (f" {unit}" if unit else "")
-
-
-def profile_environment(profile: str) -> str:
-    """The gymnasium id a profile's results are in (from its robustness profiles' grid)."""
-    return load_profiles(layout.profile_dir(profile) / layout.PROFILES)[1].env.id
-
-
-def available_profiles() -> list[str]:
-    """Profiles of this checkout that have robustness profiles to explore."""
-    root = layout.profile_dir("x").parent
-    return sorted(p.name for p in root.iterdir()
-                  if (p / layout.pair(layout.PROFILES)[0]).exists())
-
-
-@dataclass
-class Results:
-    """One profile's results: populations {key: Population}, their robustness profiles
-    {key: (P, n_g, n_l)} on ``grid``, the profiles' settings (seed, rollouts, episode),
-    the QD runs' histories {key: {column: (G,)}} and settings."""
-
-    profile: str
-    populations: dict
-    fits: dict
-    grid: Grid
-    settings: dict
-    histories: dict = field(default_factory=dict)
-    configs: dict = field(default_factory=dict)
-    own: set = field(default_factory=set)  # keys of agents loaded by the reader
-    _computed: dict = field(default_factory=dict, repr=False)  # (what, key, k) -> array
-
-    @classmethod
-    def load(cls, profile: str = "paper", folder=None) -> "Results":
-        folder = Path(folder) if folder is not None else layout.profile_dir(profile)
-        if not (folder / layout.pair(layout.PROFILES)[0]).exists():
-            have = ", ".join(available_profiles()) or "none"
-            raise ValueError(f"profile {profile!r} has no results in {folder}: run "
-                             f"`make reproduce PROFILE={profile}` (profiles with results: {have})")
-        fits, grid = load_profiles(folder / layout.PROFILES)
-        settings = read_json(folder / layout.pair(layout.PROFILES)[1]) or {}
-        pops = {k: Population.load(folder / k) for k in NAMES if k in fits}
-        histories, configs = {}, {}
-        for key in ("me_last", "cvt_sig"):
-            if (folder / layout.history(key)).exists():
-                histories[key] = load_history(folder / layout.history(key))
-            if key in pops:
-                configs[key] = QDConfig.from_record(pops[key].meta.get("parameters", {}),
-                                                    kind=key)
-        return cls(profile, pops, {k: fits[k] for k in pops}, grid, settings, histories,
-                   configs)
-
-    @property
-    def profile_settings(self) -> ProfileSettings:
-        """What the profile's robustness profiles were made with (its JSON): rollouts,
-        seed, episode mode, protocol."""
-        return ProfileSettings.of(self.settings, self.grid)
-
-    # -- robustness --------------------------------------------------------------------
-    def joint(self, key: str) -> np.ndarray:
-        """The population's joint profile (n_g, n_l): the cell-wise best agent."""
-        return self.fits[key].max(axis=0)
-
-    def scores(self, key: str) -> np.ndarray:
-        """Each agent's robustness score (P,): its profile's sum over cells of the returns
-        above the environment's worst (CartPole's 0)."""
-        return robustness_scores(self.fits[key], self.grid.env)
-
-    def agents_at(self, key: str, i: int, j: int) -> np.ndarray:
-        """Agents reaching the joint maximum at cell (i, j), best robustness score first."""
-        fit = self.fits[key]
-        idx = np.flatnonzero(fit[:, i, j] == fit[:, i, j].max())
-        return idx[np.argsort(-self.scores(key)[idx], kind="stable")]
-
-    def cell(self, first: float, second: float) -> tuple[int, int] | None:
-        """The grid cell (i, j) holding the axes' values (CartPole: gravity, pole length),
-        or None outside the grid."""
-        (a0, _), (b0, _) = (getattr(self.grid, n) for n in self.grid.env.axis_names)
-        (ng, nl) = self.grid.shape
-        i = int((first - a0) // self.grid.cell_size(0))
-        j = int((second - b0) // self.grid.cell_size(1))
-        return (i, j) if 0 <= i < ng and 0 <= j < nl else None
-
-    def physics(self, i: int, j: int) -> tuple[float, float]:
-        """The two axes' values at the centre of cell (i, j) (CartPole: gravity, full pole
-        length)."""
-        first, second = self.grid.env.axis_names
-        return (float(self.grid.centres(first)[i]), float(self.grid.centres(second)[j]))
-
-    def worst(self) -> float:
-        """The environment's worst return: team searches count returns above it."""
-        return float(self.grid.env.return_bounds[0])
-
-    # -- one agent -----------------------------------------------------------------------
-    def agent(self, key: str, k: int):
-        """(MLP, params (n_params,)) of agent k of population ``key``."""
-        pop = self.populations[key]
-        for mlp, idx in pop.groups():
-            if k in idx:
-                return mlp, pop.params[k]
-        raise ValueError(f"{key} has no agent {k} (it has {len(pop)})")
-
-    def episode(self, key: str, k: int, cell: tuple[int, int] | None) -> dict:
-        """Agent k's first episode of the robustness profile at ``cell`` (None: the
-        environment's default physics from the profile's first start): states (T + 1, S),
-        return, the axes' values {name: value}."""
-        mlp, params = self.agent(key, k)
-        s = self.profile_settings
-        protocol = s.protocol
-        env = self.grid.env
-        if cell is None:
-            values, index = tuple(a.default for a in env.axes), 0
-        else:
-            values, index = self.physics(*cell), cell[0] * self.grid.shape[1] + cell[1]
-        seeds = episode_seeds(s.seed, (self.grid.shape[0] * self.grid.shape[1], s.rollouts))
-        start = env.initial_states(seeds[index, :1])[None]
-        values = dict(zip(env.axis_names, values))
-        out = rollout(mlp, params[None],
-                      Physics(env=env, **{n: [v] for n, v in values.items()},
-                              **protocol.options(env)),
-                      rollouts=1, keep_paths=True, episode=s.episode, initial_states=start,
-                      max_steps=protocol.max_steps)
-        steps = int(out.lengths[0, 0, 0])
-        return dict(states=out.paths[0, 0, 0, :steps + 1], ret=float(out.returns[0, 0, 0]),
-                    values=values, steps=steps, episode=s.episode)
-
-    def descriptor(self, kind: str, key: str, k: int) -> np.ndarray:
-        """Agent k of population ``key`` described as archive ``kind`` ("me_last": the mean
-        final state's two coordinates; "cvt_sig": the expected depth-3 signature): archived
-        for that archive's own agents, else computed by ``qd.descriptors`` with that run's
-        recorded settings (its evaluations, protocol and signature path) from the agent's own
-        episodes at the default physics."""
-        if key == kind:
-            return self.populations[key].descriptors[k]
-        if (kind, key, k) not in self._computed:
-            config = self.configs.get(kind, QDConfig(kind=kind, env=self.grid.env.id))
-            mlp, params = self.agent(key, k)
-            out = rollout(mlp, params[None], Physics.default(config.environment),
-                          rollouts=config.evaluations, keep_paths=True, seed=config.seed,
-                          episode=config.episode, max_steps=config.max_steps)
-            self._computed[kind, key, k] = qd.descriptors(config, out)[0]
-        return self._computed[kind, key, k]
-
-    def signature(self, key: str, k: int) -> np.ndarray:
-        """Agent k's expected depth-3 signature (CartPole: 155), as CVT-Sig describes it."""
-        return self.descriptor("cvt_sig", key, k)
-
-    def last_state(self, key: str, k: int) -> np.ndarray:
-        """Agent k's ME-Last descriptor (CartPole: mean final x_T, θ_T)."""
-        return self.descriptor("me_last", key, k)
-
-    def neighbours(self, sig: np.ndarray, exclude: int | None = None) -> np.ndarray:
-        """The NEIGHBOURS CVT-Sig agents whose descriptors are nearest ``sig`` (Euclidean)."""
-        d = np.linalg.norm(self.populations["cvt_sig"].descriptors - sig, axis=1)
-        if exclude is not None:
-            d[exclude] = np.inf
-        return np.argsort(d, kind="stable")[:NEIGHBOURS]
-
-    def projection(self):
-        """CVT-Sig's descriptors in 2-D: (xy (P, 2), fitted sklearn PCA)."""
-        from sklearn.decomposition import PCA
-        pca = PCA(n_components=2).fit(self.populations["cvt_sig"].descriptors)
-        return pca.transform(self.populations["cvt_sig"].descriptors), pca
-
-    def me_last_grid(self, values) -> np.ndarray:
-        """ME-Last's result archive as ``values`` (P,) (objective, robustness score) per
-        (x_T, theta_T) cell: (dims), NaN where the archive is empty."""
-        grid = np.full(self.configs["me_last"].grid_dims, np.nan)
-        cells = self.me_last_cells(self.populations["me_last"].descriptors)
-        grid[cells[:, 0], cells[:, 1]] = values
-        return grid
-
-    def me_last_cells(self, points) -> np.ndarray:
-        """(N, 2) (x_T, theta_T) -> (N, 2) cell indices of ME-Last's grid (pyribs' rule)."""
-        config = self.configs["me_last"]
-        lo = np.array([r[0] for r in config.grid_ranges])
-        hi = np.array([r[1] for r in config.grid_ranges])
-        dims = np.array(config.grid_dims)
-        idx = np.floor((np.atleast_2d(points) - lo) / (hi - lo) * dims).astype(int)
-        return np.clip(idx, 0, dims - 1)
-
-    # -- your own agent ------------------------------------------------------------------
-    def add_agent(self, source, activation: str = "tanh", hidden=HIDDEN) -> str:
-        """Load an SB3 zip or a flat parameter file (``challenge.load_agent``), profile it on
-        this profile's grid and settings, and add it as a population of one -> its key."""
-        from sigqd_utils.presentation.challenge import load_agent
-        pop = load_agent(source, activation, hidden)
-        s = self.profile_settings
-        fit = population_profiles(pop, self.grid, rollouts=s.rollouts, seed=s.seed,
-                                  episode=s.episode, protocol=s.protocol)
-        key = f"own: {pop.labels[0]}"
-        self.populations[key], self.fits[key] = pop, fit
-        self.own.add(key)
-        return key
-
-    def label(self, key: str) -> str:
-        return NAMES.get(key, key)
-
-    # -- teams ---------------------------------------------------------------------------
-    def team_order(self, key: str) -> np.ndarray:
-        """The greedy team order of population ``key`` (``analysis.teams.greedy``): the team
-        of k is its first k agents; it ends where the team covers the joint profile."""
-        return self._greedy(key)[0]
-
-    def team_scores(self, key: str) -> np.ndarray:
-        """The greedy teams' joint robustness scores, k = 1, 2, ..."""
-        return self._greedy(key)[1]
-
-    def _greedy(self, key: str):
-        if ("team", key, 0) not in self._computed:
-            self._computed["team", key, 0] = teams.greedy(self.fits[key] - self.worst())
-        return self._computed["team", key, 0]
-
-    def team(self, key: str, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """(members (k,), joint profile (n_g, n_l)) of the greedy team of ``k`` agents."""
-        order = self.team_order(key)
-        members = order[:max(1, min(int(k), len(order)))]
-        return members, self.fits[key][members].max(axis=0) - self.worst()
-
 
 
 def cell_position(grid: Grid, i: int, j: int) -> tuple[float, float]:
@@ -614,7 +387,8 @@ class Explorer:
         """Profile your own agent (an SB3 zip or a parameter file) and select it."""
         t0 = time.perf_counter()
         try:
-            key = self.results.add_agent(source, activation, hidden)
+            from sigqd_utils.presentation.challenge import load_agent
+            key = self.results.add_population(load_agent(source, activation, hidden))
         except ValueError as err:
             self.own_label.value = f"<span style='color:#b00'>error: {err}</span>"
             return None

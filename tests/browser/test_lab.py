@@ -90,7 +90,7 @@ def check_answers(page, name):
     assert done["click_pca"]["after"][".sigqd-agent"].startswith("CVT-Sig #")
     team = done["choose_team"]["after"][".sigqd-team-text"]
     assert team.startswith("the greedy team of 1 CVT-Sig agents"), team
-    from sigqd_utils.presentation.explore import available_profiles, profile_environment
+    from sigqd_utils.analysis.results import available_profiles, profile_environment
     others = sorted({profile_environment(p) for p in available_profiles()} - {"CartPole-v1"})
     if others:  # the environment menu: CartPole first, then the others with results
         switched = done["choose_environment"]["after"]
