@@ -340,28 +340,17 @@ def challenge(data_dir, out_dir, seeds, search_shape=calibration.SEARCH_SHAPE,
         run_controls(*controls, data_dir, out_dir, progress=progress)
     fit_record = {}
     if settings is not None and settings.cvt_sig_fit:
-        equal_standing.run_cvt_fit(settings, seeds, data_dir, out_dir, progress=progress)
-        cells = equal_standing.occupancy(settings, seeds, data_dir, out_dir)
-        write_text(Path(out_dir) / layout.CVT_FIT_OCCUPANCY,
-                   cells.to_csv(index=False, float_format="%.6g"))
-        fit_record = dict(cvt_sig_fit=dict(
-            seeds=study.check_seeds(seeds), warm_up=settings.config(study.FIT, 0).warm_up,
-            occupied=cells.groupby("population")["occupied"].mean().to_dict(),
-            new_cell_share=cells.groupby("population")["new_cell_share"].mean().to_dict()))
+        fit_record = dict(cvt_sig_fit=equal_standing.cvt_fit_contestant(
+            settings, seeds, data_dir, out_dir, progress))
     contestants, grid = load_contestants(data_dir, seeds, controls_dir=out_dir)
     made = ProfileSettings.of(read_json(Path(data_dir) / f"{layout.PROFILES}.json") or {}, grid)
     env = grid.env.id
 
     policies = (floor_policy(env), *reference_policies(env))
-    names = [p.name for p in policies]
     search = search_grid(env, search_shape)
-    on_grid, on_search = reference_profiles(
-        env, names, [(grid, made.rollouts), (search, search_rollouts)], made, progress)
+    on_grid, on_search, record, calibrated, on_calibrated = calibration_run(
+        grid, search, [p.name for p in policies], made, search_rollouts, progress)
     refs = {k: v for k, v in on_search.items() if k != "floor"}
-    record = calibrate(on_search["floor"], refs, search)
-    calibrated = calibrated_grid(record, grid.shape)
-    on_calibrated, = reference_profiles(env, names, [(calibrated, made.rollouts)], made,
-                                        progress)
     references = {k: v for k, v in on_grid.items() if k != "floor"}
     ceiling = np.max([contestants.best(), *references.values()], axis=0)
     floor = on_grid["floor"]
@@ -385,18 +374,10 @@ def challenge(data_dir, out_dir, seeds, search_shape=calibration.SEARCH_SHAPE,
     if calibrated_seeds:
         if settings is None:
             raise ValueError("calibrated_seeds need the seed study's settings (settings=)")
-        cal = calibrated_contestants(settings, calibrated_seeds, data_dir, out_dir, calibrated,
-                                     progress=progress)
-        cal_ceiling = np.max([cal.best(), *cal_refs.values()], axis=0)
-        cal_arrays.update(ceiling=cal_ceiling, deciding=calibration.deciding(
-            on_calibrated["floor"], cal_ceiling, env))
-        cal_scored, cal_claims = both_scores(cal, on_calibrated["floor"], cal_ceiling,
-                                             "calibrated")
+        cal_scored, cal_claims, record["calibrated_challenge"] = calibrated_challenge(
+            settings, calibrated_seeds, data_dir, out_dir, calibrated, cal_arrays, progress)
         scored = pd.concat([scored, cal_scored], ignore_index=True)
         claims = pd.concat([claims, cal_claims], ignore_index=True)
-        record["calibrated_challenge"] = dict(
-            seeds=cal.seeds, controls=sorted(cal.controls), discriminates=discriminates(cal_claims),
-            deciding=int(cal_arrays["deciding"].sum()), cells=int(cal_arrays["deciding"].size))
     out = Path(out_dir)
     write_npz(out / layout.CHALLENGE_ARRAYS, **arrays, **grid.arrays())
     write_npz(out / layout.CHALLENGE_CALIBRATED, **cal_arrays, **calibrated.arrays())
@@ -409,6 +390,38 @@ def challenge(data_dir, out_dir, seeds, search_shape=calibration.SEARCH_SHAPE,
                 calibrated_arrays=cal_arrays,
                 search=(search, on_search), scores=scored, claims=claims,
                 occupancy=read_occupancy(out))
+
+
+def calibration_run(grid: Grid, search: Grid, names, made: ProfileSettings,
+                    search_rollouts: int, progress: bool = True):
+    """The floor and references (``names``) on the challenge ``grid`` and the ``search``
+    grid, the calibration from the search, and the floor and references again on the
+    calibrated grid -> (on grid, on search, calibration record, calibrated Grid, on it)."""
+    env = grid.env.id
+    on_grid, on_search = reference_profiles(
+        env, names, [(grid, made.rollouts), (search, search_rollouts)], made, progress)
+    record = calibrate(on_search["floor"], {k: v for k, v in on_search.items() if k != "floor"},
+                       search)
+    calibrated = calibrated_grid(record, grid.shape)
+    on_calibrated, = reference_profiles(env, names, [(calibrated, made.rollouts)], made,
+                                        progress)
+    return on_grid, on_search, record, calibrated, on_calibrated
+
+
+def calibrated_challenge(settings: study.StudySettings, seeds, data_dir, out_dir,
+                         calibrated: Grid, arrays: dict, progress: bool = True):
+    """The second challenge, on the ``calibrated`` grid whose floor and references are in
+    ``arrays`` (its ceiling and deciding cells added there) -> (scores, claims, record)."""
+    cal = calibrated_contestants(settings, seeds, data_dir, out_dir, calibrated,
+                                 progress=progress)
+    references = [v for k, v in arrays.items() if k.startswith("reference_")]
+    ceiling = np.max([cal.best(), *references], axis=0)
+    arrays.update(ceiling=ceiling, deciding=calibration.deciding(arrays["floor"], ceiling,
+                                                                 cal.env))
+    scored, claims = both_scores(cal, arrays["floor"], ceiling, "calibrated")
+    return scored, claims, dict(
+        seeds=cal.seeds, controls=sorted(cal.controls), discriminates=discriminates(claims),
+        deciding=int(arrays["deciding"].sum()), cells=int(arrays["deciding"].size))
 
 
 def read_occupancy(out_dir) -> pd.DataFrame | None:
@@ -475,89 +488,3 @@ def load_challenge(out_dir) -> dict:
                 scores=pd.read_csv(out / layout.CHALLENGE_SCORES),
                 claims=pd.read_csv(out / layout.CHALLENGE_CLAIMS),
                 occupancy=read_occupancy(out))
-
-
-def _ranges(grid_record: dict, env) -> str:
-    env = environment(env)
-    return "; ".join(f"{a.symbol} ∈ [{grid_record[a.name][0]:.4g}, {grid_record[a.name][1]:.4g}]"
-                     for a in env.axes)
-
-
-def _grid_row(name: str, g: dict, env) -> str:
-    return (f"| {name} | {_ranges(g, env)} | {g['deciding']} of {g['cells']} | "
-            f"{g['dead_share']:.0%} | {g['free_share']:.0%} | {g['solved_share']:.0%} |")
-
-
-def report(result: dict, title: str) -> str:
-    """Markdown of ``challenge``'s result: the policies, both grids' numbers, whether the
-    challenge discriminates, every population's two scores and the claims."""
-    rec, env = result["record"], result["record"]["env"]
-    fmt = {"paper": lambda v: table.number(v, whole=True), "gap_closed": lambda v: f"{v:.3f}"}
-    lines = [f"# {title}", "",
-             f"- Floor: {rec['policies']['floor']}; reference controllers: "
-             + ", ".join(v for k, v in rec["policies"].items() if k != "floor")
-             + " (the default physics' gains in every cell).",
-             f"- Discriminates (a positive control's 95% CI on gap closed above 1): "
-             f"**{rec['discriminates']}**"
-             + (f" ({', '.join(rec['controls'])})." if rec["controls"] else
-                " (no positive control has run on this profile: its verdicts are untested)."),
-             f"- Calibration rule: the largest rectangle of the search grid (each axis 0 to "
-             f"{rec['rule']['search_factor']:g}× its default, "
-             f"{'×'.join(map(str, rec['search']['shape']))} cells, {rec['search_rollouts']} "
-             f"rollouts) holding the default with at most {rec['rule']['dead_max']:.0%} dead "
-             f"and {rec['rule']['free_max']:.0%} free cells: on the search grid the targets "
-             f"are {'met' if rec['targets_met'] else 'missed'}, on the calibrated grid "
-             f"{'met' if rec['calibrated_grid']['targets_met'] else 'missed'} (its default "
-             f"cell solved by a reference: "
-             f"{'yes' if rec['calibrated_grid']['default_solved'] else 'no'}).", "",
-             "| grid | ranges | deciding cells | dead (every reference at the floor) | "
-             "free (the floor solves) | a reference solves |", "|---|---|---|---|---|---|",
-             _grid_row("challenge (step 05)", rec["challenge_grid"], env),
-             _grid_row("calibrated", rec["calibrated_grid"], env), "",
-             "Deciding cells: the ceiling (every agent of every population and seed, and the "
-             "references) clears the floor by more than "
-             f"{rec['rule']['deciding']:.0%} of the return span; on the calibrated grid, the "
-             "references' ceiling.", ""]
-    cal = rec.get("calibrated_challenge")
-    if cal:
-        lines += [f"- The calibrated challenge (the populations of seeds "
-                  f"{', '.join(map(str, cal['seeds']))} profiled on the calibrated grid, against "
-                  f"robustness-aware runs of the same seeds drawing their physics from its "
-                  f"ranges): {cal['deciding']} of {cal['cells']} cells decide (the ceiling over "
-                  f"these and the references); discriminates: **{cal['discriminates']}**.", ""]
-    lines += ["## Scores", "", "| grid | population | paper's robustness score | gap closed | "
-              "basis |", "|---|---|---|---|---|"]
-    s = result["scores"]
-    for (grid, pop), rows in s.groupby(["grid", "population"], sort=False):
-        cells = []
-        for score in SCORES:
-            r = rows[rows["score"] == score].iloc[0]
-            cells.append(f"{fmt[score](r['estimate'])} [{fmt[score](r['ci_low'])}, "
-                         f"{fmt[score](r['ci_high'])}]")
-        lines.append(f"| {grid} | {pop} | {' | '.join(cells)} | {r['basis']} |")
-    cells = result.get("occupancy")
-    if cells is not None:
-        lines += ["", "## CVT-Sig-fit's cells beside CVT-Sig's", "",
-                  f"Centroids occupied and the share of offspring that landed in an empty cell, "
-                  f"mean over {cells['seed'].nunique()} seeds (lowest–highest); CVT-Sig-fit's "
-                  f"centroids come from a warm-up of {rec['cvt_sig_fit']['warm_up']} "
-                  f"generations, whose environment steps it is charged.", "",
-                  "| population | centroids occupied | offspring in a new cell | "
-                  "warm-up environment steps |", "|---|---|---|---|"]
-        for pop, rows in cells.groupby("population", sort=False):
-            occ, new = rows["occupied"], rows["new_cell_share"]
-            lines.append(f"| {pop} | {occ.mean():.0f} of {rows['centroids'].iloc[0]} "
-                         f"({occ.min()}–{occ.max()}) | {new.mean():.2%} ({new.min():.2%}–"
-                         f"{new.max():.2%}) | {rows['warm_up_env_steps'].mean():,.0f} |")
-    lines += ["", "## Claims on both scores", "",
-              "95% CI for the verdict; 90% CI for equivalence (TOST: inside "
-              f"{stats.EQUIVALENCE_MARGIN[0]:g}–{stats.EQUIVALENCE_MARGIN[1]:g}); k: every "
-              "population cut to its greedy team of k agents (empty: whole populations).", "",
-              "| grid, score | claim | k | ours | 95% CI | 90% CI | verdict | equivalent |",
-              "|---|---|---|---|---|---|---|---|"]
-    for r in result["claims"].itertuples():
-        k = "" if pd.isna(r.k) else int(r.k)
-        lines.append(f"| {r.grid}, {r.score} | {r.claim} | {k} | {r.ours:.3f} | "
-                     f"[{r.ci_low:.3f}, {r.ci_high:.3f}] | [{r.ci90_low:.3f}, "
-                     f"{r.ci90_high:.3f}] | **{r.verdict}** | {'yes' if r.equivalent else 'no'} |")
-    return "\n".join(lines + [""])

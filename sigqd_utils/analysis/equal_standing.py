@@ -29,7 +29,7 @@ from sigqd_utils.envs import environment
 from sigqd_utils.evaluation import calibration, table
 from sigqd_utils.methods import cvt_fit
 from sigqd_utils.plumbing import layout, parallel
-from sigqd_utils.plumbing.provenance import read_json
+from sigqd_utils.plumbing.provenance import read_json, write_text
 
 FIT_LABEL = study.LABELS[study.FIT]  # "CVT-Sig-fit"
 KS = (1, 5, 10)  # the team sizes of the equal-size claims
@@ -44,6 +44,20 @@ def run_cvt_fit(settings: study.StudySettings, seeds, data_dir, out_dir,
     with parallel.executor(workers=workers) as pool:
         return study.run(settings, seeds, Path(out_dir) / layout.CVT_FIT, data_dir, pool,
                          study.local_threads(None, workers), progress, kinds=(study.FIT,))
+
+
+def cvt_fit_contestant(settings: study.StudySettings, seeds, data_dir, out_dir,
+                       progress: bool = True) -> dict:
+    """Step 10's CVT-Sig-fit: its runs (``run_cvt_fit``) and their cells beside CVT-Sig's
+    (``occupancy``, written to ``layout.CVT_FIT_OCCUPANCY``) -> its record (seeds, warm-up,
+    mean occupied cells and new-cell share per population)."""
+    run_cvt_fit(settings, seeds, data_dir, out_dir, progress=progress)
+    cells = occupancy(settings, seeds, data_dir, out_dir)
+    write_text(Path(out_dir) / layout.CVT_FIT_OCCUPANCY,
+               cells.to_csv(index=False, float_format="%.6g"))
+    return dict(seeds=study.check_seeds(seeds), warm_up=settings.config(study.FIT, 0).warm_up,
+                occupied=cells.groupby("population")["occupied"].mean().to_dict(),
+                new_cell_share=cells.groupby("population")["new_cell_share"].mean().to_dict())
 
 
 def fit_profiles(out_dir, seeds) -> list[np.ndarray] | None:

@@ -89,9 +89,11 @@ STEPS = (
          draws=("presentation.population_plots",),
          reads=(*POPULATION_STEPS, "05_robustness", "07_seeds")),
     # issue 36: floors, reference controllers, calibrated grids, the gap-closed score and the
-    # positive controls of the profile's challenge
+    # positive controls of the profile's challenge; issue 37: CVT-Sig-fit's runs, the claims
+    # at equal team size
     Step("10_challenge", (layout.CHALLENGE, layout.CVT_FIT, *figure("challenge")),
-         computes=("analysis.discrimination",), draws=("presentation.study_plots",),
+         computes=("analysis.discrimination",),
+         draws=("presentation.study_plots", "analysis.challenge_report"),
          uses=layout.CHALLENGE_USES),
     # issue 17: the claims on every environment, from each environment's profile (its own
     # among them: their seed studies' files are hashed as they are, so it runs on results
