@@ -312,6 +312,18 @@ def claims_table(table: pd.DataFrame, score: str, grid: str = "challenge") -> pd
     return wide.loc[envs, list(dict.fromkeys(rows["claim"]))].fillna("")
 
 
+def _fit_and_single(table: pd.DataFrame, env: str) -> pd.DataFrame:
+    """The glance's extra rows of ``env`` on the paper's score: CVT-Sig-fit / ME-Last whole,
+    then CVT-Sig and CVT-Sig-fit / ME-Last between their best single agents (k = 1)."""
+    if "k" not in table:
+        return table.iloc[:0]
+    rows = table[(table["environment"] == env) & (table["score"] == "paper")
+                 & (table["grid"] == "challenge") & (table["verdict"] != "not run")]
+    whole = rows[rows["k"].isna() & (rows["claim"] == SHORT_FIT_CLAIMS[0])]
+    single = rows[(rows["k"] == 1) & rows["claim"].isin([SHORT_CLAIMS[0], SHORT_FIT_CLAIMS[0]])]
+    return pd.concat([whole, single])
+
+
 def equal_size_table(table: pd.DataFrame, score: str) -> pd.DataFrame:
     """The robustness claims of CVT-Sig and CVT-Sig-fit on ``score`` (challenge grid), whole
     and at each team size: rows (environment, claim) x columns "whole", "k = 1", ..."""
@@ -450,7 +462,7 @@ def glance(folders: dict, table: pd.DataFrame, reach: pd.DataFrame | None = None
     environment (CartPole-v1), each with the published ratio, ours with its 95% CI and the
     verdict; then one line per other environment: its two robustness claims and whether
     its challenge discriminates."""
-    table = whole_populations(table)
+    teams, table = table, whole_populations(table)
     first, *others = list(folders)
     found = study(folders[first])
     if found is None:
@@ -461,6 +473,10 @@ def glance(folders: dict, table: pd.DataFrame, reach: pd.DataFrame | None = None
     lines = [f"| claim ({first}) | paper | ours [95% CI] | verdict |", "|---|---|---|---|"]
     for r, paper in zip(rows.itertuples(), published):
         lines.append(f"| {r.claim} | {paper:.2f} | {interval(r.ours, r.ci_low, r.ci_high)} | "
+                     f"**{r.verdict}** |")
+    for r in _fit_and_single(teams, first).itertuples():
+        size = "" if pd.isna(r.k) else ", best agent against best agent (k = 1)"
+        lines.append(f"| {r.claim}{size} | — | {interval(r.ours, r.ci_low, r.ci_high)} | "
                      f"**{r.verdict}** |")
     lines.append("")
     says = {} if reach is None else reach.set_index("environment").to_dict("index")
@@ -473,6 +489,10 @@ def glance(folders: dict, table: pd.DataFrame, reach: pd.DataFrame | None = None
         parts = [f"{r.claim}: {interval(r.ours, r.ci_low, r.ci_high)} {r.verdict}"
                  + (" (alike)" if r.equivalent is True and r.verdict != "equivalent" else "")
                  for r in rows.itertuples()]
+        fit = _fit_and_single(teams, env)
+        parts += [f"{r.claim}" + ("" if pd.isna(r.k) else " (best agents, k = 1)")
+                  + f": {interval(r.ours, r.ci_low, r.ci_high)} {r.verdict}"
+                  for r in fit.itertuples()]
         said = says.get(env, {})
         if isinstance(said.get("discriminates"), str):
             parts.append(f"the challenge discriminates: {said['discriminates']}"
