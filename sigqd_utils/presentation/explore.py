@@ -27,10 +27,9 @@ from sigqd_utils.analysis.results import (
 from sigqd_utils.engine.policy import HIDDEN
 from sigqd_utils.envs import DEFAULT, ENVIRONMENTS
 from sigqd_utils.evaluation.robustness import Grid
+from sigqd_utils.presentation import explorer_plots
+from sigqd_utils.presentation.explorer_plots import HEATMAP_AXES
 
-# where the heat map's axes sit in its figure (left, bottom, width, height), fixed so that a
-# browser test can click a cell: see ``cell_position``
-HEATMAP_AXES = (0.13, 0.12, 0.62, 0.78)
 SHOWN_PROFILES = 8  # agents at a cell whose own profiles are drawn
 TEAM_SHARE = 0.9  # the team shown first: the smallest with this share of the joint robustness
 
@@ -118,16 +117,27 @@ class Explorer:
             "sigqd-agents")
         self.cell_label = w.HTML().add_class("sigqd-cell")
         self.agent_label = w.HTML().add_class("sigqd-agent")
+        self._build_figures()
+        self._build_controls()
+        self._wire()
+        self._build_cell_profiles()
+        self._build_rollout()
+        self._build_signature()
+
+    def _build_figures(self):
         self.heat_fig = _figure("heatmap", 5.2, 4.2)
         self.team_fig = _figure("team", 5.2, 4.2)
-        self.team_size = w.Dropdown(description="team size k").add_class("sigqd-team-size")
-        self.team_label = w.HTML().add_class("sigqd-team-text")
         self.cells_fig = _figure("cells", 10, 2.4)
         self.rollout_fig = _figure("rollout", 10, 3.4)
         self.signature_fig = _figure("signature", 10, 2.8)
         self.pca_fig = _figure("pca", 5.2, 4.2)
         self.grid_fig = _figure("grid", 5.2, 4.2)
         self.history_fig = _figure("history", 10, 3.2)
+
+    def _build_controls(self):
+        w = self.w
+        self.team_size = w.Dropdown(description="team size k").add_class("sigqd-team-size")
+        self.team_label = w.HTML().add_class("sigqd-team-text")
         self.colour_menu = w.Dropdown(options=[("objective", "objective"),
                                                ("robustness score", "robustness")],
                                       description="colour by")
@@ -143,6 +153,8 @@ class Explorer:
         self.own_button = w.Button(description="profile it", button_style="primary")
         self.own_label = w.HTML().add_class("sigqd-own")
 
+    def _wire(self):
+        """Each control to what it calls; the figures' clicks to theirs."""
         self._quiet = False  # set while the code itself moves a widget, so observers wait
         self.profile_menu.observe(lambda c: self._chosen(self.set_profile, c["new"]),
                                   names="value")
@@ -160,9 +172,6 @@ class Explorer:
         self.heat_fig.canvas.mpl_connect("button_press_event", self._on_heat_click)
         self.pca_fig.canvas.mpl_connect("button_press_event", self._on_pca_click)
         self.grid_fig.canvas.mpl_connect("button_press_event", self._on_grid_click)
-        self._build_cell_profiles()
-        self._build_rollout()
-        self._build_signature()
 
     def robustness_panel(self):
         w = self.w
@@ -342,7 +351,8 @@ class Explorer:
         r = self.results
         members, joint = r.team(self.key, k)  # returns above the worst
         whole = (r.joint(self.key) - r.worst()).sum()
-        self._heat(self.team_fig, joint, f"{r.label(self.key)}: team of {len(members)}")
+        explorer_plots.joint_heatmap(self.team_fig, r.grid, joint,
+                                     f"{r.label(self.key)}: team of {len(members)}")
         labels = r.populations[self.key].labels
         self.team_label.value = (
             f"the greedy team of <b>{len(members)}</b> {r.label(self.key)} agents: robustness "
@@ -428,29 +438,10 @@ class Explorer:
                 self.select_population("me_last", agent=int(hit[0]))
 
     # -- drawing -------------------------------------------------------------------------
-    def _heat(self, fig, values, title: str):
-        """A joint profile (n_g, n_l) as a heat map filling ``fig`` (axes at HEATMAP_AXES)."""
-        r = self.results
-        fig.clear()
-        ax = fig.add_axes(HEATMAP_AXES)
-        cax = fig.add_axes((0.8, 0.12, 0.035, 0.78))
-        env = r.grid.env
-        (g0, g1), (l0, l1) = (r.grid.ranges[a] for a in env.axis_names)
-        lo, hi = env.return_bounds
-        im = ax.imshow(values, extent=(l0, l1, g1, g0), aspect="auto",
-                       cmap="viridis", vmin=lo, vmax=hi, interpolation="nearest")
-        fig.colorbar(im, cax=cax, label="mean return")
-        ax.plot(env.axes[1].default, env.axes[0].default, marker="*", color="red", ms=12,
-                mec="white")
-        ax.set_xlabel(env.axes[1].label)
-        ax.set_ylabel(env.axes[0].label)
-        ax.set_title(title, fontsize=10)
-        return ax
-
     def _draw_heatmap(self):
         r = self.results
-        ax = self._heat_ax = self._heat(self.heat_fig, r.joint(self.key),
-                                        f"{r.label(self.key)}: joint profile")
+        ax = self._heat_ax = explorer_plots.joint_heatmap(self.heat_fig, r.grid, r.joint(self.key),
+                                                       f"{r.label(self.key)}: joint profile")
         self._cell_box = ax.add_patch(plt.Rectangle((0, 0), 0, 0, fill=False, ec="red", lw=2))
         self._draw_cell_marker()
 
@@ -465,18 +456,8 @@ class Explorer:
 
     def _build_cell_profiles(self):
         """SHOWN_PROFILES small heat maps, made once; each cell choice refills them."""
-        fig = self.cells_fig
-        fig.subplots_adjust(left=0.02, right=0.98, bottom=0.02, top=0.72, wspace=0.25)
-        self._cell_images, self._cell_boxes = [], []
-        for ax in fig.subplots(1, SHOWN_PROFILES, squeeze=False)[0]:
-            ax.set_xticks([])
-            ax.set_yticks([])
-            lo, hi = self.results.grid.env.return_bounds
-            self._cell_images.append(ax.imshow(np.zeros(self.results.grid.shape),
-                                               cmap="viridis", vmin=lo, vmax=hi,
-                                               aspect="auto", interpolation="nearest"))
-            self._cell_boxes.append(ax.add_patch(plt.Rectangle((0, 0), 1, 1, fill=False,
-                                                               ec="red", lw=1.5)))
+        self._cell_images, self._cell_boxes = explorer_plots.profile_tiles(
+            self.cells_fig, self.results.grid, SHOWN_PROFILES)
 
     def _draw_cell_profiles(self, agents):
         r, fig = self.results, self.cells_fig
@@ -494,29 +475,8 @@ class Explorer:
 
     def _build_rollout(self):
         """The rollout figure's artists, made once and moved on every agent and frame."""
-        fig = self.rollout_fig
-        ax = self._pole_ax = fig.add_axes((0.04, 0.15, 0.3, 0.75))
-        env = self.results.grid.env
-        (x0, x1), ends = env.view
-        ax.set_xlim(x0, x1)
-        ax.axhline(0, color="k", lw=1)
-        for edge in ends:
-            ax.axvline(edge, color="gray", ls=":", lw=1)
-        ax.set_yticks([])
-        ax.set_xlabel("x (m); dotted: where the episode ends")
-        # the environment's sketch of a state (CartPole: cart, then pole), one line each
-        parts = env.sketch(np.zeros(env.state_dim), {a.name: a.default for a in env.axes})
-        self._sketch = [ax.plot(*part, color=f"C{n}", lw=3 if n else 2)[0]
-                        for n, part in enumerate(parts)]
-        self._frame_text = ax.text(0.02, 0.95, "", transform=ax.transAxes, va="top")
-        self._traces, self._cursors = [], []
-        for c, name in enumerate(f"{s} ({u})" for s, u in zip(env.state_labels,
-                                                               env.state_units)):
-            ax = fig.add_axes((0.42 + (c % 2) * 0.29, 0.57 - (c // 2) * 0.45, 0.25, 0.33))
-            self._traces.append(ax.plot([0], [0], lw=1)[0])
-            ax.set_title(name, fontsize=8)
-            ax.tick_params(labelsize=7)
-            self._cursors.append(ax.axvline(0, color="red", lw=1))
+        (self._pole_ax, self._sketch, self._frame_text, self._traces,
+         self._cursors) = explorer_plots.rollout_artists(self.rollout_fig, self.results.grid.env)
 
     def _draw_rollout(self, ep):
         lines = self.results.grid.env.sketch(ep["states"][0], ep["values"])
@@ -574,30 +534,15 @@ class Explorer:
             xy, ev = self._pca_xy, self._pca.explained_variance_ratio_
             c = r.populations["cvt_sig"].objective if colour == "objective" else r.scores(
                 "cvt_sig")
-            ax = self._pca_ax = self.pca_fig.add_axes((0.16, 0.12, 0.6, 0.78))
-            sc = ax.scatter(xy[:, 0], xy[:, 1], c=c, cmap="magma", s=12, vmin=0)
-            self.pca_fig.colorbar(sc, cax=self.pca_fig.add_axes((0.8, 0.12, 0.035, 0.78)),
-                                  label=colour)
-            ax.set_xlabel(f"PC 1 ({ev[0]:.0%} of variance)")
-            ax.set_ylabel(f"PC 2 ({ev[1]:.0%} of variance)")
-            ax.set_title(f"CVT-Sig's {len(xy)} descriptors, PCA ({ev.sum():.0%} explained)",
-                         fontsize=9)
-            self._marks["pca"] = ax.plot([], [], marker="o", ms=12, mfc="none", mec="cyan",
-                                         mew=2)[0]
+            self._pca_ax, self._marks["pca"] = explorer_plots.projection(
+                self.pca_fig, xy, ev, c, colour)
         if "me_last" in r.populations:
             pop, (x0, x1), (t0, t1) = (r.populations["me_last"],
                                        *r.configs["me_last"].grid_ranges)
             values = pop.objective if colour == "objective" else r.scores("me_last")
-            ax = self._grid_ax = self.grid_fig.add_axes((0.16, 0.12, 0.6, 0.78))
-            im = ax.imshow(r.me_last_grid(values).T, origin="lower", extent=(x0, x1, t0, t1),
-                           aspect="auto", cmap="magma", vmin=0, interpolation="nearest")
-            self.grid_fig.colorbar(im, cax=self.grid_fig.add_axes((0.8, 0.12, 0.035, 0.78)),
-                                   label=colour)
-            ax.set_xlabel(f"ME-Last's {r.grid.env.descriptor.labels[0]}")
-            ax.set_ylabel(f"ME-Last's {r.grid.env.descriptor.labels[1]}")
-            ax.set_title(f"ME-Last's archive ({len(pop)} elites)", fontsize=9)
-            self._marks["grid"] = ax.plot([], [], marker="o", ms=12, mfc="none", mec="cyan",
-                                          mew=2)[0]
+            self._grid_ax, self._marks["grid"] = explorer_plots.me_last_archive(
+                self.grid_fig, r.me_last_grid(values), ((x0, x1), (t0, t1)),
+                r.grid.env.descriptor.labels, len(pop), colour)
         self._highlight()
 
     def _highlight(self):
@@ -617,19 +562,6 @@ class Explorer:
 
     def _draw_history(self):
         r, fig = self.results, self.history_fig
-        fig.clear()
-        axes = fig.subplots(1, 4)
-        self._generation_lines = []
-        for ax, (col, title) in zip(axes, (("coverage", "coverage"), ("qd_score", "QD score"),
-                                           ("objective_max", "best objective"),
-                                           ("objective_mean", "mean objective"))):
-            for key, h in r.histories.items():
-                ax.plot(h["generation"], h[col], label=r.label(key), lw=1)
-            ax.set_title(title, fontsize=9)
-            ax.set_xlabel("generation", fontsize=8)
-            ax.tick_params(labelsize=7)
-            self._generation_lines.append(ax.axvline(self.generation.value, color="red", lw=1))
-        if r.histories:
-            axes[0].legend(fontsize=7)
-        fig.tight_layout()
+        self._generation_lines = explorer_plots.histories(
+            fig, {r.label(k): h for k, h in r.histories.items()}, self.generation.value)
         self.set_generation(self.generation.value)
