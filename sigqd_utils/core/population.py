@@ -22,10 +22,19 @@ NAMES = {"me_last": "ME-Last", "cvt_sig": "CVT-Sig", "rl_all": "RL-All"}  # key:
 
 @dataclass
 class Population:
-    """P agents: params (P, n_params), activation/labels (P,) str, objective (P,),
-    descriptors (P, k) (k = 0 when there are none), meta (seed, parameters, ...), the
-    hidden widths, and the environment they act in (a gymnasium id; None: CartPole-v1,
-    which a saved population's metadata then does not name)."""
+    """P agents of one population, as saved in ``<name>.npz`` and ``<name>.json``.
+
+    Args:
+        params: (P, n_params) float64 MLP parameters (``MLP``'s layout).
+        activation: (P,) str, "tanh" or "relu" per agent.
+        labels: (P,) str, what made each agent ("ME-Last", "PPO", ...).
+        objective: (P,) float64, the QD objective (RL agents: their mean return).
+        descriptors: (P, k) float64 (k = 0 when there are none).
+        meta: seed, the run's parameters, versions, ...
+        hidden: the hidden widths.
+        env: the gymnasium id they act in (None: CartPole-v1, which a saved population's
+            metadata then does not name).
+    """
 
     params: np.ndarray
     activation: np.ndarray

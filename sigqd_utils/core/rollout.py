@@ -32,10 +32,15 @@ ACTIONS = ("deterministic", "sampled")
 
 
 class Physics:
-    """E cells of an environment: the value of each of its challenge axes per cell
-    (CartPole: gravity (E,) in m/s^2 and full pole length (E,) in m) and its options
-    (CartPole: ``pole_length_mode``, ``cartpole.POLE_LENGTH_MODES``). Axis values and
-    options are given by name, or in order (axes first); read them as attributes."""
+    """E cells of an environment: the value of each challenge axis per cell and its options;
+    read them back as attributes (``physics.gravity``).
+
+    Args:
+        *args: axis values, then options, in order (CartPole: gravity, pole length).
+        env: the environment (None: CartPole-v1).
+        **kwargs: the same by name (CartPole: ``gravity`` (E,) in m/s^2, ``pole_length``
+            (E,) in m, ``pole_length_mode`` one of ``cartpole.POLE_LENGTH_MODES``).
+    """
 
     def __init__(self, *args, env: str | Environment | None = None, **kwargs):
         self.env = environment(env)
@@ -94,7 +99,15 @@ _DEFAULTS: dict[str, Physics] = {}
 
 @dataclass(frozen=True)
 class Rollouts:
-    """Results of ``rollout``: returns, lengths (P, E, R); paths (P, E, R, T + 1, S)."""
+    """What ``rollout`` returns.
+
+    Attributes:
+        returns: (P, E, R) float64 episode returns.
+        lengths: (P, E, R) int steps per episode.
+        paths: (P, E, R, T + 1, S) float64 states padded with each episode's last, or None.
+        seeds: the episodes' reset seeds (E, R) uint64, or None when starts were given.
+        initial_states: the starts, (P, E, R, S) or (E, R, S) float64.
+    """
 
     returns: np.ndarray
     lengths: np.ndarray
@@ -124,18 +137,25 @@ def rollout(mlp: MLP, params, physics: Physics | None = None, rollouts: int = 10
             keep_paths: bool = False, episode: str = "terminate",
             initial_states=None, max_steps: int | None = None,
             actions: str = "deterministic") -> Rollouts:
-    """Roll out every agent on every physics cell ``rollouts`` times.
+    """Roll out every agent on every physics cell ``rollouts`` times, bit for bit gymnasium.
 
-    params (P, n_params); physics with E cells of an environment (default: CartPole-v1
-    as gymnasium makes it); initial_states, if given, (P, E, R, S) or (E, R, S) float64
-    replaces the seeded ones; ``max_steps`` is the TimeLimit (default the environment's
-    horizon, CartPole-v1's 500).
-    ``actions="sampled"`` draws each action from the softmax of the MLP's outputs
-    (SB3's ``predict(deterministic=False)`` for PPO, A2C, TRPO), from a stream seeded
-    per episode by ``action_streams(seed, (E, R))`` and shared by all agents.
-    Returns ``Rollouts`` with returns and lengths (P, E, R) and, with
-    ``keep_paths``, the float64 states s_0..s_T padded with s_T to (P, E, R,
-    max_steps + 1, S).
+    Args:
+        mlp: the agents' network.
+        params: (P, mlp.n_params) parameters.
+        physics: E cells of an environment (default: CartPole-v1 as gymnasium makes it).
+        rollouts: R episodes per agent and cell.
+        seed: the seed of the episodes' starts (gymnasium's ``reset(seed=...)`` states).
+        keep_paths: also return every state.
+        episode: "terminate" (gymnasium's episodes) or "fixed_horizon".
+        initial_states: (P, E, R, S) or (E, R, S) float64 starts instead of the seeded ones.
+        max_steps: the TimeLimit (default the environment's horizon, CartPole-v1's 500).
+        actions: "deterministic" (argmax) or "sampled": each action drawn from the softmax
+            of the outputs (SB3's ``predict(deterministic=False)`` for PPO, A2C, TRPO), from
+            a stream seeded per episode by ``action_streams(seed, (E, R))``.
+
+    Returns:
+        Rollouts: returns and lengths (P, E, R); with ``keep_paths`` the float64 states
+        s_0..s_T padded with s_T to (P, E, R, max_steps + 1, S).
     """
     if not isinstance(mlp, MLP):
         raise ValueError(f"mlp must be a sigqd_utils.MLP, got {type(mlp).__name__}")

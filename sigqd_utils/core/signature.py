@@ -100,12 +100,22 @@ def augment(paths, lengths, time: str = "fraction", basepoint: bool = True,
 def signature(paths, lengths, depth: int = 3, time: str = "fraction",
               basepoint: bool = True, env: str | Environment | None = None,
               backend: str = "sigqd") -> np.ndarray:
-    """Signatures of rollouts: (..., N, S), (...) -> (..., sig_dim(channels(time), depth))
-    of the path ``augment`` makes (the paper's: t = k / T, basepointed), computed by
-    ``backend`` (one of BACKENDS).
+    """Truncated signatures of rollouts' paths (levels 1..depth, iisignature's order).
 
     Points past the longest episode are dropped first (they are padding), so
     a batch of short episodes costs less.
+
+    Args:
+        paths: float64 states (..., N, S), padded with each episode's last state.
+        lengths: steps per episode (...), int; the path of one has lengths + 1 points.
+        depth: the truncation level (3: 155 coefficients on CartPole).
+        time: the time channel ``augment`` adds (the paper's "fraction": t = k / T).
+        basepoint: subtract the first state (s_k - s_0), as the paper does.
+        env: the environment whose states the paths hold (None: CartPole-v1).
+        backend: one of BACKENDS ("sigqd": the exact kernel, bit for bit iisignature).
+
+    Returns:
+        (..., sig_dim(channels(time), depth)) float64 signatures.
     """
     depth = check_depth(depth)
     check_choice("signature time", time, TIMES)
@@ -136,7 +146,17 @@ def _pysiglib(x, depth: int) -> np.ndarray:
 
 
 def expected_signature(paths, lengths, depth: int = 3, axis: int = -1) -> np.ndarray:
-    """Mean signature over the rollouts axis of ``lengths`` (default: the last)."""
+    """Mean signature over the rollouts axis of ``lengths`` (the paper's descriptor).
+
+    Args:
+        paths: float64 states (..., R, N, S), padded with each episode's last state.
+        lengths: steps per episode (..., R), int.
+        depth: the truncation level.
+        axis: the rollouts axis of ``lengths`` (default the last).
+
+    Returns:
+        (..., sig_dim) float64: ``signature`` of every rollout, averaged over rollouts.
+    """
     return signature(paths, lengths, depth).mean(axis=axis if axis >= 0 else axis - 1)
 
 

@@ -149,7 +149,15 @@ def check_activation(activation: str) -> str:
 
 @dataclass(frozen=True)
 class MLP:
-    """A 4 -> hidden -> 2 MLP spec; parameters live outside, as (P, n_params)."""
+    """An MLP's shape: n_inputs -> hidden -> n_outputs; its parameters live outside, as
+    (P, n_params) rows (each layer's W (in, out) row-major, then its bias).
+
+    Args:
+        hidden: the hidden widths (the paper's 16, 16).
+        activation: "tanh" or "relu", every hidden layer.
+        n_inputs: the observation's size (CartPole's 4).
+        n_outputs: one per action (CartPole's 2), or the continuous actor's outputs.
+    """
 
     hidden: tuple[int, ...] = HIDDEN
     activation: str = "tanh"

@@ -15,8 +15,15 @@ DEFAULT = CARTPOLE.id
 
 
 def environment(env: str | Environment | None = None) -> Environment:
-    """The Environment named ``env`` (a gymnasium id; None: CartPole-v1), or one error
-    listing those there are."""
+    """The Environment named ``env``, or one error listing those there are.
+
+    Args:
+        env: a gymnasium id (``ENVIRONMENTS``' keys), an Environment (returned as it is), or
+            None for CartPole-v1.
+
+    Returns:
+        The Environment: its engine kernel, axes, bounds and gymnasium set-up.
+    """
     if isinstance(env, Environment):
         return env
     env = DEFAULT if env is None else env

@@ -71,7 +71,19 @@ class Descriptor:
 
 @dataclass(frozen=True)
 class Environment:
-    """A gymnasium environment as the package runs it (see the module docstring)."""
+    """A gymnasium environment as the package runs it (see the module docstring).
+
+    Attributes:
+        id: the gymnasium id ("CartPole-v1").
+        obs_dim, n_actions: the observation's size; discrete actions (continuous: outputs).
+        horizon: the TimeLimit; dt: seconds per step.
+        return_bounds: (worst, best) return of one episode; solved_return: solved at or
+            above it.
+        axes: the challenge's two axes (name, symbol, label, default).
+        kernel: the exact batched numba episode kernel ``core.rollout`` calls.
+        initial_states: reset seeds (...) uint64 -> float64 states (..., state_dim), as
+            gymnasium's ``reset(seed=...)``.
+    """
 
     id: str  # gymnasium id, "CartPole-v1"
     obs_dim: int

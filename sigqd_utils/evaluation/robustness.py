@@ -25,10 +25,15 @@ from sigqd_utils.plumbing.provenance import plain, read_json, record_run, write_
 
 
 class Grid:
-    """Cell centres of a regular grid over an environment's two challenge axes (CartPole:
-    gravity in m/s^2 x full pole length in m; default ranges the paper's, [0, 100] x
-    [0, 10]). Ranges are given by axis name, ``shape`` is (cells along axis 0, along
-    axis 1). ``grid.gravity`` is a range, ``grid.gravity_centres`` its cell centres."""
+    """Cell centres of a regular grid over an environment's two challenge axes.
+    ``grid.gravity`` is a range, ``grid.centres("gravity")`` its cell centres.
+
+    Args:
+        shape: (cells along axis 0, along axis 1).
+        env: the environment (None: CartPole-v1).
+        **ranges: (low, high) per axis name (CartPole: ``gravity`` in m/s^2, ``pole_length``
+            in m, the full length; default the paper's [0, 100] x [0, 10]).
+    """
 
     def __init__(self, shape=(20, 20), env: str | Environment | None = None, **ranges):
         self.env = environment(env)
@@ -119,10 +124,14 @@ class Grid:
 
 @dataclass(frozen=True)
 class Protocol:
-    """How the robustness rollouts are run (the protocol sweep's switches; the defaults are ours):
-    ``pole_length_mode`` (``cartpole.POLE_LENGTH_MODES``), ``rl_actions`` ("deterministic"
-    or "sampled": RL-All's PPO, A2C and TRPO agents draw their actions, ARS never),
-    ``max_steps`` (the episodes' TimeLimit)."""
+    """How the robustness rollouts are run (the protocol sweep's switches; defaults ours).
+
+    Args:
+        pole_length_mode: what a cell's pole length sets (``cartpole.POLE_LENGTH_MODES``).
+        rl_actions: "deterministic" or "sampled" (RL-All's PPO, A2C and TRPO agents draw
+            their actions; ARS never).
+        max_steps: the episodes' TimeLimit.
+    """
 
     pole_length_mode: str = "half"
     rl_actions: str = "deterministic"
@@ -156,12 +165,27 @@ def profiles(mlp: MLP, params, grid: Grid, rollouts: int = 10, seed: int = 0,
              episode: str = "terminate", batch: int | None = None,
              progress: bool = False, desc: str = "profiles",
              protocol: Protocol | None = None, actions: str = "deterministic") -> np.ndarray:
-    """Mean return of every agent on every cell: params (P, n_params) -> (P, *grid.shape).
+    """Mean return of every agent on every cell of ``grid`` (their robustness profiles).
 
-    Every agent meets the same seeded starts, so ``batch`` (agents per engine
-    call, default all) only sets how often the progress bar moves. ``protocol`` sets
-    the physics' pole attributes and the horizon (default: ``Protocol.of`` the grid's
-    environment); ``actions`` these agents' actions.
+    Every agent meets the same seeded starts, so ``batch`` only sets how often the progress
+    bar moves.
+
+    Args:
+        mlp: the agents' network (one activation for all).
+        params: (P, mlp.n_params) parameters, one row per agent.
+        grid: the challenge's cells.
+        rollouts: episodes per agent and cell.
+        seed: the seed of the episodes' starts.
+        episode: "terminate" or "fixed_horizon".
+        batch: agents per engine call (default all).
+        progress: show a progress bar named ``desc``.
+        desc: the progress bar's name.
+        protocol: the physics' pole attributes and the horizon (default ``Protocol.of`` the
+            grid's environment).
+        actions: "deterministic" (argmax) or "sampled" (softmax, seeded per episode).
+
+    Returns:
+        (P, *grid.shape) float64 mean returns.
     """
     check_episode(episode)
     check_actions(actions)
@@ -209,9 +233,23 @@ def challenge_grid(shape=(20, 20), env: str | Environment | None = None,
 def population_profiles(pop: Population, grid: Grid, rollouts: int = 10, seed: int = 0,
                         episode: str = "terminate", progress: bool = False,
                         protocol: Protocol | None = None) -> np.ndarray:
-    """``profiles`` of a Population that may mix activations and ways of acting: one engine
-    call per activation and actions group (RL-All's ARS agents use ReLU and act greedily)
-    -> (P, *grid.shape)."""
+    """``profiles`` of a Population that may mix activations and ways of acting.
+
+    One engine call per activation and actions group (RL-All's ARS agents use ReLU and act
+    greedily; the protocol says whether PPO, A2C and TRPO sample).
+
+    Args:
+        pop: the agents, in the environment they were made for (``pop.env``).
+        grid: the challenge's cells (its environment must be the population's).
+        rollouts: episodes per agent and cell.
+        seed: the seed of the episodes' starts, shared by every agent.
+        episode: "terminate" (gymnasium's episodes) or "fixed_horizon".
+        progress: show a progress bar.
+        protocol: the rollouts' switches (default: ``Protocol.of`` the grid's environment).
+
+    Returns:
+        (P, *grid.shape) float64: each agent's mean return in every cell.
+    """
     if len(pop) == 0:
         raise ValueError("the population is empty: profiles need at least one agent")
     fit = np.empty((len(pop), *grid.shape))
@@ -308,12 +346,22 @@ def robustness_scores(fit, env: str | Environment | None = None) -> np.ndarray:
 
 
 def summarize(fit, env: str | Environment | None = None) -> dict:
-    """fit (P, n_g, n_l) -> joint profile, robustness score, average reward, contributors.
+    """Table 1's numbers of one population from its robustness profiles.
 
     The robustness score is the joint profile's sum of returns above the environment's
     worst return (``Environment.return_bounds``; CartPole's is 0: the paper's plain sum),
     so that it is positive and its ratios say "how much more" where returns are negative
-    (``analysis.generalise`` normalises it to [0, 1] across environments)."""
+    (``analysis.generalise`` normalises it to [0, 1] across environments).
+
+    Args:
+        fit: (P, n_0, n_1) mean returns, one profile per agent.
+        env: their environment (None: CartPole-v1).
+
+    Returns:
+        dict: ``joint`` (n_0, n_1) the cell-wise best, ``robustness_score`` (float),
+        ``average_reward`` (the joint profile's mean), ``contributing`` (the agents best
+        in some cell, indices).
+    """
     fit = np.asarray(fit, dtype=np.float64)
     if fit.ndim != 3 or fit.shape[0] == 0 or fit.shape[1] * fit.shape[2] == 0:
         raise ValueError(f"fit must have shape (P >= 1, n_g >= 1, n_l >= 1), got {fit.shape}")
@@ -332,7 +380,14 @@ def save_profiles(path, fits: dict, grid: Grid, meta: dict) -> None:
 
 
 def load_profiles(path) -> tuple[dict, Grid]:
-    """Inverse of ``save_profiles``: ({name: (P, n_g, n_l)}, Grid)."""
+    """Read robustness profiles written by ``save_profiles``; never runs code from the file.
+
+    Args:
+        path: the .npz (its suffix may be left off).
+
+    Returns:
+        ({name: (P, n_0, n_1) mean returns}, the Grid they are on).
+    """
     path = Path(path).with_suffix(".npz")
     if not path.exists():
         raise ValueError(f"robustness profiles {path} are missing: run 05_robustness first")

@@ -28,7 +28,17 @@ PAPER = pd.DataFrame([
 
 
 def table1(populations: dict[str, Population], fits: dict[str, np.ndarray]) -> pd.DataFrame:
-    """One row per population ({key: Population}, {key: (P, n_g, n_l) profiles})."""
+    """Table 1: one row per population.
+
+    Args:
+        populations: {key: Population} (keys "me_last", "cvt_sig", "rl_all" are shown by
+            their labels).
+        fits: {key: (P, n_0, n_1) robustness profiles}, one per agent of that population.
+
+    Returns:
+        DataFrame indexed by population: solutions, contributors, QD score, robustness
+        score, average reward.
+    """
     rows = []
     for key, pop in populations.items():
         if key not in fits:

@@ -63,7 +63,25 @@ HISTORY_COLUMNS = ("generation", "coverage", "num_elites", "qd_score", "objectiv
 
 @dataclass(frozen=True)
 class QDConfig:
-    """Settings of one run; the defaults are the paper's."""
+    """Settings of one QD run; the defaults are the paper's.
+
+    Args:
+        kind: "me_last", "cvt_sig" or "cvt_sig_fit" (``ARCHIVE_KINDS``).
+        generations: pyribs' ask/tell rounds; batch_size offspring each.
+        sigma: the Gaussian emitter's step size.
+        evaluations: episodes per offspring (its objective and descriptor are their mean).
+        learning_rate, threshold_min: the annealed main archive's (CMA-MAE's) settings.
+        episode: "terminate" or "fixed_horizon"; objective: "mean" or "sum" of returns.
+        grid_dims, grid_ranges: ME-Last's grid over the final state's two coordinates.
+        centroids, cvt_samples, cvt_range: CVT-Sig's k-means on uniform samples.
+        depth, sig_time, sig_basepoint: CVT-Sig's signature and its path.
+        max_steps: the training episodes' TimeLimit; hidden: the MLP's widths.
+        checkpoint_every: generations between checkpoints; seed: the run's seed.
+        randomise: (low, high) per challenge axis for robustness-aware search; () none.
+        max_env_steps: stop after the generation that reaches them (0: never).
+        env: the gymnasium id.
+        warm_up: CVT-Sig-fit's warm-up generations (its centroids' budget).
+    """
 
     kind: str = "me_last"
     generations: int = 3000

@@ -119,10 +119,46 @@ def api_reference(package: Path) -> str:
             one = f"{name}({', '.join(params)})"
             sig = one if len(one) <= 96 else f"{name}(\n" + "".join(
                 f"    {q},\n" for q in params) + ")"
-            parts.append(f"```python\n{sig}\n```\n\n{wrapped(first_paragraph(inspect.getdoc(obj)))}")
+            doc = inspect.getdoc(obj) or ""
+            parts.append(f"```python\n{sig}\n```\n\n{wrapped(first_paragraph(doc))}"
+                         + "".join(f"\n\n{block}" for block in reference_sections(doc)))
         else:
             parts.append(f"A {type(obj).__name__}: " + ", ".join(f"`{k}`" for k in obj) + ".")
     return "\n\n".join(parts) + "\n"
+
+
+SECTIONS = ("Args", "Attributes", "Returns")  # Google-style docstring sections (pyribs')
+
+
+def reference_sections(doc: str) -> list[str]:
+    """A docstring's ``Args:`` / ``Attributes:`` / ``Returns:`` sections as Markdown: a bold
+    heading, each argument a list item ``name``: its text (continuation lines joined);
+    ``Returns`` as one paragraph."""
+    blocks, current, items = [], None, []
+
+    def close():
+        if current is None:
+            return
+        if current == "Returns":
+            blocks.append(wrapped(f"**Returns**: {' '.join(items)}"))
+        else:
+            blocks.append(f"**{current}**\n\n" + "\n".join(wrapped(f"- {i}") for i in items))
+    for line in doc.splitlines():
+        head = line.rstrip().rstrip(":")
+        if line.rstrip().endswith(":") and head in SECTIONS and not line.startswith(" "):
+            close()
+            current, items = head, []
+        elif current is None or not line.strip():
+            continue
+        elif current != "Returns" and re.match(r"^ {4}\S", line) and ":" in line:
+            name, text = line.strip().split(":", 1)
+            items.append(f"`{name}`: {text.strip()}")
+        elif items:
+            items[-1] += " " + line.strip()
+        else:
+            items.append(line.strip())
+    close()
+    return blocks
 
 
 def cli_reference(package: Path) -> str:
