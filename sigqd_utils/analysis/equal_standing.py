@@ -1,4 +1,4 @@
-"""Contestants of equal standing (issue 37; docs/design.md, "Contestants of equal standing").
+"""Contestants of equal standing (docs/design.md, "Contestants of equal standing").
 
 - **CVT-Sig-fit**: every seed of the study (the profile's own seed too) evolved on centroids
   fitted to the signatures of a warm-up (``methods.cvt_fit``), profiled on the challenge grid,
