@@ -38,7 +38,7 @@ def probe(profile: str, warm_up: int, scratch: Path) -> dict:
                                      warm_up=warm_up)
     uniform = np.load(data / layout.CENTROIDS)
     t0 = time.perf_counter()
-    fitted, warm_steps = cvt_fit.fit_centroids(config, uniform)
+    fitted, warm_steps, _ = cvt_fit.fit_centroids(config, uniform)
     fit_s = time.perf_counter() - t0
     pop = qd.run(config, scratch / profile, name="cvt_sig_fit", centroids=fitted,
                  progress=False, keep_main=False)

@@ -247,17 +247,26 @@ def test_cvt_sig_fit_centroids_come_from_the_warm_ups_signatures(centroids, tmp_
     paper = dataclasses.replace(CVT, centroids=20)
     config = dataclasses.replace(paper, kind="cvt_sig_fit", warm_up=2)
     small = centroids[:20]
-    fitted, steps = cvt_fit.fit_centroids(config, small)
-    again, steps_again = cvt_fit.fit_centroids(config, small)
+    fitted, steps, generations = cvt_fit.fit_centroids(config, small)
+    again, steps_again, _ = cvt_fit.fit_centroids(config, small)
     assert fitted.shape == (20, 155) and np.array_equal(fitted, again) and steps == steps_again
-    # saved with the warm-up's steps and generations, loaded back, refitted for another warm-up
+    assert generations == 2  # 60 offspring, more than 20 distinct: the budget alone
+    # saved with the warm-up's steps and generations
     saved, saved_steps = cvt_fit.fitted_centroids(config, small, tmp_path / "fit.npz")
     with np.load(tmp_path / "fit.npz") as z:
         assert int(z["warm_up_env_steps"]) == steps and int(z["warm_up_generations"]) == 2
     assert np.array_equal(saved, fitted) and saved_steps == steps
-    longer, longer_steps = cvt_fit.fitted_centroids(
-        dataclasses.replace(config, warm_up=3), small, tmp_path / "fit.npz")
-    assert longer_steps > steps and not np.array_equal(longer, fitted)
+    # a warm-up short of distinct signatures goes on, a generation at a time, the same
+    # generations a longer budget runs first (up to EXTEND times its budget)
+    wide = dataclasses.replace(config, centroids=45, warm_up=1)
+    more, more_steps, more_gens = cvt_fit.fit_centroids(wide, centroids[:45])
+    sigs_more, _ = cvt_fit.warm_up_signatures(wide, centroids[:45])
+    longer, _ = cvt_fit.warm_up_signatures(dataclasses.replace(wide, warm_up=more_gens),
+                                           centroids[:45])
+    assert 1 < more_gens <= cvt_fit.EXTEND and np.array_equal(sigs_more, longer)
+    before = sigs_more[:-config.batch_size]  # it stopped at the first generation with enough
+    assert len(np.unique(sigs_more, axis=0)) >= 45 > len(np.unique(before, axis=0))
+    assert more.shape == (45, 155) and more_steps > steps / 2
     # the warm-up is the paper's search itself: its offspring's signatures, every step counted
     sigs, counted = cvt_fit.warm_up_signatures(config, small)
     scheduler = qd.make_scheduler(paper, small)
@@ -278,7 +287,7 @@ def test_cvt_sig_fit_centroids_come_from_the_warm_ups_signatures(centroids, tmp_
     # occupancy as pyribs' archive assigns cells
     archive = qd.make_scheduler(config, fitted).archive
     assert cvt_fit.occupied(sigs, fitted) == len(np.unique(archive.index_of(sigs)))
-    with pytest.raises(ValueError, match="fewer than the 625 centroids"):
+    with pytest.raises(ValueError, match="4 times its budget of 1\\), fewer than the 625"):
         cvt_fit.fit_centroids(dataclasses.replace(CVT, kind="cvt_sig_fit", warm_up=1), centroids)
     with pytest.raises(ValueError, match="kind must be cvt_sig_fit"):
         cvt_fit.warm_up_signatures(CVT, centroids)

@@ -28,6 +28,10 @@ from sigqd_utils.methods import qd
 from sigqd_utils.plumbing.provenance import write_npz
 
 WARM_UP = 1  # the warm-up's rollout seeds: SeedSequence([seed, WARM_UP, generation])
+# a warm-up that has not found as many distinct signatures as there are centroids goes on,
+# a generation at a time, up to this many times its budget (MountainCar's agents often
+# share one: a car that never leaves the valley has the same path whatever its weights)
+EXTEND = 4
 
 
 def warm_up_seed(seed: int, generation: int) -> int:
@@ -47,50 +51,54 @@ def paper_config(config: qd.QDConfig) -> qd.QDConfig:
 def warm_up_signatures(config: qd.QDConfig,
                        uniform_centroids: np.ndarray) -> tuple[np.ndarray, int]:
     """Every offspring's descriptor over the ``config.warm_up`` generations of the paper's
-    CVT-Sig -> ((warm_up x batch_size, measure_dim) signatures, environment steps taken)."""
-    generations = config.warm_up
+    CVT-Sig, and further generations (up to EXTEND times as many) while they hold fewer
+    distinct signatures than ``config.centroids`` -> ((G x batch_size, measure_dim)
+    signatures, environment steps taken). Generation g's episodes are
+    ``warm_up_seed(seed, g)``'s whatever the budget, so a longer warm-up extends a shorter."""
+    budget, wanted = config.warm_up, config.centroids
     config = paper_config(config)
     scheduler = qd.make_scheduler(config, uniform_centroids)
     timings = dict(rollouts=0.0, descriptors=0.0)
     found = []
-    for g in range(generations):
+    g = 0
+    while g < budget or (g < EXTEND * budget
+                         and len(np.unique(np.concatenate(found), axis=0)) < wanted):
         solutions = scheduler.ask()
         objective, measures = qd.objectives_and_measures(
             config, solutions, warm_up_seed(config.seed, g), timings)
         scheduler.tell(objective, measures)
         found.append(measures)
+        g += 1
     return np.concatenate(found), int(timings["env_steps"])
 
 
 def fit_centroids(config: qd.QDConfig,
-                  uniform_centroids: np.ndarray) -> tuple[np.ndarray, int]:
+                  uniform_centroids: np.ndarray) -> tuple[np.ndarray, int, int]:
     """CVT-Sig-fit's centroids -> ((config.centroids, measure_dim) k-means centroids of the
-    warm-up's signatures, the warm-up's environment steps)."""
+    warm-up's signatures, the warm-up's environment steps, its generations)."""
     signatures, steps = warm_up_signatures(config, uniform_centroids)
     distinct = len(np.unique(signatures, axis=0))
     if distinct < config.centroids:
-        raise ValueError(f"the warm-up found {distinct} distinct signatures, fewer than the "
-                         f"{config.centroids} centroids: give it more generations (each has "
-                         f"{config.batch_size} offspring)")
+        raise ValueError(f"the warm-up found {distinct} distinct signatures in "
+                         f"{len(signatures) // config.batch_size} generations ({EXTEND} times "
+                         f"its budget of {config.warm_up}), fewer than the {config.centroids} "
+                         f"centroids: give it more generations (warm_up)")
     with threadpool_limits(limits=qd.KMEANS_THREADS, user_api="openmp"):
         kmeans = KMeans(n_clusters=config.centroids, n_init=1, random_state=config.seed)
         centroids = kmeans.fit(signatures).cluster_centers_
-    return np.ascontiguousarray(centroids, dtype=np.float64), steps
+    return (np.ascontiguousarray(centroids, dtype=np.float64), steps,
+            len(signatures) // config.batch_size)
 
 
 def fitted_centroids(config: qd.QDConfig, uniform_centroids: np.ndarray,
                      path) -> tuple[np.ndarray, int]:
     """``fit_centroids``, saved in ``path`` (an npz: ``centroids``, ``warm_up_env_steps``,
-    ``warm_up_generations``) and loaded from it when it was made with ``config.warm_up``."""
-    path = Path(path)
-    if path.exists():
-        with np.load(path, allow_pickle=False) as z:
-            if int(z["warm_up_generations"]) == config.warm_up and z["centroids"].shape == (
-                    config.centroids, config.measure_dim):
-                return z["centroids"], int(z["warm_up_env_steps"])
-    centroids, steps = fit_centroids(config, uniform_centroids)
-    write_npz(path, centroids=centroids, warm_up_env_steps=np.int64(steps),
-              warm_up_generations=np.int64(config.warm_up))
+    ``warm_up_generations``, the generations the warm-up ran). Computed each time (a job
+    fits once; a resumed one fits again, to the same centroids), so the file is only ever
+    what this config makes."""
+    centroids, steps, generations = fit_centroids(config, uniform_centroids)
+    write_npz(Path(path), centroids=centroids, warm_up_env_steps=np.int64(steps),
+              warm_up_generations=np.int64(generations))
     return centroids, steps
 
 
