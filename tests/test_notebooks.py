@@ -402,7 +402,8 @@ def check_cvt_sig_fit(out, params, record, scores, teams):
         with np.load(folder / f"seed_{s}" / layout.FIT_CENTROIDS) as z:
             fitted, steps = z["centroids"], int(z["warm_up_env_steps"])
         uniform_dir = out if s == params["seed"] else out / "seeds" / f"seed_{s}"
-        again, again_steps = cvt_fit.fit_centroids(config, np.load(uniform_dir / layout.CENTROIDS))
+        again, again_steps, _ = cvt_fit.fit_centroids(config,
+                                                      np.load(uniform_dir / layout.CENTROIDS))
         assert np.array_equal(again, fitted) and again_steps == steps > 0
         job = read_json(folder / f"seed_{s}" / "cvt_sig_fit_profiles.json")
         assert job["env_steps"]["warm_up"] == steps and job["env_steps"]["run"] > 0
