@@ -312,6 +312,12 @@ def claims_table(table: pd.DataFrame, score: str, grid: str = "challenge") -> pd
     return wide.loc[envs, list(dict.fromkeys(rows["claim"]))].fillna("")
 
 
+def _alike(r) -> str:
+    """" (alike)" where a row's 90% CI lies inside the equivalence margin but its verdict is
+    another."""
+    return " (alike)" if r.equivalent is True and r.verdict != "equivalent" else ""
+
+
 def _fit_and_single(table: pd.DataFrame, env: str) -> pd.DataFrame:
     """The glance's extra rows of ``env`` on the paper's score: CVT-Sig-fit / ME-Last whole,
     then CVT-Sig and CVT-Sig-fit / ME-Last between their best single agents (k = 1)."""
@@ -477,7 +483,7 @@ def glance(folders: dict, table: pd.DataFrame, reach: pd.DataFrame | None = None
     for r in _fit_and_single(teams, first).itertuples():
         size = "" if pd.isna(r.k) else ", best agent against best agent (k = 1)"
         lines.append(f"| {r.claim}{size} | — | {interval(r.ours, r.ci_low, r.ci_high)} | "
-                     f"**{r.verdict}** |")
+                     f"**{r.verdict}**{_alike(r)} |")
     lines.append("")
     says = {} if reach is None else reach.set_index("environment").to_dict("index")
     for env in others:
@@ -486,12 +492,11 @@ def glance(folders: dict, table: pd.DataFrame, reach: pd.DataFrame | None = None
         if (rows["verdict"] == "not run").all():
             lines.append(f"- {env}: not run yet.")
             continue
-        parts = [f"{r.claim}: {interval(r.ours, r.ci_low, r.ci_high)} {r.verdict}"
-                 + (" (alike)" if r.equivalent is True and r.verdict != "equivalent" else "")
+        parts = [f"{r.claim}: {interval(r.ours, r.ci_low, r.ci_high)} {r.verdict}{_alike(r)}"
                  for r in rows.itertuples()]
         fit = _fit_and_single(teams, env)
         parts += [f"{r.claim}" + ("" if pd.isna(r.k) else " (best agents, k = 1)")
-                  + f": {interval(r.ours, r.ci_low, r.ci_high)} {r.verdict}"
+                  + f": {interval(r.ours, r.ci_low, r.ci_high)} {r.verdict}{_alike(r)}"
                   for r in fit.itertuples()]
         said = says.get(env, {})
         if isinstance(said.get("discriminates"), str):
