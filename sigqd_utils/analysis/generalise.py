@@ -466,8 +466,9 @@ def reach_tables(reach: pd.DataFrame) -> list[str]:
 def glance(folders: dict, table: pd.DataFrame, reach: pd.DataFrame | None = None) -> str:
     """The verdict at a glance (the README's, Markdown): the paper's four claims on the first
     environment (CartPole-v1), each with the published ratio, ours with its 95% CI and the
-    verdict; then one line per other environment: its two robustness claims and whether
-    its challenge discriminates."""
+    verdict, then CVT-Sig-fit's robustness claim and both best agents' (k = 1); then one line
+    per other environment: its two robustness claims, CVT-Sig-fit's, and whether its
+    challenge discriminates."""
     teams, table = table, whole_populations(table)
     first, *others = list(folders)
     found = study(folders[first])
@@ -495,9 +496,8 @@ def glance(folders: dict, table: pd.DataFrame, reach: pd.DataFrame | None = None
         parts = [f"{r.claim}: {interval(r.ours, r.ci_low, r.ci_high)} {r.verdict}{_alike(r)}"
                  for r in rows.itertuples()]
         fit = _fit_and_single(teams, env)
-        parts += [f"{r.claim}" + ("" if pd.isna(r.k) else " (best agents, k = 1)")
-                  + f": {interval(r.ours, r.ci_low, r.ci_high)} {r.verdict}{_alike(r)}"
-                  for r in fit.itertuples()]
+        parts += [f"{r.claim}: {interval(r.ours, r.ci_low, r.ci_high)} {r.verdict}{_alike(r)}"
+                  for r in fit[fit["k"].isna()].itertuples()]  # the best agents: the docs
         said = says.get(env, {})
         if isinstance(said.get("discriminates"), str):
             parts.append(f"the challenge discriminates: {said['discriminates']}"
