@@ -34,6 +34,7 @@ before it is timed. Writes
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import platform
@@ -41,6 +42,8 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 THREADS = 2
@@ -53,27 +56,34 @@ SIZES = {  # what --quick and the full run compute
     "full": dict(agents=None, generations=3000, repeats=51),
     "test": dict(agents=2, generations=3, repeats=1),  # tests/test_peers.py
 }
-CONTESTANTS = {
-    "robustness": ("sigqd", "gymnax_f32", "gymnax_x64", "gymnax_x64_nofma", "gymnasium_vector"),
-    "qd": ("sigqd", "qdax_f32", "qdax_x64"),
-    "descriptor": ("sigqd", "iisignature", "pysiglib_1", "pysiglib_2", "roughpy", "esig"),
-    "cvt_sig": ("sigqd", "sigqd_iisignature", "sigqd_pysiglib"),
-}
 PACKAGES = ("numpy", "numba", "ribs", "iisignature", "gymnasium", "jax", "gymnax", "qdax",
             "pysiglib", "roughpy", "esig")  # versions recorded with the results
 REFERENCE = {"robustness": "sigqd", "qd": "sigqd", "descriptor": "iisignature",
              "cvt_sig": "sigqd"}
 CENTROIDS = ROOT / "data" / "paper" / "cvt_centroids.npy"
-PAPER = json.loads(PROFILES.with_suffix(".json").read_text())  # the profiles' settings
-ROLLOUTS, SEED, HORIZON = PAPER["rollouts"], PAPER["seed"], PAPER["protocol"]["max_steps"]
 
 
-def limit_threads(contestant: str = "") -> None:
+@dataclass(frozen=True)
+class Paper:
+    """The paper profile's robustness settings (its profiles' JSON), read when first asked."""
+
+    rollouts: int
+    seed: int
+    horizon: int
+
+
+@functools.cache
+def paper() -> Paper:
+    made = json.loads(PROFILES.with_suffix(".json").read_text())
+    return Paper(made["rollouts"], made["seed"], made["protocol"]["max_steps"])
+
+
+def limit_threads(no_fma: bool = False) -> None:
     """Every contestant on the same THREADS cores (the process's affinity: XLA sizes its
     pool by the cores it may use), numba's and the BLAS pools THREADS wide. XLA
     contracts a * b + c into one FMA on CPUs that have it (numpy, numba and gymnasium do
-    not); a ``nofma`` contestant limits XLA to AVX, which has none."""
-    no_fma = " --xla_cpu_max_isa=AVX" if "nofma" in contestant else ""
+    not); ``no_fma`` limits XLA to AVX, which has none."""
+    no_fma = " --xla_cpu_max_isa=AVX" if no_fma else ""
     os.environ.update(NUMBA_NUM_THREADS=str(THREADS), OMP_NUM_THREADS=str(THREADS),
                       MKL_NUM_THREADS=str(THREADS), OPENBLAS_NUM_THREADS=str(THREADS),
                       XLA_FLAGS="--xla_cpu_multi_thread_eigen=true" + no_fma)
@@ -110,7 +120,8 @@ def robustness_inputs(size: str):
     n = SIZES[size]["agents"] or len(pop)
     physics = grid.physics()
     cells = physics.cells()
-    init = environment().initial_states(episode_seeds(SEED, (len(physics), ROLLOUTS)))
+    starts = episode_seeds(paper().seed, (len(physics), paper().rollouts))
+    init = environment().initial_states(starts)
     committed = fits["cvt_sig"].reshape(len(pop), -1)[:n]
     return pop.params[:n], cells, init, physics, np.asarray(committed)
 
@@ -122,9 +133,9 @@ def robustness_sigqd(size):
     params, cells, init, physics, committed = robustness_inputs(size)
     mlp = MLP()
     with Clock() as compile_clock:
-        rollout(mlp, params[:1], physics, rollouts=1, seed=SEED)
+        rollout(mlp, params[:1], physics, rollouts=1, seed=paper().seed)
     with Clock() as clock:
-        out = rollout(mlp, params, physics, rollouts=ROLLOUTS, seed=SEED)
+        out = rollout(mlp, params, physics, rollouts=paper().rollouts, seed=paper().seed)
     same = bool((out.returns.mean(axis=2) == committed).all())
     return clock, compile_clock, dict(lengths=out.lengths), dict(
         precision="float64", computed_steps=int(out.lengths.sum()),
@@ -211,7 +222,7 @@ def robustness_gymnax(size, x64: bool):
     params, cells, init, _, _ = robustness_inputs(size)
     layers = [(jnp.asarray(w, dtype), jnp.asarray(b, dtype))
               for w, b in MLP().unflatten(params)]
-    lengths_of = batched(gymnax_episode(jax_policy(dtype), dtype, HORIZON))
+    lengths_of = batched(gymnax_episode(jax_policy(dtype), dtype, paper().horizon))
     args = (layers, gymnax_params(dtype), jnp.asarray(cells, dtype), jnp.asarray(init, dtype))
     with Clock() as compile_clock:
         run = jax.jit(lambda *a: lengths_of(*a)[0]).lower(*args).compile()
@@ -234,13 +245,13 @@ def robustness_gymnasium(size):
     from sigqd_utils.engine.policy import MLP
     params, cells, init, _, _ = robustness_inputs(size)
     mlp, (n_agents, n_cells) = MLP(), (params.shape[0], cells.shape[0])
-    n = n_agents * n_cells * ROLLOUTS  # env (p, e, r) is number (p * E + e) * R + r
+    n = n_agents * n_cells * paper().rollouts  # env (p, e, r) is number (p * E + e) * R + r
     mlp.forward(params[:1], np.zeros((1, 1, 4), np.float32))  # compile sigqd's MLP
     with Clock() as clock:
         envs = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
         base = envs.unwrapped
-        envs.reset(seed=SEED)
-        per_env = np.tile(np.repeat(cells, ROLLOUTS, axis=0), (n_agents, 1))  # (n, 3)
+        envs.reset(seed=paper().seed)
+        per_env = np.tile(np.repeat(cells, paper().rollouts, axis=0), (n_agents, 1))  # (n, 3)
         base.gravity, base.length, base.polemass_length = (per_env[:, i].copy()
                                                            for i in range(3))
         base.state = np.tile(init.reshape(-1, 4), (n_agents, 1)).T.copy()  # (4, n)
@@ -255,7 +266,7 @@ def robustness_gymnasium(size):
             done |= terminated | truncated
             computed += n
         envs.close()
-    return clock, None, dict(lengths=lengths.reshape(n_agents, n_cells, ROLLOUTS)), dict(
+    return clock, None, dict(lengths=lengths.reshape(n_agents, n_cells, paper().rollouts)), dict(
         precision="float64", computed_steps=computed)
 
 
@@ -373,37 +384,41 @@ def descriptor_inputs():
     return paths, lengths, np.ascontiguousarray(x.reshape(-1, *x.shape[-2:]))
 
 
-def descriptor(size, contestant):
+def _sig_sigqd(paths, lengths, x):
+    from sigqd_utils.core.signature import signature
+    return lambda: signature(paths, lengths, 3).reshape(x.shape[0], -1)
+
+
+def _sig_iisignature(paths, lengths, x):
+    import iisignature
+    return lambda: iisignature.sig(x, 3)
+
+
+def _sig_pysiglib(paths, lengths, x, jobs: int):
+    import pysiglib
+    return lambda: pysiglib.sig(x, 3, n_jobs=jobs)
+
+
+def _sig_roughpy(paths, lengths, x):
     import numpy as np
+    import roughpy as rp
+    context = rp.get_context(width=x.shape[-1], depth=3, coeffs=rp.DPReal)
+    return lambda: np.array([np.array(rp.LieIncrementStream.from_increments(
+        np.diff(p, axis=0), ctx=context).signature())[1:] for p in x])
+
+
+def _sig_esig(paths, lengths, x):
+    import esig
+    import numpy as np
+    return lambda: np.array([esig.stream2sig(p, 3)[1:] for p in x])
+
+
+def descriptor(size, signatures):
+    """The descriptor batch by one library: ``signatures(paths, lengths, x)`` -> the call
+    that computes them, timed (its first call is the compile clock, then the median of
+    SIZES[size]["repeats"] calls)."""
     paths, lengths, x = descriptor_inputs()
-    if contestant == "sigqd":
-        from sigqd_utils.core.signature import signature
-
-        def compute():
-            return signature(paths, lengths, 3).reshape(x.shape[0], -1)
-    elif contestant == "iisignature":
-        import iisignature
-
-        def compute():
-            return iisignature.sig(x, 3)
-    elif contestant.startswith("pysiglib"):
-        import pysiglib
-        jobs = int(contestant.split("_")[1])
-
-        def compute():
-            return pysiglib.sig(x, 3, n_jobs=jobs)
-    elif contestant == "roughpy":
-        import roughpy as rp
-        context = rp.get_context(width=x.shape[-1], depth=3, coeffs=rp.DPReal)
-
-        def compute():
-            return np.array([np.array(rp.LieIncrementStream.from_increments(
-                np.diff(p, axis=0), ctx=context).signature())[1:] for p in x])
-    else:
-        import esig
-
-        def compute():
-            return np.array([esig.stream2sig(p, 3)[1:] for p in x])
+    compute = signatures(paths, lengths, x)
     with Clock() as compile_clock:
         result = compute()
     clocks = []
@@ -434,7 +449,8 @@ def cvt_sig(size, backend):
     data = scheduler.result_archive.data()
     order = np.argsort(data["index"])
     _, grid = load_profiles(PROFILES)
-    fit = profiles(MLP(), data["solution"][order], grid, rollouts=ROLLOUTS, seed=SEED)
+    fit = profiles(MLP(), data["solution"][order], grid, rollouts=paper().rollouts,
+                   seed=paper().seed)
     summary = summarize(fit)
     stats = scheduler.result_archive.stats
     return clock, compile_clock, dict(
@@ -450,18 +466,43 @@ def cvt_sig(size, backend):
 
 # ---------------------------------------------------------------- the run
 
+@dataclass(frozen=True)
+class Contestant:
+    """One way to do a task: ``run(size)`` -> (clock, compile clock, arrays, extra), and
+    whether its process must keep XLA from fused multiply-adds (``limit_threads``)."""
+
+    run: Callable
+    no_fma: bool = False
+
+
+def _register() -> dict:
+    """{task: {contestant: Contestant}}: every peer of every task, the reference first."""
+    P = functools.partial
+    return {
+        "robustness": {
+            "sigqd": Contestant(robustness_sigqd),
+            "gymnax_f32": Contestant(P(robustness_gymnax, x64=False)),
+            "gymnax_x64": Contestant(P(robustness_gymnax, x64=True)),
+            "gymnax_x64_nofma": Contestant(P(robustness_gymnax, x64=True), no_fma=True),
+            "gymnasium_vector": Contestant(robustness_gymnasium)},
+        "qd": {"sigqd": Contestant(qd_sigqd), "qdax_f32": Contestant(P(qd_qdax, x64=False)),
+               "qdax_x64": Contestant(P(qd_qdax, x64=True))},
+        "descriptor": {name: Contestant(P(descriptor, signatures=fn)) for name, fn in (
+            ("sigqd", _sig_sigqd), ("iisignature", _sig_iisignature),
+            ("pysiglib_1", P(_sig_pysiglib, jobs=1)), ("pysiglib_2", P(_sig_pysiglib, jobs=2)),
+            ("roughpy", _sig_roughpy), ("esig", _sig_esig))},
+        "cvt_sig": {name: Contestant(P(cvt_sig, backend=backend)) for name, backend in (
+            ("sigqd", "sigqd"), ("sigqd_iisignature", "iisignature"),
+            ("sigqd_pysiglib", "pysiglib"))},
+    }
+
+
+REGISTRY = _register()
+CONTESTANTS = {task: tuple(found) for task, found in REGISTRY.items()}  # names, in order
+
+
 def work(task, contestant, size):
-    if task == "robustness":
-        if contestant == "sigqd":
-            return robustness_sigqd(size)
-        if contestant == "gymnasium_vector":
-            return robustness_gymnasium(size)
-        return robustness_gymnax(size, x64="x64" in contestant)
-    if task == "qd":
-        return qd_sigqd(size) if contestant == "sigqd" else qd_qdax(size, "x64" in contestant)
-    if task == "cvt_sig":
-        return cvt_sig(size, "sigqd" if contestant == "sigqd" else contestant.split("_")[1])
-    return descriptor(size, contestant)
+    return REGISTRY[task][contestant].run(size)
 
 
 def worker(task, contestant, size, out_path):
@@ -551,7 +592,7 @@ def main(argv=None):
     ap.add_argument("--size", default="full", help=argparse.SUPPRESS)
     ap.add_argument("--out", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
-    limit_threads(args.worker[1] if args.worker else "")
+    limit_threads(REGISTRY[args.worker[0]][args.worker[1]].no_fma if args.worker else False)
     if args.worker:
         return worker(*args.worker, args.size, args.out)
     size = "quick" if args.quick else "full"

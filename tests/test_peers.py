@@ -4,6 +4,7 @@ JAX contestants run in .venv-peers only (``make peers``)."""
 
 import importlib.util
 import json
+import sys
 
 import numpy as np
 import pytest
@@ -12,13 +13,14 @@ from sigqd_utils.plumbing.provenance import ROOT
 
 spec = importlib.util.spec_from_file_location("peers", ROOT / "benchmarks" / "peers.py")
 peers = importlib.util.module_from_spec(spec)
+sys.modules["peers"] = peers  # its dataclasses look their module up
 spec.loader.exec_module(peers)
 
 
 def test_engine_rows_check_against_the_committed_profiles():
     clock, compile_clock, arrays, extra = peers.robustness_sigqd("test")
     assert extra["note"] == "mean returns equal the committed profiles"
-    assert arrays["lengths"].shape == (2, 400, peers.ROLLOUTS)
+    assert arrays["lengths"].shape == (2, 400, peers.paper().rollouts)
     assert extra["computed_steps"] == arrays["lengths"].sum() and clock.wall > 0
 
 
@@ -33,8 +35,8 @@ def test_gymnasium_vector_env_agrees_with_the_engine():
 
 
 def test_descriptor_kernel_is_iisignature():
-    _, _, ours, _ = peers.descriptor("test", "sigqd")
-    _, _, reference, extra = peers.descriptor("test", "iisignature")
+    _, _, ours, _ = peers.work("descriptor", "sigqd", "test")
+    _, _, reference, extra = peers.work("descriptor", "iisignature", "test")
     assert extra["paths"] == 90 and 2 <= extra["points"] <= 501
     text = peers.agreement("descriptor", extra, ours, reference)
     assert text.startswith("max |diff| 0.0e+00") and "100% of coefficients" in text
