@@ -22,14 +22,13 @@ import numpy as np
 import pandas as pd
 
 from sigqd_utils.analysis import equal_standing, stats, study
-from sigqd_utils.analysis.robust_populations import RANDOMISED as DR_LABEL
-from sigqd_utils.analysis.robust_populations import (
+from sigqd_utils.analysis.robust_populations import seed_ratio, verdict
+from sigqd_utils.analysis.robustness_aware import RANDOMISED as DR_LABEL
+from sigqd_utils.analysis.robustness_aware import (
     cached_profiles,
     randomised_name,
     randomised_population,
     randomised_run,
-    seed_ratio,
-    verdict,
 )
 from sigqd_utils.core.population import NAMES, Population
 from sigqd_utils.envs import environment
@@ -134,7 +133,7 @@ def control_profiles(data_dir, controls_dir, kind: str, seeds):
 def run_controls(settings: study.StudySettings, seeds, data_dir, out_dir,
                  workers: int | None = None, progress: bool = True) -> None:
     """Step 10's own positive controls (where step 09 did not run): the robustness-aware
-    ME-Last-DR and CVT-Sig-DR of each of ``seeds`` (``robust_populations.randomised_run``:
+    ME-Last-DR and CVT-Sig-DR of each of ``seeds`` (``robustness_aware.randomised_run``:
     the study's settings with physics drawn from its grid's ranges, each seed's own CVT
     centroids) with their profiles, in ``out_dir/challenge/controls/seed_<s>/`` on local
     processes (finished runs reused, an interrupted one resumed)."""

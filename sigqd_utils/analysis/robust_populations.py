@@ -11,11 +11,11 @@ Four parts, each over seeds, each answer a verdict from intervals (``verdict``):
 - **stepping stones** (``stepping_seeds``): the contributors of ME-Last and CVT-Sig, as
   many randomly chosen agents of each, and RL-All's PPO agents, each fine-tuned by PPO
   from its own weights for ``finetune_timesteps`` (``methods.ppo``), then profiled.
-- **robustness-aware search** (``randomised_seeds``): ME-Last and CVT-Sig whose objective
-  is the mean return on physics drawn from the grid's ranges (``QDConfig.randomise``),
-  at the profile's generations and again stopped at the environment steps of a PPO pool
-  trained with the same randomisation (``ppo_agents`` x ``ppo_timesteps``, which PPO rounds
-  up to whole rollouts of 2048 steps).
+- **robustness-aware search** (``randomised_seeds``; ``analysis.robustness_aware``): ME-Last
+  and CVT-Sig whose objective is the mean return on physics drawn from the grid's ranges
+  (``QDConfig.randomise``), at the profile's generations and again stopped at the
+  environment steps of a PPO pool trained with the same randomisation (``ppo_agents`` x
+  ``ppo_timesteps``, which PPO rounds up to whole rollouts of 2048 steps).
 
 Every job's result is saved as it finishes (populations and their profiles, atomically)
 with what it was made from; a rerun skips what is done, so an interrupted run resumes.
@@ -23,7 +23,7 @@ with what it was made from; a rerun skips what is done, so an interrupted run re
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -33,17 +33,15 @@ from sigqd_utils.analysis import agents, stats, study, teams
 from sigqd_utils.core.population import NAMES, Population
 from sigqd_utils.core.rollout import rollout
 from sigqd_utils.engine.policy import MLP
-from sigqd_utils.evaluation.robustness import Grid, population_profiles, summarize
+from sigqd_utils.evaluation.robustness import population_profiles, summarize
 from sigqd_utils.evaluation.table import write_csv
-from sigqd_utils.methods import ppo, qd
-from sigqd_utils.plumbing import layout
+from sigqd_utils.methods import ppo
 from sigqd_utils.plumbing.checks import check_int
 from sigqd_utils.plumbing.progress import bar as progress_bar
 from sigqd_utils.plumbing.provenance import (
     plain,
     read_json,
     record_run,
-    write_json,
     write_npz_compressed,
 )
 
@@ -459,182 +457,6 @@ def stepping_answers(rows: pd.DataFrame, rl_pop: Population, rl_fit,
         answers.append(question(f"{label}'s contributors make better stepping stones than as "
                                 f"many random {label} agents", est, ci, n))
     return pd.DataFrame(answers)
-
-
-# ---- robustness-aware search ----------------------------------------------------------------
-
-def randomised_config(settings: study.StudySettings, kind: str, seed: int,
-                      max_env_steps: int = 0, grid: Grid | None = None) -> qd.QDConfig:
-    """The robustness-aware ``QDConfig`` of ``kind`` and study seed ``seed``: the study's
-    settings with physics drawn from the ranges of ``grid`` (default: the study's), stopped
-    after ``max_env_steps`` environment steps (0: the profile's generations)."""
-    base = settings.config(kind, seed)
-    grid = grid or settings.grid
-    ranges = tuple(grid.ranges[a] for a in grid.env.axis_names)
-    return qd.QDConfig(**dict(asdict(base), randomise=ranges, max_env_steps=max_env_steps))
-
-
-def randomised_population(settings: study.StudySettings, kind: str, seed: int, data_dir,
-                          folder, max_env_steps: int = 0, grid: Grid | None = None
-                          ) -> Population:
-    """One robustness-aware run of ``kind`` and seed ``seed`` (physics from ``grid``'s ranges,
-    default the study's; CVT-Sig on that seed's own centroids, from ``data_dir`` or its
-    seed study), saved in ``folder`` as ``<kind>_dr`` (``_equal_steps`` when stopped at
-    ``max_env_steps``) and reused when made."""
-    data_dir = Path(data_dir)
-    config = randomised_config(settings, kind, seed, max_env_steps, grid)
-    centroids = None
-    if kind == "cvt_sig":
-        centroids = qd.cvt_centroids(config, study.seed_folder(settings, seed, data_dir)
-                                     / layout.CENTROIDS, progress=False)
-    return qd.run(config, Path(folder), name=randomised_name(kind, max_env_steps),
-                  centroids=centroids, progress=False, reuse=True, keep_main=False)
-
-
-def randomised_name(kind: str, max_env_steps: int = 0) -> str:
-    """The file name (no suffix) of a robustness-aware run of ``kind``."""
-    return f"{kind}_dr" + ("_equal_steps" if max_env_steps else "")
-
-
-def randomised_run(settings: study.StudySettings, kind: str, seed: int, data_dir, folder,
-                   max_env_steps: int = 0, threads: int | None = None):
-    """``randomised_population`` on the study's ranges and its robustness profiles on the
-    study's grid, saved beside it -> (Population, (P, n_g, n_l) profiles). ``threads``:
-    numba's."""
-    study.set_threads(threads)
-    pop = randomised_population(settings, kind, seed, data_dir, folder, max_env_steps)
-    path = Path(folder) / f"{randomised_name(kind, max_env_steps)}_profiles"
-    return pop, cached_profiles(pop, path, settings)
-
-
-RANDOMISED = {False: "{label}-DR", True: "{label}-DR (PPO's steps)"}
-
-
-def run_randomised(runs: dict, rl_pop: Population, rl_fit, settings: Settings, data_dir,
-                   out_dir, executor=None, progress: bool = True) -> pd.DataFrame:
-    """The robustness-aware runs of every ``randomised_seeds`` seed and the PPO-DR pool,
-    with profiles and CartPole-v1's own return -> randomised.csv rows: seed, population,
-    agents, env_steps, robustness_score, contributing, default_return_mean,
-    default_return_best."""
-    out_dir, data_dir = Path(out_dir), Path(data_dir)
-    rows = []
-    s = settings.study
-    jobs = [(seed, kind, eq) for seed in settings.randomised_seeds for kind in QD_KINDS
-            for eq in (False, True)]
-    bar = progress_bar(total=len(jobs) + 1, desc="robustness-aware search", unit="run",
-                       disable=not progress)
-    pool = ppo_pool(settings, out_dir / "ppo_dr", executor)
-    pool_steps = int(sum(pool.meta["timesteps"]))  # PPO rounds up to whole rollouts
-    pool_fit = cached_profiles(pool, out_dir / "ppo_dr_profiles", s)
-    rows.append(_row(s.seed, "PPO-DR", pool, pool_fit, pool_steps))
-    bar.update(1)
-    for seed, kind, eq in jobs:
-        pop, fit = randomised_run(s, kind, seed, data_dir, out_dir / f"seed_{seed}",
-                                  pool_steps if eq else 0)
-        rows.append(_row(seed, RANDOMISED[eq].format(label=NAMES[kind]), pop, fit,
-                         pop.meta.get("env_steps")))
-        base_pop, base_fit = runs[seed][kind]
-        if not eq:
-            rows.append(_row(seed, NAMES[kind], base_pop, base_fit, None))
-        bar.update(1)
-    ppo_idx = np.flatnonzero(rl_pop.labels == "PPO")
-    rl_steps = sum(a["timesteps"] for a in rl_pop.meta.get("agents", [])
-                   if a["method"] == "PPO" and a["seed"] in rl_pop.meta["seeds"]["PPO"])
-    rows.append(_row(s.seed, "RL-All's PPO", rl_pop.subset(ppo_idx), rl_fit[ppo_idx], rl_steps))
-    bar.close()
-    return pd.DataFrame(rows)
-
-
-def ppo_pool(settings: Settings, path: Path, executor=None) -> Population:
-    """``ppo_agents`` PPO agents trained from scratch with randomised physics, saved at
-    ``path`` (reused when made with these settings)."""
-    made = plain(dict(agents=settings.ppo_agents, timesteps=settings.ppo_timesteps,
-                      randomise=settings.ranges))
-    pop = Population.saved(path, made=made)
-    if pop is not None:
-        return pop
-    args = [(settings.ppo_timesteps, i, None, settings.ranges) for i in range(settings.ppo_agents)]
-    outs = [ppo.train(*a) for a in args] if executor is None else \
-        [f.result() for f in [executor.submit(ppo.train, *a) for a in args]]
-    params = np.stack([o["params"] for o in outs])
-    pop = Population(params, [o["activation"] for o in outs], np.full(len(outs), "PPO-DR"),
-                     default_returns(params), np.empty((len(outs), 0)),
-                     meta=dict(kind="ppo_dr", made=made, timesteps=[o["timesteps"] for o in outs]))
-    pop.save(path)
-    record_run(path.parent, path.name, seconds=[o["seconds"] for o in outs])
-    return pop
-
-
-def load_pool_profiles(out_dir) -> np.ndarray:
-    """The PPO-DR pool's profiles (P, n_g, n_l) saved by ``run_randomised``."""
-    with np.load(Path(out_dir) / "ppo_dr_profiles.npz", allow_pickle=False) as z:
-        return z["fit"]
-
-
-def cached_profiles(pop: Population, path: Path, settings: study.StudySettings,
-                    grid: Grid | None = None, joint: bool = False) -> np.ndarray:
-    """The robustness profiles of ``pop`` on ``grid`` (default: the study's) at ``path``
-    (.npz), computed unless saved for this pop -> (P, n_0, n_1), or with ``joint`` only
-    their maximum over agents (n_0, n_1), which is all that is saved then."""
-    grid = grid or settings.grid
-    marker = dict(agents=len(pop), params_sum=float(pop.params.sum()),
-                  grid=grid.record(), rollouts=settings.rollouts)
-    key = "joint" if joint else "fit"
-    saved = read_json(path.with_suffix(".json"))
-    if saved == plain(marker) and path.with_suffix(".npz").exists():
-        with np.load(path.with_suffix(".npz"), allow_pickle=False) as z:
-            if key in z.files:
-                return z[key]
-    fit = population_profiles(pop, grid, settings.rollouts,
-                              seed=settings.seed, episode=settings.episode)
-    if joint:
-        fit = fit.max(axis=0)
-    write_npz_compressed(path.with_suffix(".npz"), **{key: fit})
-    write_json(path.with_suffix(".json"), marker)
-    return fit
-
-
-def _row(seed, label, pop: Population, fit, env_steps) -> dict:
-    own = np.concatenate([default_returns(pop.params[g], mlp.activation)
-                          for mlp, g in pop.groups()])  # in group order: only mean and max
-    s = summarize(fit)
-    return dict(seed=seed, population=label, agents=len(pop),
-                env_steps=np.nan if env_steps is None else int(env_steps),
-                robustness_score=s["robustness_score"], contributing=len(s["contributing"]),
-                default_return_mean=float(own.mean()), default_return_best=float(own.max()))
-
-
-def randomised_answers(rows: pd.DataFrame, settings: Settings, pool_fit) -> pd.DataFrame:
-    """The robustness-aware search's questions: DR against plain QD (paired seeds), the
-    cost in CartPole-v1's return, DR QD against PPO-DR (bootstrap over PPO-DR's agents)."""
-    answers = []
-    pool_boot = pool_bootstrap(pool_fit, settings.rl_resamples, settings.study.seed)
-    for label in ("CVT-Sig", "ME-Last"):
-        dr = rows[rows.population == f"{label}-DR"].sort_values("seed")
-        base = rows[rows.population == label].sort_values("seed")
-        eq = rows[rows.population == f"{label}-DR (PPO's steps)"].sort_values("seed")
-        n = f"{len(dr)} paired seeds"
-        est, ci = seed_ratio(dr.robustness_score, base.robustness_score)
-        answers.append(question(f"{label}-DR is more robust than {label}", est, ci, n))
-        est, ci = seed_ratio(dr.default_return_mean, base.default_return_mean)
-        answers.append(question(f"{label}-DR's agents return more on CartPole-v1 than "
-                                f"{label}'s (mean over agents)", est, ci, n))
-        for rows_, text in ((dr, f"{label}-DR (all generations)"),
-                            (eq, f"{label}-DR at PPO-DR's environment steps")):
-            pool = float(pool_fit.max(axis=0).sum())
-            answers.append(question(f"{text} is more robust than PPO-DR",
-                                    rows_.robustness_score.mean() / pool,
-                                    versus_pool(rows_.robustness_score, pool_boot,
-                                                settings.study.seed),
-                                    f"{len(rows_)} seeds x {len(pool_boot)} resamples of "
-                                    f"PPO-DR's {len(pool_fit)} agents"))
-    return pd.DataFrame(answers)
-
-
-def pool_bootstrap(fit, resamples: int, seed: int = 0) -> np.ndarray:
-    """Joint robustness of a pool's agents resampled with replacement -> (resamples,)."""
-    return stats.rl_bootstrap(fit, np.zeros(len(fit), dtype=int), resamples,
-                              seed)["robustness_score"].to_numpy()
 
 
 # ---- the report ---------------------------------------------------------------------------
