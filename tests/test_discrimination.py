@@ -256,7 +256,7 @@ def test_claims_at_equal_team_size_see_what_whole_populations_hide():
     assert second["ours"].tolist() == pytest.approx([1.0] * 4)
     assert (second["verdict"] == "equivalent").all()
     # one agent of three is the team of 10: the whole population
-    assert np.array_equal(equal_standing.team_joint(cvt[0], cvt[0], 10), cvt[0].max(0))
+    assert np.array_equal(equal_standing.team_joints(cvt[0], cvt[0], (10,))[0], cvt[0].max(0))
     # the gap-closed score chooses its own team: the cells that decide, above the floor
     floor = np.full((4, 5), 100.0)
     values = equal_standing.cell_values("gap_closed", floor, c.best(), "CartPole-v1")(me[0])

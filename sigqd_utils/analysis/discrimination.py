@@ -337,10 +337,11 @@ def challenge(data_dir, out_dir, seeds, search_shape=calibration.SEARCH_SHAPE,
     ``layout.CVT_FIT_OCCUPANCY``) and is a contestant on the challenge grid."""
     if controls and not all(control_profiles(data_dir, None, k, seeds) for k in study.KINDS):
         run_controls(*controls, data_dir, out_dir, progress=progress)
-    fit_record = {}
+    fit_record, cells = {}, None
     if settings is not None and settings.cvt_sig_fit:
-        fit_record = dict(cvt_sig_fit=equal_standing.cvt_fit_contestant(
-            settings, seeds, data_dir, out_dir, progress))
+        fitted, cells = equal_standing.cvt_fit_contestant(settings, seeds, data_dir, out_dir,
+                                                          progress)
+        fit_record = dict(cvt_sig_fit=fitted)
     contestants, grid = load_contestants(data_dir, seeds, controls_dir=out_dir)
     made = ProfileSettings.of(read_json(Path(data_dir) / f"{layout.PROFILES}.json") or {}, grid)
     env = grid.env.id
@@ -387,8 +388,7 @@ def challenge(data_dir, out_dir, seeds, search_shape=calibration.SEARCH_SHAPE,
     write_json(out / layout.CHALLENGE_RECORD, record)
     return dict(record=record, grid=grid, arrays=arrays, calibrated=(calibrated, on_calibrated),
                 calibrated_arrays=cal_arrays,
-                search=(search, on_search), scores=scored, claims=claims,
-                occupancy=read_occupancy(out))
+                search=(search, on_search), scores=scored, claims=claims, occupancy=cells)
 
 
 def calibration_run(grid: Grid, search: Grid, names, made: ProfileSettings,

@@ -47,17 +47,19 @@ def run_cvt_fit(settings: study.StudySettings, seeds, data_dir, out_dir,
 
 
 def cvt_fit_contestant(settings: study.StudySettings, seeds, data_dir, out_dir,
-                       progress: bool = True) -> dict:
+                       progress: bool = True) -> tuple[dict, pd.DataFrame]:
     """Step 10's CVT-Sig-fit: its runs (``run_cvt_fit``) and their cells beside CVT-Sig's
-    (``occupancy``, written to ``layout.CVT_FIT_OCCUPANCY``) -> its record (seeds, warm-up,
-    mean occupied cells and new-cell share per population)."""
+    (``occupancy``, written to ``layout.CVT_FIT_OCCUPANCY``) -> (its record: seeds, warm-up,
+    mean occupied cells and new-cell share per population; the cells)."""
     run_cvt_fit(settings, seeds, data_dir, out_dir, progress=progress)
     cells = occupancy(settings, seeds, data_dir, out_dir)
     write_text(Path(out_dir) / layout.CVT_FIT_OCCUPANCY,
                cells.to_csv(index=False, float_format="%.6g"))
-    return dict(seeds=study.check_seeds(seeds), warm_up=settings.config(study.FIT, 0).warm_up,
-                occupied=cells.groupby("population")["occupied"].mean().to_dict(),
-                new_cell_share=cells.groupby("population")["new_cell_share"].mean().to_dict())
+    means = cells.groupby("population")[["occupied", "new_cell_share"]].mean()
+    record = dict(seeds=study.check_seeds(seeds), warm_up=settings.config(study.FIT, 0).warm_up,
+                  occupied=means["occupied"].to_dict(),
+                  new_cell_share=means["new_cell_share"].to_dict())
+    return record, cells
 
 
 def fit_profiles(out_dir, seeds) -> list[np.ndarray] | None:
@@ -110,24 +112,27 @@ def cell_values(score: str, floor, ceiling, env):
     return lambda fit: calibration.closed_cells(fit, floor, ceiling, env)
 
 
-def team_joint(fit: np.ndarray, values: np.ndarray, k: int) -> np.ndarray:
-    """The joint profile (n_0, n_1) of the greedy team of ``k`` agents of profiles ``fit``
-    (P, n_0, n_1), chosen on their cell ``values`` (P, n_0, n_1) (fewer agents when they
+def team_joints(fit: np.ndarray, values: np.ndarray, ks) -> list[np.ndarray]:
+    """The joint profiles (n_0, n_1) of the greedy teams of each k of ``ks`` agents of
+    profiles ``fit`` (P, n_0, n_1), chosen on their cell ``values`` (P, n_0, n_1) by one
+    greedy search to the largest k (the team of k is its first k agents; fewer when they
     already cover the population's joint profile, all of them when P <= k)."""
-    order, _ = teams.greedy(values, k)
-    return fit[order].max(axis=0)
+    order, _ = teams.greedy(values, max(ks))
+    return [fit[order[:k]].max(axis=0) for k in ks]
 
 
-def rl_team_scores(fit, labels, k: int, values_of, score_of,
-                   resamples: int = stats.RL_RESAMPLES, seed: int = 0) -> tuple[float, np.ndarray]:
-    """RL-All's greedy team of ``k`` scored -> (its score, (resamples,) the same in each
-    stratified resample of its agents, the team chosen anew, repeats counted once)."""
+def rl_team_scores(fit, labels, ks, values_of, score_of, resamples: int = stats.RL_RESAMPLES,
+                   seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """RL-All's greedy teams of each k of ``ks`` scored -> ((len(ks),) their scores,
+    (len(ks), resamples) the same in each stratified resample of its agents, the team
+    chosen anew, repeats counted once)."""
     values = values_of(fit)
     boot = []
     for idx in stats.stratified_resamples(labels, resamples, seed):
         unique = np.unique(idx)
-        boot.append(score_of(team_joint(fit[unique], values[unique], k)))
-    return float(score_of(team_joint(fit, values, k))), np.asarray(boot, dtype=np.float64)
+        boot.append([score_of(j) for j in team_joints(fit[unique], values[unique], ks)])
+    points = [float(score_of(j)) for j in team_joints(fit, values, ks)]
+    return np.asarray(points), np.asarray(boot, dtype=np.float64).T
 
 
 def claim_for(claim: table.Claim, name: str) -> table.Claim:
@@ -144,10 +149,10 @@ def equal_size_claims(profiles: dict, rl_fit, rl_labels, values_of, score_of, cl
     each population's greedy team of k per seed, from their per-seed profiles {population:
     [(P, n_0, n_1)]}, a score's ``values_of`` (``cell_values``) and ``score_of`` (joint
     profiles -> scores) -> its rows with a column ``k``."""
-    frames = []
-    for k in ks:
-        seeds = {name: np.array([score_of(team_joint(f, values_of(f), k)) for f in per_seed])
-                 for name, per_seed in profiles.items()}
-        rl = rl_team_scores(rl_fit, rl_labels, k, values_of, score_of, resamples)
-        frames.append(pd.DataFrame(claims_of(seeds, rl)).assign(k=k))
+    seeds = {name: np.array([[score_of(j) for j in team_joints(f, values_of(f), ks)]
+                             for f in per_seed]) for name, per_seed in profiles.items()}
+    points, boots = rl_team_scores(rl_fit, rl_labels, ks, values_of, score_of, resamples)
+    frames = [pd.DataFrame(claims_of({name: x[:, i] for name, x in seeds.items()},
+                                     (float(points[i]), boots[i]))).assign(k=k)
+              for i, k in enumerate(ks)]
     return pd.concat(frames, ignore_index=True)

@@ -469,7 +469,7 @@ def glance(folders: dict, table: pd.DataFrame, reach: pd.DataFrame | None = None
     verdict, then CVT-Sig-fit's robustness claim and both best agents' (k = 1); then one line
     per other environment: its two robustness claims, CVT-Sig-fit's, and whether its
     challenge discriminates."""
-    teams, table = table, whole_populations(table)
+    every, table = table, whole_populations(table)  # every: with the team-size rows
     first, *others = list(folders)
     found = study(folders[first])
     if found is None:
@@ -481,7 +481,7 @@ def glance(folders: dict, table: pd.DataFrame, reach: pd.DataFrame | None = None
     for r, paper in zip(rows.itertuples(), published):
         lines.append(f"| {r.claim} | {paper:.2f} | {interval(r.ours, r.ci_low, r.ci_high)} | "
                      f"**{r.verdict}** |")
-    for r in _fit_and_single(teams, first).itertuples():
+    for r in _fit_and_single(every, first).itertuples():
         size = "" if pd.isna(r.k) else ", best agent against best agent (k = 1)"
         lines.append(f"| {r.claim}{size} | — | {interval(r.ours, r.ci_low, r.ci_high)} | "
                      f"**{r.verdict}**{_alike(r)} |")
@@ -495,7 +495,7 @@ def glance(folders: dict, table: pd.DataFrame, reach: pd.DataFrame | None = None
             continue
         parts = [f"{r.claim}: {interval(r.ours, r.ci_low, r.ci_high)} {r.verdict}{_alike(r)}"
                  for r in rows.itertuples()]
-        fit = _fit_and_single(teams, env)
+        fit = _fit_and_single(every, env)
         parts += [f"{r.claim}: {interval(r.ours, r.ci_low, r.ci_high)} {r.verdict}{_alike(r)}"
                   for r in fit[fit["k"].isna()].itertuples()]  # the best agents: the docs
         said = says.get(env, {})

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sigqd_utils.analysis import teams
+from sigqd_utils.analysis import equal_standing, study, teams
 from sigqd_utils.core.population import NAMES, Population
 from sigqd_utils.core.rollout import Physics, rollout
 from sigqd_utils.envs.base import episode_seeds
@@ -29,7 +29,7 @@ from sigqd_utils.plumbing import layout
 from sigqd_utils.plumbing.provenance import read_json
 
 NEIGHBOURS = 3
-FIT = "cvt_sig_fit"  # step 10's CVT-Sig-fit, shown where it ran
+FIT = study.FIT  # step 10's CVT-Sig-fit, shown where it ran
 LABELS = {**NAMES, **qd.ARCHIVE_KINDS}  # key -> the label a reader sees
 
 
@@ -72,11 +72,11 @@ class Results:
         settings = read_json(folder / layout.pair(layout.PROFILES)[1]) or {}
         pops = {k: Population.load(folder / k) for k in NAMES if k in fits}
         fits = {k: fits[k] for k in pops}
-        fitted = folder / layout.CVT_FIT / f"seed_{ProfileSettings.of(settings, grid).seed}"
-        if (fitted / layout.pair(FIT)[0]).exists():  # step 10's CVT-Sig-fit, where it ran
-            pops[FIT] = Population.load(fitted / FIT)
-            with np.load(fitted / f"{layout.job_profiles(FIT)}.npz", allow_pickle=False) as z:
-                fits[FIT] = z["fit"]
+        seed = ProfileSettings.of(settings, grid).seed
+        fitted = study.seed_dir(folder / layout.CVT_FIT, seed)
+        found = equal_standing.fit_profiles(folder, [seed])  # step 10's, where it ran
+        if found is not None:
+            pops[FIT], fits[FIT] = Population.load(fitted / FIT), found[0]
         histories, configs = {}, {}
         for key in (*qd.KINDS, FIT):
             where = fitted if key == FIT else folder

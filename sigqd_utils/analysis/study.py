@@ -63,7 +63,7 @@ from sigqd_utils.plumbing.provenance import (
 )
 
 KINDS = tuple(qd.KINDS)  # ("me_last", "cvt_sig")
-FIT = "cvt_sig_fit"  # CVT-Sig-fit (issue 37): its jobs are step 10's, every seed one
+FIT = qd.CVT_SIG_FIT  # its jobs are step 10's (issue 37), every seed one
 LABELS = qd.ARCHIVE_KINDS  # kind -> label
 
 
@@ -211,8 +211,10 @@ def evolve(settings: StudySettings, kind: str, seed: int, study_dir,
     centroids = None
     if kind == "cvt_sig" and pop is None:
         centroids = qd.cvt_centroids(config, out / layout.CENTROIDS, progress=False)
-    if kind == FIT:
+    if kind == FIT and pop is None:
         centroids, warm_up_steps = fitted(settings, seed, out, data_dir)
+    elif kind == FIT:  # its run is reused: the warm-up it was charged, as its job saved it
+        warm_up_steps = cvt_fit.saved_warm_up_steps(out / layout.FIT_CENTROIDS)
     t1 = time.perf_counter()
     # the main archive is kept by the main steps only (issue 11's population switch)
     pop = pop or qd.run(config, out, name=kind, centroids=centroids, progress=False,

@@ -42,7 +42,7 @@ def warm_up_seed(seed: int, generation: int) -> int:
 
 def paper_config(config: qd.QDConfig) -> qd.QDConfig:
     """The paper's CVT-Sig of a CVT-Sig-fit run's settings (its warm-up runs it)."""
-    if config.kind != "cvt_sig_fit":
+    if config.kind != qd.CVT_SIG_FIT:
         raise ValueError(f"centroids are fitted for CVT-Sig-fit: kind must be cvt_sig_fit, got "
                          f"{config.kind!r}")
     return replace(config, kind="cvt_sig", warm_up=0)
@@ -100,6 +100,12 @@ def fitted_centroids(config: qd.QDConfig, uniform_centroids: np.ndarray,
     write_npz(Path(path), centroids=centroids, warm_up_env_steps=np.int64(steps),
               warm_up_generations=np.int64(generations))
     return centroids, steps
+
+
+def saved_warm_up_steps(path) -> int:
+    """The warm-up's environment steps that ``fitted_centroids`` saved in ``path``."""
+    with np.load(path, allow_pickle=False) as z:
+        return int(z["warm_up_env_steps"])
 
 
 def occupied(pop_descriptors: np.ndarray, centroids: np.ndarray) -> int:

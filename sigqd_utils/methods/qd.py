@@ -53,7 +53,8 @@ from sigqd_utils.plumbing.provenance import (
 KINDS = {k: NAMES[k] for k in ("me_last", "cvt_sig")}  # the paper's two
 # every archive kind a run can have: the paper's two and CVT-Sig-fit (issue 37), a CVT-Sig on
 # centroids fitted to a warm-up's signatures (``methods.cvt_fit``; the caller passes them)
-ARCHIVE_KINDS = {**KINDS, "cvt_sig_fit": "CVT-Sig-fit"}
+CVT_SIG_FIT = "cvt_sig_fit"
+ARCHIVE_KINDS = {**KINDS, CVT_SIG_FIT: "CVT-Sig-fit"}
 # recorded only when not their defaults, so that earlier runs keep their records
 EXTENSIONS = ("randomise", "max_env_steps", "env", "warm_up")
 OBJECTIVES = ("mean", "sum")
@@ -147,7 +148,7 @@ class QDConfig:
             check_ranges("randomise", self.randomise, len(env.axes))
         check_int("max_env_steps", self.max_env_steps, minimum=0)
         check_int("warm_up", self.warm_up, minimum=0)
-        if (self.kind == "cvt_sig_fit") != (self.warm_up > 0):
+        if (self.kind == CVT_SIG_FIT) != (self.warm_up > 0):
             raise ValueError(f"warm_up (generations) is CVT-Sig-fit's and needs kind cvt_sig_fit"
                              f", and cvt_sig_fit needs warm_up >= 1; got kind {self.kind!r}, "
                              f"warm_up {self.warm_up}")
