@@ -29,7 +29,7 @@ from sigqd_utils.core.rollout import rollout
 from sigqd_utils.engine.policy import MLP
 from sigqd_utils.envs import ENVIRONMENTS, environment
 from sigqd_utils.evaluation.robustness import Grid
-from sigqd_utils.plumbing.provenance import cpu_model, write_text
+from sigqd_utils.plumbing.provenance import machine_kind, write_text
 
 RESULTS = Path(__file__).parent / "results"
 
@@ -104,7 +104,7 @@ def main(argv=None) -> None:
         print(rows[-1], flush=True)
     if args.engine_only:
         return
-    text = "\n".join(rows + ["", f"{cpu_model()}, {numba.get_num_threads()} numba threads, "
+    text = "\n".join(rows + ["", f"{machine_kind()}, {numba.get_num_threads()} numba threads, "
                              f"Python {platform.python_version()}; `python "
                              f"benchmarks/classic_envs.py --seconds {args.seconds:g}`; "
                              f"random agents (N(0, 0.5) weights), robustness batch 48 agents x "

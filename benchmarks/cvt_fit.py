@@ -24,7 +24,7 @@ import numpy as np
 from sigqd_utils.core.population import Population
 from sigqd_utils.methods import cvt_fit, qd
 from sigqd_utils.plumbing import layout
-from sigqd_utils.plumbing.provenance import cpu_model, read_run, write_text
+from sigqd_utils.plumbing.provenance import machine_kind, read_run, write_text
 
 RESULTS = Path(__file__).parent / "results"
 PROFILES = ("paper", "acrobot", "mountain_car", "pendulum")
@@ -81,7 +81,7 @@ def main(argv=None) -> None:
         for profile in args.profile:
             rows.append(probe(profile, args.warm_up, Path(tmp)))
             print(json.dumps(rows[-1]), flush=True)
-    cpu = cpu_model()
+    cpu = machine_kind()
     write_text(RESULTS / "cvt_fit.json", json.dumps(dict(cpu=cpu, rows=rows), indent=1) + "\n")
     write_text(RESULTS / "cvt_fit.md", markdown(rows, cpu, args.warm_up))
     print(markdown(rows, cpu, args.warm_up))

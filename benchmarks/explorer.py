@@ -24,7 +24,7 @@ from pathlib import Path
 
 from sigqd_utils.evaluation.robustness import load_profiles
 from sigqd_utils.plumbing import layout
-from sigqd_utils.plumbing.provenance import ROOT, cpu_model, write_json, write_text
+from sigqd_utils.plumbing.provenance import ROOT, machine_kind, write_json, write_text
 from sigqd_utils.presentation import browser
 
 OUT = ROOT / "benchmarks" / "results" / "explorer"
@@ -74,7 +74,7 @@ def main():
                         add(f"voila_{name}", f"Voilà: {facts['what']}", facts["seconds"])
     rows = {k: dict(what=what[k], min=min(v), median=statistics.median(v), max=max(v),
                     runs=len(v)) for k, v in times.items()}
-    machine = f"{cpu_model()}, {os.cpu_count()} cores"
+    machine = f"{machine_kind()}, {os.cpu_count()} cores"
     write_json(OUT.with_suffix(".json"), dict(rows=rows, machine=machine,
                                               command="python benchmarks/explorer.py"))
     lines = ["| what (seconds) | min | median | max |", "|---|---:|---:|---:|"]

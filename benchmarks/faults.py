@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sigqd_utils.plumbing.provenance import ROOT, cpu_model, file_hash, write_json, write_text
+from sigqd_utils.plumbing.provenance import ROOT, machine_kind, file_hash, write_json, write_text
 
 QUICK = ROOT / "data" / "quick"
 # each step: what the child process runs (argv[1] is its output folder)
@@ -191,9 +191,9 @@ def main(argv=None) -> int:
         ran = {r["step"] for r in rows}
         kept = [r for r in json.loads(path.read_text())["rows"] if r["step"] not in ran]
         rows = sorted(kept + rows, key=lambda r: list(STEPS).index(r["step"]))
-    write_json(path, dict(cpu=cpu_model(), seed=args.seed, rows=rows))
+    write_json(path, dict(cpu=machine_kind(), seed=args.seed, rows=rows))
     lines = ["# Kill -9 at random moments", "",
-             f"`python benchmarks/faults.py --kills {args.kills}` on {cpu_model()}.", "",
+             f"`python benchmarks/faults.py --kills {args.kills}` on {machine_kind()}.", "",
              "| step | uninterrupted (s) | of it work (s) | result files | killed "
              "| files left by the kills | reproduced after rerun |",
              "|---|---|---|---|---|---|---|"]

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from sigqd_utils import MLP, Grid, rollout
-from sigqd_utils.plumbing.provenance import ROOT, cpu_model
+from sigqd_utils.plumbing.provenance import ROOT, machine_kind
 
 
 def old_package(rev: str, where: Path):
@@ -67,7 +67,7 @@ def main(argv=None) -> int:
                 lambda: old_rollout.rollout(old_policy.MLP(), params[:30], rollouts=3,
                                             seed=1, keep_paths=True)),
         }
-        print(f"{cpu_model()}; this checkout against {args.before}, best of {args.repeats}")
+        print(f"{machine_kind()}; this checkout against {args.before}, best of {args.repeats}")
         print(f"{'batch':30s} {'before Msteps/s':>16s} {'after Msteps/s':>15s} "
               f"{'after/before':>13s}")
         for name, (new, old) in batches.items():

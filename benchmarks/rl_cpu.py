@@ -25,7 +25,7 @@ import sys
 
 import numpy as np
 
-from sigqd_utils.plumbing.provenance import ROOT, cpu_model, write_json
+from sigqd_utils.plumbing.provenance import ROOT, machine_kind, write_json
 
 CAPABILITIES = ("default", "avx2", "avx512")
 CBWR = (None, "COMPATIBLE")
@@ -86,7 +86,7 @@ def main(argv=None) -> int:
                   f"{np.array_equal(p, ref)} ({int((p != ref).sum())} of {p.size} weights "
                   f"differ, max {diff:.3g})", flush=True)
     write_json(ROOT / "benchmarks" / "results" / "rl_cpu.json",
-               dict(cpu=cpu_model(), timesteps=args.timesteps, rows=rows))
+               dict(cpu=machine_kind(), timesteps=args.timesteps, rows=rows))
     return 0
 
 

@@ -34,7 +34,7 @@ import os
 import subprocess
 import sys
 
-from sigqd_utils.plumbing.provenance import ROOT, cpu_model, read_json, write_json
+from sigqd_utils.plumbing.provenance import ROOT, machine_kind, read_json, write_json
 
 STAGES = ("init", "reset", "rollout", "gradient", "step", "train", "final")
 SETTINGS = {
@@ -112,19 +112,6 @@ def probe(method: str, steps: int, setting: dict) -> dict:
     if done.returncode:
         return dict(error=done.stderr.strip().splitlines()[-1])
     return json.loads(done.stdout.strip().splitlines()[-1])
-
-
-def machine_kind() -> str:
-    """The CPU's model name with its family and model numbers (AMD names every EPYC
-    generation alike: family 25 model 1 is a Zen 3, model 17 a Zen 4; family 26 a Zen 5)."""
-    info = {}
-    try:
-        for line in open("/proc/cpuinfo"):
-            key, _, value = line.partition(":")
-            info.setdefault(key.strip(), value.strip())
-    except OSError:
-        pass
-    return f"{cpu_model()} (family {info.get('cpu family', '?')}, model {info.get('model', '?')})"
 
 
 def first_difference(a: dict, b: dict) -> str:

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from sigqd_utils.plumbing.provenance import cpu_model, write_text
+from sigqd_utils.plumbing.provenance import machine_kind, write_text
 
 RESULTS = Path(__file__).parent / "results"
 SIZES = (3, 16, 16, 1)  # Pendulum's TD3 actor at the pinned 16 x 16
@@ -100,7 +100,7 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rows", type=int, default=20_000)
     args = ap.parse_args(argv)
-    rows, cpu = measure(args.rows), cpu_model()
+    rows, cpu = measure(args.rows), machine_kind()
     write_text(RESULTS / "torch_order.json", json.dumps(dict(cpu=cpu, rows=rows), indent=1) + "\n")
     write_text(RESULTS / "torch_order.md", markdown(rows, cpu, args.rows))
     print(markdown(rows, cpu, args.rows))

@@ -9,8 +9,10 @@ common:
 notebooks:
   02_me_last: &me_last {generations: 3000, checkpoint_every: 250}
   03_cvt_sig: &cvt_sig {generations: 3000, checkpoint_every: 250, cvt_samples: 100000}
-  04_rl_baselines: {agents_per_method: 3, timestep_cap: 150000, chunk_timesteps: 10000,
-                    solve_episodes: 100, require_solved: true}
+  # RL-All of equal standing (docs/design.md, "Contestants of equal standing"): 12 agents,
+  # 6 per method, each from its own seed, solved as every environment's pool is solved
+  04_rl_baselines: {agents_per_method: 6, timestep_cap: 150000, chunk_timesteps: 10000,
+                    solve_episodes: 100, solve_share: 0.5, require_solved: true}
   05_robustness: &robustness {rollouts: 10, grid_shape: [20, 20]}
   06_table1: {}
   07_seeds: {seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9], me_last: *me_last, cvt_sig: *cvt_sig,

@@ -9,11 +9,13 @@ common:
 notebooks:
   02_me_last: &me_last {generations: 3000, checkpoint_every: 250}
   03_cvt_sig: &cvt_sig {generations: 3000, checkpoint_every: 250, cvt_samples: 100000}
-  # RL-All: DQN and QR-DQN with the zoo's 256x256 networks, each agent trained until it
-  # reaches -110 within the zoo's budget (120,000 steps). 16x16 DQNs did not reach -110
-  # (seed 0, 120,000 steps).
-  04_rl_baselines: {agents_per_method: 3, methods: [DQN, QR-DQN], timestep_cap: 120000,
-                    chunk_timesteps: 10000, solve_episodes: 100, hidden: [256, 256]}
+  # RL-All of equal standing (docs/design.md, "Contestants of equal standing"): 12 agents,
+  # DQN and QR-DQN with the zoo's 256x256 networks, 6 per method, each trained until it is
+  # solved as every environment's pool is solved within the zoo's budget (120,000 steps).
+  # 16x16 DQNs did not reach -110 (seed 0, 120,000 steps).
+  04_rl_baselines: {agents_per_method: 6, methods: [DQN, QR-DQN], timestep_cap: 120000,
+                    chunk_timesteps: 10000, solve_episodes: 100, solve_share: 0.5,
+                    hidden: [256, 256]}
   05_robustness: &robustness {rollouts: 10, grid_shape: [20, 20]}
   06_table1: {}
   07_seeds: {seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9], me_last: *me_last, cvt_sig: *cvt_sig,

@@ -9,7 +9,7 @@ notebooks:
   02_me_last: &me_last {generations: 12, checkpoint_every: 5}
   03_cvt_sig: &cvt_sig {generations: 12, checkpoint_every: 5, cvt_samples: 2000}
   04_rl_baselines: {agents_per_method: 1, timestep_cap: 200, chunk_timesteps: 200,
-                    solve_episodes: 10, require_solved: false}
+                    solve_episodes: 10, solve_share: 0.5, require_solved: false}
   05_robustness: &robustness {rollouts: 2, grid_shape: [4, 5]}
   06_table1: {}
   07_seeds: {seeds: [0, 1], me_last: *me_last, cvt_sig: *cvt_sig, robustness: *robustness}

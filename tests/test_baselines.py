@@ -128,6 +128,43 @@ def test_population_keeps_first_seeds_without_require_solved(tmp_path):
     assert baselines.timings(tmp_path / "elsewhere") is None
 
 
+def test_solved_needs_the_mean_and_the_share_of_episodes():
+    """The solve test: the mean return reaches the threshold and, with ``solve_share``, at
+    least that share of the episodes each reach it (Acrobot solves at -100)."""
+    returns = np.array([-60.0, -70.0, -80.0, -150.0])  # mean -90: 3 of 4 episodes solved
+    assert TrainConfig().solves(returns, "Acrobot-v1")
+    assert TrainConfig(solve_share=0.75).solves(returns, "Acrobot-v1")
+    assert not TrainConfig(solve_share=0.8).solves(returns, "Acrobot-v1")
+    assert not TrainConfig(solve_share=0.5).solves(returns - 20, "Acrobot-v1")  # mean -110
+    # the share is recorded only when set, so older pools keep their parameters
+    assert "solve_share" not in baselines.parameters(1, TrainConfig())
+    assert baselines.parameters(1, TrainConfig(solve_share=0.5))["solve_share"] == 0.5
+
+
+def test_an_interrupted_pool_resumes_at_the_agents_still_to_train(tmp_path, monkeypatch):
+    """Each finished agent is kept (no pickles) and read back instead of trained again when
+    the settings match; other settings train anew; the pool is the same either way."""
+    cfg = TrainConfig(timestep_cap=256, chunk_timesteps=256, solve_episodes=5)
+    first, records = baselines.train_population(2, cfg, methods=("PPO",), require_solved=False,
+                                                progress=False, finished=tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["PPO_seed0.npz", "PPO_seed1.npz"]
+    (tmp_path / "PPO_seed1.npz").unlink()  # as if stopped while training seed 1
+    trained = []
+    real = baselines.train_agent
+    monkeypatch.setattr(baselines, "train_agent",
+                        lambda *a, **k: trained.append(a[:2]) or real(*a, **k))
+    again, _ = baselines.train_population(2, cfg, methods=("PPO",), require_solved=False,
+                                          progress=False, finished=tmp_path)
+    assert trained == [("PPO", 1)]  # seed 0 read back
+    assert np.array_equal(again.params, first.params)
+    assert again.meta["agents"] == first.meta["agents"]
+    assert records[0]["cpu"] == baselines.machine_kind()
+    other = TrainConfig(timestep_cap=256, chunk_timesteps=256, solve_episodes=6)
+    assert baselines.load_finished(tmp_path, "PPO", 0, other) is None
+    assert baselines.load_finished(tmp_path, "PPO", 0, cfg, "Acrobot-v1") is None
+    assert baselines.load_finished(tmp_path, "PPO", 0, cfg)["timesteps"] == records[0]["timesteps"]
+
+
 def test_unsolved_seeds_are_replaced_then_a_clear_error():
     with pytest.raises(ValueError, match="ARS: only 0 of 2 seeds solved.*raise timestep_cap"):
         baselines.train_population(1, TINY, methods=("ARS",), max_seeds=2, progress=False)
@@ -138,6 +175,7 @@ def test_unsolved_seeds_are_replaced_then_a_clear_error():
     (lambda: TrainConfig(timestep_cap=0), "timestep_cap must be an integer >= 1"),
     (lambda: TrainConfig(chunk_timesteps=-5), "chunk_timesteps"),
     (lambda: TrainConfig(hidden=(16, 0)), "hidden must be integers >= 1"),
+    (lambda: TrainConfig(solve_share=1.5), r"solve_share must be a number in \[0, 1\]"),
     (lambda: baselines.train_population(0, TINY), "agents_per_method"),
     (lambda: baselines.train_population(1, TINY, methods=("PPO", "SAC")), "method on CartPole-v1"),
     (lambda: baselines.train_population(2, TINY, max_seeds=1), "max_seeds"),

@@ -7,16 +7,19 @@ and TQC; each with rl-baselines3-zoo's hyperparameters for that environment
 MLP. Agents train in chunks; after every chunk the deterministic actor is exported
 to the project's flat layout and checked with the engine on ``solve_episodes`` fresh
 episodes: it *solves* when their mean return reaches the environment's
-``solved_return`` (CartPole: every one returns 500, as 500 is its best). Training
-stops when it solves or reaches ``timestep_cap``; a seed that reaches the cap is
-recorded as unsolved and the next seed is trained, until ``agents_per_method`` agents
-of each method solve.
+``solved_return`` and at least ``solve_share`` of them each reach it (CartPole: every
+one returns 500, as 500 is its best). Training stops when it solves or reaches
+``timestep_cap``; a seed that reaches the cap is recorded as unsolved and the next seed
+is trained, until ``agents_per_method`` agents of each method solve. Each finished
+agent is kept in the run records (``runs/rl_all_agents/``) as soon as it returns, so an
+interrupted training resumes at the agents still to train.
 """
 
 from __future__ import annotations
 
 import csv
 import io
+import json
 import os
 import time
 from concurrent.futures import FIRST_COMPLETED, Executor, wait
@@ -38,11 +41,13 @@ from sigqd_utils.plumbing.provenance import (
     ROOT,
     atomic_write,
     file_hash,
+    machine_kind,
     plain,
     read_run,
     record_run,
     versions,
     write_bytes,
+    write_npz,
 )
 
 if TYPE_CHECKING:
@@ -97,11 +102,23 @@ class TrainConfig:
     chunk_timesteps: int = 10_000
     solve_episodes: int = 100
     hidden: tuple[int, ...] = HIDDEN
+    solve_share: float = 0.0  # and at least this share of the episodes each solved
 
     def __post_init__(self):
         for name in ("timestep_cap", "chunk_timesteps", "solve_episodes"):
             check_int(name, getattr(self, name))
         object.__setattr__(self, "hidden", tuple(check_counts("hidden", self.hidden)))
+        share = self.solve_share
+        if isinstance(share, bool) or not isinstance(share, (int, float)) or not 0 <= share <= 1:
+            raise ValueError(f"solve_share must be a number in [0, 1], got {share!r}")
+        object.__setattr__(self, "solve_share", float(share))
+
+    def solves(self, returns: np.ndarray, env) -> bool:
+        """Whether the check's ``returns`` (episodes,) solve ``env``: their mean reaches its
+        ``solved_return`` and at least ``solve_share`` of them each reach it."""
+        each = np.asarray(returns) >= environment(env).solved_return
+        return bool(np.mean(returns) >= environment(env).solved_return
+                    and each.mean() >= self.solve_share)
 
 
 def make_model(method: str, seed: int, env=None, hidden=HIDDEN):
@@ -196,8 +213,8 @@ def train_agent(method: str, seed: int, config: TrainConfig = TrainConfig(),
     """Train one agent on ``env`` (default CartPole-v1) until it solves or reaches the cap
     (one torch thread).
 
-    Returns a record: method, seed, solved, timesteps, chunks, train/check
-    seconds, the exported params (n_params,) and activation, the last check's
+    Returns a record: method, seed, solved, timesteps, chunks, the CPU kind that
+    trained it (``provenance.machine_kind``), train/check seconds, the exported params (n_params,) and activation, the last check's
     mean return, the solved fraction on VALIDATION_EPISODES further episodes,
     and the SB3 model as zip bytes (``model_zip``).
     """
@@ -223,7 +240,7 @@ def train_agent(method: str, seed: int, config: TrainConfig = TrainConfig(),
         params, activation = export_actor(model, env)
         returns = solve_check(params, activation, config.solve_episodes, check_seed(seed, chunk),
                               env, config.hidden)
-        solved = bool(returns.mean() >= env.solved_return)  # CartPole: every one is 500
+        solved = config.solves(returns, env)  # CartPole: every one is 500
         train_s += t1 - t0
         check_s += time.perf_counter() - t1
     validation = solve_check(params, activation, VALIDATION_EPISODES, check_seed(seed, 0), env,
@@ -231,7 +248,7 @@ def train_agent(method: str, seed: int, config: TrainConfig = TrainConfig(),
     buf = io.BytesIO()
     model.save(buf)
     return dict(method=method, seed=int(seed), solved=solved, timesteps=int(model.num_timesteps),
-                chunks=chunk, train_seconds=train_s, check_seconds=check_s,
+                chunks=chunk, cpu=machine_kind(), train_seconds=train_s, check_seconds=check_s,
                 check_return=float(returns.mean()),
                 validation_solved=float((validation >= env.solved_return).mean()),
                 params=params, activation=activation, model_zip=buf.getvalue())
@@ -262,10 +279,42 @@ def learn_chunk(model, steps: int, cap: int):
                        callback=ProgressOverCap())
 
 
+def _finished_key(config: TrainConfig, env) -> str:
+    """What a finished agent's record was trained with (its environment and config)."""
+    return json.dumps(plain(dict(env=environment(env).id, config=asdict(config))),
+                      sort_keys=True)
+
+
+def keep_finished(folder, record: dict, config: TrainConfig, env=None) -> Path:
+    """Write one finished agent's ``record`` (``train_agent``'s) to
+    ``folder/<method>_seed<seed>.npz`` (atomically; no pickles), keyed by ``config`` and
+    ``env``, so that ``train_population`` can resume without training it again."""
+    scalars = {k: v for k, v in record.items() if k not in ("params", "model_zip")}
+    return write_npz(Path(folder) / f"{record['method']}_seed{record['seed']}.npz",
+                     params=np.asarray(record["params"], dtype=np.float64),
+                     model_zip=np.frombuffer(record["model_zip"], dtype=np.uint8),
+                     record=np.array(json.dumps(plain(scalars))),
+                     key=np.array(_finished_key(config, env)))
+
+
+def load_finished(folder, method: str, seed: int, config: TrainConfig, env=None) -> dict | None:
+    """The record ``keep_finished`` wrote for ``method`` and ``seed`` with this ``config``
+    and ``env``, or None (none there, unreadable, or trained with other settings)."""
+    path = Path(folder) / f"{method}_seed{seed}.npz"
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            if str(f["key"]) != _finished_key(config, env):
+                return None
+            return dict(json.loads(str(f["record"])), params=f["params"].copy(),
+                        model_zip=f["model_zip"].tobytes())
+    except (OSError, KeyError, ValueError):
+        return None
+
+
 def train_population(agents_per_method: int = 12, config: TrainConfig = TrainConfig(),
                      methods=None, seed: int = 0, require_solved: bool = True,
                      max_seeds: int | None = None, executor: Executor | None = None,
-                     progress: bool = True, env: str | None = None
+                     progress: bool = True, env: str | None = None, finished=None
                      ) -> tuple[Population, list[dict]]:
     """RL-All: ``agents_per_method`` agents of each method (default: the environment's
     pool), trained on ``executor``.
@@ -276,6 +325,8 @@ def train_population(agents_per_method: int = 12, config: TrainConfig = TrainCon
     without it the first seeds are kept as they are. Returns the Population
     (methods in order, seeds ascending) and every record, failed ones included.
     Without an executor the agents train one after another in this process.
+    ``finished``: a folder where each agent's record is kept as it finishes and read
+    back instead of training it again (``keep_finished``; the pipeline's resumption).
     """
     agents_per_method = check_int("agents_per_method", agents_per_method)
     env = environment(env)
@@ -286,7 +337,7 @@ def train_population(agents_per_method: int = 12, config: TrainConfig = TrainCon
                          f"({agents_per_method})")
     seed = check_int("seed", seed, minimum=0)
     tried = {m: 0 for m in methods}
-    records, pending = [], {}
+    records, pending, resumed = [], {}, set()
     bar = progress_bar(total=agents_per_method * len(methods), desc="RL-All",
                        disable=not progress)
 
@@ -297,12 +348,19 @@ def train_population(agents_per_method: int = 12, config: TrainConfig = TrainCon
                              f"{config.timestep_cap} timesteps; raise timestep_cap or max_seeds")
         s = seed + tried[method]
         tried[method] += 1
+        if finished is not None:
+            record = load_finished(finished, method, s, config, env)
+            if record is not None:
+                resumed.add((method, s))
+                return record
         if executor is None:
             return train_agent(method, s, config, env.id)
         pending[executor.submit(train_agent, method, s, config, env.id)] = method
 
     def accept(record):
         records.append(record)
+        if finished is not None and (record["method"], record["seed"]) not in resumed:
+            keep_finished(finished, record, config, env)
         ok = record["solved"] or not require_solved
         bar.update(ok)
         bar.set_postfix_str(f"{record['method']} seed {record['seed']}: "
@@ -330,11 +388,14 @@ def train_population(agents_per_method: int = 12, config: TrainConfig = TrainCon
 def parameters(agents_per_method: int, config: TrainConfig, methods=None,
                require_solved: bool = True, max_seeds: int | None = None) -> dict:
     """What RL-All's agents depend on, as its metadata records it (its environment is the
-    Population's own; the hidden widths only when they are not the paper's, so that the
-    populations trained before they were a setting keep their record)."""
+    Population's own; the hidden widths only when they are not the paper's and the solve
+    share only when it is set, so that the populations trained before they were settings
+    keep their record)."""
     given = asdict(config)
     if config.hidden == HIDDEN:
         del given["hidden"]
+    if not config.solve_share:
+        del given["solve_share"]
     return plain(dict(given, agents_per_method=agents_per_method,
                       methods=list(methods or methods_of()), require_solved=require_solved,
                       max_seeds=max_seeds or 3 * agents_per_method))
@@ -347,7 +408,8 @@ def train_and_save(agents_per_method: int, config: TrainConfig, out_dir, seed: i
     """Step 04: train RL-All (``methods``, default the environment's pool) on local
     processes or Dask (``parallel.executor``) and ``save`` it with its wall time;
     ``reuse``: load the saved RL-All instead when it was made with these settings (the
-    pipeline sets it when only figure code changed)."""
+    pipeline sets it when only figure code changed). Each agent is kept as it finishes
+    (``layout.rl_finished``), so a run stopped midway resumes at the agents still to train."""
     from sigqd_utils.plumbing import parallel
     methods = tuple(check_method(m, env) for m in (methods or methods_of(env)))
     if reuse:
@@ -358,7 +420,8 @@ def train_and_save(agents_per_method: int, config: TrainConfig, out_dir, seed: i
     t0 = time.perf_counter()
     with parallel.executor(workers=workers) as pool:
         pop, records = train_population(agents_per_method, config, methods, seed=seed,
-                                        require_solved=require_solved, executor=pool, env=env)
+                                        require_solved=require_solved, executor=pool, env=env,
+                                        finished=Path(out_dir) / layout.rl_finished(name))
     save(pop, records, out_dir, name, wall_seconds=time.perf_counter() - t0)
     return pop
 
@@ -386,7 +449,7 @@ def rl_population(records, agents_per_method, methods, require_solved, meta,
 
 
 RECORD_COLUMNS = ("method", "seed", "solved", "kept", "timesteps", "chunks", "check_return",
-                  "validation_solved")
+                  "validation_solved", "cpu")
 TIMINGS = ("train_seconds", "check_seconds")  # per agent, in the run record
 
 

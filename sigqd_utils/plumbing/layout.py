@@ -105,6 +105,11 @@ def rl_summary(name: str = RL) -> str:
     return f"{name}_summary.md"
 
 
+def rl_finished(name: str = RL) -> str:
+    """Each trained agent's record as it finished, for resuming (a run record: git-ignored)."""
+    return f"{RUNS}/{name}_agents"
+
+
 def rl_models(name: str = RL) -> str:
     """The SB3 model zips' folder (git-ignored: SB3 stamps each zip with its save time)."""
     return f"{name}_models"

@@ -151,7 +151,7 @@ def git_revision() -> str | None:
 
 def run_facts() -> dict:
     """What differs between two runs of the same inputs: revision, host, CPU, time."""
-    return dict(git_revision=git_revision(), host=platform.node(), cpu=cpu_model(),
+    return dict(git_revision=git_revision(), host=platform.node(), cpu=machine_kind(),
                 python=platform.python_version(), finished=time.strftime("%Y-%m-%d %H:%M:%S"))
 
 
@@ -163,6 +163,20 @@ def cpu_model() -> str:
     except OSError:
         pass
     return platform.processor() or platform.machine()
+
+
+def machine_kind() -> str:
+    """The CPU's model name with its family and model numbers, e.g. "AMD EPYC (family 25,
+    model 17)": AMD names every EPYC generation alike (family 25 model 1 is a Zen 3, model 17
+    a Zen 4; family 26 a Zen 5), and RL training parts between them (BENCHMARKS.md)."""
+    info = {}
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key, _, value = line.partition(":")
+            info.setdefault(key.strip(), value.strip())
+    except OSError:
+        pass
+    return f"{cpu_model()} (family {info.get('cpu family', '?')}, model {info.get('model', '?')})"
 
 
 def run_path(folder, name: str) -> Path:
