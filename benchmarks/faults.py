@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sigqd_utils.plumbing.provenance import ROOT, machine_kind, file_hash, write_json, write_text
+from sigqd_utils.plumbing.provenance import ROOT, file_hash, machine_kind, write_json, write_text
 
 QUICK = ROOT / "data" / "quick"
 # each step: what the child process runs (argv[1] is its output folder)

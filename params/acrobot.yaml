@@ -18,11 +18,15 @@ notebooks:
   07_seeds: {seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9], me_last: *me_last, cvt_sig: *cvt_sig,
              robustness: *robustness}
   # issue 36: floors, reference controllers, the calibrated grid, gap closed, and this
-  # profile's positive controls (no step 09 here): robustness-aware runs of five seeds;
+  # profile's positive controls (no step 09 here): robustness-aware runs of five seeds and
+  # an RL pool trained on randomised physics;
   # the calibrated challenge: three seeds on the calibrated grid (Acrobot's profiles cost
   # the most: five would take about an hour here), against robustness-aware runs on its
   # ranges
   10_challenge: {seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9], control_seeds: [0, 1, 2, 3, 4],
                  calibrated_seeds: [0, 1, 2], me_last: *me_last, cvt_sig: *cvt_sig,
                  robustness: *robustness,
-                 cvt_sig_fit: {warm_up: 100}}
+                 cvt_sig_fit: {warm_up: 100},
+                 # the RL positive control: RL-All's DQN trained on randomised physics for the
+                 # zoo's budget
+                 rl_dr: {method: DQN, agents: 4, timesteps: 100000}}

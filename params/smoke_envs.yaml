@@ -17,4 +17,4 @@ notebooks:
   10_challenge: {seeds: [0, 1], search_shape: [3, 3], search_rollouts: 1, control_seeds: [0, 1],
                  calibrated_seeds: [0, 1],
                  me_last: *me_last, cvt_sig: *cvt_sig, robustness: *robustness,
-                 cvt_sig_fit: {warm_up: 40}}
+                 cvt_sig_fit: {warm_up: 40}, rl_dr: {method: SAC, agents: 2, timesteps: 200}}

@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sigqd_utils.analysis import discrimination, stats
+from sigqd_utils.analysis import contestants, discrimination, stats
 from sigqd_utils.envs import environment
 from sigqd_utils.envs.base import episode_seeds
 from sigqd_utils.evaluation import calibration, references
@@ -157,7 +157,7 @@ def constructed(shift_control: float, noise: float = 5.0, seeds: int = 8):
     def joints(shift):
         return np.clip(base + shift + rng.normal(0, noise, (seeds, 4, 5)), 0, 500)
     rl = np.clip(base[None] + rng.normal(0, noise, (6, 4, 5)), 0, 500)
-    return discrimination.Contestants(
+    return contestants.Contestants(
         "CartPole-v1", list(range(seeds)), {"ME-Last": joints(0.0), "CVT-Sig": joints(0.0)},
         rl, np.array(["PPO"] * 3 + ["A2C"] * 3),
         {"ME-Last-DR": ("ME-Last", list(range(seeds)), joints(shift_control))})
@@ -208,6 +208,33 @@ def test_controls_of_some_seeds_are_paired_with_those_seeds():
     assert rows.iloc[-1]["basis"] == "3 paired seeds"
 
 
+@pytest.mark.parametrize("shift, reading", [(60.0, "supported"), (0.0, "inconclusive")])
+def test_an_rl_pool_trained_randomised_is_a_control_against_its_method(shift, reading):
+    """An RL positive control (step 09's PPO-DR, step 10's SAC-DR, ...) against RL-All's
+    agents of its method only, each pool resampled over its agents: one that is more robust
+    is read so; one like them is not (the test could have said either)."""
+    c = constructed(shift_control=0.0)
+    c.controls = {}
+    rng = np.random.default_rng(3)
+    ppo = c.rl_method("PPO")
+    c.pools = {"PPO-DR": ("PPO", np.clip(ppo + shift + rng.normal(0, 5, ppo.shape), 0, 500))}
+    claims = pd.concat([discrimination.claim_rows(c, s, np.zeros((4, 5)), c.best(),
+                                                  resamples=300)
+                        for s in discrimination.SCORES], ignore_index=True)
+    control = claims[discrimination.is_control(claims)]
+    assert control["claim"].tolist() == ["positive control: PPO-DR / RL-All's PPO "
+                                         "robustness > 1"] * 2
+    assert (control["verdict"] == reading).all()
+    assert control["basis"].iloc[0] == "3 PPO-DR x 3 RL-All PPO agents, 300 resamples"
+    assert discrimination.discriminates(claims) == ("yes" if shift else "no")
+    s = discrimination.scores(c, "paper", np.zeros((4, 5)), c.best(), resamples=300)
+    assert s["population"].tolist()[-1] == "PPO-DR"
+    assert np.array_equal(c.best(), np.maximum(c.best(), c.pools["PPO-DR"][1].max(axis=0)))
+    c.pools = {"SAC-DR": ("SAC", ppo)}
+    with pytest.raises(ValueError, match="RL-All has no SAC agents"):
+        discrimination.claim_rows(c, "paper", np.zeros((4, 5)), c.best(), resamples=10)
+
+
 def test_scores_give_every_population_both_scores_with_intervals():
     c = constructed(shift_control=40.0)
     s = discrimination.scores(c, "gap_closed", np.zeros((4, 5)), c.best(), resamples=200)
@@ -240,7 +267,7 @@ def test_claims_at_equal_team_size_see_what_whole_populations_hide():
     joints = {"ME-Last": np.stack([f.max(0) for f in me]),
               "CVT-Sig": np.stack([f.max(0) for f in cvt])}
     rl = np.full((4, 4, 5), 500.0)
-    c = discrimination.Contestants("CartPole-v1", list(range(len(me))), joints, rl,
+    c = contestants.Contestants("CartPole-v1", list(range(len(me))), joints, rl,
                                    np.array(["PPO"] * 2 + ["A2C"] * 2),
                                    profiles={"ME-Last": me, "CVT-Sig": cvt})
     claims = discrimination.claim_rows(c, "paper", np.zeros((4, 5)), c.best(), resamples=100)

@@ -280,7 +280,13 @@ def test_steps_02_to_07_on_another_environment(tmp_path):
     # step 10 with its own positive controls (no step 09 on this profile)
     record = read_json(tmp_path / layout.CHALLENGE_RECORD)
     assert record["env"] == env.id and record["discriminates"] in ("yes", "reversed", "no")
-    assert record["controls"] == ["CVT-Sig-DR", "ME-Last-DR"]
+    assert record["controls"] == ["CVT-Sig-DR", "ME-Last-DR", "SAC-DR"]
+    sac_dr = Population.load(tmp_path / layout.CHALLENGE_RL_DR / "sac_dr")  # the RL control
+    assert sac_dr.labels.tolist() == ["SAC-DR"] * 2 and sac_dr.hidden == pops["rl_all"].hidden
+    assert sac_dr.meta["parameters"]["randomise"] == [list(grid.ranges[a])
+                                                      for a in env.axis_names]
+    claims = pd.read_csv(tmp_path / layout.CHALLENGE_CLAIMS)
+    assert (claims["claim"] == "positive control: SAC-DR / RL-All's SAC robustness > 1").sum() == 2
     for kind in NAMES.keys() - {"rl_all"}:
         for s in cfg["notebooks"]["10_challenge"]["control_seeds"]:
             dr = Population.load(tmp_path / layout.CHALLENGE_CONTROLS / f"seed_{s}"
@@ -320,22 +326,22 @@ def test_10_challenge(out):
     record = read_json(out / layout.CHALLENGE_RECORD)
     assert record["search"]["shape"] == params["search_shape"]
     assert record["calibrated_grid"]["shape"] == list(grid.shape)
-    assert record["controls"] == ["CVT-Sig-DR", "ME-Last-DR"]
+    assert record["controls"] == ["CVT-Sig-DR", "ME-Last-DR", "PPO-DR"]  # step 09's three
     assert record["discriminates"] in ("yes", "reversed", "no")
     everything = pd.read_csv(out / layout.CHALLENGE_SCORES)
     assert set(everything["grid"]) == {"challenge", "calibrated"}
     scores = discrimination.on_grid(everything)
     assert set(scores["score"]) == {"paper", "gap_closed"}
     assert set(scores["population"]) == {"ME-Last", "CVT-Sig", "CVT-Sig-fit", "RL-All",
-                                         "ME-Last-DR", "CVT-Sig-DR"}
+                                         "ME-Last-DR", "CVT-Sig-DR", "PPO-DR"}
     gap = scores[scores["score"] == "gap_closed"]["estimate"]
     assert ((gap >= 0) & (gap <= 1)).all()
     all_claims = pd.read_csv(out / layout.CHALLENGE_CLAIMS)
     claims = discrimination.on_grid(all_claims)
     whole, teams = claims[claims["k"].isna()], claims[claims["k"].notna()]
-    # on each score: two claims of CVT-Sig, two of CVT-Sig-fit, two controls; and the four
+    # on each score: two claims of CVT-Sig, two of CVT-Sig-fit, three controls; and the four
     # claims again at each team size
-    assert len(whole) == 2 * 6 and len(teams) == 2 * 3 * 4
+    assert len(whole) == 2 * 7 and len(teams) == 2 * 3 * 4
     assert sorted(set(teams["k"])) == [1, 5, 10]
     assert whole["claim"].str.contains("CVT-Sig-fit").sum() == 2 * 2
     check_cvt_sig_fit(out, params, record, scores, teams)
@@ -359,7 +365,7 @@ def test_10_challenge(out):
     cal_claims = discrimination.on_grid(all_claims, "calibrated")
     assert len(cal_claims) == 2 * 4 and cal_claims["k"].isna().all()
     assert set(discrimination.on_grid(everything, "calibrated")["population"]) == set(
-        scores["population"]) - {"CVT-Sig-fit"}
+        scores["population"]) - {"CVT-Sig-fit", "PPO-DR"}
     cal_grid = calibration.calibrated_grid(record, grid.shape)
     with np.load(out / layout.CHALLENGE_CALIBRATED) as z:
         cal = {k: z[k] for k in z.files}
@@ -447,14 +453,17 @@ def test_11_generalise(out):
     assert len(teams) == 4 * 3 * 2 and sorted(set(teams["k"])) == [1, 5, 10]
     cart = cart[cart["k"].isna()]
     paper = cart[cart["score"] == "paper"]
-    # + the two positive controls and CVT-Sig-fit's two robustness claims
-    assert len(paper) == 4 + 2 + 2 and paper["verdict"].isin(
+    # + the three positive controls (step 09's PPO-DR among them) and CVT-Sig-fit's two
+    # robustness claims
+    assert len(paper) == 4 + 3 + 2 and paper["verdict"].isin(
         ["supported", "contradicted", "inconclusive", "equivalent"]).all()
     assert paper["claim"].str.startswith("CVT-Sig-fit /").sum() == 2
     own = pd.read_csv(out / "seeds" / "claims.csv")
     assert np.allclose(paper["ours"][:4], own["ours"])
     gap = cart[(cart["score"] == "gap_closed") & (cart["grid"] == "challenge")]
-    assert len(gap) == 4 + 2 and gap["ci90_low"].notna().all()  # two claims, two controls, fit
+    assert len(gap) == 4 + 3 and gap["ci90_low"].notna().all()  # 2 claims, 3 controls, fit's 2
+    rl_control = gap[gap["claim"] == "control: RL-DR / RL-All's same method robustness > 1"]
+    assert rl_control["basis"].str.startswith("2 PPO-DR x 1 RL-All PPO agents").all()
     calibrated = cart[cart["grid"] == "calibrated"]  # the same on the calibrated grid
     assert len(calibrated) == 4 and set(calibrated["score"]) == {"gap_closed"}
     text = (out / "generalise.md").read_text()

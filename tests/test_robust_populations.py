@@ -13,7 +13,7 @@ from sigqd_utils.core.population import Population
 from sigqd_utils.core.rollout import rollout
 from sigqd_utils.engine.policy import MLP
 from sigqd_utils.envs import environment
-from sigqd_utils.methods import qd
+from sigqd_utils.methods import baselines, qd
 from sigqd_utils.plumbing import layout
 
 
@@ -153,3 +153,27 @@ def test_randomised_physics_sets_what_the_grid_sets_on_gymnasium():
         assert u.polemass_length == pytest.approx(cell["polemass_length"][0])
     plain = ppo.make_env()
     assert np.array_equal(env.reset(seed=11)[0], plain.reset(seed=11)[0])  # same starts
+
+
+@pytest.mark.parametrize("env_id", ["Pendulum-v1", "Acrobot-v1", "MountainCar-v0"])
+def test_randomised_physics_on_every_environment_sets_a_grid_cell(env_id):
+    """Every environment's training under randomised physics: each reset draws a cell of
+    the axes' ranges and sets what the grid sets for it, from its own seeded draws."""
+    from sigqd_utils.envs import randomised
+    spec = environment(env_id)
+    ranges = [(a.default * 0.5, a.default * 2.0) for a in spec.axes]
+    env, again = (randomised.make_env(env_id, ranges, seed=4) for _ in range(2))
+    seen = []
+    for episode in range(3):
+        env.reset(seed=episode)
+        again.reset(seed=episode)
+        attrs = {k: getattr(env.unwrapped, k) for k in spec.cell_attributes(
+            spec.check_values({a.name: [a.default] for a in spec.axes}),
+            spec.check_options())}
+        assert attrs == {k: getattr(again.unwrapped, k) for k in attrs}  # same draws
+        seen.append(attrs)
+    assert seen[0] != seen[1]  # a new cell every episode
+    model = baselines.make_model(baselines.methods_of(env_id)[0], 0, env_id, randomise=ranges)
+    assert isinstance(model.env.envs[0].env, randomised.RandomisedPhysics)
+    with pytest.raises(ValueError, match="randomise needs one"):
+        baselines.make_model(baselines.methods_of(env_id)[0], 0, env_id, randomise=ranges[:1])

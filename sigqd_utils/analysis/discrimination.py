@@ -1,11 +1,11 @@
 """Can the challenge tell populations apart? Both scores over seeds, positive controls,
 equivalence (issue 36; docs/design.md, "A challenge that can tell populations apart").
 
-A profile's contestants are its seed study's ME-Last and CVT-Sig joint profiles (seed 0
-from step 05, the others from step 07), RL-All's agents (trained once: a stratified
-bootstrap over them, as step 07), and, where step 09 ran, the robustness-aware (domain-
-randomised) ME-Last-DR and CVT-Sig-DR of every seed: the **positive controls**, populations
-that should come out more robust than their plain counterparts. Each is scored two ways
+A profile's contestants (``analysis.contestants``) are its seed study's ME-Last and CVT-Sig
+joint profiles, RL-All's agents (trained once: a stratified bootstrap over them, as step
+07), and the **positive controls**, populations that should come out more robust than their
+plain counterparts (robustness-aware QD runs, paired by seed; RL pools trained on
+randomised physics, resampled over their agents). Each is scored two ways
 (``SCORES``): the paper's robustness score (the joint profile's sum above the worst
 return) and the gap closed (``evaluation.calibration``). Every ratio gets its 95% interval
 and its 90% one: the verdicts read the first as step 07 does; *equivalent* (TOST at 5%)
@@ -15,22 +15,21 @@ means the 90% interval lies inside ``stats.EQUIVALENCE_MARGIN``. The challenge
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from sigqd_utils.analysis import equal_standing, stats, study
-from sigqd_utils.analysis.robust_populations import seed_ratio, verdict
-from sigqd_utils.analysis.robustness_aware import RANDOMISED as DR_LABEL
-from sigqd_utils.analysis.robustness_aware import (
-    cached_profiles,
-    randomised_name,
-    randomised_population,
-    randomised_run,
+from sigqd_utils.analysis.contestants import (
+    Contestants,
+    calibrated_contestants,
+    control_profiles,
+    load_contestants,
+    run_controls,
 )
-from sigqd_utils.core.population import NAMES, Population
+from sigqd_utils.analysis.robust_populations import seed_ratio, verdict
+from sigqd_utils.analysis.robustness_aware import rl_dr_pool
 from sigqd_utils.envs import environment
 from sigqd_utils.evaluation import calibration, table
 from sigqd_utils.evaluation.calibration import calibrate, calibrated_grid, search_grid
@@ -43,149 +42,7 @@ from sigqd_utils.plumbing.provenance import read_json, write_json, write_npz, wr
 SCORES = ("paper", "gap_closed")
 CONTROL_REGION = (1.0, np.inf)  # a positive control should be more robust: ratio > 1
 CONTROL = "positive control: "  # how a control's claim begins (``control_claim``)
-
-
-@dataclass
-class Contestants:
-    """A profile's populations on its challenge grid: per-seed joint profiles {name: (S,
-    n_0, n_1)} of the QD populations (``seeds`` in order), RL-All's agents' profiles (P,
-    n_0, n_1) with their method labels, the positive controls {name: (baseline, their
-    seeds (some of ``seeds``), (S_c, n_0, n_1))}, and where the claims are also made at
-    equal team size, the QD populations' agents' profiles {name: [(P, n_0, n_1) per seed]}."""
-
-    env: str
-    seeds: list
-    joints: dict
-    rl_fit: np.ndarray
-    rl_labels: np.ndarray
-    controls: dict = field(default_factory=dict)
-    profiles: dict = field(default_factory=dict)
-
-    def best(self) -> np.ndarray:
-        """The best return of any of their agents in every cell (n_0, n_1)."""
-        parts = [j.max(axis=0) for j in self.joints.values()] + [self.rl_fit.max(axis=0)]
-        parts += [j.max(axis=0) for _, _, j in self.controls.values()]
-        return np.max(parts, axis=0)
-
-    def baseline(self, control: str) -> tuple[np.ndarray, np.ndarray]:
-        """A control's joints and its baseline's, paired by seed: ((S_c, ...), (S_c, ...))."""
-        name, seeds, joints = self.controls[control]
-        return joints, self.joints[name][[self.seeds.index(s) for s in seeds]]
-
-
-def load_contestants(data_dir, seeds, controls_dir=None) -> tuple[Contestants, object]:
-    """A profile's contestants from its results folder (steps 05 and 07; the positive
-    controls of step 09's ``randomised/``, or else of step 10's ``challenge/controls/`` in
-    ``controls_dir``, default ``data_dir``; CVT-Sig-fit where step 10 ran it for every seed,
-    in ``controls_dir``) -> (Contestants, the challenge's Grid)."""
-    data_dir = Path(data_dir)
-    fits, grid = load_profiles(data_dir / layout.PROFILES)
-    seeds = study.check_seeds(seeds)
-    study_dir = data_dir / layout.SEEDS
-    profiles = {}
-    for kind in study.KINDS:
-        per_seed = []
-        for s in seeds:
-            if s == seeds[0]:
-                per_seed.append(fits[kind])
-                continue
-            path = study.profiles_path(study_dir, s, kind).with_suffix(".npz")
-            if not path.exists():
-                raise ValueError(f"{path} is missing: run step 07 (the seed study) first")
-            with np.load(path, allow_pickle=False) as z:
-                per_seed.append(z["fit"])
-        profiles[NAMES[kind]] = per_seed
-    fitted = equal_standing.fit_profiles(controls_dir or data_dir, seeds)
-    if fitted is not None:
-        profiles[equal_standing.FIT_LABEL] = fitted
-    joints = {name: np.stack([f.max(axis=0) for f in per_seed])
-              for name, per_seed in profiles.items()}
-    controls = {}
-    for kind in study.KINDS:
-        found = control_profiles(data_dir, controls_dir or data_dir, kind, seeds)
-        if found is not None:
-            controls[DR_LABEL[False].format(label=NAMES[kind])] = (NAMES[kind], *found)
-    rl = Population.load(data_dir / layout.RL)
-    return Contestants(grid.env.id, seeds, joints, fits[layout.RL], np.asarray(rl.labels),
-                       controls, profiles), grid
-
-
-def control_profiles(data_dir, controls_dir, kind: str, seeds):
-    """A positive control's (seeds, (S_c, n_0, n_1) joints), or None: step 09's
-    robustness-aware runs of every study seed (``data_dir/randomised/``) where they exist,
-    else step 10's own (``controls_dir/challenge/controls/``, ``run_controls``) for the
-    seeds it ran (``controls_dir`` None: step 09's only)."""
-    places = [(Path(data_dir) / layout.RANDOMISED, seeds)]
-    if controls_dir is not None:
-        places.append((Path(controls_dir) / layout.CHALLENGE_CONTROLS, None))
-    for folder, wanted in places:
-        paths = {s: folder / f"seed_{s}" / f"{kind}_dr_profiles.npz" for s in seeds}
-        have = [s for s, p in paths.items() if p.exists()]
-        if have and (wanted is None or have == list(wanted)):
-            joints = []
-            for s in have:
-                with np.load(paths[s], allow_pickle=False) as z:
-                    joints.append(z["fit"].max(axis=0))
-            return have, np.stack(joints)
-    return None
-
-
-def run_controls(settings: study.StudySettings, seeds, data_dir, out_dir,
-                 workers: int | None = None, progress: bool = True) -> None:
-    """Step 10's own positive controls (where step 09 did not run): the robustness-aware
-    ME-Last-DR and CVT-Sig-DR of each of ``seeds`` (``robustness_aware.randomised_run``:
-    the study's settings with physics drawn from its grid's ranges, each seed's own CVT
-    centroids) with their profiles, in ``out_dir/challenge/controls/seed_<s>/`` on local
-    processes (finished runs reused, an interrupted one resumed)."""
-    seeds = study.check_seeds(seeds)
-    threads = study.local_threads(None, workers)
-    folder = Path(out_dir) / layout.CHALLENGE_CONTROLS
-    jobs = [(settings, kind, s, data_dir, folder / f"seed_{s}", 0, threads)
-            for s in seeds for kind in study.KINDS]
-    with parallel.executor(workers=workers) as pool, \
-            progress_bar(total=len(jobs), desc="positive controls", unit="run",
-                         disable=not progress) as bar:
-        parallel.run_jobs(pool, randomised_run, jobs, bar)
-
-
-def calibrated_job(settings: study.StudySettings, kind: str, seed: int, data_dir, folder,
-                   grid: Grid, threads: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """One seed and kind of the calibrated challenge -> the joint profiles (n_0, n_1) on
-    ``grid`` of the plain run and of a robustness-aware run drawing its physics from
-    ``grid``'s ranges (made in ``folder``; all three saved there and reused)."""
-    study.set_threads(threads)
-    folder = Path(folder)
-    plain_run = Population.load(study.seed_folder(settings, seed, data_dir) / kind)
-    joint = cached_profiles(plain_run, folder / f"{kind}_joint", settings, grid, joint=True)
-    dr = randomised_population(settings, kind, seed, data_dir, folder, grid=grid)
-    dr_joint = cached_profiles(dr, folder / f"{randomised_name(kind)}_joint", settings, grid,
-                               joint=True)
-    return joint, dr_joint
-
-
-def calibrated_contestants(settings: study.StudySettings, seeds, data_dir, out_dir,
-                           grid: Grid, workers: int | None = None,
-                           progress: bool = True) -> Contestants:
-    """The contestants on the calibrated ``grid`` (the second challenge): ME-Last's and
-    CVT-Sig's joint profiles of ``seeds``, RL-All's agents, and as positive controls the
-    robustness-aware runs of the same seeds on ``grid``'s own ranges (``calibrated_job``
-    on local processes, in ``out_dir/challenge/calibrated/``; finished work reused)."""
-    seeds = study.check_seeds(seeds)
-    folder = Path(out_dir) / layout.CHALLENGE_CALIBRATED_RUNS
-    threads = study.local_threads(None, workers)
-    jobs = {(kind, s): (settings, kind, s, data_dir, folder / f"seed_{s}", grid, threads)
-            for s in seeds for kind in study.KINDS}
-    with parallel.executor(workers=workers) as pool, \
-            progress_bar(total=len(jobs), desc="calibrated challenge", unit="run",
-                         disable=not progress) as bar:
-        done = dict(zip(jobs, parallel.run_jobs(pool, calibrated_job, jobs.values(), bar)))
-    rl = Population.load(Path(data_dir) / layout.RL)
-    rl_fit = cached_profiles(rl, folder / f"{layout.RL}_profiles", settings, grid)
-    joints = {NAMES[k]: np.stack([done[k, s][0] for s in seeds]) for k in study.KINDS}
-    controls = {DR_LABEL[False].format(label=NAMES[k]):
-                (NAMES[k], seeds, np.stack([done[k, s][1] for s in seeds]))
-                for k in study.KINDS}
-    return Contestants(grid.env.id, seeds, joints, rl_fit, np.asarray(rl.labels), controls)
+RL_BASELINE = "RL-All's {method}"  # what an RL positive control is compared with
 
 
 def scorer(score: str, floor, ceiling, env):
@@ -212,6 +69,34 @@ def paired_ratio(x, y) -> dict:
                 basis=f"{len(x)} paired seeds")
 
 
+def pool_scores(fit, score_of, resamples: int = stats.RL_RESAMPLES,
+                seed: int = 0) -> tuple[float, np.ndarray]:
+    """A pool's score (its agents' joint profile) and its bootstrap over its agents
+    (resamples,)."""
+    fit = np.asarray(fit)
+    boot = np.stack([fit[idx].max(axis=0) for idx in
+                     stats.stratified_resamples(np.zeros(len(fit)), resamples, seed)])
+    return float(score_of(fit.max(axis=0))), np.asarray(score_of(boot), dtype=np.float64)
+
+
+def rl_control_claim(c: Contestants, name: str, score_of,
+                     resamples: int = stats.RL_RESAMPLES) -> dict:
+    """An RL positive control: pool ``name``'s score over that of RL-All's agents of the
+    method it was trained as, each pool resampled over its agents (independently)."""
+    method, fit = c.pools[name]
+    base = c.rl_method(method)
+    if not len(base):
+        raise ValueError(f"{name}: RL-All has no {method} agents to compare it with")
+    (x, xb), (y, yb) = (pool_scores(f, score_of, resamples, seed)
+                        for f, seed in ((fit, 1), (base, 2)))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = dict(ours=x / y, **_intervals(xb / yb),
+                 basis=f"{len(fit)} {name} x {len(base)} RL-All {method} agents, "
+                       f"{resamples} resamples")
+    return dict(claim=control_claim(name, RL_BASELINE.format(method=method)), **r,
+                verdict=verdict((r["ci_low"], r["ci_high"]), CONTROL_REGION))
+
+
 def rl_scores(c: Contestants, score_of, resamples: int = stats.RL_RESAMPLES,
               seed: int = 0) -> tuple[float, np.ndarray]:
     """RL-All's score and its stratified bootstrap (resamples,), as step 07's."""
@@ -233,6 +118,10 @@ def scores(c: Contestants, score: str, floor, ceiling,
     point, boot = rl_scores(c, score_of, resamples)
     rows.append((score, "RL-All", point, *stats.percentile_ci(boot),
                  f"{len(boot)} stratified resamples of {len(c.rl_labels)} agents"))
+    for name, (_, fit) in c.pools.items():
+        point, boot = pool_scores(fit, score_of, resamples, seed=1)
+        rows.append((score, name, point, *stats.percentile_ci(boot),
+                     f"{len(boot)} resamples of {len(fit)} agents"))
     return pd.DataFrame(rows, columns=["score", "population", "estimate", "ci_low", "ci_high",
                                        "basis"])
 
@@ -274,6 +163,7 @@ def claim_rows(c: Contestants, score: str, floor, ceiling,
         r = paired_ratio(score_of(joints), score_of(base))
         rows.append(dict(claim=control_claim(name, baseline), **r,
                          verdict=verdict((r["ci_low"], r["ci_high"]), CONTROL_REGION)))
+    rows += [rl_control_claim(c, name, score_of, resamples) for name in c.pools]
     out = pd.DataFrame(rows)
     if c.profiles:
         out = pd.concat([out, equal_standing.equal_size_claims(
@@ -291,6 +181,11 @@ def claim_rows(c: Contestants, score: str, floor, ceiling,
 
 def control_claim(name: str, baseline: str) -> str:
     return f"{CONTROL}{name} / {baseline} robustness > 1"
+
+
+def is_rl_control(claim: str) -> bool:
+    """Whether a claim's text is an RL positive control's (``rl_control_claim``)."""
+    return claim.startswith(CONTROL) and f" / {RL_BASELINE.format(method='')}" in claim
 
 
 def is_control(claims: pd.DataFrame) -> pd.Series:
@@ -322,7 +217,8 @@ def discriminates(claims: pd.DataFrame) -> str:
 
 def challenge(data_dir, out_dir, seeds, search_shape=calibration.SEARCH_SHAPE,
               search_rollouts: int = 5, controls: tuple = (), calibrated_seeds=(),
-              settings: study.StudySettings | None = None, progress: bool = True) -> dict:
+              settings: study.StudySettings | None = None, rl_dr: dict | None = None,
+              progress: bool = True) -> dict:
     """Step 10: the floor and the references on the profile's challenge grid (step 05's),
     the calibration (search grid, rule, calibrated grid with the floor and references on
     it), the ceiling over every contestant and reference, and both scores with their
@@ -334,9 +230,17 @@ def challenge(data_dir, out_dir, seeds, search_shape=calibration.SEARCH_SHAPE,
     ``claims`` have ``grid`` "calibrated", the others "challenge". Where ``settings`` have
     ``cvt_sig_fit`` (issue 37), CVT-Sig-fit runs for every seed first
     (``equal_standing.run_cvt_fit``; its cells beside CVT-Sig's in
-    ``layout.CVT_FIT_OCCUPANCY``) and is a contestant on the challenge grid."""
+    ``layout.CVT_FIT_OCCUPANCY``) and is a contestant on the challenge grid. ``rl_dr``
+    (with ``settings``): the RL positive control (``robustness_aware.rl_dr_pool``, in
+    ``layout.CHALLENGE_RL_DR``) against RL-All's agents of its method, on the challenge
+    grid."""
     if controls and not all(control_profiles(data_dir, None, k, seeds) for k in study.KINDS):
         run_controls(*controls, data_dir, out_dir, progress=progress)
+    if rl_dr:
+        if settings is None:
+            raise ValueError("rl_dr needs the seed study's settings (settings=)")
+        rl_dr_pool(settings, rl_dr, data_dir, Path(out_dir) / layout.CHALLENGE_RL_DR,
+                   progress=progress)
     fit_record, cells = {}, None
     if settings is not None and settings.cvt_sig_fit:
         fitted, cells = equal_standing.cvt_fit_contestant(settings, seeds, data_dir, out_dir,
@@ -365,7 +269,8 @@ def challenge(data_dir, out_dir, seeds, search_shape=calibration.SEARCH_SHAPE,
             on_calibrated["floor"], cal_refs, np.max(list(cal_refs.values()), axis=0),
             calibrated)),
         rollouts=made.rollouts, search_rollouts=search_rollouts, seeds=contestants.seeds,
-        controls=sorted(contestants.controls), team_sizes=list(equal_standing.KS),
+        controls=sorted([*contestants.controls, *contestants.pools]),
+        team_sizes=list(equal_standing.KS),
         **fit_record)
     scored, claims = both_scores(contestants, floor, ceiling, "challenge")
     record["discriminates"] = discriminates(claims)

@@ -21,7 +21,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from sigqd_utils.analysis.discrimination import CONTROL, is_control, on_grid, read_grid
+from sigqd_utils.analysis.discrimination import (
+    CONTROL,
+    is_control,
+    is_rl_control,
+    on_grid,
+    read_grid,
+)
 from sigqd_utils.analysis.equal_standing import FIT_LABEL, KS, claim_for
 from sigqd_utils.envs import environment
 from sigqd_utils.evaluation.robustness import load_profiles
@@ -37,6 +43,8 @@ SHORT_CLAIMS = ("CVT-Sig / ME-Last robustness ≥ 1.5", "CVT-Sig / RL-All robust
 SHORT_FIT_CLAIMS = tuple(c.replace("CVT-Sig", FIT_LABEL, 1) for c in SHORT_CLAIMS[:2])
 POPULATIONS = ("ME-Last", "CVT-Sig", "RL-All")
 SHORT_CONTROL = "control: "  # how a positive control's short claim begins (``short_claim``)
+# the RL positive control's, one column whatever its method (PPO-DR, SAC-DR, DQN-DR)
+SHORT_RL_CONTROL = f"{SHORT_CONTROL}RL-DR / RL-All's same method robustness > 1"
 # k: the team size of a claim at equal team size (empty: whole populations)
 COLUMNS = ["environment", "profile", "score", "grid", "claim", "k", "ours", "ci_low",
            "ci_high", "ci90_low", "ci90_high", "verdict", "equivalent", "basis"]
@@ -63,10 +71,13 @@ def study(profile_dir) -> tuple[pd.DataFrame, pd.DataFrame, tuple] | None:
 
 
 def short_claim(text: str) -> str:
-    """The table's short name of a claim of ``table.CLAIMS`` or of a positive control."""
+    """The table's short name of a claim of ``table.CLAIMS`` or of a positive control (an RL
+    control's whatever its method: its basis names the pools)."""
     full = [c.text for c in CLAIMS] + [claim_for(c, FIT_LABEL).text for c in CLAIMS[:2]]
     short = [*SHORT_CLAIMS, *SHORT_FIT_CLAIMS]
-    return short[full.index(text)] if text in full else text.replace(CONTROL, SHORT_CONTROL)
+    if text in full:
+        return short[full.index(text)]
+    return SHORT_RL_CONTROL if is_rl_control(text) else text.replace(CONTROL, SHORT_CONTROL)
 
 
 def whole_populations(table: pd.DataFrame) -> pd.DataFrame:
@@ -381,7 +392,10 @@ def report(table: pd.DataFrame, normalised: pd.DataFrame, title: str,
         lines += ["## The robustness claims and the positive controls on gap closed", "",
                   "The same reading on step 10's gap-closed score; the positive controls "
                   "(robustness-aware ME-Last-DR and CVT-Sig-DR against the plain runs, paired "
-                  "seeds) must come out above 1 for the challenge to discriminate.", "",
+                  "seeds; an RL pool trained on the same randomisation against RL-All's agents "
+                  "of its method, each resampled over its agents: the basis column of "
+                  "generalise.csv names them) must come out above 1 for the challenge to "
+                  "discriminate.", "",
                   markdown(claims_table(table, "gap_closed").rename_axis("environment")), ""]
     if len(normalised):
         lines += ["## Robustness scores normalised to [0, 1]", "",

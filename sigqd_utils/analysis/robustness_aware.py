@@ -1,8 +1,10 @@
 """Robustness-aware search (step 09's last part; step 10's positive controls): ME-Last and
 CVT-Sig whose objective is the mean return on physics drawn uniformly from a grid's ranges
 (``QDConfig.randomise``), at the profile's generations and again stopped at the environment
-steps of a PPO pool trained with the same randomisation (PPO-DR), each with its robustness
-profiles, saved as it finishes and reused by a rerun (docs/design.md, "Robust populations").
+steps of a PPO pool trained with the same randomisation (PPO-DR), and on every environment
+an RL-All method's pool trained so (``rl_dr_pool``: SAC-DR, DQN-DR, ...), each with its
+robustness profiles, saved as it finishes and reused by a rerun (docs/design.md, "Robust
+populations").
 """
 
 from __future__ import annotations
@@ -24,8 +26,9 @@ from sigqd_utils.analysis.robust_populations import (
 )
 from sigqd_utils.core.population import NAMES, Population
 from sigqd_utils.evaluation.robustness import Grid, population_profiles, summarize
-from sigqd_utils.methods import ppo, qd
-from sigqd_utils.plumbing import layout
+from sigqd_utils.methods import baselines, ppo, qd
+from sigqd_utils.plumbing import layout, parallel
+from sigqd_utils.plumbing.checks import check_int
 from sigqd_utils.plumbing.progress import bar as progress_bar
 from sigqd_utils.plumbing.provenance import (
     plain,
@@ -98,7 +101,7 @@ def run_randomised(runs: dict, rl_pop: Population, rl_fit, settings: Settings, d
                        disable=not progress)
     pool = ppo_pool(settings, out_dir / "ppo_dr", executor)
     pool_steps = int(sum(pool.meta["timesteps"]))  # PPO rounds up to whole rollouts
-    pool_fit = cached_profiles(pool, out_dir / "ppo_dr_profiles", s)
+    pool_fit = cached_profiles(pool, out_dir / layout.PPO_DR, s)
     rows.append(_row(s.seed, "PPO-DR", pool, pool_fit, pool_steps))
     bar.update(1)
     for seed, kind, eq in jobs:
@@ -140,7 +143,7 @@ def ppo_pool(settings: Settings, path: Path, executor=None) -> Population:
 
 def load_pool_profiles(out_dir) -> np.ndarray:
     """The PPO-DR pool's profiles (P, n_g, n_l) saved by ``run_randomised``."""
-    with np.load(Path(out_dir) / "ppo_dr_profiles.npz", allow_pickle=False) as z:
+    with np.load(Path(out_dir) / f"{layout.PPO_DR}.npz", allow_pickle=False) as z:
         return z["fit"]
 
 
@@ -202,6 +205,53 @@ def randomised_answers(rows: pd.DataFrame, settings: Settings, pool_fit) -> pd.D
                                     f"{len(rows_)} seeds x {len(pool_boot)} resamples of "
                                     f"PPO-DR's {len(pool_fit)} agents"))
     return pd.DataFrame(answers)
+
+
+RL_DR = "{method}-DR"  # an RL pool trained with randomised physics (PPO-DR, SAC-DR, ...)
+RL_DR_KEYS = ("method", "agents", "timesteps")
+
+
+def check_rl_dr(rl_dr, env) -> dict:
+    """Step 10's ``rl_dr`` parameter: {} (none), or {method: one of the environment's RL-All
+    methods, agents: >= 1, timesteps: >= 1}, else one ValueError naming what to fix."""
+    if rl_dr in ({}, None):
+        return {}
+    if not isinstance(rl_dr, dict) or set(rl_dr) != set(RL_DR_KEYS):
+        raise ValueError(f"rl_dr must be {{}} or a mapping of {', '.join(RL_DR_KEYS)}, "
+                         f"got {rl_dr!r}")
+    return dict(method=baselines.check_method(rl_dr["method"], env),
+                agents=check_int("rl_dr agents", rl_dr["agents"]),
+                timesteps=check_int("rl_dr timesteps", rl_dr["timesteps"]))
+
+
+def rl_dr_pool(settings: study.StudySettings, rl_dr: dict, data_dir, folder,
+               workers: int | None = None, progress: bool = True
+               ) -> tuple[Population, np.ndarray]:
+    """An RL positive control (step 10, where step 09's PPO-DR did not run): ``rl_dr``'s
+    ``agents`` agents of RL-All's ``method`` (its zoo hyperparameters and network widths),
+    seeds 0, 1, ..., each trained for ``timesteps`` on physics drawn anew at every reset
+    from the study grid's ranges (``baselines.TrainConfig.randomise``), saved in ``folder``
+    as ``<method>_dr`` with its profiles on the study's grid (each agent kept as it
+    finishes; reused when made) -> (Population labelled ``<method>-DR``, (P, n_0, n_1))."""
+    rl_dr = check_rl_dr(rl_dr, settings.env)
+    grid, folder = settings.grid, Path(folder)
+    hidden = Population.load(Path(data_dir) / layout.RL).hidden
+    config = baselines.TrainConfig(
+        timestep_cap=rl_dr["timesteps"], chunk_timesteps=rl_dr["timesteps"], hidden=hidden,
+        randomise=tuple(grid.ranges[a] for a in grid.env.axis_names))
+    name = f"{rl_dr['method'].lower().replace('-', '_')}_dr"
+    made = baselines.parameters(rl_dr["agents"], config, (rl_dr["method"],), False)
+    pop = Population.saved(folder / name, parameters=made)
+    if pop is None:
+        with parallel.executor(workers=workers) as pool:
+            pop, _ = baselines.train_population(
+                rl_dr["agents"], config, (rl_dr["method"],), require_solved=False,
+                executor=pool, progress=progress, env=settings.env,
+                finished=folder / layout.rl_finished(name))
+        pop.labels = np.full(len(pop), RL_DR.format(method=rl_dr["method"]))
+        pop.meta["kind"] = "rl_dr"
+        pop.save(folder / name)
+    return pop, cached_profiles(pop, folder / f"{name}_profiles", settings)
 
 
 def pool_bootstrap(fit, resamples: int, seed: int = 0) -> np.ndarray:

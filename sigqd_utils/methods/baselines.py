@@ -32,10 +32,10 @@ import numpy as np
 from sigqd_utils.core.population import Population
 from sigqd_utils.core.rollout import Physics, rollout
 from sigqd_utils.engine.policy import HIDDEN, MLP, squashed
-from sigqd_utils.envs import environment
+from sigqd_utils.envs import environment, randomised
 from sigqd_utils.methods import sb3_files
 from sigqd_utils.plumbing import layout
-from sigqd_utils.plumbing.checks import check_choice, check_counts, check_int
+from sigqd_utils.plumbing.checks import check_choice, check_counts, check_int, check_ranges
 from sigqd_utils.plumbing.progress import bar as progress_bar
 from sigqd_utils.plumbing.provenance import (
     ROOT,
@@ -95,19 +95,25 @@ def check_method(method: str, env=None) -> str:
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """How one agent is trained: timesteps per chunk, the cap, the solve check, and the
-    hidden widths of its networks (the paper's 16x16 unless a pool needs wider ones)."""
+    """How one agent is trained: timesteps per chunk, the cap, the solve check, the
+    hidden widths of its networks (the paper's 16x16 unless a pool needs wider ones) and,
+    for domain randomisation, one (low, high) range per challenge axis from which every
+    training episode draws its physics (``envs.randomised``; empty: the default physics)."""
 
     timestep_cap: int = 500_000
     chunk_timesteps: int = 10_000
     solve_episodes: int = 100
     hidden: tuple[int, ...] = HIDDEN
     solve_share: float = 0.0  # and at least this share of the episodes each solved
+    randomise: tuple = ()
 
     def __post_init__(self):
         for name in ("timestep_cap", "chunk_timesteps", "solve_episodes"):
             check_int(name, getattr(self, name))
         object.__setattr__(self, "hidden", tuple(check_counts("hidden", self.hidden)))
+        if self.randomise:
+            object.__setattr__(self, "randomise", check_ranges(
+                "randomise", tuple(tuple(r) for r in self.randomise), len(self.randomise)))
         share = self.solve_share
         if isinstance(share, bool) or not isinstance(share, (int, float)) or not 0 <= share <= 1:
             raise ValueError(f"solve_share must be a number in [0, 1], got {share!r}")
@@ -121,10 +127,15 @@ class TrainConfig:
                     and each.mean() >= self.solve_share)
 
 
-def make_model(method: str, seed: int, env=None, hidden=HIDDEN):
+def make_model(method: str, seed: int, env=None, hidden=HIDDEN, randomise=()):
     """A fresh SB3 / sb3-contrib model of ``POOLS``: networks of ``hidden`` widths (the
-    paper's 16x16), CPU, silent."""
+    paper's 16x16), CPU, silent; with ``randomise`` (one (low, high) per axis) on physics
+    drawn anew at every reset (``envs.randomised.RandomisedPhysics``, seeded by ``seed``)."""
     env = environment(env)
+    if len(randomise) not in (0, len(env.axes)):
+        raise ValueError(f"randomise needs one (low, high) range per axis of {env.id} "
+                         f"({', '.join(env.axis_names)}), got {len(randomise)}")
+    trains_on = randomised.make_env(env.id, randomise, seed) if randomise else env.id
     kwargs = dict(POOLS[env.id][check_method(method, env)])
     policy_kwargs = dict(kwargs.pop("policy_kwargs", {}), net_arch=list(hidden))
     if "action_noise" in kwargs:
@@ -132,7 +143,7 @@ def make_model(method: str, seed: int, env=None, hidden=HIDDEN):
         sigma = kwargs.pop("action_noise")
         kwargs["action_noise"] = NormalActionNoise(np.zeros(env.n_actions),
                                                    sigma * np.ones(env.n_actions))
-    return algorithm(method)("MlpPolicy", env.id, seed=int(seed), device="cpu", verbose=0,
+    return algorithm(method)("MlpPolicy", trains_on, seed=int(seed), device="cpu", verbose=0,
                              policy_kwargs=policy_kwargs, **kwargs)
 
 
@@ -214,9 +225,9 @@ def train_agent(method: str, seed: int, config: TrainConfig = TrainConfig(),
     (one torch thread).
 
     Returns a record: method, seed, solved, timesteps, chunks, the CPU kind that
-    trained it (``provenance.machine_kind``), train/check seconds, the exported params (n_params,) and activation, the last check's
-    mean return, the solved fraction on VALIDATION_EPISODES further episodes,
-    and the SB3 model as zip bytes (``model_zip``).
+    trained it (``provenance.machine_kind``), train/check seconds, the exported params
+    (n_params,) and activation, the last check's mean return, the solved fraction on
+    VALIDATION_EPISODES further episodes, and the SB3 model as zip bytes (``model_zip``).
     """
     env = environment(env)
     check_method(method, env)
@@ -225,7 +236,7 @@ def train_agent(method: str, seed: int, config: TrainConfig = TrainConfig(),
     import torch
 
     t0 = time.perf_counter()
-    model = make_model(method, seed, env, config.hidden)
+    model = make_model(method, seed, env, config.hidden, config.randomise)
     train_s = time.perf_counter() - t0
     check_s, chunk, solved = 0.0, 0, False
     while not solved and model.num_timesteps < config.timestep_cap:
@@ -394,8 +405,9 @@ def parameters(agents_per_method: int, config: TrainConfig, methods=None,
     given = asdict(config)
     if config.hidden == HIDDEN:
         del given["hidden"]
-    if not config.solve_share:
-        del given["solve_share"]
+    for name in ("solve_share", "randomise"):
+        if not given[name]:
+            del given[name]
     return plain(dict(given, agents_per_method=agents_per_method,
                       methods=list(methods or methods_of()), require_solved=require_solved,
                       max_seeds=max_seeds or 3 * agents_per_method))

@@ -6,10 +6,10 @@ under randomised physics.
 ``action_net`` take its weights; the value head is PPO's own fresh one) and PPO trains
 it for a fixed budget of timesteps on CartPole-v1. *Domain randomisation*: PPO from
 scratch on CartPole-v1 whose physics are drawn anew at every reset, each challenge axis
-uniform on a range (``RandomisedPhysics``), as the robustness-aware QD runs draw theirs
-(``qd.QDConfig.randomise``). Both use SB3's PPO defaults with ``net_arch=[16, 16]``, as
-RL-All does, one torch thread per agent, and return the deterministic actor exported
-to the engine's flat layout (``baselines.export_actor``).
+uniform on a range (``envs.randomised.RandomisedPhysics``), as the robustness-aware QD
+runs draw theirs (``qd.QDConfig.randomise``). Both use SB3's PPO defaults with
+``net_arch=[16, 16]``, as RL-All does, one torch thread per agent, and return the
+deterministic actor exported to the engine's flat layout (``baselines.export_actor``).
 """
 
 from __future__ import annotations
@@ -20,40 +20,15 @@ import gymnasium as gym
 import numpy as np
 
 from sigqd_utils.engine.policy import HIDDEN, MLP
-from sigqd_utils.envs import environment
+from sigqd_utils.envs import randomised
 from sigqd_utils.methods.baselines import ENV_ID, export_actor
-from sigqd_utils.plumbing.checks import check_int, check_ranges
+from sigqd_utils.plumbing.checks import check_int
 
 
 def make_env(randomise=(), seed: int = 0) -> gym.Env:
     """CartPole-v1 as gymnasium makes it, or (``randomise``: one (low, high) per axis)
-    wrapped in ``RandomisedPhysics``."""
-    env = gym.make(ENV_ID)
-    return RandomisedPhysics(env, randomise, seed) if randomise else env
-
-
-class RandomisedPhysics(gym.Wrapper):
-    """A gymnasium wrapper that draws a new cell at every ``reset``: each challenge axis
-    uniform on its range (CartPole: gravity in m/s^2, full pole length in m), set on
-    ``env.unwrapped`` as the robustness grid sets a cell (``Environment.cell_attributes``,
-    the default pole mode). Its draws come from its own generator seeded by ``seed``."""
-
-    def __init__(self, env, ranges, seed: int = 0):
-        super().__init__(env)
-        self.spec_env = environment()
-        self.ranges = check_ranges("randomise", tuple(tuple(r) for r in ranges),
-                                   len(self.spec_env.axes))
-        self.draws = np.random.default_rng(np.random.SeedSequence(check_int(
-            "seed", seed, minimum=0), spawn_key=(3,)))
-
-    def reset(self, **kwargs):
-        values = {axis.name: [self.draws.uniform(lo, hi)]
-                  for axis, (lo, hi) in zip(self.spec_env.axes, self.ranges)}
-        attrs = self.spec_env.cell_attributes(self.spec_env.check_values(values),
-                                              self.spec_env.check_options())
-        for name, value in attrs.items():
-            setattr(self.env.unwrapped, name, float(value[0]))
-        return self.env.reset(**kwargs)
+    wrapped in ``envs.randomised.RandomisedPhysics``."""
+    return randomised.make_env(ENV_ID, randomise, seed)
 
 
 def ppo_model(seed: int, randomise=()):

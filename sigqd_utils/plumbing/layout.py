@@ -47,6 +47,9 @@ CHALLENGE_CALIBRATED = f"{CHALLENGE}/calibrated.npz"  # floor, reference_<name> 
 CHALLENGE_SEARCH = f"{CHALLENGE}/search.npz"  # the same on the calibration's search grid
 CHALLENGE_REPORT = f"{CHALLENGE}/summary.md"
 CHALLENGE_CONTROLS = f"{CHALLENGE}/controls"  # step 10's own positive controls, by seed
+CHALLENGE_RL_DR = f"{CHALLENGE}/rl_dr"  # step 10's RL positive control: <method>_dr, profiles
+PPO_DR = "ppo_dr_profiles"  # step 09's RL positive control's profiles, in RANDOMISED
+PPO_DR_PROFILES = f"{RANDOMISED}/{PPO_DR}.npz"
 # the calibrated challenge's runs by seed: each plain run's joint profile on the calibrated
 # grid, the robustness-aware runs on its ranges with theirs; RL-All's agents' profiles
 CHALLENGE_CALIBRATED_RUNS = f"{CHALLENGE}/calibrated"
@@ -92,12 +95,12 @@ GENERALISE_STUDY = (f"{SEEDS}/claims.csv", f"{SEEDS}/summary.csv", f"{PROFILES}.
 GENERALISE_CHALLENGE = (CHALLENGE_CLAIMS, CHALLENGE_SCORES, CHALLENGE_RECORD)
 GENERALISE_READS = (*GENERALISE_STUDY, *GENERALISE_CHALLENGE)
 # what step 10 reads of its own profile (glob patterns), hashed as the files are: steps 05's
-# profiles, RL-All, step 07's seeds and step 09's robustness-aware runs where they exist; the
-# calibrated challenge's populations and CVT centroids of every seed
+# profiles, RL-All, step 07's seeds and step 09's robustness-aware runs and PPO-DR where they
+# exist; the calibrated challenge's populations and CVT centroids of every seed
 CHALLENGE_USES = (*pair(PROFILES), *pair(RL), f"{SEEDS}/seed_*/*_profiles.npz",
-                  f"{RANDOMISED}/seed_*/*_dr_profiles.npz", "me_last.npz", "cvt_sig.npz",
-                  CENTROIDS, f"{SEEDS}/seed_*/me_last.npz", f"{SEEDS}/seed_*/cvt_sig.npz",
-                  f"{SEEDS}/seed_*/{CENTROIDS}")
+                  f"{RANDOMISED}/seed_*/*_dr_profiles.npz", PPO_DR_PROFILES, "me_last.npz",
+                  "cvt_sig.npz", CENTROIDS, f"{SEEDS}/seed_*/me_last.npz",
+                  f"{SEEDS}/seed_*/cvt_sig.npz", f"{SEEDS}/seed_*/{CENTROIDS}")
 
 
 def rl_summary(name: str = RL) -> str:

@@ -2,7 +2,7 @@
 
     sigqd reproduce [--profile quick] [--only STEP] [--force] [--status] [--scheduler ADDR]
     sigqd verify [--profile quick]
-    sigqd robustness MODEL [--grid 20x20] [--rollouts 10] [--against paper] [--out DIR]
+    sigqd robustness MODEL [--grid 20x20] [--rollouts 10] [--against PROFILE] [--out DIR]
     sigqd book [--profile paper]
     sigqd docs [--check]
 
