@@ -19,7 +19,7 @@ import pandas as pd
 
 from sigqd_utils.core.population import NAMES
 from sigqd_utils.evaluation import table
-from sigqd_utils.methods import baselines
+from sigqd_utils.methods import rl_files
 from sigqd_utils.plumbing import layout
 from sigqd_utils.plumbing.provenance import ROOT, RUNS, read_json, read_run, write_json, write_text
 from sigqd_utils.workflow.steps import CHECKOUT
@@ -52,7 +52,7 @@ def collect(profile: str) -> dict:
                                  for k, v in robustness.get("seconds", {}).items()}
     rl = read_run(data_dir, layout.RL)
     if rl is not None and rl.get("wall_seconds") is not None:
-        t = baselines.timings(data_dir)
+        t = rl_files.timings(data_dir)
         per = t.groupby("method", sort=False)[["train_seconds", "check_seconds"]].sum()
         out["rl_all"] = dict(wall_seconds=round(rl["wall_seconds"], 1), seeds_trained=len(t),
                              cpu_seconds={m: dict(train=round(r.train_seconds, 1),

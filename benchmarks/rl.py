@@ -21,15 +21,15 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.evaluation import evaluate_policy
 
-from sigqd_utils.methods import baselines
+from sigqd_utils.methods import baselines, rl_files
 from sigqd_utils.plumbing import layout
 from sigqd_utils.plumbing.provenance import ROOT, read_run, write_text
 
 
 def main(args):
     data = ROOT / "data" / args.profile
-    agents = baselines.load_agents(data / layout.rl_agents())
-    timings = baselines.timings(data)
+    agents = rl_files.load_agents(data / layout.rl_agents())
+    timings = rl_files.timings(data)
     record = read_run(data, layout.RL)
     if timings is None or record.get("wall_seconds") is None:
         raise SystemExit(f"no RL-All run record in {data / 'runs'}: train it here first "

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from sigqd_utils.core.population import Population
-from sigqd_utils.methods import baselines
+from sigqd_utils.methods import baselines, rl_files
 from sigqd_utils.methods.baselines import TrainConfig
 from sigqd_utils.plumbing import parallel
 
@@ -114,18 +114,18 @@ def test_population_keeps_first_seeds_without_require_solved(tmp_path):
     assert pop.activation.tolist() == ["tanh", "relu"]
     assert pop.descriptors.shape == (2, 0)
     assert pop.meta["failed_seeds"] == {"TRPO": [4], "ARS": [4]}
-    baselines.save(pop, records, tmp_path)
-    agents = baselines.load_agents(tmp_path / "rl_all_agents.csv")
+    rl_files.save(pop, records, tmp_path)
+    agents = rl_files.load_agents(tmp_path / "rl_all_agents.csv")
     assert agents["kept"].all() and (~agents["solved"]).all()
     assert sorted(p.name for p in (tmp_path / "rl_all_models").iterdir()) == [
         "ARS_seed4.zip", "TRPO_seed4.zip"]
-    assert baselines.summary(agents).loc["ARS", "failed_seeds"] == "4"
+    assert rl_files.summary(agents).loc["ARS", "failed_seeds"] == "4"
     # timings live in the run record, apart from the results
     assert "seconds" not in (tmp_path / "rl_all_agents.csv").read_text()
     assert "seconds" not in (tmp_path / "rl_all.json").read_text()
-    timings = baselines.timings(tmp_path)
+    timings = rl_files.timings(tmp_path)
     assert timings["method"].tolist() == ["TRPO", "ARS"] and (timings["train_seconds"] > 0).all()
-    assert baselines.timings(tmp_path / "elsewhere") is None
+    assert rl_files.timings(tmp_path / "elsewhere") is None
 
 
 def test_solved_needs_the_mean_and_the_share_of_episodes():
@@ -160,9 +160,9 @@ def test_an_interrupted_pool_resumes_at_the_agents_still_to_train(tmp_path, monk
     assert again.meta["agents"] == first.meta["agents"]
     assert records[0]["cpu"] == baselines.machine_kind()
     other = TrainConfig(timestep_cap=256, chunk_timesteps=256, solve_episodes=6)
-    assert baselines.load_finished(tmp_path, "PPO", 0, other) is None
-    assert baselines.load_finished(tmp_path, "PPO", 0, cfg, "Acrobot-v1") is None
-    assert baselines.load_finished(tmp_path, "PPO", 0, cfg)["timesteps"] == records[0]["timesteps"]
+    assert rl_files.load_finished(tmp_path, "PPO", 0, other) is None
+    assert rl_files.load_finished(tmp_path, "PPO", 0, cfg, "Acrobot-v1") is None
+    assert rl_files.load_finished(tmp_path, "PPO", 0, cfg)["timesteps"] == records[0]["timesteps"]
 
 
 def test_unsolved_seeds_are_replaced_then_a_clear_error():
@@ -217,7 +217,7 @@ def test_reuse_copies_rl_all_and_records_its_source(tmp_path):
     (src / "rl_all_models").mkdir()
     (src / "rl_all_models" / "PPO_seed0.zip").write_bytes(b"zip")
     (src / "rl_all_agents.csv").write_text("method,seed\nPPO,0\n")
-    copied = baselines.copy_from(src, dst)
+    copied = rl_files.copy_from(src, dst)
     again = Population.load(dst / "rl_all")
     assert np.array_equal(again.params, pop.params) and again.labels.tolist() == ["PPO", "ARS"]
     assert again.meta["copied_hash"] == copied.meta["copied_hash"] and "copied_from" in again.meta

@@ -11,21 +11,17 @@ episodes: it *solves* when their mean return reaches the environment's
 one returns 500, as 500 is its best). Training stops when it solves or reaches
 ``timestep_cap``; a seed that reaches the cap is recorded as unsolved and the next seed
 is trained, until ``agents_per_method`` agents of each method solve. Each finished
-agent is kept in the run records (``runs/rl_all_agents/``) as soon as it returns, so an
-interrupted training resumes at the agents still to train.
+agent is kept in the run records (``runs/rl_all_agents/``, ``rl_files``) as soon as it
+returns, so an interrupted training resumes at the agents still to train.
 """
 
 from __future__ import annotations
 
-import csv
 import io
-import json
-import os
 import time
 from concurrent.futures import FIRST_COMPLETED, Executor, wait
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -33,25 +29,11 @@ from sigqd_utils.core.population import Population
 from sigqd_utils.core.rollout import Physics, rollout
 from sigqd_utils.engine.policy import HIDDEN, MLP, squashed
 from sigqd_utils.envs import environment, randomised
-from sigqd_utils.methods import sb3_files
+from sigqd_utils.methods import rl_files, sb3_files
 from sigqd_utils.plumbing import layout
 from sigqd_utils.plumbing.checks import check_choice, check_counts, check_int, check_ranges
 from sigqd_utils.plumbing.progress import bar as progress_bar
-from sigqd_utils.plumbing.provenance import (
-    ROOT,
-    atomic_write,
-    file_hash,
-    machine_kind,
-    plain,
-    read_run,
-    record_run,
-    versions,
-    write_bytes,
-    write_npz,
-)
-
-if TYPE_CHECKING:
-    import pandas as pd
+from sigqd_utils.plumbing.provenance import machine_kind, plain, versions
 
 # rl-baselines3-zoo's hyperparameters (hyperparams/dqn.yml, qrdqn.yml, sac.yml, td3.yml,
 # tqc.yml) for each environment, less their networks (16x16 here, the agents' MLP)
@@ -290,38 +272,6 @@ def learn_chunk(model, steps: int, cap: int):
                        callback=ProgressOverCap())
 
 
-def _finished_key(config: TrainConfig, env) -> str:
-    """What a finished agent's record was trained with (its environment and config)."""
-    return json.dumps(plain(dict(env=environment(env).id, config=asdict(config))),
-                      sort_keys=True)
-
-
-def keep_finished(folder, record: dict, config: TrainConfig, env=None) -> Path:
-    """Write one finished agent's ``record`` (``train_agent``'s) to
-    ``folder/<method>_seed<seed>.npz`` (atomically; no pickles), keyed by ``config`` and
-    ``env``, so that ``train_population`` can resume without training it again."""
-    scalars = {k: v for k, v in record.items() if k not in ("params", "model_zip")}
-    return write_npz(Path(folder) / f"{record['method']}_seed{record['seed']}.npz",
-                     params=np.asarray(record["params"], dtype=np.float64),
-                     model_zip=np.frombuffer(record["model_zip"], dtype=np.uint8),
-                     record=np.array(json.dumps(plain(scalars))),
-                     key=np.array(_finished_key(config, env)))
-
-
-def load_finished(folder, method: str, seed: int, config: TrainConfig, env=None) -> dict | None:
-    """The record ``keep_finished`` wrote for ``method`` and ``seed`` with this ``config``
-    and ``env``, or None (none there, unreadable, or trained with other settings)."""
-    path = Path(folder) / f"{method}_seed{seed}.npz"
-    try:
-        with np.load(path, allow_pickle=False) as f:
-            if str(f["key"]) != _finished_key(config, env):
-                return None
-            return dict(json.loads(str(f["record"])), params=f["params"].copy(),
-                        model_zip=f["model_zip"].tobytes())
-    except (OSError, KeyError, ValueError):
-        return None
-
-
 def train_population(agents_per_method: int = 12, config: TrainConfig = TrainConfig(),
                      methods=None, seed: int = 0, require_solved: bool = True,
                      max_seeds: int | None = None, executor: Executor | None = None,
@@ -337,7 +287,8 @@ def train_population(agents_per_method: int = 12, config: TrainConfig = TrainCon
     (methods in order, seeds ascending) and every record, failed ones included.
     Without an executor the agents train one after another in this process.
     ``finished``: a folder where each agent's record is kept as it finishes and read
-    back instead of training it again (``keep_finished``; the pipeline's resumption).
+    back instead of training it again (``rl_files.keep_finished``; the pipeline's
+    resumption).
     """
     agents_per_method = check_int("agents_per_method", agents_per_method)
     env = environment(env)
@@ -360,7 +311,7 @@ def train_population(agents_per_method: int = 12, config: TrainConfig = TrainCon
         s = seed + tried[method]
         tried[method] += 1
         if finished is not None:
-            record = load_finished(finished, method, s, config, env)
+            record = rl_files.load_finished(finished, method, s, config, env)
             if record is not None:
                 resumed.add((method, s))
                 return record
@@ -371,7 +322,7 @@ def train_population(agents_per_method: int = 12, config: TrainConfig = TrainCon
     def accept(record):
         records.append(record)
         if finished is not None and (record["method"], record["seed"]) not in resumed:
-            keep_finished(finished, record, config, env)
+            rl_files.keep_finished(finished, record, config, env)
         ok = record["solved"] or not require_solved
         bar.update(ok)
         bar.set_postfix_str(f"{record['method']} seed {record['seed']}: "
@@ -434,7 +385,8 @@ def train_and_save(agents_per_method: int, config: TrainConfig, out_dir, seed: i
         pop, records = train_population(agents_per_method, config, methods, seed=seed,
                                         require_solved=require_solved, executor=pool, env=env,
                                         finished=Path(out_dir) / layout.rl_finished(name))
-    save(pop, records, out_dir, name, wall_seconds=time.perf_counter() - t0)
+    rl_files.save(pop, records, out_dir, name, wall_seconds=time.perf_counter() - t0,
+                  order=METHODS)
     return pop
 
 
@@ -445,7 +397,8 @@ def rl_population(records, agents_per_method, methods, require_solved, meta,
     for m in methods:
         mine = sorted((r for r in records if r["method"] == m), key=lambda r: r["seed"])
         kept += [r for r in mine if r["solved"] or not require_solved][:agents_per_method]
-    summary = [{k: v for k, v in r.items() if k not in ("params", "model_zip", *TIMINGS)}
+    summary = [{k: v for k, v in r.items()
+                if k not in ("params", "model_zip", *rl_files.TIMINGS)}
                for r in records]
     summary.sort(key=lambda r: (methods.index(r["method"]), r["seed"]))
     failed = {m: [r["seed"] for r in summary if r["method"] == m and not r["solved"]]
@@ -460,73 +413,3 @@ def rl_population(records, agents_per_method, methods, require_solved, meta,
         hidden=hidden, env=environment(env).id)
 
 
-RECORD_COLUMNS = ("method", "seed", "solved", "kept", "timesteps", "chunks", "check_return",
-                  "validation_solved", "cpu")
-TIMINGS = ("train_seconds", "check_seconds")  # per agent, in the run record
-
-
-def save(pop: Population, records, out_dir, name: str = layout.RL,
-         wall_seconds: float | None = None) -> None:
-    """``<name>.npz/.json``, ``<name>_agents.csv`` (one row per trained seed), the SB3
-    zips in ``<name>_models/<method>_seed<seed>.zip`` (provenance only, git-ignored) and
-    the run record (wall time, seconds per agent), atomically."""
-    out_dir = Path(out_dir)
-    kept = {(m, s) for m, seeds in pop.meta["seeds"].items() for s in seeds}
-    rows = sorted(records, key=lambda r: (METHODS.index(r["method"]), r["seed"]))  # pool order
-
-    def write_csv(tmp):
-        with open(tmp, "w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(RECORD_COLUMNS)
-            for r in rows:
-                w.writerow([r["method"], r["seed"], r["solved"], (r["method"], r["seed"]) in kept,
-                            *(r[k] for k in RECORD_COLUMNS[4:])])
-    for r in rows:
-        write_bytes(out_dir / layout.rl_model(r["method"], r["seed"], name), r["model_zip"])
-    atomic_write(out_dir / layout.rl_agents(name), write_csv)
-    pop.save(out_dir / name)
-    record_run(out_dir, name, wall_seconds=wall_seconds, agents=[
-        {k: r[k] for k in ("method", "seed", *TIMINGS)} for r in rows])
-
-
-def timings(data_dir, name: str = layout.RL):
-    """Per trained seed: method, seed, train and check seconds, from the run record
-    (None if this checkout has not trained RL-All)."""
-    import pandas as pd
-    record = read_run(data_dir, name)
-    return None if record is None else pd.DataFrame(record["agents"])
-
-
-def load_agents(path) -> "pd.DataFrame":
-    """The per-seed training records written by ``save``."""
-    import pandas as pd
-    return pd.read_csv(path)
-
-
-def summary(agents) -> "pd.DataFrame":
-    """Per method: kept agents, failed seeds, timesteps to solve (median and max over the
-    kept agents) and the lowest validation solved fraction of a kept agent."""
-    import pandas as pd
-    rows = []
-    for m, g in agents.groupby("method", sort=False):
-        k = g[g["kept"]]
-        rows.append({"method": m, "agents": len(k),
-                     "failed_seeds": " ".join(map(str, g.loc[~g["solved"], "seed"])) or "-",
-                     "timesteps_median_kept": int(k["timesteps"].median()),
-                     "timesteps_max_kept": int(k["timesteps"].max()),
-                     "validation_solved_min": float(k["validation_solved"].min())})
-    return pd.DataFrame(rows).set_index("method")
-
-
-def copy_from(from_dir, out_dir, name: str = layout.RL) -> Population:
-    """Copy RL-All from another profile's ``from_dir`` (RL training does not depend on
-    the episode protocol); the copy's meta records where it came from."""
-    from_dir, out_dir = Path(from_dir), Path(out_dir)
-    pop = Population.load(from_dir / name)
-    for src in sorted((from_dir / layout.rl_models(name)).glob("*.zip")):
-        write_bytes(out_dir / layout.rl_models(name) / src.name, src.read_bytes())
-    write_bytes(out_dir / layout.rl_agents(name), (from_dir / layout.rl_agents(name)).read_bytes())
-    pop.meta = dict(pop.meta, copied_from=os.path.relpath(from_dir / name, ROOT),
-                    copied_hash=file_hash(from_dir / f"{name}.npz"))
-    pop.save(out_dir / name)
-    return pop
