@@ -165,6 +165,26 @@ def test_an_interrupted_pool_resumes_at_the_agents_still_to_train(tmp_path, monk
     assert rl_files.load_finished(tmp_path, "PPO", 0, cfg)["timesteps"] == records[0]["timesteps"]
 
 
+def test_a_resumed_replacement_is_kept_on_an_executor(tmp_path, monkeypatch):
+    """On an executor, an unsolved seed's replacement that is read back (not trained)
+    joins the pool as a trained one would."""
+    from concurrent.futures import ThreadPoolExecutor
+    cfg = TrainConfig(timestep_cap=256, chunk_timesteps=256, solve_episodes=5)
+
+    def fake(method, seed, config, env):
+        return dict(method=method, seed=seed, solved=seed > 0, timesteps=256, chunks=1,
+                    cpu="test", train_seconds=0.0, check_seconds=0.0, check_return=0.0,
+                    validation_solved=0.0, params=np.full(386, float(seed)),
+                    activation="tanh", model_zip=b"zip")
+    rl_files.keep_finished(tmp_path, fake("PPO", 1, cfg, None), cfg)
+    monkeypatch.setattr(baselines, "train_agent", fake)
+    with ThreadPoolExecutor(1) as pool:
+        pop, records = baselines.train_population(1, cfg, methods=("PPO",), executor=pool,
+                                                  progress=False, finished=tmp_path)
+    assert [r["seed"] for r in records] == [0, 1] and pop.meta["seeds"] == {"PPO": [1]}
+    assert np.array_equal(pop.params, np.ones((1, 386)))
+
+
 def test_unsolved_seeds_are_replaced_then_a_clear_error():
     with pytest.raises(ValueError, match="ARS: only 0 of 2 seeds solved.*raise timestep_cap"):
         baselines.train_population(1, TINY, methods=("ARS",), max_seeds=2, progress=False)

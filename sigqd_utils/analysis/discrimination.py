@@ -223,29 +223,14 @@ def challenge(data_dir, out_dir, seeds, search_shape=calibration.SEARCH_SHAPE,
     the calibration (search grid, rule, calibrated grid with the floor and references on
     it), the ceiling over every contestant and reference, and both scores with their
     claims -> dict(record, grid, arrays, calibrated, search, scores, claims), written into
-    ``out_dir`` (the results folder: ``layout.CHALLENGE_*``). ``controls``: (StudySettings,
-    seeds) of step 10's own positive controls (``run_controls``), run first unless step 09
-    made them. ``calibrated_seeds`` (with the study's ``settings``): the second challenge,
-    on the calibrated grid (``calibrated_contestants``); its rows in ``scores`` and
-    ``claims`` have ``grid`` "calibrated", the others "challenge". Where ``settings`` have
-    ``cvt_sig_fit`` (issue 37), CVT-Sig-fit runs for every seed first
-    (``equal_standing.run_cvt_fit``; its cells beside CVT-Sig's in
-    ``layout.CVT_FIT_OCCUPANCY``) and is a contestant on the challenge grid. ``rl_dr``
-    (with ``settings``): the RL positive control (``robustness_aware.rl_dr_pool``, in
-    ``layout.CHALLENGE_RL_DR``) against RL-All's agents of its method, on the challenge
-    grid."""
-    if controls and not all(control_profiles(data_dir, None, k, seeds) for k in study.KINDS):
-        run_controls(*controls, data_dir, out_dir, progress=progress)
-    if rl_dr:
-        if settings is None:
-            raise ValueError("rl_dr needs the seed study's settings (settings=)")
-        rl_dr_pool(settings, rl_dr, data_dir, Path(out_dir) / layout.CHALLENGE_RL_DR,
-                   progress=progress)
-    fit_record, cells = {}, None
-    if settings is not None and settings.cvt_sig_fit:
-        fitted, cells = equal_standing.cvt_fit_contestant(settings, seeds, data_dir, out_dir,
-                                                          progress)
-        fit_record = dict(cvt_sig_fit=fitted)
+    ``out_dir`` (the results folder: ``layout.CHALLENGE_*``). First ``run_contestants``
+    runs what ``controls`` ((StudySettings, seeds) of step 10's own positive controls),
+    ``rl_dr`` (the RL positive control) and ``settings`` (CVT-Sig-fit where they have
+    ``cvt_sig_fit``) ask for. ``calibrated_seeds`` (with the study's ``settings``): the
+    second challenge, on the calibrated grid (``calibrated_contestants``); its rows in
+    ``scores`` and ``claims`` have ``grid`` "calibrated", the others "challenge"."""
+    fit_record, cells = run_contestants(data_dir, out_dir, seeds, controls, settings, rl_dr,
+                                        progress)
     contestants, grid = load_contestants(data_dir, seeds, controls_dir=out_dir)
     made = ProfileSettings.of(read_json(Path(data_dir) / f"{layout.PROFILES}.json") or {}, grid)
     env = grid.env.id
@@ -254,12 +239,13 @@ def challenge(data_dir, out_dir, seeds, search_shape=calibration.SEARCH_SHAPE,
     search = search_grid(env, search_shape)
     on_grid, on_search, record, calibrated, on_calibrated = calibration_run(
         grid, search, [p.name for p in policies], made, search_rollouts, progress)
-    refs = {k: v for k, v in on_search.items() if k != "floor"}
     references = {k: v for k, v in on_grid.items() if k != "floor"}
     ceiling = np.max([contestants.best(), *references.values()], axis=0)
     floor = on_grid["floor"]
     arrays = dict(floor=floor, ceiling=ceiling, deciding=calibration.deciding(floor, ceiling, env),
                   **{f"reference_{k}": v for k, v in references.items()})
+    cal_arrays = {("floor" if k == "floor" else f"reference_{k}"): v
+                  for k, v in on_calibrated.items()}
     cal_refs = {k: v for k, v in on_calibrated.items() if k != "floor"}
     record.update(
         policies={p.name: p.description for p in policies},
@@ -270,12 +256,9 @@ def challenge(data_dir, out_dir, seeds, search_shape=calibration.SEARCH_SHAPE,
             calibrated)),
         rollouts=made.rollouts, search_rollouts=search_rollouts, seeds=contestants.seeds,
         controls=sorted([*contestants.controls, *contestants.pools]),
-        team_sizes=list(equal_standing.KS),
-        **fit_record)
+        team_sizes=list(equal_standing.KS), **fit_record)
     scored, claims = both_scores(contestants, floor, ceiling, "challenge")
     record["discriminates"] = discriminates(claims)
-    cal_arrays = dict(floor=on_calibrated["floor"],
-                      **{f"reference_{k}": v for k, v in cal_refs.items()})
     if calibrated_seeds:
         if settings is None:
             raise ValueError("calibrated_seeds need the seed study's settings (settings=)")
@@ -283,17 +266,50 @@ def challenge(data_dir, out_dir, seeds, search_shape=calibration.SEARCH_SHAPE,
             settings, calibrated_seeds, data_dir, out_dir, calibrated, cal_arrays, progress)
         scored = pd.concat([scored, cal_scored], ignore_index=True)
         claims = pd.concat([claims, cal_claims], ignore_index=True)
-    out = Path(out_dir)
-    write_npz(out / layout.CHALLENGE_ARRAYS, **arrays, **grid.arrays())
-    write_npz(out / layout.CHALLENGE_CALIBRATED, **cal_arrays, **calibrated.arrays())
+    result = dict(record=record, grid=grid, arrays=arrays, calibrated=(calibrated, on_calibrated),
+                  calibrated_arrays=cal_arrays, search=(search, on_search), scores=scored,
+                  claims=claims, occupancy=cells)
+    write_challenge(out_dir, result)
+    return result
+
+
+def run_contestants(data_dir, out_dir, seeds, controls: tuple = (),
+                    settings: study.StudySettings | None = None, rl_dr: dict | None = None,
+                    progress: bool = True) -> tuple[dict, object]:
+    """What step 10 computes before it loads its contestants (each reused when made): its
+    own positive controls (``run_controls``, unless step 09 made them), the RL positive
+    control (``robustness_aware.rl_dr_pool``, in ``layout.CHALLENGE_RL_DR``) and CVT-Sig-fit's
+    runs for every seed (``equal_standing.cvt_fit_contestant``; its cells beside CVT-Sig's
+    in ``layout.CVT_FIT_OCCUPANCY``) -> (CVT-Sig-fit's record {"cvt_sig_fit": ...} or {},
+    its occupancy or None)."""
+    if controls and not all(control_profiles(data_dir, None, k, seeds) for k in study.KINDS):
+        run_controls(*controls, data_dir, out_dir, progress=progress)
+    if rl_dr:
+        if settings is None:
+            raise ValueError("rl_dr needs the seed study's settings (settings=)")
+        rl_dr_pool(settings, rl_dr, data_dir, Path(out_dir) / layout.CHALLENGE_RL_DR,
+                   progress=progress)
+    if settings is None or not settings.cvt_sig_fit:
+        return {}, None
+    fitted, cells = equal_standing.cvt_fit_contestant(settings, seeds, data_dir, out_dir,
+                                                      progress)
+    return dict(cvt_sig_fit=fitted), cells
+
+
+def write_challenge(out_dir, result: dict) -> None:
+    """Step 10's files (``layout.CHALLENGE_*``) from ``challenge``'s result, each atomically."""
+    out, grid = Path(out_dir), result["grid"]
+    (calibrated, _), (search, on_search) = result["calibrated"], result["search"]
+    write_npz(out / layout.CHALLENGE_ARRAYS, **result["arrays"], **grid.arrays())
+    write_npz(out / layout.CHALLENGE_CALIBRATED, **result["calibrated_arrays"],
+              **calibrated.arrays())
     write_npz(out / layout.CHALLENGE_SEARCH, floor=on_search["floor"],
-              **{f"reference_{k}": v for k, v in refs.items()}, **search.arrays())
-    write_text(out / layout.CHALLENGE_SCORES, scored.to_csv(index=False, float_format="%.6g"))
-    write_text(out / layout.CHALLENGE_CLAIMS, claims.to_csv(index=False, float_format="%.6g"))
-    write_json(out / layout.CHALLENGE_RECORD, record)
-    return dict(record=record, grid=grid, arrays=arrays, calibrated=(calibrated, on_calibrated),
-                calibrated_arrays=cal_arrays,
-                search=(search, on_search), scores=scored, claims=claims, occupancy=cells)
+              **{f"reference_{k}": v for k, v in on_search.items() if k != "floor"},
+              **search.arrays())
+    for path, table_ in ((layout.CHALLENGE_SCORES, result["scores"]),
+                         (layout.CHALLENGE_CLAIMS, result["claims"])):
+        write_text(out / path, table_.to_csv(index=False, float_format="%.6g"))
+    write_json(out / layout.CHALLENGE_RECORD, result["record"])
 
 
 def calibration_run(grid: Grid, search: Grid, names, made: ProfileSettings,

@@ -272,6 +272,37 @@ def learn_chunk(model, steps: int, cap: int):
                        callback=ProgressOverCap())
 
 
+def _schedule(submit, accept, pending: dict, order) -> None:
+    """Submit a seed of each method in ``order`` (interleaved, so the slow methods start
+    early) and accept each record as it comes (an unsolved seed's replacement is submitted
+    then: into ``pending`` on an executor, or returned at once when trained here or
+    resumed) until ``pending`` is empty."""
+    def settle(record):  # a replacement may come back at once: resumed, or trained here
+        while record is not None:
+            record = accept(record)
+
+    for method in order:
+        settle(submit(method))
+    while pending:
+        done, _ = wait(pending, return_when=FIRST_COMPLETED)
+        for fut in done:
+            del pending[fut]
+            settle(fut.result())
+
+
+def _pool_settings(agents_per_method, env, methods, max_seeds, seed) -> tuple:
+    """``train_population``'s arguments checked, its defaults filled in -> (agents per
+    method, Environment, methods, max seeds per method, first seed)."""
+    agents_per_method = check_int("agents_per_method", agents_per_method)
+    env = environment(env)
+    methods = tuple(check_method(m, env) for m in (methods or methods_of(env)))
+    max_seeds = check_int("max_seeds", max_seeds or 3 * agents_per_method)
+    if max_seeds < agents_per_method:
+        raise ValueError(f"max_seeds ({max_seeds}) must be >= agents_per_method "
+                         f"({agents_per_method})")
+    return agents_per_method, env, methods, max_seeds, check_int("seed", seed, minimum=0)
+
+
 def train_population(agents_per_method: int = 12, config: TrainConfig = TrainConfig(),
                      methods=None, seed: int = 0, require_solved: bool = True,
                      max_seeds: int | None = None, executor: Executor | None = None,
@@ -280,24 +311,15 @@ def train_population(agents_per_method: int = 12, config: TrainConfig = TrainCon
     """RL-All: ``agents_per_method`` agents of each method (default: the environment's
     pool), trained on ``executor``.
 
-    Seeds ``seed, seed + 1, ...`` are tried per method in order; with
-    ``require_solved`` an unsolved seed is replaced by the next one (at most
-    ``max_seeds`` per method, default 3 x agents_per_method, else ValueError),
-    without it the first seeds are kept as they are. Returns the Population
-    (methods in order, seeds ascending) and every record, failed ones included.
-    Without an executor the agents train one after another in this process.
-    ``finished``: a folder where each agent's record is kept as it finishes and read
-    back instead of training it again (``rl_files.keep_finished``; the pipeline's
-    resumption).
-    """
-    agents_per_method = check_int("agents_per_method", agents_per_method)
-    env = environment(env)
-    methods = tuple(check_method(m, env) for m in (methods or methods_of(env)))
-    max_seeds = check_int("max_seeds", max_seeds or 3 * agents_per_method)
-    if max_seeds < agents_per_method:
-        raise ValueError(f"max_seeds ({max_seeds}) must be >= agents_per_method "
-                         f"({agents_per_method})")
-    seed = check_int("seed", seed, minimum=0)
+    Seeds ``seed, seed + 1, ...`` are tried per method in order; with ``require_solved``
+    an unsolved seed is replaced by the next one (at most ``max_seeds`` per method,
+    default 3 x agents_per_method, else ValueError), without it the first seeds are kept.
+    Returns the Population (methods in order, seeds ascending) and every record, failed
+    ones included. Without an executor the agents train one after another here.
+    ``finished``: a folder where each agent's record is kept as it finishes and read back
+    instead of training it again (``rl_files.keep_finished``: the pipeline's resumption)."""
+    agents_per_method, env, methods, max_seeds, seed = _pool_settings(
+        agents_per_method, env, methods, max_seeds, seed)
     tried = {m: 0 for m in methods}
     records, pending, resumed = [], {}, set()
     bar = progress_bar(total=agents_per_method * len(methods), desc="RL-All",
@@ -310,11 +332,10 @@ def train_population(agents_per_method: int = 12, config: TrainConfig = TrainCon
                              f"{config.timestep_cap} timesteps; raise timestep_cap or max_seeds")
         s = seed + tried[method]
         tried[method] += 1
-        if finished is not None:
-            record = rl_files.load_finished(finished, method, s, config, env)
-            if record is not None:
-                resumed.add((method, s))
-                return record
+        record = finished and rl_files.load_finished(finished, method, s, config, env)
+        if record:
+            resumed.add((method, s))
+            return record
         if executor is None:
             return train_agent(method, s, config, env.id)
         pending[executor.submit(train_agent, method, s, config, env.id)] = method
@@ -325,26 +346,17 @@ def train_population(agents_per_method: int = 12, config: TrainConfig = TrainCon
             rl_files.keep_finished(finished, record, config, env)
         ok = record["solved"] or not require_solved
         bar.update(ok)
-        bar.set_postfix_str(f"{record['method']} seed {record['seed']}: "
-                            f"{'solved' if record['solved'] else 'unsolved'} at "
+        state = "solved" if record["solved"] else "unsolved"
+        bar.set_postfix_str(f"{record['method']} seed {record['seed']}: {state} at "
                             f"{record['timesteps']} steps")
         if not ok:
             return submit(record["method"])
 
-    for _ in range(agents_per_method):  # interleaved, so the slow methods start early
-        for m in methods:
-            rec = submit(m)
-            while rec is not None:
-                rec = accept(rec)
-    while pending:
-        done, _ = wait(pending, return_when=FIRST_COMPLETED)
-        for fut in done:
-            del pending[fut]
-            accept(fut.result())
+    _schedule(submit, accept, pending, [m for _ in range(agents_per_method) for m in methods])
     bar.close()
-    return rl_population(records, agents_per_method, methods, require_solved, dict(
-        seed=seed, parameters=parameters(agents_per_method, config, methods, require_solved,
-                                         max_seeds)), env, config.hidden), records
+    made = parameters(agents_per_method, config, methods, require_solved, max_seeds)
+    return rl_population(records, agents_per_method, methods, require_solved,
+                         dict(seed=seed, parameters=made), env, config.hidden), records
 
 
 def parameters(agents_per_method: int, config: TrainConfig, methods=None,
