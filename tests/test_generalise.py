@@ -4,7 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sigqd_utils.analysis import generalise
+from sigqd_utils.analysis import generalise, generalise_report
 from sigqd_utils.evaluation.table import CLAIMS
 from sigqd_utils.plumbing import layout
 
@@ -39,7 +39,7 @@ def test_table_plain_words_and_normalised_scores(tmp_path):
     table = generalise.gather(folders)
     assert len(table) == 12 and table["profile"].tolist()[:1] == ["a"]
     assert (table[table["environment"] == "Pendulum-v1"]["verdict"] == "not run").all()
-    words = generalise.plain_words(table)
+    words = generalise_report.plain_words(table)
     assert words[0].startswith("CVT-Sig is more robust than ME-Last (the ratio's interval "
                                "above 1) on 1 of 2 environments (CartPole-v1), less robust "
                                "on Acrobot-v1")
@@ -47,7 +47,7 @@ def test_table_plain_words_and_normalised_scores(tmp_path):
     norm = generalise.normalised_robustness(folders).set_index(["environment", "population"])
     # 1000 above the worst return over 20 cells: CartPole's span 500 -> 0.1, Acrobot's 500
     assert np.isclose(norm.loc[("CartPole-v1", "CVT-Sig"), "normalised"], 1000 / (20 * 500))
-    text = generalise.report(table, norm.reset_index(), "T")
+    text = generalise_report.report(table, norm.reset_index(), "T")
     assert "| Acrobot-v1 |" in text and "not run" in text and "normalised" in text
 
 
@@ -74,7 +74,7 @@ def test_challenge_reach_counts_cells_solved_somewhere_and_failed_by_all(tmp_pat
     assert r["solved_somewhere"] == 5 / 20 and r["failed_by_all"] == 13 / 20
     assert r["axes"] == "g ∈ [0, 100] (default 9.8); l ∈ [0, 10] (default 1)"
     assert r["rl_solved"] == "2 of 2"  # the kept agents only
-    text = generalise.report(generalise.gather({"CartPole-v1": tmp_path / "a"}),
+    text = generalise_report.report(generalise.gather({"CartPole-v1": tmp_path / "a"}),
                              generalise.normalised_robustness({"CartPole-v1": tmp_path / "a"}),
                              "T", reach)
     assert "How hard is each challenge?" in text and "| 25% | 65% | 2 of 2 |" in text
@@ -141,7 +141,7 @@ def test_gap_closed_rows_join_the_table_where_step_10_ran(tmp_path):
     assert reach.iloc[0]["calibrated_deciding"] == "15 of 20"
     assert reach.iloc[0]["calibrated_discriminates"] == "no"
     assert np.isclose(reach.iloc[0]["calibrated_headroom"], 1 / 0.7)  # ME-Last's 0.7 there
-    text = generalise.report(table, generalise.normalised_robustness(folders), "T", reach,
+    text = generalise_report.report(table, generalise.normalised_robustness(folders), "T", reach,
                              generalise.gap_closed_scores(folders))
     assert "on gap closed" in text and "## Gap closed" in text and "0.50 [0.40, 0.60]" in text
     assert "g ∈ [0, 50] (default 9.8)" in text and "≤ 2.00" in text
@@ -167,5 +167,5 @@ def test_the_claims_forest_takes_an_infinite_end():
 def test_plain_words_say_where_the_challenge_discriminates():
     reach = pd.DataFrame({"environment": ["A", "B", "C"], "discriminates": ["yes", "reversed",
                                                                              "no control"]})
-    words = generalise.discrimination_words(reach)[0]
+    words = generalise_report.discrimination_words(reach)[0]
     assert "more robust on A" in words and "less robust on B" in words and "absent on C" in words

@@ -100,7 +100,8 @@ STEPS = (
     # committed by another checkout)
     Step("11_generalise", (layout.GENERALISE_CSV, layout.GENERALISE_MD, layout.GENERALISE_GLANCE,
                            *figure("generalise")),
-         computes=("analysis.generalise",), draws=("presentation.study_plots",),
+         computes=("analysis.generalise",),
+         draws=("presentation.study_plots", "analysis.generalise_report"),
          compares=layout.GENERALISE_READS),
 )
 
