@@ -23,11 +23,42 @@ def _grid_row(name: str, g: dict, env) -> str:
             f"{g['dead_share']:.0%} | {g['free_share']:.0%} | {g['solved_share']:.0%} |")
 
 
+def _score_lines(scores: pd.DataFrame) -> list[str]:
+    """The scores table: per grid and population, both scores with their 95% CIs."""
+    fmt = {"paper": lambda v: table.number(v, whole=True), "gap_closed": lambda v: f"{v:.3f}"}
+    lines = ["## Scores", "", "| grid | population | paper's robustness score | gap closed | "
+             "basis |", "|---|---|---|---|---|"]
+    for (grid, pop), rows in scores.groupby(["grid", "population"], sort=False):
+        cells = []
+        for score in SCORES:
+            r = rows[rows["score"] == score].iloc[0]
+            cells.append(f"{fmt[score](r['estimate'])} [{fmt[score](r['ci_low'])}, "
+                         f"{fmt[score](r['ci_high'])}]")
+        lines.append(f"| {grid} | {pop} | {' | '.join(cells)} | {r['basis']} |")
+    return lines
+
+
+def _occupancy_lines(cells: pd.DataFrame, warm_up: int) -> list[str]:
+    """CVT-Sig-fit's cells beside CVT-Sig's, mean over seeds (lowest–highest)."""
+    lines = ["", "## CVT-Sig-fit's cells beside CVT-Sig's", "",
+             f"Centroids occupied and the share of offspring that landed in an empty cell, "
+             f"mean over {cells['seed'].nunique()} seeds (lowest–highest); CVT-Sig-fit's "
+             f"centroids come from a warm-up of {warm_up} generations, whose environment "
+             f"steps it is charged.", "",
+             "| population | centroids occupied | offspring in a new cell | "
+             "warm-up environment steps |", "|---|---|---|---|"]
+    for pop, rows in cells.groupby("population", sort=False):
+        occ, new = rows["occupied"], rows["new_cell_share"]
+        lines.append(f"| {pop} | {occ.mean():.0f} of {rows['centroids'].iloc[0]} "
+                     f"({occ.min()}–{occ.max()}) | {new.mean():.2%} ({new.min():.2%}–"
+                     f"{new.max():.2%}) | {rows['warm_up_env_steps'].mean():,.0f} |")
+    return lines
+
+
 def report(result: dict, title: str) -> str:
     """Markdown of ``challenge``'s result: the policies, both grids' numbers, whether the
     challenge discriminates, every population's two scores and the claims."""
     rec, env = result["record"], result["record"]["env"]
-    fmt = {"paper": lambda v: table.number(v, whole=True), "gap_closed": lambda v: f"{v:.3f}"}
     lines = [f"# {title}", "",
              f"- Floor: {rec['policies']['floor']}; reference controllers: "
              + ", ".join(v for k, v in rec["policies"].items() if k != "floor")
@@ -60,30 +91,9 @@ def report(result: dict, title: str) -> str:
                   f"robustness-aware runs of the same seeds drawing their physics from its "
                   f"ranges): {cal['deciding']} of {cal['cells']} cells decide (the ceiling over "
                   f"these and the references); discriminates: **{cal['discriminates']}**.", ""]
-    lines += ["## Scores", "", "| grid | population | paper's robustness score | gap closed | "
-              "basis |", "|---|---|---|---|---|"]
-    s = result["scores"]
-    for (grid, pop), rows in s.groupby(["grid", "population"], sort=False):
-        cells = []
-        for score in SCORES:
-            r = rows[rows["score"] == score].iloc[0]
-            cells.append(f"{fmt[score](r['estimate'])} [{fmt[score](r['ci_low'])}, "
-                         f"{fmt[score](r['ci_high'])}]")
-        lines.append(f"| {grid} | {pop} | {' | '.join(cells)} | {r['basis']} |")
-    cells = result.get("occupancy")
-    if cells is not None:
-        lines += ["", "## CVT-Sig-fit's cells beside CVT-Sig's", "",
-                  f"Centroids occupied and the share of offspring that landed in an empty cell, "
-                  f"mean over {cells['seed'].nunique()} seeds (lowest–highest); CVT-Sig-fit's "
-                  f"centroids come from a warm-up of {rec['cvt_sig_fit']['warm_up']} "
-                  f"generations, whose environment steps it is charged.", "",
-                  "| population | centroids occupied | offspring in a new cell | "
-                  "warm-up environment steps |", "|---|---|---|---|"]
-        for pop, rows in cells.groupby("population", sort=False):
-            occ, new = rows["occupied"], rows["new_cell_share"]
-            lines.append(f"| {pop} | {occ.mean():.0f} of {rows['centroids'].iloc[0]} "
-                         f"({occ.min()}–{occ.max()}) | {new.mean():.2%} ({new.min():.2%}–"
-                         f"{new.max():.2%}) | {rows['warm_up_env_steps'].mean():,.0f} |")
+    lines += _score_lines(result["scores"])
+    if result.get("occupancy") is not None:
+        lines += _occupancy_lines(result["occupancy"], rec["cvt_sig_fit"]["warm_up"])
     lines += ["", "## Claims on both scores", "",
               "95% CI for the verdict; 90% CI for equivalence (TOST: inside "
               f"{stats.EQUIVALENCE_MARGIN[0]:g}–{stats.EQUIVALENCE_MARGIN[1]:g}); k: every "

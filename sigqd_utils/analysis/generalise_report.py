@@ -144,6 +144,39 @@ def _wide_scores(scores: pd.DataFrame, value: str) -> pd.DataFrame:
     return wide.loc[list(dict.fromkeys(scores["environment"])), shown].fillna("not run")
 
 
+def _calibrated_lines(table: pd.DataFrame) -> list[str]:
+    """The calibrated challenge's section (gap closed), or nothing where none ran."""
+    cal_rows = table[table["grid"] == "calibrated"]
+    if not len(cal_rows):
+        return []
+    controls = cal_rows[cal_rows["claim"].astype(str).str.startswith(SHORT_CONTROL)]
+    seeds = ", ".join(f"{env} {basis.split(' paired')[0]}" for env, basis in
+                      controls.groupby("environment", sort=False)["basis"].first().items())
+    return ["## The calibrated challenge, gap closed", "",
+            f"Each environment's populations (seeds: {seeds}) on its calibrated grid, "
+            "against robustness-aware runs of the same seeds drawing their physics from "
+            "that grid's ranges (the positive controls); gap closed up to the best "
+            "return known there.", "",
+            *[f"- {s}" for s in plain_words(table, "gap_closed", "calibrated")], "",
+            markdown(claims_table(table, "gap_closed", "calibrated")
+                     .rename_axis("environment")), ""]
+
+
+def _equal_size_lines(table: pd.DataFrame) -> list[str]:
+    """The claims at equal team size, a section per score where they were made."""
+    lines = []
+    for score, name in (("gap_closed", "gap closed"), ("paper", "the paper's score")):
+        sizes = equal_size_table(table, score)
+        if len(sizes):
+            lines += [f"## At equal team size, {name}", "",
+                      "Every population cut to its greedy team of k agents per seed (the team "
+                      "this score ranks best; a population of k agents or fewer counts whole), "
+                      "RL-All's chosen anew in each stratified resample; CVT-Sig-fit: CVT-Sig "
+                      "on centroids fitted to its warm-up's signatures (step 10).", "",
+                      markdown(sizes.reset_index().set_index("environment")), ""]
+    return lines
+
+
 def report(table: pd.DataFrame, normalised: pd.DataFrame, title: str,
            reach: pd.DataFrame | None = None, gap: pd.DataFrame | None = None) -> str:
     """Markdown: plain words first, then the claims per environment on the paper's score
@@ -186,28 +219,7 @@ def report(table: pd.DataFrame, normalised: pd.DataFrame, title: str,
                   "Step 10's score: 0 is the floor (doing nothing) in every deciding cell, 1 "
                   "the best return known there.", "",
                   markdown(_wide_scores(gap, "estimate").rename_axis("environment")), ""]
-    cal_rows = table[table["grid"] == "calibrated"]
-    if len(cal_rows):
-        controls = cal_rows[cal_rows["claim"].astype(str).str.startswith(SHORT_CONTROL)]
-        seeds = ", ".join(f"{env} {basis.split(' paired')[0]}" for env, basis in
-                          controls.groupby("environment", sort=False)["basis"].first().items())
-        lines += ["## The calibrated challenge, gap closed", "",
-                  f"Each environment's populations (seeds: {seeds}) on its calibrated grid, "
-                  "against robustness-aware runs of the same seeds drawing their physics from "
-                  "that grid's ranges (the positive controls); gap closed up to the best "
-                  "return known there.", "",
-                  *[f"- {s}" for s in plain_words(table, "gap_closed", "calibrated")], "",
-                  markdown(claims_table(table, "gap_closed", "calibrated")
-                           .rename_axis("environment")), ""]
-    for score, name in (("gap_closed", "gap closed"), ("paper", "the paper's score")):
-        sizes = equal_size_table(table, score)
-        if len(sizes):
-            lines += [f"## At equal team size, {name}", "",
-                      "Every population cut to its greedy team of k agents per seed (the team "
-                      "this score ranks best; a population of k agents or fewer counts whole), "
-                      "RL-All's chosen anew in each stratified resample; CVT-Sig-fit: CVT-Sig "
-                      "on centroids fitted to its warm-up's signatures (step 10).", "",
-                      markdown(sizes.reset_index().set_index("environment")), ""]
+    lines += _calibrated_lines(table) + _equal_size_lines(table)
     if reach is not None and len(reach):
         lines += reach_tables(reach)
     return "\n".join(lines)
