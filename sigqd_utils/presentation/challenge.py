@@ -194,7 +194,8 @@ def generic_main(args) -> int:
     return 0
 
 
-def main(argv=None) -> int:
+def parser() -> argparse.ArgumentParser:
+    """``sigqd robustness``'s arguments."""
     ap = argparse.ArgumentParser(prog="sigqd robustness",
                                  description=__doc__.splitlines()[0])
     ap.add_argument("model", help="an SB3 model .zip, or a flat parameter .npy / .npz")
@@ -214,7 +215,11 @@ def main(argv=None) -> int:
                     "gymnasium's own vector env (slower; exact by construction), with two --axis")
     ap.add_argument("--axis", action="append", metavar="NAME=LOW:HIGH",
                     help="with --gym: an attribute of env.unwrapped and its range (twice)")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv=None) -> int:
+    args = parser().parse_args(argv)
     if args.gym:
         return generic_main(args)
     try:
@@ -245,6 +250,14 @@ def main(argv=None) -> int:
                 f.unlink()
         print(f"error: {err}", file=sys.stderr)
         return 2
+    print_summary(pop, grid, fit, score, rank, args)
+    print(f"wrote {out / (name + '_profile.npz')}, {out / (name + '_robustness.png')} (and .pdf),"
+          f" {out / (name + '_score.json')}")
+    return 0
+
+
+def print_summary(pop, grid: Grid, fit: np.ndarray, score: float, rank, args) -> None:
+    """The agent's score in words and its ranks among ``args.against``'s populations."""
     worst, best = grid.env.return_bounds
     top = grid.shape[0] * grid.shape[1] * (best - worst)
     print(f"{pop.labels[0]} on {grid.env.id}: robustness score {score:,.0f} (returns above the "
@@ -258,6 +271,3 @@ def main(argv=None) -> int:
     else:
         for label, (r, n) in rank.items():
             print(f"  rank {r} of {n + 1} among {label}'s agents of profile {args.against}")
-    print(f"wrote {out / (name + '_profile.npz')}, {out / (name + '_robustness.png')} (and .pdf),"
-          f" {out / (name + '_score.json')}")
-    return 0
