@@ -377,6 +377,44 @@ class RunState:
                                                        archive=0.0))
 
 
+def resumed(ckpt: Path, config: QDConfig) -> RunState | None:
+    """The run state of this checkout's own checkpoint ``ckpt`` if it was made with
+    ``config``, else None (none there, or other settings: said and discarded); a corrupt
+    one is one ValueError saying to delete it."""
+    if not ckpt.exists():
+        return None
+    try:
+        with open(ckpt, "rb") as f:
+            saved_config, state = pickle.load(f)
+    except (OSError, pickle.UnpicklingError, EOFError, AttributeError) as err:
+        raise ValueError(f"checkpoint {ckpt} is corrupt ({err}); delete it to start "
+                         f"over") from None
+    if saved_config == config:
+        return state
+    changed = sorted(k for k, v in asdict(config).items() if asdict(saved_config).get(k) != v)
+    tqdm.write(f"checkpoint {ckpt} was made with other settings (differ: "
+               f"{', '.join(changed)}): discarded, starting from generation 0")
+    return None
+
+
+def evolve_one(config: QDConfig, state: RunState):
+    """One generation of ``state``'s scheduler: ask, evaluate (the generation's own seed),
+    tell, its timings and history row -> the result archive's stats after it."""
+    t_ask = time.perf_counter()
+    sols = state.scheduler.ask()
+    t_eval = time.perf_counter()
+    objective, measures = objectives_and_measures(
+        config, sols, generation_seed(config.seed, state.generation), state.timings)
+    t_tell = time.perf_counter()
+    state.scheduler.tell(objective, measures)
+    state.timings["archive"] += (t_eval - t_ask) + (time.perf_counter() - t_tell)
+    state.generation += 1
+    stats = state.scheduler.result_archive.stats
+    state.history.append((state.generation, stats.coverage, stats.num_elites,
+                          stats.qd_score, stats.obj_max, stats.obj_mean))
+    return stats
+
+
 def run(config: QDConfig, out_dir, name: str | None = None, centroids=None,
         progress: bool = True, stop_after: int | None = None,
         reuse: bool = False, keep_main: bool = True) -> Population | None:
@@ -398,40 +436,14 @@ def run(config: QDConfig, out_dir, name: str | None = None, centroids=None,
         if pop is not None:
             return pop
     ckpt = out_dir / layout.checkpoint(name)
-    state = None
-    if ckpt.exists():
-        try:
-            with open(ckpt, "rb") as f:
-                saved_config, state = pickle.load(f)
-        except (OSError, pickle.UnpicklingError, EOFError, AttributeError) as err:
-            raise ValueError(f"checkpoint {ckpt} is corrupt ({err}); delete it to start "
-                             f"over") from None
-        if saved_config != config:
-            changed = sorted(k for k, v in asdict(config).items()
-                             if asdict(saved_config).get(k) != v)
-            tqdm.write(f"checkpoint {ckpt} was made with other settings (differ: "
-                       f"{', '.join(changed)}): discarded, starting from generation 0")
-            state = None
-    if state is None:
-        state = RunState(make_scheduler(config, centroids))
+    state = resumed(ckpt, config) or RunState(make_scheduler(config, centroids))
     bar = progress_bar(total=config.generations, initial=state.generation, desc=config.label,
                        disable=not progress, mininterval=1.0)
     t0 = time.perf_counter() - state.seconds
     while state.generation < config.generations and not (
             config.max_env_steps and state.timings.get("env_steps", 0) >= config.max_env_steps):
-        t_ask = time.perf_counter()
-        sols = state.scheduler.ask()
-        t_eval = time.perf_counter()
-        objective, measures = objectives_and_measures(
-            config, sols, generation_seed(config.seed, state.generation), state.timings)
-        t_tell = time.perf_counter()
-        state.scheduler.tell(objective, measures)
-        state.timings["archive"] += (t_eval - t_ask) + (time.perf_counter() - t_tell)
-        state.generation += 1
-        stats = state.scheduler.result_archive.stats
+        stats = evolve_one(config, state)
         state.seconds = time.perf_counter() - t0
-        state.history.append((state.generation, stats.coverage, stats.num_elites,
-                              stats.qd_score, stats.obj_max, stats.obj_mean))
         bar.update(1)
         bar.set_postfix(coverage=f"{stats.coverage:.3f}", qd=f"{stats.qd_score:.0f}",
                         best=f"{stats.obj_max:.0f}", refresh=False)
