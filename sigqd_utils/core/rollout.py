@@ -133,6 +133,28 @@ def check_actions(actions: str) -> str:
     return check_choice("actions", actions, ACTIONS)
 
 
+def starting_states(env, initial_states, seed: int, shape: tuple) -> tuple:
+    """The episodes' starts for ``shape`` (P agents, E cells, R rollouts) -> (the reset
+    seeds (E, R) or None, the float64 states (1 or P, E, R, S)): gymnasium's seeded states,
+    or ``initial_states`` (P, E, R, S) or (E, R, S) checked (one ValueError)."""
+    n_agents, n_cells, rollouts = shape
+    if initial_states is None:
+        seeds = episode_seeds(seed, (n_cells, rollouts))
+        return seeds, env.initial_states(seeds)[None]
+    init = np.asarray(initial_states, dtype=np.float64)
+    if init.ndim == 3:
+        init = init[None]
+    s = env.state_dim
+    if init.ndim != 4 or init.shape[0] not in (1, n_agents) or init.shape[1:] != (
+            n_cells, rollouts, s):
+        raise ValueError(
+            f"initial_states must have shape (P={n_agents}, E={n_cells}, R={rollouts}, {s}) "
+            f"or (E, R, {s}), got {np.shape(initial_states)}")
+    if not np.isfinite(init).all():
+        raise ValueError("initial_states contain NaN or infinite values")
+    return None, init
+
+
 def rollout(mlp: MLP, params, physics: Physics | None = None, rollouts: int = 10, seed: int = 0,
             keep_paths: bool = False, episode: str = "terminate",
             initial_states=None, max_steps: int | None = None,
@@ -174,22 +196,7 @@ def rollout(mlp: MLP, params, physics: Physics | None = None, rollouts: int = 10
     check_int("rollouts", rollouts)
     steps = check_int("max_steps", env.horizon if max_steps is None else max_steps)
     n_agents, n_cells = params.shape[0], len(physics)
-    seeds = None
-    if initial_states is None:
-        seeds = episode_seeds(seed, (n_cells, rollouts))
-        init = env.initial_states(seeds)[None]
-    else:
-        init = np.asarray(initial_states, dtype=np.float64)
-        if init.ndim == 3:
-            init = init[None]
-        s = env.state_dim
-        if init.ndim != 4 or init.shape[0] not in (1, n_agents) or init.shape[1:] != (
-                n_cells, rollouts, s):
-            raise ValueError(
-                f"initial_states must have shape (P={n_agents}, E={n_cells}, R={rollouts}, {s}) "
-                f"or (E, R, {s}), got {np.shape(initial_states)}")
-        if not np.isfinite(init).all():
-            raise ValueError("initial_states contain NaN or infinite values")
+    seeds, init = starting_states(env, initial_states, seed, (n_agents, n_cells, rollouts))
     starts = np.ascontiguousarray(env.starts(init))
     shape = (n_agents, n_cells, rollouts)
     returns = np.empty(shape)
