@@ -22,7 +22,7 @@ from sigqd_utils.core.rollout import Physics, rollout
 from sigqd_utils.core.signature import augment, signature
 from sigqd_utils.engine.policy import MLP
 from sigqd_utils.envs import ENVIRONMENTS, environment
-from sigqd_utils.methods import qd
+from sigqd_utils.methods import cvt, qd
 
 
 def per_call(fn, repeat=20):
@@ -52,7 +52,7 @@ def by_environment(env_id: str, rng) -> tuple[float, float, float]:
 
 def generation_split(kind, generations):
     config = qd.QDConfig(kind=kind, generations=generations, cvt_samples=20000)
-    centroids = qd.cvt_centroids(config, progress=False) if kind == "cvt_sig" else None
+    centroids = cvt.cvt_centroids(config, progress=False) if kind == "cvt_sig" else None
     sched = qd.make_scheduler(config, centroids)
     mlp = MLP()
     t = dict(rollouts=0.0, signatures=0.0, pyribs=0.0)

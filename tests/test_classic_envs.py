@@ -361,7 +361,7 @@ def test_me_last_and_cvt_sig_run_on_every_environment(env_id, tmp_path):
     population's record; a run of a few generations fills both archives."""
     from sigqd_utils.core.population import Population
     from sigqd_utils.core.signature import channels, sig_dim
-    from sigqd_utils.methods import qd
+    from sigqd_utils.methods import cvt, qd
     env = environment(env_id)
     for kind in ("me_last", "cvt_sig"):
         config = qd.QDConfig(kind=kind, env=env_id, generations=4, checkpoint_every=2,
@@ -370,7 +370,7 @@ def test_me_last_and_cvt_sig_run_on_every_environment(env_id, tmp_path):
         assert config.threshold_min + 1 == env.return_bounds[0] == config.qd_score_offset \
             or (env.return_bounds[0] == 0 and config.qd_score_offset == 0)
         assert config.record()["env"] == env_id
-        centroids = qd.cvt_centroids(config, progress=False) if kind == "cvt_sig" else None
+        centroids = cvt.cvt_centroids(config, progress=False) if kind == "cvt_sig" else None
         pop = qd.run(config, tmp_path, name=kind, centroids=centroids, progress=False)
         again = Population.load(tmp_path / kind)
         assert again.env == env_id and len(again) == len(pop) > 0

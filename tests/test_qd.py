@@ -8,7 +8,7 @@ import pytest
 from sigqd_utils.core.population import Population
 from sigqd_utils.core.rollout import rollout
 from sigqd_utils.engine.policy import MLP
-from sigqd_utils.methods import qd
+from sigqd_utils.methods import cvt, qd
 from sigqd_utils.plumbing import layout
 from sigqd_utils.plumbing.provenance import read_run
 
@@ -19,9 +19,9 @@ CVT = qd.QDConfig(kind="cvt_sig", generations=6, checkpoint_every=2, seed=3, cvt
 @pytest.fixture(scope="module")
 def centroids(tmp_path_factory):
     path = tmp_path_factory.mktemp("cvt") / "cvt_centroids.npy"
-    c = qd.cvt_centroids(CVT, path, progress=False)
+    c = cvt.cvt_centroids(CVT, path, progress=False)
     assert path.exists() and np.array_equal(np.load(path), c)  # built once, then reused
-    assert np.array_equal(qd.cvt_centroids(CVT, path), c)
+    assert np.array_equal(cvt.cvt_centroids(CVT, path), c)
     return c
 
 
@@ -112,14 +112,14 @@ def test_k_means_runs_on_two_threads_whatever_the_callers_limit(centroids):
     from ribs.archives import k_means_centroids
     from threadpoolctl import threadpool_limits
     with threadpool_limits(limits=1):  # a caller's limit, or a machine's other core count
-        again = qd.cvt_centroids(CVT, progress=False)
+        again = cvt.cvt_centroids(CVT, progress=False)
         one, _ = k_means_centroids(centroids=CVT.centroids, samples=CVT.cvt_samples,
                                    ranges=[CVT.cvt_range] * CVT.measure_dim, seed=CVT.seed)
     assert np.array_equal(again, centroids)
     assert not np.array_equal(one, centroids)  # one thread's sums: other centroids
 
 
-class PlainCVTArchive(qd.CVTArchive):
+class PlainCVTArchive(cvt.CVTArchive):
     """pyribs' own CVTArchive, taking (and ignoring) the shared lookup."""
 
     def __init__(self, *, lookup, **kwargs):
@@ -131,15 +131,15 @@ def test_the_cvt_archives_shared_lookup_gives_pyribs_own_archives(tmp_path, cent
     """One kd-tree query a generation for the main and result archives: the same runs, the
     same main and result archives, as with pyribs' CVTArchive asked twice."""
     queries = []
-    pyribs_index_of = qd.CVTArchive.index_of
+    pyribs_index_of = cvt.CVTArchive.index_of
 
     def counted(self, measures):
         queries.append(len(measures))
         return pyribs_index_of(self, measures)
-    monkeypatch.setattr(qd.CVTArchive, "index_of", counted)
+    monkeypatch.setattr(cvt.CVTArchive, "index_of", counted)
     shared = qd.run(CVT, tmp_path / "shared", centroids=centroids, progress=False)
     n_shared = len(queries)
-    monkeypatch.setattr(qd, "SharedLookupCVTArchive", PlainCVTArchive)
+    monkeypatch.setattr(cvt, "SharedLookupCVTArchive", PlainCVTArchive)
     plain = qd.run(CVT, tmp_path / "plain", centroids=centroids, progress=False)
     assert n_shared == CVT.generations and len(queries) - n_shared == 2 * CVT.generations
     same_population(shared, plain)
@@ -226,7 +226,7 @@ def test_bad_centroid_file(tmp_path):
     path = tmp_path / "cvt_centroids.npy"
     np.save(path, np.zeros((10, 3)))
     with pytest.raises(ValueError, match="shape"):
-        qd.cvt_centroids(CVT, path)
+        cvt.cvt_centroids(CVT, path)
     with pytest.raises(ValueError, match="centroids"):
         qd.make_scheduler(CVT, np.zeros((10, 3)))
 

@@ -59,7 +59,7 @@ from sigqd_utils.evaluation.table import (
     table1,
     write_csv,
 )
-from sigqd_utils.methods import qd
+from sigqd_utils.methods import cvt, qd
 from sigqd_utils.plumbing import layout, lock
 from sigqd_utils.plumbing.checks import check_choice, check_int
 from sigqd_utils.plumbing.progress import bar as progress_bar
@@ -227,7 +227,7 @@ class Sweep:
         folder = self.out / "training" / Variant.training_name(relevant)
         done = Population.saved(folder / key, parameters=config.record())
         if done is None:
-            centroids = (qd.cvt_centroids(config, folder / layout.CENTROIDS,
+            centroids = (cvt.cvt_centroids(config, folder / layout.CENTROIDS,
                                           progress=self.progress)
                          if key == "cvt_sig" else None)
             qd.run(config, folder, name=key, centroids=centroids, progress=self.progress)

@@ -26,7 +26,7 @@ from sigqd_utils.analysis.robust_populations import (
 )
 from sigqd_utils.core.population import NAMES, Population
 from sigqd_utils.evaluation.robustness import Grid, population_profiles, summarize
-from sigqd_utils.methods import baselines, ppo, qd
+from sigqd_utils.methods import baselines, cvt, ppo, qd
 from sigqd_utils.plumbing import layout, parallel
 from sigqd_utils.plumbing.checks import check_int
 from sigqd_utils.plumbing.progress import bar as progress_bar
@@ -61,7 +61,7 @@ def randomised_population(settings: study.StudySettings, kind: str, seed: int, d
     config = randomised_config(settings, kind, seed, max_env_steps, grid)
     centroids = None
     if kind == "cvt_sig":
-        centroids = qd.cvt_centroids(config, study.seed_folder(settings, seed, data_dir)
+        centroids = cvt.cvt_centroids(config, study.seed_folder(settings, seed, data_dir)
                                      / layout.CENTROIDS, progress=False)
     return qd.run(config, Path(folder), name=randomised_name(kind, max_env_steps),
                   centroids=centroids, progress=False, reuse=True, keep_main=False)

@@ -47,7 +47,7 @@ from sigqd_utils.evaluation.robustness import (
     population_profiles,
 )
 from sigqd_utils.evaluation.table import table1
-from sigqd_utils.methods import cvt_fit, qd
+from sigqd_utils.methods import cvt, cvt_fit, qd
 from sigqd_utils.plumbing import layout, lock
 from sigqd_utils.plumbing.checks import check_int
 from sigqd_utils.plumbing.parallel import scheduler_address
@@ -210,7 +210,7 @@ def evolve(settings: StudySettings, kind: str, seed: int, study_dir,
         if read_run(out, kind) is not None else None
     centroids = None
     if kind == "cvt_sig" and pop is None:
-        centroids = qd.cvt_centroids(config, out / layout.CENTROIDS, progress=False)
+        centroids = cvt.cvt_centroids(config, out / layout.CENTROIDS, progress=False)
     if kind == FIT and pop is None:
         centroids, warm_up_steps = fitted(settings, seed, out, data_dir)
     elif kind == FIT:  # its run is reused: the warm-up it was charged, as its job saved it
@@ -236,7 +236,7 @@ def fitted(settings: StudySettings, seed: int, out, data_dir) -> tuple[np.ndarra
     built as it built them) -> (centroids, the warm-up's environment steps)."""
     uniform_file = seed_folder(settings, seed, data_dir) / layout.CENTROIDS
     paper = settings.config("cvt_sig", seed)
-    uniform = qd.cvt_centroids(paper, uniform_file if uniform_file.exists() else None,
+    uniform = cvt.cvt_centroids(paper, uniform_file if uniform_file.exists() else None,
                                progress=False)
     return cvt_fit.fitted_centroids(settings.config(FIT, seed), uniform,
                                     Path(out) / layout.FIT_CENTROIDS)

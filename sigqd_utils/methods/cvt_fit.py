@@ -11,7 +11,7 @@ is charged for them. A run is ``qd.run`` of a ``QDConfig(kind="cvt_sig_fit", war
 on ``fitted_centroids``.
 
 k-means is scikit-learn's (one initialisation, the run's seed) with its threads pinned as
-``qd.cvt_centroids`` pins them, so the centroids are the same on every machine with two or
+``cvt.cvt_centroids`` pins them, so the centroids are the same on every machine with two or
 more cores.
 """
 
@@ -24,7 +24,7 @@ import numpy as np
 from sklearn.cluster import KMeans
 from threadpoolctl import threadpool_limits
 
-from sigqd_utils.methods import qd
+from sigqd_utils.methods import cvt, qd
 from sigqd_utils.plumbing.provenance import write_npz
 
 WARM_UP = 1  # the warm-up's rollout seeds: SeedSequence([seed, WARM_UP, generation])
@@ -83,7 +83,7 @@ def fit_centroids(config: qd.QDConfig,
                          f"{len(signatures) // config.batch_size} generations ({EXTEND} times "
                          f"its budget of {config.warm_up}), fewer than the {config.centroids} "
                          f"centroids: give it more generations (warm_up)")
-    with threadpool_limits(limits=qd.KMEANS_THREADS, user_api="openmp"):
+    with threadpool_limits(limits=cvt.KMEANS_THREADS, user_api="openmp"):
         kmeans = KMeans(n_clusters=config.centroids, n_init=1, random_state=config.seed)
         centroids = kmeans.fit(signatures).cluster_centers_
     return (np.ascontiguousarray(centroids, dtype=np.float64), steps,

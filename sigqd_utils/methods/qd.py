@@ -21,10 +21,9 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
-from ribs.archives import CVTArchive, GridArchive, k_means_centroids
+from ribs.archives import GridArchive
 from ribs.emitters import GaussianEmitter
 from ribs.schedulers import Scheduler
-from threadpoolctl import threadpool_limits
 from tqdm.auto import tqdm
 
 from sigqd_utils.core.population import NAMES, Population
@@ -32,6 +31,7 @@ from sigqd_utils.core.rollout import Physics, check_episode, rollout
 from sigqd_utils.core.signature import channels, check_depth, sig_dim, signature
 from sigqd_utils.engine.policy import HIDDEN, MLP
 from sigqd_utils.envs import DEFAULT, Environment, environment
+from sigqd_utils.methods import cvt
 from sigqd_utils.plumbing import layout
 from sigqd_utils.plumbing.checks import (
     check_choice,
@@ -46,7 +46,6 @@ from sigqd_utils.plumbing.provenance import (
     plain,
     record_run,
     versions,
-    write_npy,
     write_pickle,
 )
 
@@ -218,65 +217,6 @@ def generation_seed(seed: int, generation: int) -> int:
     return int(np.random.SeedSequence([seed, generation]).generate_state(1, np.uint64)[0])
 
 
-# sklearn's k-means adds its threads' partial sums in the order they finish: two threads'
-# sum is the same either way, one thread's or three's is another: the centroids are two's
-KMEANS_THREADS = 2
-
-
-def cvt_centroids(config: QDConfig, path=None, progress: bool = True) -> np.ndarray:
-    """(centroids, measure_dim) k-means centroids, loaded from ``path`` or built and saved."""
-    shape = (config.centroids, config.measure_dim)
-    if path is not None and Path(path).exists():
-        try:
-            c = np.load(path, allow_pickle=False)
-        except (OSError, ValueError) as err:
-            raise ValueError(f"centroid file {path} is unreadable ({err}); delete it to "
-                             f"rebuild") from None
-        if c.shape != shape:
-            raise ValueError(f"centroid file {path} has shape {c.shape}, expected {shape} "
-                             f"for {config.centroids} centroids of depth-{config.depth} "
-                             f"signatures; delete it to rebuild")
-        return c
-    if progress:
-        tqdm.write(f"k-means: {config.centroids} centroids from {config.cvt_samples} uniform "
-                   f"samples in [-1, 1]^{config.measure_dim} (once per profile)...")
-    with threadpool_limits(limits=KMEANS_THREADS, user_api="openmp"):
-        c, _ = k_means_centroids(centroids=config.centroids,
-                                 ranges=[config.cvt_range] * shape[1],
-                                 samples=config.cvt_samples, seed=config.seed)
-    if path is not None:
-        write_npy(path, c)
-    return c
-
-
-@dataclass
-class _LastLookup:
-    """The last batch of measures a run's CVT archives looked up, and its centroid indices."""
-
-    measures: np.ndarray | None = None
-    indices: np.ndarray | None = None
-
-
-class SharedLookupCVTArchive(CVTArchive):
-    """pyribs' ``CVTArchive`` whose ``index_of`` reuses the answer for the batch of
-    measures it was last asked (by it or by the archive it shares ``lookup`` with): a run's
-    main and result archives have the same centroids and are told the same batch each
-    generation, and a kd-tree query among 625 centroids in 399 dimensions (Acrobot's) takes
-    about 3 ms, most of pyribs' time in a CVT-Sig run. The same query, the same indices."""
-
-    def __init__(self, *, lookup: _LastLookup, **kwargs):
-        super().__init__(**kwargs)
-        self._lookup = lookup
-
-    def index_of(self, measures) -> np.ndarray:
-        measures = np.asarray(measures, dtype=self.dtypes["measures"])
-        last = self._lookup
-        if last.measures is None or not np.array_equal(last.measures, measures):
-            last.indices = super().index_of(measures)  # checks shape and finiteness first
-            last.measures = measures.copy()
-        return last.indices.copy()
-
-
 def make_scheduler(config: QDConfig, centroids=None) -> Scheduler:
     mlp = config.mlp
     rng = np.random.SeedSequence(config.seed).generate_state(3)
@@ -288,16 +228,16 @@ def make_scheduler(config: QDConfig, centroids=None) -> Scheduler:
             return GridArchive(dims=config.grid_dims, ranges=config.grid_ranges, **common, **kw)
     else:
         if centroids is None:
-            raise ValueError("a CVT-Sig run needs centroids (see cvt_centroids)")
+            raise ValueError("a CVT-Sig run needs centroids (see cvt.cvt_centroids)")
         centroids = np.asarray(centroids)
         if centroids.shape != (config.centroids, config.measure_dim):
             raise ValueError(f"centroids must have shape {(config.centroids, config.measure_dim)}"
                              f", got {centroids.shape}")
 
-        lookup = _LastLookup()
+        lookup = cvt.LastLookup()
 
         def archive(**kw):
-            return SharedLookupCVTArchive(
+            return cvt.SharedLookupCVTArchive(
                 centroids=centroids, ranges=[config.cvt_range] * config.measure_dim,
                 lookup=lookup, **common, **kw)
     main = archive(learning_rate=config.learning_rate, threshold_min=config.threshold_min,
