@@ -19,11 +19,11 @@ from sigqd_utils.analysis import stats, study
 from sigqd_utils.analysis.robust_populations import (
     QD_KINDS,
     Settings,
-    default_returns,
     question,
     seed_ratio,
     versus_pool,
 )
+from sigqd_utils.analysis.stepping_stones import default_returns
 from sigqd_utils.core.population import NAMES, Population
 from sigqd_utils.evaluation.robustness import Grid, population_profiles, summarize
 from sigqd_utils.methods import baselines, cvt, ppo, qd

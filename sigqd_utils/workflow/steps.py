@@ -85,7 +85,8 @@ STEPS = (
                                              "stepping_stones", "randomised",
                                              "randomised_answers")
                               for f in figure(name))),
-         computes=("analysis.robust_populations", "analysis.robustness_aware"),
+         computes=("analysis.robust_populations", "analysis.robustness_aware",
+                   "analysis.stepping_stones"),
          draws=("presentation.population_plots",),
          reads=(*POPULATION_STEPS, "05_robustness", "07_seeds")),
     # issue 36: floors, reference controllers, calibrated grids, the gap-closed score and the
