@@ -247,7 +247,8 @@ def rl_dr_pool(settings: study.StudySettings, rl_dr: dict, data_dir, folder,
             pop, _ = baselines.train_population(
                 rl_dr["agents"], config, (rl_dr["method"],), require_solved=False,
                 executor=pool, progress=progress, env=settings.env,
-                finished=folder / layout.rl_finished(name))
+                finished=folder / layout.rl_finished(name),
+                desc=RL_DR.format(method=rl_dr["method"]))
         pop.labels = np.full(len(pop), RL_DR.format(method=rl_dr["method"]))
         pop.meta["kind"] = "rl_dr"
         pop.save(folder / name)

@@ -306,8 +306,8 @@ def _pool_settings(agents_per_method, env, methods, max_seeds, seed) -> tuple:
 def train_population(agents_per_method: int = 12, config: TrainConfig = TrainConfig(),
                      methods=None, seed: int = 0, require_solved: bool = True,
                      max_seeds: int | None = None, executor: Executor | None = None,
-                     progress: bool = True, env: str | None = None, finished=None
-                     ) -> tuple[Population, list[dict]]:
+                     progress: bool = True, env: str | None = None, finished=None,
+                     desc: str = "RL-All") -> tuple[Population, list[dict]]:
     """RL-All: ``agents_per_method`` agents of each method (default: the environment's
     pool), trained on ``executor``.
 
@@ -317,13 +317,13 @@ def train_population(agents_per_method: int = 12, config: TrainConfig = TrainCon
     Returns the Population (methods in order, seeds ascending) and every record, failed
     ones included. Without an executor the agents train one after another here.
     ``finished``: a folder where each agent's record is kept as it finishes and read back
-    instead of training it again (``rl_files.keep_finished``: the pipeline's resumption)."""
+    instead of training it again (``rl_files.keep_finished``: the pipeline's resumption);
+    ``desc`` names the progress bar."""
     agents_per_method, env, methods, max_seeds, seed = _pool_settings(
         agents_per_method, env, methods, max_seeds, seed)
     tried = {m: 0 for m in methods}
     records, pending, resumed = [], {}, set()
-    bar = progress_bar(total=agents_per_method * len(methods), desc="RL-All",
-                       disable=not progress)
+    bar = progress_bar(total=agents_per_method * len(methods), desc=desc, disable=not progress)
 
     def submit(method):
         if tried[method] >= max_seeds:
