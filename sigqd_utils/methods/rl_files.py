@@ -38,9 +38,11 @@ if TYPE_CHECKING:
 
 
 def _finished_key(config, env) -> str:
-    """What a finished agent's record was trained with (its environment and config)."""
-    return json.dumps(plain(dict(env=environment(env).id, config=asdict(config))),
-                      sort_keys=True)
+    """What a finished agent's record was trained with (its environment and config; a
+    setting left at its empty default is left out, so that records kept before it existed
+    still match)."""
+    given = {k: v for k, v in asdict(config).items() if not (k == "randomise" and not v)}
+    return json.dumps(plain(dict(env=environment(env).id, config=given)), sort_keys=True)
 
 
 def keep_finished(folder, record: dict, config, env=None) -> Path:
