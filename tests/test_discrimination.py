@@ -225,11 +225,17 @@ def test_an_rl_pool_trained_randomised_is_a_control_against_its_method(shift, re
     assert control["claim"].tolist() == ["positive control: PPO-DR / RL-All's PPO "
                                          "robustness > 1"] * 2
     assert (control["verdict"] == reading).all()
-    assert control["basis"].iloc[0] == "3 PPO-DR x 3 RL-All PPO agents, 300 resamples"
+    assert control["basis"].iloc[0] == "3 of 3 PPO-DR x 3 of 3 RL-All PPO agents, 300 resamples"
     assert discrimination.discriminates(claims) == ("yes" if shift else "no")
     s = discrimination.scores(c, "paper", np.zeros((4, 5)), c.best(), resamples=300)
     assert s["population"].tolist()[-1] == "PPO-DR"
     assert np.array_equal(c.best(), np.maximum(c.best(), c.pools["PPO-DR"][1].max(axis=0)))
+    # at equal size: a pool of one agent against RL-All's three like it is no better
+    c.pools = {"PPO-DR": ("PPO", ppo[:1])}
+    one = discrimination.rl_control_claim(c, "PPO-DR", discrimination.scorer(
+        "paper", None, None, "CartPole-v1"), resamples=300)
+    assert one["basis"].startswith("1 of 1 PPO-DR x 1 of 3 RL-All PPO")
+    assert one["verdict"] != "supported"
     c.pools = {"SAC-DR": ("SAC", ppo)}
     with pytest.raises(ValueError, match="RL-All has no SAC agents"):
         discrimination.claim_rows(c, "paper", np.zeros((4, 5)), c.best(), resamples=10)

@@ -69,30 +69,35 @@ def paired_ratio(x, y) -> dict:
                 basis=f"{len(x)} paired seeds")
 
 
-def pool_scores(fit, score_of, resamples: int = stats.RL_RESAMPLES,
-                seed: int = 0) -> tuple[float, np.ndarray]:
-    """A pool's score (its agents' joint profile) and its bootstrap over its agents
-    (resamples,)."""
+def pool_scores(fit, score_of, resamples: int = stats.RL_RESAMPLES, seed: int = 0,
+                size: int | None = None) -> tuple[float, np.ndarray]:
+    """A pool's score (its agents' joint profile) and its bootstrap (resamples,): each
+    resample ``size`` agents (default: as many as it has) drawn with replacement."""
     fit = np.asarray(fit)
-    boot = np.stack([fit[idx].max(axis=0) for idx in
-                     stats.stratified_resamples(np.zeros(len(fit)), resamples, seed)])
+    rng = np.random.default_rng(seed)
+    draws = rng.integers(0, len(fit), size=(resamples, size or len(fit)))
+    boot = np.stack([fit[idx].max(axis=0) for idx in draws])
     return float(score_of(fit.max(axis=0))), np.asarray(score_of(boot), dtype=np.float64)
 
 
 def rl_control_claim(c: Contestants, name: str, score_of,
                      resamples: int = stats.RL_RESAMPLES) -> dict:
-    """An RL positive control: pool ``name``'s score over that of RL-All's agents of the
-    method it was trained as, each pool resampled over its agents (independently)."""
+    """An RL positive control at equal size: pool ``name`` against RL-All's agents of the
+    method it was trained as, as many agents drawn from each (with replacement) as the
+    smaller has, in every resample (a joint profile is a maximum over agents, so a larger
+    pool would win by its size) -> the ratio of their mean scores over the resamples, its
+    95% and 90% percentile CIs, the verdict against ``CONTROL_REGION``."""
     method, fit = c.pools[name]
     base = c.rl_method(method)
     if not len(base):
         raise ValueError(f"{name}: RL-All has no {method} agents to compare it with")
-    (x, xb), (y, yb) = (pool_scores(f, score_of, resamples, seed)
+    n = min(len(fit), len(base))
+    (_, xb), (_, yb) = (pool_scores(f, score_of, resamples, seed, n)
                         for f, seed in ((fit, 1), (base, 2)))
     with np.errstate(divide="ignore", invalid="ignore"):
-        r = dict(ours=x / y, **_intervals(xb / yb),
-                 basis=f"{len(fit)} {name} x {len(base)} RL-All {method} agents, "
-                       f"{resamples} resamples")
+        r = dict(ours=float(xb.mean() / yb.mean()), **_intervals(xb / yb),
+                 basis=f"{n} of {len(fit)} {name} x {n} of {len(base)} RL-All {method} "
+                       f"agents, {resamples} resamples")
     return dict(claim=control_claim(name, RL_BASELINE.format(method=method)), **r,
                 verdict=verdict((r["ci_low"], r["ci_high"]), CONTROL_REGION))
 
