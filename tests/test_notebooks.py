@@ -463,7 +463,7 @@ def test_11_generalise(out):
     gap = cart[(cart["score"] == "gap_closed") & (cart["grid"] == "challenge")]
     assert len(gap) == 4 + 3 and gap["ci90_low"].notna().all()  # 2 claims, 3 controls, fit's 2
     rl_control = gap[gap["claim"] == "control: RL-DR / RL-All's same method robustness > 1"]
-    assert rl_control["basis"].str.startswith("2 PPO-DR x 1 RL-All PPO agents").all()
+    assert rl_control["basis"].str.startswith("1 of 2 PPO-DR x 1 of 1 RL-All PPO agents").all()
     calibrated = cart[cart["grid"] == "calibrated"]  # the same on the calibrated grid
     assert len(calibrated) == 4 and set(calibrated["score"]) == {"gap_closed"}
     text = (out / "generalise.md").read_text()
