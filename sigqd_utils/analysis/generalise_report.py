@@ -204,9 +204,9 @@ def report(table: pd.DataFrame, normalised: pd.DataFrame, title: str,
                   "The same reading on step 10's gap-closed score; the positive controls "
                   "(robustness-aware ME-Last-DR and CVT-Sig-DR against the plain runs, paired "
                   "seeds; an RL pool trained on the same randomisation against RL-All's agents "
-                  "of its method, each resampled over its agents: the basis column of "
-                  "generalise.csv names them) must come out above 1 for the challenge to "
-                  "discriminate.", "",
+                  "of its method, as many drawn from each as the smaller pool has: the basis "
+                  "column of generalise.csv names them) must come out above 1 for the "
+                  "challenge to discriminate.", "",
                   markdown(claims_table(table, "gap_closed").rename_axis("environment")), ""]
     if len(normalised):
         lines += ["## Robustness scores normalised to [0, 1]", "",
