@@ -23,6 +23,7 @@ from sigqd_utils.analysis.robustness_aware import RANDOMISED as DR_LABEL
 from sigqd_utils.analysis.robustness_aware import (
     RL_DR,
     cached_profiles,
+    load_pool_profiles,
     randomised_name,
     randomised_population,
     randomised_run,
@@ -31,6 +32,7 @@ from sigqd_utils.core.population import NAMES, Population
 from sigqd_utils.evaluation.robustness import Grid, load_profiles
 from sigqd_utils.plumbing import layout, parallel
 from sigqd_utils.plumbing.progress import bar as progress_bar
+from sigqd_utils.plumbing.provenance import read_json
 
 
 @dataclass
@@ -107,19 +109,16 @@ def load_contestants(data_dir, seeds, controls_dir=None) -> tuple[Contestants, o
                        controls, profiles, rl_dr_profiles(data_dir, controls_dir or data_dir)), grid
 
 
-def rl_dr_profiles(data_dir, controls_dir=None) -> dict:
+def rl_dr_profiles(data_dir, controls_dir) -> dict:
     """The RL positive controls there are: step 09's PPO-DR (``data_dir/randomised/``) and
     step 10's ``robustness_aware.rl_dr_pool`` (``controls_dir/challenge/rl_dr/``) ->
     {"PPO-DR": ("PPO", (P_c, n_0, n_1)), ...}."""
     found = {}
-    ppo_dr = Path(data_dir) / layout.PPO_DR_PROFILES
-    if ppo_dr.exists():
-        with np.load(ppo_dr, allow_pickle=False) as z:
-            found[RL_DR.format(method="PPO")] = ("PPO", z["fit"])
-    folder = Path(controls_dir) / layout.CHALLENGE_RL_DR if controls_dir is not None else None
-    for meta in sorted(folder.glob("*_dr.json")) if folder is not None else ():
-        pop = Population.load(meta.with_suffix(""))
-        method = pop.meta["parameters"]["methods"][0]
+    if (Path(data_dir) / layout.PPO_DR_PROFILES).exists():
+        found[RL_DR.format(method="PPO")] = ("PPO", load_pool_profiles(
+            Path(data_dir) / layout.RANDOMISED))
+    for meta in sorted((Path(controls_dir) / layout.CHALLENGE_RL_DR).glob("*_dr.json")):
+        method = read_json(meta)["parameters"]["methods"][0]
         with np.load(meta.with_name(f"{meta.stem}_profiles.npz"), allow_pickle=False) as z:
             found[RL_DR.format(method=method)] = (method, z["fit"])
     return found

@@ -104,9 +104,8 @@ class TrainConfig:
     def solves(self, returns: np.ndarray, env) -> bool:
         """Whether the check's ``returns`` (episodes,) solve ``env``: their mean reaches its
         ``solved_return`` and at least ``solve_share`` of them each reach it."""
-        each = np.asarray(returns) >= environment(env).solved_return
-        return bool(np.mean(returns) >= environment(env).solved_return
-                    and each.mean() >= self.solve_share)
+        returns, solved = np.asarray(returns), environment(env).solved_return
+        return bool(returns.mean() >= solved and (returns >= solved).mean() >= self.solve_share)
 
 
 def make_model(method: str, seed: int, env=None, hidden=HIDDEN, randomise=()):

@@ -38,9 +38,9 @@ if TYPE_CHECKING:
 
 
 def _finished_key(config, env) -> str:
-    """What a finished agent's record was trained with (its environment and config; a
-    setting left at its empty default is left out, so that records kept before it existed
-    still match)."""
+    """What a finished agent's record was trained with (its environment and config; an
+    empty ``randomise`` is left out, as records were kept before that setting existed and
+    must still match; every other setting is in, at its default or not)."""
     given = {k: v for k, v in asdict(config).items() if not (k == "randomise" and not v)}
     return json.dumps(plain(dict(env=environment(env).id, config=given)), sort_keys=True)
 
