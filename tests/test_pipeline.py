@@ -401,3 +401,20 @@ def test_status_after_edits_of_each_kind(tmp_path):
     assert state() == "redraw"
     append(src / "engine" / "episode.py", "\n# an engine change\n")
     assert state() == "stale"
+
+
+def test_a_step_that_trains_verifies_where_it_has_not_run_here(sandbox, monkeypatch):
+    """A notebook declaring ``verify_training`` gets True where this checkout has no stamp of
+    it (a fresh clone: keep the committed pool, train it again beside), not on a rerun; the
+    parameter leaves the input hash alone."""
+    pipe = sandbox_pipeline(sandbox)
+    declared = pipe.notebook_parameters
+    monkeypatch.setattr(pipe, "notebook_parameters",
+                        lambda step: {**declared(step), pipeline.VERIFY: {}})
+    seen, execute = [], pipe.execute
+    monkeypatch.setattr(pipe, "execute", lambda step, params, *a: (
+        seen.append(params.get(pipeline.VERIFY)), execute(step, params, *a)))
+    pipe.run("t")
+    assert pipe.run("t")[0]["skipped"]  # the injected parameter does not stale the step
+    pipe.run("t", force=True)
+    assert seen == [True, None]

@@ -53,7 +53,7 @@ def test_differences_are_described_per_kind_of_file(repo):
     assert check.differ["t.csv"] == "1 of 4 cells differ: row 1 score: 2.0 -> 3.0"
     assert check.differ["m.json"] == "2 keys differ: agents.1.steps: 2 -> 3; grid.shape.1: 20 -> 5"
     assert check.differ["f.png"] == "bytes differ (3 -> 4 bytes)"
-    assert check.text().startswith("not reproduced: 4 of 4 result files differ")
+    assert check.text().splitlines()[-1].startswith("not reproduced: 4 of 4 result files differ")
 
 
 def test_new_missing_and_ignored_files(repo):

@@ -18,6 +18,7 @@ returns, so an interrupted training resumes at the agents still to train.
 from __future__ import annotations
 
 import io
+import shutil
 import time
 from concurrent.futures import FIRST_COMPLETED, Executor, wait
 from dataclasses import asdict, dataclass
@@ -378,24 +379,42 @@ def parameters(agents_per_method: int, config: TrainConfig, methods=None,
 def train_and_save(agents_per_method: int, config: TrainConfig, out_dir, seed: int = 0,
                    require_solved: bool = True, workers: int | None = None,
                    reuse: bool = False, name: str = layout.RL,
-                   env: str | None = None, methods=None) -> Population:
+                   env: str | None = None, methods=None, verify: bool = False) -> Population:
     """Step 04: train RL-All (``methods``, default the environment's pool) on local
     processes or Dask (``parallel.executor``) and ``save`` it with its wall time;
     ``reuse``: load the saved RL-All instead when it was made with these settings (the
-    pipeline sets it when only figure code changed). Each agent is kept as it finishes
-    (``layout.rl_finished``), so a run stopped midway resumes at the agents still to train."""
-    from sigqd_utils.plumbing import parallel
+    pipeline sets it when only figure code changed). ``verify`` (the pipeline sets it where
+    this checkout has not run step 04, e.g. a fresh clone): a saved RL-All made with these
+    settings (the committed one) is kept for the steps after this one, and the pool is
+    trained again into ``layout.RETRAINED`` for the verdict's training check
+    (``analysis.retraining``: PyTorch's training depends on the CPU kind, the engine's
+    results do not). Each agent is kept as it finishes (``layout.rl_finished``), so a run
+    stopped midway resumes at the agents still to train."""
     methods = tuple(check_method(m, env) for m in (methods or methods_of(env)))
-    if reuse:
-        pop = Population.saved(Path(out_dir) / name, seed=seed, parameters=parameters(
+    out_dir = Path(out_dir)
+    if reuse or verify:
+        pop = Population.saved(out_dir / name, seed=seed, parameters=parameters(
             agents_per_method, config, methods, require_solved=require_solved))
         if pop is not None and environment(pop.env).id == environment(env).id:
+            if verify and not reuse:
+                _train_into(out_dir / layout.RETRAINED, agents_per_method, config, methods,
+                            seed, require_solved, workers, name, env)
             return pop
+    shutil.rmtree(out_dir / layout.RETRAINED, ignore_errors=True)  # it checked another pool
+    return _train_into(out_dir, agents_per_method, config, methods, seed, require_solved,
+                       workers, name, env)
+
+
+def _train_into(out_dir: Path, agents_per_method, config, methods, seed, require_solved,
+                workers, name, env) -> Population:
+    """``train_population`` on a local pool (or Dask), saved in ``out_dir`` with its
+    wall time."""
+    from sigqd_utils.plumbing import parallel
     t0 = time.perf_counter()
     with parallel.executor(workers=workers) as pool:
         pop, records = train_population(agents_per_method, config, methods, seed=seed,
                                         require_solved=require_solved, executor=pool, env=env,
-                                        finished=Path(out_dir) / layout.rl_finished(name))
+                                        finished=out_dir / layout.rl_finished(name))
     rl_files.save(pop, records, out_dir, name, wall_seconds=time.perf_counter() - t0,
                   order=METHODS)
     return pop

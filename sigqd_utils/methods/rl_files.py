@@ -111,6 +111,14 @@ def timings(data_dir, name: str = layout.RL):
     return None if record is None else pd.DataFrame(record["agents"])
 
 
+def trained_folder(data_dir, name: str = layout.RL) -> Path:
+    """Where this checkout's training of ``name`` is: ``layout.RETRAINED`` when step 04 kept
+    the committed pool and trained it again there (``baselines.train_and_save(verify=True)``),
+    else ``data_dir``."""
+    retrained = Path(data_dir) / layout.RETRAINED
+    return retrained if (retrained / f"{name}.json").exists() else Path(data_dir)
+
+
 def load_agents(path) -> "pd.DataFrame":
     """The per-seed training records written by ``save``."""
     import pandas as pd

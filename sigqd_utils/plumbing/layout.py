@@ -17,6 +17,9 @@ SCRATCH = "scratch"  # data/scratch/<notebook>/: where notebooks run by hand wri
 FIGURES = "figures"
 EXECUTED = "executed"  # papermill's executed notebooks (git-ignored)
 STEP_RECORDS = f"{RUNS}/steps"  # the pipeline's stamps (git-ignored)
+# a committed RL-All trained again by a checkout that had not run step 04 (its pool, agents
+# table, zips and run record), which the verdict checks against the committed pool
+RETRAINED = f"{RUNS}/retrained"
 CENTROIDS = "cvt_centroids.npy"
 FIT_CENTROIDS = "cvt_fit_centroids.npz"  # CVT-Sig-fit's: centroids, warm_up_env_steps, ...
 FIG1 = "fig1_signatures.npz"

@@ -13,9 +13,13 @@ argument checks), environment.txt, its parameters and the outputs of the steps i
 reads. The *draw hash* covers its drawing modules and its Markdown cells. A step is
 skipped when both are unchanged and its outputs are as it left them; when only the draw
 hash changed it reruns with ``reuse=True``, loading its results instead of computing
-them. What the stamps leave out is guarded by the verdict: at the end every result file
-is compared with the committed one (``verify``), "reproduced: N of N result files
-identical", or which files differ and by how much.
+them. A step that trains with PyTorch (04) and has not run in this checkout gets
+``verify_training=True``: it keeps a committed RL-All made with its settings for the steps
+after it and trains the pool again beside it, as PyTorch's training depends on the CPU
+kind (``analysis.retraining``). What the stamps leave out is guarded by the verdict: at the
+end every result file is compared with the committed one (``verify``), "reproduced: N of N
+result files identical" (and RL-All's training within tolerance where it was trained
+again), or which files differ and by how much.
 """
 
 from __future__ import annotations
@@ -51,6 +55,9 @@ from sigqd_utils.workflow.steps import (
 
 KERNEL = "sigqd"
 REUSE = "reuse"  # the parameter a notebook declares when it can load instead of compute
+# the parameter a step that trains with PyTorch declares (04): set where this checkout has not
+# run the step, so that it keeps a committed pool and trains it again for the verdict
+VERIFY = "verify_training"
 PATHS = ("profile", "data_dir", "figures_dir")  # injected by the pipeline into every step
 INLINE = "module://matplotlib_inline.backend_inline"  # saved figures are the same bytes as Agg's
 UNHASHED = ("plumbing",)  # layers no stamp covers (the verdict guards them)
@@ -140,7 +147,7 @@ class Pipeline:
         # paths relative to the checkout: a fresh clone elsewhere has the same hashes
         where = {k: os.path.relpath(params[k], root) for k in ("data_dir", "figures_dir")
                  if k in params}
-        given = {k: v for k, v in params.items() if k != REUSE}
+        given = {k: v for k, v in params.items() if k not in (REUSE, VERIFY)}
         h.update(json.dumps({**given, **where}, sort_keys=True, default=str).encode())
         for upstream in step.reads:
             stamp = read_json(stamps_dir / f"{upstream}.json")
@@ -275,6 +282,8 @@ class Pipeline:
             params = dict(params, **{REUSE: True})
             tqdm.write(f"  {step.name:20s} only drawing code changed: redrawing from its "
                        f"saved results")
+        if stamp is None and VERIFY in self.notebook_parameters(step.name):
+            params = dict(params, **{VERIFY: True})
         t0, since = time.perf_counter(), time.time() - 1
         self.execute(step, params, data_dir / layout.EXECUTED / f"{step.name}.ipynb", bar)
         seconds = time.perf_counter() - t0
@@ -314,7 +323,7 @@ class Pipeline:
 
     def verdict(self, profile: str) -> verify.Check:
         """Every result file of ``profile`` against git, recorded in ``runs/verdict.json``."""
-        check = verify.check(self.project.result_files(profile))
+        check = verify.check_profile(profile, self.project)
         data_dir = self.project.dirs_for(profile, self.project.load_profile(profile))[0]
         write_json(data_dir / layout.RUNS / "verdict.json", dict(check.record(), **run_facts()))
         return check

@@ -6,7 +6,9 @@ git is the record: each result file is compared with its version in ``HEAD``.
 Files git ignores (the SB3 zips) are not results; files git does not know are
 listed as new. For a file that differs the report says how: arrays (.npz,
 .npy) the largest absolute difference per array, tables (.csv) the cells that
-differ, JSON the keys, other files their sizes.
+differ, JSON the keys, other files their sizes. Where step 04 kept the committed RL-All
+and trained it again (a fresh clone), the verdict adds its training check
+(``analysis.retraining``): seeds solved as committed, scores within the pool's seed spread.
 """
 
 from __future__ import annotations
@@ -18,11 +20,15 @@ import subprocess
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from sigqd_utils.plumbing.provenance import ROOT
-from sigqd_utils.workflow.steps import CHECKOUT, PipelineError
+from sigqd_utils.workflow.steps import CHECKOUT, PipelineError, Project
+
+if TYPE_CHECKING:
+    from sigqd_utils.analysis.retraining import Retraining
 
 MAX_LISTED = 5  # differing cells or keys shown per file
 RL_NOTE = ("RL-All is trained by PyTorch, whose float32 arithmetic differs between CPU kinds: "
@@ -47,35 +53,46 @@ class Check:
     new: list[str] = field(default_factory=list)  # not committed
     missing: list[str] = field(default_factory=list)  # committed, absent here
     error: str | None = None  # no git checkout, ...
+    # RL-All trained again beside the committed pool (``analysis.retraining``), or None
+    training: Retraining | None = None
 
     @property
     def reproduced(self) -> bool:
-        return not (self.error or self.differ or self.missing) and bool(self.identical)
+        files = not (self.error or self.differ or self.missing) and bool(self.identical)
+        return files and (self.training is None or self.training.passed)
 
     def text(self) -> str:
+        """What differs, a line each, then the verdict: its last line begins "reproduced"
+        only when every result file is identical and RL-All's training (where it was trained
+        again) is within tolerance."""
         if self.error:
             return f"not verified: {self.error}"
         n = len(self.identical) + len(self.differ) + len(self.missing)
         if n == 0:
             return ("not verified: no result file of this profile is committed (git ignores "
                     "or does not know them), so there is nothing to compare with")
-        if self.reproduced:
-            lines = [f"reproduced: {n} of {n} result files identical to the committed ones"]
-        else:
-            lines = [f"not reproduced: {len(self.differ) + len(self.missing)} of {n} result "
-                     f"files differ from the committed ones ({len(self.identical)} identical)"]
-            lines += [f"  {p}: {how}" for p, how in self.differ.items()]
-            lines += [f"  {p}: committed, but missing here" for p in self.missing]
-            if any(word in p for p in self.differ for word in TRAINED_BY_TORCH):
-                lines.append(f"  note: {RL_NOTE}")
+        lines = [f"  {p}: {how}" for p, how in self.differ.items()]
+        lines += [f"  {p}: committed, but missing here" for p in self.missing]
+        if any(word in p for p in self.differ for word in TRAINED_BY_TORCH):
+            lines.append(f"  note: {RL_NOTE}")
         if self.new:
             lines.append(f"  {len(self.new)} new files not in git: "
                          + ", ".join(self.new[:MAX_LISTED]) + " ..." * (len(self.new) > MAX_LISTED))
-        return "\n".join(lines)
+        if self.differ or self.missing:
+            head = (f"{len(self.differ) + len(self.missing)} of {n} result files differ from "
+                    f"the committed ones ({len(self.identical)} identical)")
+        else:
+            head = f"{n} of {n} result files identical to the committed ones"
+        if self.training is not None:
+            lines += self.training.lines()
+            head += f"; {self.training.summary()}"
+        return "\n".join([*lines, f"{'reproduced' if self.reproduced else 'not reproduced'}: "
+                                  f"{head}"])
 
     def record(self) -> dict:
         return dict(reproduced=self.reproduced, identical=len(self.identical),
                     differ=self.differ, new=self.new, missing=self.missing, error=self.error,
+                    training=None if self.training is None else self.training.record(),
                     text=self.text())
 
 
@@ -103,6 +120,15 @@ def check(files) -> Check:
                                         (ROOT / path).read_bytes())
         else:
             out.identical.append(path)
+    return out
+
+
+def check_profile(profile: str, project: Project = CHECKOUT) -> Check:
+    """``check`` of a profile's result files, with RL-All's training check
+    (``analysis.retraining``) where step 04 kept the committed pool and trained it again."""
+    from sigqd_utils.analysis import retraining
+    out = check(project.result_files(profile))
+    out.training = retraining.check(project.dirs_for(profile, project.load_profile(profile))[0])
     return out
 
 
@@ -183,7 +209,7 @@ def main(argv=None) -> int:
     ap.add_argument("--profile", default="quick", help=f"one of {', '.join(CHECKOUT.profiles())}")
     args = ap.parse_args(argv)
     try:
-        result = check(CHECKOUT.result_files(args.profile))
+        result = check_profile(args.profile)
     except PipelineError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
