@@ -226,7 +226,7 @@ class Pipeline:
     def undeclared_outputs(self, since: float, data_dir: Path, figures_dir: Path) -> list[str]:
         """Files in the profile's folders written since ``since`` that no step declares."""
         declared = [output_path(o, data_dir, figures_dir)
-                    for s in self.project.steps for o in s.outputs]
+                    for s in self.project.steps for o in (*s.outputs, *s.optional)]
         skip = (data_dir / layout.RUNS, data_dir / layout.EXECUTED)
         root, found = self.project.root, []
         for folder in {data_dir, figures_dir}:

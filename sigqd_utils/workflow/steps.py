@@ -39,6 +39,9 @@ class Step:
     # files of this profile's results (glob patterns) read as they are, without the stamps
     # of the steps that wrote them: the step runs on results committed by another checkout
     uses: tuple[str, ...] = ()
+    # what it may write that is no result (run artefacts git ignores, e.g. RL-All's SB3 zips,
+    # absent where it kept a committed pool): declared, neither required nor hashed
+    optional: tuple[str, ...] = ()
 
 
 QD = ("02_me_last", "03_cvt_sig")
@@ -57,9 +60,10 @@ STEPS = (
                         *figure("cvt_sig_descriptors"), *figure("cvt_sig_history")),
          computes=("methods.qd", "core.signature"),
          draws=("presentation.plots", "evaluation.table")),
-    Step("04_rl_baselines", (*pair(layout.RL), layout.rl_agents(), layout.rl_models(),
-                             layout.rl_summary(), *figure("rl_all_training")),
-         computes=("methods.baselines",), draws=("presentation.plots", "evaluation.table")),
+    Step("04_rl_baselines", (*pair(layout.RL), layout.rl_agents(), layout.rl_summary(),
+                             *figure("rl_all_training")),
+         computes=("methods.baselines",), draws=("presentation.plots", "evaluation.table"),
+         optional=(layout.rl_models(),)),
     Step("05_robustness", (*pair(layout.PROFILES),
                            *(f for k in CONTRIBUTORS
                              for f in (*figure(f"fig2_robustness_{k}"),

@@ -32,9 +32,11 @@ if TYPE_CHECKING:
 
 MAX_LISTED = 5  # differing cells or keys shown per file
 RL_NOTE = ("RL-All is trained by PyTorch, whose float32 arithmetic differs between CPU kinds: "
-           "on another CPU kind than the committed run's, RL-All and the files made from it "
-           "(profiles, Table 1, figures, step 09's stepping stones and PPO-DR) differ, while "
-           "ME-Last and CVT-Sig (the exact engine) do not (docs/reproduce.md).")
+           "where step 04 trained RL-All in place (its settings or code changed since it ran "
+           "here, or --force) on another CPU kind than the committed run's, RL-All and the "
+           "files made from it differ, while ME-Last and CVT-Sig (the exact engine) do not; a "
+           "checkout that has not run step 04 keeps the committed pool and checks its "
+           "retraining instead (docs/reproduce.md).")
 TRAINED_BY_TORCH = ("rl_all", "profiles", "table1", "stepping_stones", "randomised", "teams",
                     "single_agents", "robust_populations")
 
