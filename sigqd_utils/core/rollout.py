@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sigqd_utils.engine.episode import Agents, Episodes, Outputs, Rules
 from sigqd_utils.engine.policy import MLP
 from sigqd_utils.envs import Environment, environment
 from sigqd_utils.envs.base import episode_seeds
@@ -207,8 +208,9 @@ def rollout(mlp: MLP, params, physics: Physics | None = None, rollouts: int = 10
     sampled = actions == "sampled"
     streams = action_streams(seed, (n_cells, rollouts)) if sampled else np.zeros(
         (1, 1), dtype=np.uint64)
-    env.kernel(params, np.array(mlp.sizes, dtype=np.int64), mlp.activation == "relu",
-               physics.cells(), starts, episode == "fixed_horizon", steps, keep_paths, sampled,
-               streams, returns, lengths, paths)
+    env.kernel(Agents(params, np.array(mlp.sizes, dtype=np.int64), mlp.activation == "relu"),
+               Episodes(physics.cells(), starts, streams),
+               Rules(episode == "fixed_horizon", steps, keep_paths, sampled),
+               Outputs(returns, lengths, paths))
     return Rollouts(returns=returns, lengths=lengths, paths=paths if keep_paths else None,
                     seeds=seeds, initial_states=init)

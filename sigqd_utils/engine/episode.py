@@ -21,6 +21,7 @@ brings its own (Pendulum: its torque from the output).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -87,18 +88,62 @@ def discrete_action(y, n_out, sampled, stream, t):
     return action
 
 
+class Agents(NamedTuple):
+    """The batch's MLPs: ``params`` (P, n_params) float64 (``policy.MLP``'s layout),
+    ``sizes`` (L,) int64 layer widths, ``relu`` (bool: ReLU hidden units, else tanh)."""
+
+    params: np.ndarray
+    sizes: np.ndarray
+    relu: bool
+
+
+class Episodes(NamedTuple):
+    """Where the episodes start: ``cells`` (E, n_attributes) float64 (a row per cell, the
+    environment's attributes), ``init`` (1 or P, E, R, n) float64 (``Environment.starts``:
+    shared by every agent, or one per agent), ``streams`` (E, R) uint64 (sampled actions'
+    uniform streams; a (1, 1) placeholder otherwise)."""
+
+    cells: np.ndarray
+    init: np.ndarray
+    streams: np.ndarray
+
+
+class Rules(NamedTuple):
+    """How an episode runs: ``fixed_horizon`` (step ``max_steps`` times whatever happens),
+    ``max_steps`` (the TimeLimit), ``keep_paths`` (write the states), ``sampled`` (draw each
+    action from the outputs' softmax)."""
+
+    fixed_horizon: bool
+    max_steps: int
+    keep_paths: bool
+    sampled: bool
+
+
+class Outputs(NamedTuple):
+    """What the episodes write: ``returns`` (P, E, R) float64, ``lengths`` (P, E, R) int64,
+    ``paths`` (P, E, R, max_steps + 1, n_state) float64 with ``keep_paths`` (else a
+    (1, 1, 1, 1, n_state) placeholder)."""
+
+    returns: np.ndarray
+    lengths: np.ndarray
+    paths: np.ndarray
+
+
 @numba.njit(inline="always", **JIT)
-def run_episode(step, observe, reward, act, n_state, n_obs, n_out_env, n_work, k, params,
-                sizes, relu, cells, init, fixed_horizon, max_steps, keep_paths, sampled,
-                streams, returns, lengths, paths):
-    """Episode ``k`` of the batch: writes returns[p, e, r], lengths[p, e, r] and, with
-    ``keep_paths``, paths[p, e, r] (the states s_0..s_T, padded with s_T); ``init``
-    (1 or P, E, R, <= n_work) holds the starts (``Environment.starts``). ``n_state``
-    and ``n_obs``, the sizes of the state and the observation, are constants of the
-    environment, so that the compiler knows them (a fifth faster with paths), and so is
-    ``n_out_env``, the MLP's outputs (the 16-16 forward pass unrolls with both); ``n_work``
-    >= n_state is the size of the array ``step`` works on (its entries past n_state
-    are the environment's scratch, e.g. the step's cost for ``reward``)."""
+def run_episode(step, observe, reward, act, n_state, n_obs, n_out_env, n_work, k,
+                agents, episodes, rules, out):
+    """Episode ``k`` of the batch (``Agents``, ``Episodes``, ``Rules``): writes ``out``'s
+    returns[p, e, r], lengths[p, e, r] and, with ``keep_paths``, paths[p, e, r] (the states
+    s_0..s_T, padded with s_T). ``n_state`` and ``n_obs``, the sizes of the state and the
+    observation, are constants of the environment, so that the compiler knows them (a fifth
+    faster with paths), and so is ``n_out_env``, the MLP's outputs (the 16-16 forward pass
+    unrolls with both); ``n_work`` >= n_state is the size of the array ``step`` works on (its
+    entries past n_state are the environment's scratch, e.g. the step's cost for
+    ``reward``)."""
+    params, sizes, relu = agents
+    cells, init, streams = episodes
+    fixed_horizon, max_steps, keep_paths, sampled = rules
+    returns, lengths, paths = out
     n_agents, n_cells, n_rollouts = returns.shape
     per_agent = n_cells * n_rollouts
     p = k // per_agent

@@ -80,7 +80,8 @@ class Environment:
         return_bounds: (worst, best) return of one episode; solved_return: solved at or
             above it.
         axes: the challenge's two axes (name, symbol, label, default).
-        kernel: the exact batched numba episode kernel ``core.rollout`` calls.
+        kernel: the exact batched numba episode kernel ``core.rollout`` calls, as
+            ``kernel(Agents, Episodes, Rules, Outputs)`` (``engine.episode``).
         initial_states: reset seeds (...) uint64 -> float64 states (..., state_dim), as
             gymnasium's ``reset(seed=...)``.
     """

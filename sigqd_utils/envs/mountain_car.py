@@ -61,13 +61,11 @@ def reward(state, terminated, done_before):
 
 
 @numba.njit(parallel=True, **JIT)
-def kernel(params, sizes, relu, cells, init, fixed_horizon, max_steps, keep_paths, sampled,
-           streams, returns, lengths, paths):
+def kernel(agents, episodes, rules, out):
     """Every episode of the batch (``engine.episode.run_episode``), in parallel."""
-    for k in numba.prange(returns.size):
-        run_episode(step, observe, reward, discrete_action, STATE_DIM, STATE_DIM, N_ACTIONS,
-                    STATE_DIM, k, params, sizes, relu, cells, init, fixed_horizon, max_steps,
-                    keep_paths, sampled, streams, returns, lengths, paths)
+    for k in numba.prange(out.returns.size):
+        run_episode(step, observe, reward, discrete_action,
+                    STATE_DIM, STATE_DIM, N_ACTIONS, STATE_DIM, k, agents, episodes, rules, out)
 
 
 def initial_states(seeds: np.ndarray) -> np.ndarray:
