@@ -157,7 +157,7 @@ def test_the_interfaces_oracle_sets_what_the_tests_set(env_id):
 @pytest.mark.parametrize("env_id", IDS)
 def test_reset_states_are_gymnasiums(env_id):
     env = environment(env_id)
-    seeds = episode_seeds(3, (50,))
+    seeds = np.concatenate([episode_seeds(3, (300,)), np.arange(50, dtype=np.uint64)])
     ours = env.initial_states(seeds)
     g = gym.make(env_id)
     for s, state in zip(seeds, ours):

@@ -28,7 +28,7 @@ import numpy as np
 
 from sigqd_utils.engine.episode import JIT, discrete_action, run_episode
 from sigqd_utils.engine.libm import square
-from sigqd_utils.envs.base import Axis, Descriptor, Environment
+from sigqd_utils.envs.base import Axis, Descriptor, Environment, reset_uniform
 
 DT = 0.2
 LINK_LENGTH = 1.0
@@ -185,10 +185,8 @@ def kernel(agents, episodes, rules, out):
 def initial_states(seeds: np.ndarray) -> np.ndarray:
     """The states gymnasium's ``reset(seed=s)`` produces (uniform on [-0.1, 0.1)^4, kept
     as float32) per seed, as float64: (...) -> (..., 4)."""
-    seeds = np.asarray(seeds)
-    flat = [np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(s)))).uniform(
-        INIT_LOW, INIT_HIGH, size=(4,)).astype(np.float32) for s in seeds.ravel()]
-    return np.array(flat, dtype=np.float64).reshape(*seeds.shape, STATE_DIM)
+    states = reset_uniform(seeds, np.full(4, INIT_LOW), np.full(4, INIT_HIGH))
+    return states.astype(np.float32).astype(np.float64)
 
 
 def initial_work(states: np.ndarray) -> np.ndarray:

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sigqd_utils.engine.resets import uniform_starts
 from sigqd_utils.plumbing.checks import check_choice, check_int
 
 
@@ -34,6 +35,21 @@ def episode_seeds(seed: int, shape: tuple[int, ...]) -> np.ndarray:
     seed = check_int("seed", seed, minimum=0)
     n = int(np.prod(shape, dtype=np.int64))
     return np.random.SeedSequence(int(seed)).generate_state(n, dtype=np.uint64).reshape(shape)
+
+
+def reset_uniform(seeds, low, high) -> np.ndarray:
+    """``Generator(PCG64(SeedSequence(s))).uniform(low, high)`` for every reset seed, the
+    draw of gymnasium's classic-control ``reset(seed=s)``: seeds (...) non-negative
+    integers, low and high (k,) -> (..., k) float64, bit for bit numpy's (computed by
+    ``engine.resets``, without a Generator per seed)."""
+    seeds = np.asarray(seeds)
+    if seeds.dtype.kind not in "iu" or (seeds.size and seeds.dtype.kind == "i"
+                                        and seeds.min() < 0):
+        raise ValueError(f"reset seeds must be non-negative integers, got {seeds.dtype} "
+                         f"{seeds.ravel()[:3].tolist()}...")
+    low, high = (np.atleast_1d(np.asarray(b, dtype=np.float64)) for b in (low, high))
+    flat = uniform_starts(np.ascontiguousarray(seeds.astype(np.uint64).ravel()), low, high)
+    return flat.reshape(*seeds.shape, len(low))
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,13 @@ import numba
 import numpy as np
 
 from sigqd_utils.engine.episode import JIT, discrete_action, float32_copy, run_episode
-from sigqd_utils.envs.base import Axis, Descriptor, Environment, episode_seeds  # noqa: F401
+from sigqd_utils.envs.base import (  # noqa: F401
+    Axis,
+    Descriptor,
+    Environment,
+    episode_seeds,
+    reset_uniform,
+)
 from sigqd_utils.plumbing.checks import check_choice
 
 GRAVITY = 9.8
@@ -121,9 +127,7 @@ def initial_state(seed: int) -> np.ndarray:
 
 def initial_states(seeds: np.ndarray) -> np.ndarray:
     """``initial_state`` of every seed: (...) -> (..., 4) float64."""
-    seeds = np.asarray(seeds)
-    flat = [initial_state(int(s)) for s in seeds.ravel()]
-    return np.array(flat, dtype=np.float64).reshape(*seeds.shape, 4)
+    return reset_uniform(seeds, np.full(4, INIT_LOW), np.full(4, INIT_HIGH))
 
 
 def cell_attributes(values: dict, options: dict) -> dict:

@@ -16,7 +16,7 @@ import numba
 import numpy as np
 
 from sigqd_utils.engine.episode import JIT, discrete_action, float32_copy, run_episode
-from sigqd_utils.envs.base import Axis, Descriptor, Environment
+from sigqd_utils.envs.base import Axis, Descriptor, Environment, reset_uniform
 
 MIN_POSITION, MAX_POSITION = -1.2, 0.6
 MAX_SPEED = 0.07
@@ -71,10 +71,8 @@ def kernel(agents, episodes, rules, out):
 def initial_states(seeds: np.ndarray) -> np.ndarray:
     """The states gymnasium's ``reset(seed=s)`` produces: (position uniform on
     [-0.6, -0.4), velocity 0) per seed, (...) -> (..., 2) float64."""
-    seeds = np.asarray(seeds)
-    flat = [(np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(s)))).uniform(
-        INIT_LOW, INIT_HIGH), 0.0) for s in seeds.ravel()]
-    return np.array(flat, dtype=np.float64).reshape(*seeds.shape, STATE_DIM)
+    position = reset_uniform(seeds, INIT_LOW, INIT_HIGH)
+    return np.concatenate([position, np.zeros_like(position)], axis=-1)
 
 
 def cell_attributes(values: dict, options: dict) -> dict:

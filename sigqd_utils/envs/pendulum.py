@@ -26,7 +26,7 @@ from numba import types
 
 from sigqd_utils.engine.episode import JIT, run_episode
 from sigqd_utils.engine.libm import square
-from sigqd_utils.envs.base import Axis, Descriptor, Environment
+from sigqd_utils.envs.base import Axis, Descriptor, Environment, reset_uniform
 
 MAX_SPEED = 8.0
 MAX_TORQUE = 2.0
@@ -101,11 +101,8 @@ def kernel(agents, episodes, rules, out):
 
 def initial_states(seeds: np.ndarray) -> np.ndarray:
     """The states gymnasium's ``reset(seed=s)`` produces, (...) -> (..., 2) float64."""
-    seeds = np.asarray(seeds)
     high = np.array(INIT_HIGH)
-    flat = [np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(s)))).uniform(
-        low=-high, high=high) for s in seeds.ravel()]
-    return np.array(flat, dtype=np.float64).reshape(*seeds.shape, STATE_DIM)
+    return reset_uniform(seeds, -high, high)
 
 
 def cell_attributes(values: dict, options: dict) -> dict:
