@@ -31,12 +31,13 @@ import numpy as np
 import pandas as pd
 
 from sigqd_utils.core.population import Population
-from sigqd_utils.envs import environment
 from sigqd_utils.evaluation.robustness import (
     ProfileSettings,
     load_profiles,
     population_profiles,
+    robustness_scores,
 )
+from sigqd_utils.methods import rl_files
 from sigqd_utils.plumbing import layout
 from sigqd_utils.plumbing.provenance import read_json
 
@@ -107,8 +108,8 @@ def check(data_dir, splits: int = SPLITS, seed: int = 0) -> Retraining | None:
     """The training check of the profile at ``data_dir``, or None when step 04 kept no
     committed pool there (it trained RL-All itself, or has not run)."""
     data_dir = Path(data_dir)
-    retrained_dir = data_dir / layout.RETRAINED
-    if not (retrained_dir / f"{layout.RL}.json").exists():
+    retrained_dir = rl_files.trained_folder(data_dir)
+    if retrained_dir == data_dir:
         return None
     committed, retrained = (Population.load(d / layout.RL) for d in (data_dir, retrained_dir))
     out = Retraining(cpu_kind(data_dir / layout.rl_agents()),
@@ -135,7 +136,7 @@ def check(data_dir, splits: int = SPLITS, seed: int = 0) -> Retraining | None:
 
 def cpu_kind(agents_csv) -> str:
     """The CPU kinds in an agents table's ``cpu`` column, or ``NOT_RECORDED``."""
-    agents = pd.read_csv(agents_csv)
+    agents = rl_files.load_agents(agents_csv)
     kinds = sorted(set(agents["cpu"].dropna())) if "cpu" in agents else []
     return " and ".join(kinds) or NOT_RECORDED
 
@@ -180,11 +181,10 @@ def permutation_test(fit, labels, side, env, splits: int, seed: int, level: floa
     it True (retrained), and the share of random within-label splits of the same sizes
     whose scores differ at least as much -> committed, retrained, difference (relative),
     p, can_fail, within."""
-    flat = np.asarray(fit, dtype=np.float64).reshape(len(fit), -1)
-    worst = environment(env).return_bounds[0]
+    fit = np.asarray(fit, dtype=np.float64)
 
-    def score(rows):
-        return float(np.sum(flat[rows].max(axis=0) - worst))
+    def score(rows):  # the joint profile's robustness score, Table 1's
+        return float(robustness_scores(fit[rows].max(axis=0, keepdims=True), env)[0])
 
     committed, retrained = score(~side), score(side)
     observed = abs(retrained - committed)

@@ -120,9 +120,9 @@ def kernel(agents, episodes, rules, out):
 
 
 def initial_state(seed: int) -> np.ndarray:
-    """The state (4,) float64 that gymnasium's ``env.reset(seed=seed)`` produces."""
-    rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(seed))))
-    return rng.uniform(INIT_LOW, INIT_HIGH, 4)
+    """The state (4,) float64 that gymnasium's ``env.reset(seed=seed)`` produces:
+    ``Generator(PCG64(SeedSequence(seed))).uniform(-0.05, 0.05, 4)``."""
+    return initial_states(np.asarray([seed]))[0]
 
 
 def initial_states(seeds: np.ndarray) -> np.ndarray:
