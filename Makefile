@@ -62,7 +62,7 @@ docs: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/engine.py
-	$(PY) benchmarks/step_profile.py
+	$(PY) benchmarks/step_costs.py
 	$(PY) benchmarks/signature.py
 	$(PY) benchmarks/robustness.py --profile $(PROFILE)
 	$(PY) benchmarks/rl.py --profile $(PROFILE)

@@ -22,7 +22,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from sigqd_utils.evaluation.robustness import load_profiles
+from sigqd_utils.evaluation.robustness import load_return_grids
 from sigqd_utils.plumbing import layout
 from sigqd_utils.plumbing.provenance import ROOT, machine_kind, write_json, write_text
 from sigqd_utils.presentation import browser
@@ -35,7 +35,7 @@ def main():
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--screenshot", type=Path, help="save the JupyterLab page here (PNG)")
     args = ap.parse_args()
-    grid = load_profiles(layout.profile_dir("paper") / layout.PROFILES)[1]
+    grid = load_return_grids(layout.profile_dir("paper") / layout.RETURN_GRIDS)[1]
     times: dict[str, list[float]] = {}
     what: dict[str, str] = {}
 

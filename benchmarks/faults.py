@@ -47,12 +47,12 @@ READY()
 qd.run(qd.QDConfig(kind="cvt_sig", generations=300, checkpoint_every=25, cvt_samples=20000),
        OUT, centroids=c, progress=False)
 """),
-    "robustness": ("robustness profiles of the three populations (05)", """
+    "robustness": ("return grids of the three populations (05)", """
 from sigqd_utils import Grid, Population
 from sigqd_utils.evaluation import robustness
 pops = {k: Population.load(QUICK / k) for k in ("me_last", "cvt_sig", "rl_all")}
 READY()
-robustness.profile_and_save(pops, Grid(), OUT / "profiles", progress=False)
+robustness.evaluate_and_save(pops, Grid(), OUT / "return_grids", progress=False)
 """),
     "study": ("seed study, seeds 1 and 2 (07)", """
 from sigqd_utils.analysis import study

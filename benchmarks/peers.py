@@ -50,7 +50,7 @@ THREADS = 2
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
 POPULATION = ROOT / "data" / "paper" / "cvt_sig.npz"
-PROFILES = ROOT / "data" / "paper" / "profiles.npz"
+RETURN_GRIDS = ROOT / "data" / "paper" / "return_grids.npz"
 SIZES = {  # what --quick and the full run compute
     "quick": dict(agents=8, generations=200, repeats=21),
     "full": dict(agents=None, generations=3000, repeats=51),
@@ -74,7 +74,7 @@ class Paper:
 
 @functools.cache
 def paper() -> Paper:
-    made = json.loads(PROFILES.with_suffix(".json").read_text())
+    made = json.loads(RETURN_GRIDS.with_suffix(".json").read_text())
     return Paper(made["rollouts"], made["seed"], made["protocol"]["max_steps"])
 
 
@@ -113,16 +113,16 @@ def robustness_inputs(size: str):
     from sigqd_utils.core.population import Population
     from sigqd_utils.envs import environment
     from sigqd_utils.envs.base import episode_seeds
-    from sigqd_utils.evaluation.robustness import load_profiles
+    from sigqd_utils.evaluation.robustness import load_return_grids
 
     pop = Population.load(POPULATION)
-    fits, grid = load_profiles(PROFILES)
+    return_grids, grid = load_return_grids(RETURN_GRIDS)
     n = SIZES[size]["agents"] or len(pop)
     physics = grid.physics()
     cells = physics.cells()
     starts = episode_seeds(paper().seed, (len(physics), paper().rollouts))
     init = environment().initial_states(starts)
-    committed = fits["cvt_sig"].reshape(len(pop), -1)[:n]
+    committed = return_grids["cvt_sig"].reshape(len(pop), -1)[:n]
     return pop.params[:n], cells, init, physics, np.asarray(committed)
 
 
@@ -139,8 +139,8 @@ def robustness_sigqd(size):
     same = bool((out.returns.mean(axis=2) == committed).all())
     return clock, compile_clock, dict(lengths=out.lengths), dict(
         precision="float64", computed_steps=int(out.lengths.sum()),
-        note="mean returns equal the committed profiles" if same else
-        "MEAN RETURNS DIFFER FROM THE COMMITTED PROFILES")
+        note="mean returns equal the committed return grids" if same else
+        "MEAN RETURNS DIFFER FROM THE COMMITTED RETURN_GRIDS")
 
 
 def jax_policy(dtype):
@@ -441,17 +441,17 @@ def cvt_sig(size, backend):
     import numpy as np
 
     from sigqd_utils.engine.policy import MLP
-    from sigqd_utils.evaluation.robustness import load_profiles, profiles, summarize
+    from sigqd_utils.evaluation.robustness import evaluate, load_return_grids, summarize
     from sigqd_utils.methods import qd
 
     config = qd.QDConfig(kind="cvt_sig", generations=SIZES[size]["generations"])
     clock, compile_clock, scheduler, timings = evolve(config, np.load(CENTROIDS), backend)
     data = scheduler.result_archive.data()
     order = np.argsort(data["index"])
-    _, grid = load_profiles(PROFILES)
-    fit = profiles(MLP(), data["solution"][order], grid, rollouts=paper().rollouts,
+    _, grid = load_return_grids(RETURN_GRIDS)
+    grids = evaluate(MLP(), data["solution"][order], grid, rollouts=paper().rollouts,
                    seed=paper().seed)
-    summary = summarize(fit)
+    summary = summarize(grids)
     stats = scheduler.result_archive.stats
     return clock, compile_clock, dict(
         index=data["index"][order], objective=data["objective"][order],

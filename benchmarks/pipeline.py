@@ -47,7 +47,7 @@ def collect(profile: str) -> dict:
         run = read_run(data_dir, kind) or {}
         out[kind] = dict(wall_seconds=round(run.get("wall_seconds", float("nan")), 1),
                          **{k: round(v, 1) for k, v in run.get("seconds_split", {}).items()})
-    robustness = read_run(data_dir, layout.PROFILES) or {}
+    robustness = read_run(data_dir, layout.RETURN_GRIDS) or {}
     out["robustness_seconds"] = {NAMES[k]: round(v, 1)
                                  for k, v in robustness.get("seconds", {}).items()}
     rl = read_run(data_dir, layout.RL)
@@ -64,7 +64,7 @@ def collect(profile: str) -> dict:
 def seed_jobs_run(data_dir, stamp: dict) -> int:
     """How many seed-study jobs step 07 computed in its last run (the others were done)."""
     start = time.mktime(time.strptime(stamp["finished"], "%Y-%m-%d %H:%M:%S")) - stamp["seconds"]
-    records = (data_dir / layout.SEEDS).glob(f"seed_*/{RUNS}/*_profiles.json")
+    records = (data_dir / layout.SEEDS).glob(f"seed_*/{RUNS}/*_return_grids.json")
     return sum(time.mktime(time.strptime(json.loads(r.read_text())["finished"],
                                          "%Y-%m-%d %H:%M:%S")) >= start - 1 for r in records)
 
@@ -80,7 +80,7 @@ def markdown(facts: dict) -> str:
     qd = pd.DataFrame({NAMES[k]: facts[k] for k in ("me_last", "cvt_sig")}).T
     lines += ["## QD runs: wall seconds and their split", "",
               table.markdown(qd.rename_axis("population")), ""]
-    lines += ["## Robustness profiles, seconds per population", "",
+    lines += ["## Return grids, seconds per population", "",
               table.markdown(pd.DataFrame([facts["robustness_seconds"]], index=["seconds"])
                              .rename_axis("")), ""]
     if "rl_all" in facts:

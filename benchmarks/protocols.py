@@ -3,9 +3,9 @@
     python benchmarks/protocols.py [--profile paper]
 
 Every job of ``data/<profile>/protocols/`` records the seconds it took when it was
-computed in this checkout (a cached rerun does not touch them): the profiles of one
-population under one protocol (``profiles/runs/<job>.json``), a training variant's QD
-run (``training/<variant>/runs/<kind>.json``), a seed's profiles under the best
+computed in this checkout (a cached rerun does not touch them): the return grids of one
+population under one protocol (``return_grids/runs/<job>.json``), a training variant's QD
+run (``training/<variant>/runs/<kind>.json``), a seed's return grids under the best
 robustness-side variant (``seeds/seed_<k>/runs/<job>.json``). Summed per part of the
 sweep into ``benchmarks/results/protocols_<profile>.md``.
 """
@@ -20,11 +20,11 @@ from sigqd_utils.workflow.steps import CHECKOUT
 
 
 def part(job: str) -> str:
-    """Which part of the sweep a profile job of ``profiles/`` belongs to."""
+    """Which part of the sweep a return-grid job of ``return_grids/`` belongs to."""
     key, source, *_ = job.split("-")
     if source in ("result", "main_run"):
         return "robustness side (result archives and RL-All, 8 variants)"
-    return "the main archives" if source == "main" else "training variants' profiles"
+    return "the main archives" if source == "main" else "training variants' return grids"
 
 
 def main():
@@ -35,7 +35,7 @@ def main():
     out = data_dir / layout.PROTOCOLS
     sums: dict[str, list[float]] = {}
     cpu = ""
-    for record in sorted((out / "profiles" / RUNS).glob("*.json")):
+    for record in sorted((out / "return_grids" / RUNS).glob("*.json")):
         facts = read_json(record) or {}
         sums.setdefault(part(record.stem), []).append(facts.get("seconds", 0.0))
         cpu = facts.get("cpu", cpu)
@@ -44,7 +44,7 @@ def main():
         sums.setdefault("training variants' QD runs", []).append(facts.get("wall_seconds", 0))
     for record in sorted(out.glob(f"seeds/seed_*/{RUNS}/*.json")):
         facts = read_json(record) or {}
-        sums.setdefault("seed study under the best variant (profiles)", []).append(
+        sums.setdefault("seed study under the best variant (return_grids)", []).append(
             facts.get("seconds", 0.0))
     if not sums:
         raise SystemExit(f"no sweep job ran in this checkout ({out}): run step 08_protocols")

@@ -1,8 +1,8 @@
-"""Robustness profiles of a profile's three populations: time, steps/s, naive estimate.
+"""Return grids of a profile's three populations: time, steps/s, naive estimate.
 
     python benchmarks/robustness.py [--profile paper] [--naive-seconds 5]
 
-Times ``robustness.population_profiles`` on every population of
+Times ``robustness.evaluate_population`` on every population of
 ``data/<profile>/`` (20 x 20 cells, 10 rollouts, the profile's protocol) on
 one core and on all cores, counts the steps it took, and sets beside it the
 time the naive loop (one gymnasium env, numpy MLP) would take for the same
@@ -22,12 +22,12 @@ from engine import naive_loop
 from sigqd_utils.core.population import NAMES, Population
 from sigqd_utils.core.rollout import rollout
 from sigqd_utils.engine.policy import MLP
-from sigqd_utils.evaluation.robustness import Grid, population_profiles
+from sigqd_utils.evaluation.robustness import Grid, evaluate_population
 from sigqd_utils.plumbing.provenance import ROOT
 
 
 def steps_of(pop, grid, episode):
-    """Steps the profiles take: every episode's length (fixed_horizon: 500 each)."""
+    """Steps the return grids take: every episode's length (fixed_horizon: 500 each)."""
     total = 0
     for mlp, idx in pop.groups():
         out = rollout(mlp, pop.params[idx], grid.physics(), rollouts=10, seed=0,
@@ -42,12 +42,12 @@ def main():
     ap.add_argument("--naive-seconds", type=float, default=5.0)
     args = ap.parse_args()
     data = ROOT / "data" / args.profile
-    episode = json.loads((data / "profiles.json").read_text())["episode"]
+    episode = json.loads((data / "return_grids.json").read_text())["episode"]
     grid = Grid()
     pops = {k: Population.load(data / k) for k in NAMES}
     naive = naive_loop(MLP(), pops["me_last"].params, args.naive_seconds)
     cores = numba.config.NUMBA_NUM_THREADS
-    population_profiles(pops["rl_all"], grid, 1, 0, episode)  # compile both activations
+    evaluate_population(pops["rl_all"], grid, 1, 0, episode)  # compile both activations
     print(f"profile {args.profile} (episode={episode}); naive loop {naive:,.0f} steps/s")
     print(f"{'population':10s} {'agents':>6s} {'steps':>13s} {'1 core s':>9s} "
           f"{f'{cores} cores s':>9s} {'steps/s':>11s} {'naive s (est.)':>15s} {'x naive':>8s}")
@@ -58,7 +58,7 @@ def main():
         for threads in (1, cores):
             numba.set_num_threads(threads)
             t0 = time.perf_counter()
-            population_profiles(pop, grid, 10, 0, episode)
+            evaluate_population(pop, grid, 10, 0, episode)
             times.append(time.perf_counter() - t0)
         numba.set_num_threads(cores)
         totals += (steps, *times, steps / naive)

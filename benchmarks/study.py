@@ -4,14 +4,14 @@
 
 ``--rerun SEED ...``: compute those study seeds' jobs again, as step 07 does (two local
 processes, one numba thread each), into the git-ignored ``data/scratch/study_rerun/``,
-print their wall time and whether their populations and profiles equal the committed
+print their wall time and whether their populations and return grids equal the committed
 ones: the cost of those seeds with this checkout, without touching the study
 (``--rerun $(seq 1 9)``: the whole study's extra seeds, as step 07 would run them).
 
-Reads the jobs' run records, ``data/<profile>/seeds/seed_<k>/runs/<kind>_profiles.json``
+Reads the jobs' run records, ``data/<profile>/seeds/seed_<k>/runs/<kind>_return_grids.json``
 (the seconds each job spent in this checkout: k-means centroids, evolution split
 into engine rollouts, descriptors (CVT-Sig: the signatures) and pyribs,
-robustness profiles). The
+return grids). The
 jobs ran two at a time on the local pool, one numba thread each, so the
 seconds of a seed are the sum of its two jobs and the study's wall time is
 about half the sum over all jobs.
@@ -74,13 +74,13 @@ def main():
 
 def rerun(settings: study.StudySettings, seeds: list[int], data_dir) -> None:
     """Those seeds' jobs again (two processes, one thread each) -> wall time, and a
-    comparison of every population and profile with the committed study's."""
+    comparison of every population and return grid with the committed study's."""
     if settings.seed in seeds:
         raise SystemExit(f"--rerun takes extra seeds of the study, not its main seed "
                          f"{settings.seed}")
     study_dir, scratch = data_dir / layout.SEEDS, ROOT / "data" / layout.SCRATCH / "study_rerun"
     for seed in seeds:
-        if not all(study.profiles_path(study_dir, seed, k).with_suffix(".npz").exists()
+        if not all(study.return_grids_path(study_dir, seed, k).with_suffix(".npz").exists()
                    for k in study.KINDS):
             raise SystemExit(f"seed {seed} has no finished jobs in "
                              f"{study.seed_dir(study_dir, seed)}: pick seeds of the committed "
@@ -100,7 +100,7 @@ def rerun(settings: study.StudySettings, seeds: list[int], data_dir) -> None:
     same = compared = 0
     for seed in seeds:
         for kind in study.KINDS:
-            for name, key in ((kind, "params"), (layout.job_profiles(kind), "fit")):
+            for name, key in ((kind, "params"), (layout.job_return_grids(kind), layout.GRIDS_KEY)):
                 mine, theirs = (np.load(study.seed_dir(d, seed) / f"{name}.npz")[key]
                                 for d in (scratch, study_dir))
                 compared += 1
@@ -110,7 +110,7 @@ def rerun(settings: study.StudySettings, seeds: list[int], data_dir) -> None:
                     print(f"  seed {seed} {name}.npz {key}: DIFFERS from the committed "
                           f"{study.seed_dir(study_dir, seed).relative_to(ROOT)}")
     print(f"identical to the committed study: {same} of {compared} arrays "
-          f"(populations and profiles)")
+          f"(populations and return grids)")
 
 
 if __name__ == "__main__":

@@ -17,6 +17,7 @@ names are imported on first use, so ``import sigqd_utils`` costs nothing.
 from __future__ import annotations
 
 import importlib
+import warnings
 
 # public name: the module that defines it
 API = {
@@ -33,16 +34,24 @@ API = {
     "QDConfig": "sigqd_utils.methods.qd",
     "Grid": "sigqd_utils.evaluation.robustness",
     "Protocol": "sigqd_utils.evaluation.robustness",
-    "profiles": "sigqd_utils.evaluation.robustness",
-    "population_profiles": "sigqd_utils.evaluation.robustness",
-    "load_profiles": "sigqd_utils.evaluation.robustness",
+    "evaluate": "sigqd_utils.evaluation.robustness",
+    "evaluate_population": "sigqd_utils.evaluation.robustness",
+    "load_return_grids": "sigqd_utils.evaluation.robustness",
     "summarize": "sigqd_utils.evaluation.robustness",
     "table1": "sigqd_utils.evaluation.table",
 }
 __all__ = sorted(API)
+# names before "profile" came to mean a run profile only (docs/design.md, "One meaning per
+# word"): still importable, with a DeprecationWarning naming the new one
+RENAMED = {"profiles": "evaluate", "population_profiles": "evaluate_population",
+           "load_profiles": "load_return_grids"}
 
 
 def __getattr__(name: str):
+    if name in RENAMED:
+        warnings.warn(f"sigqd_utils.{name} is now sigqd_utils.{RENAMED[name]}",
+                      DeprecationWarning, stacklevel=2)
+        return __getattr__(RENAMED[name])
     if name in API:
         value = getattr(importlib.import_module(API[name]), name)
         globals()[name] = value

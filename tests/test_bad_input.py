@@ -113,7 +113,7 @@ def test_any_cli_arguments(tmp_path_factory, capsys, grid, rollouts, episode, hi
         assert not out.exists() or not any(out.iterdir())  # no partial file
     else:
         assert sorted(p.name for p in out.iterdir()) == [
-            "agent_profile.npz", "agent_robustness.pdf", "agent_robustness.png",
+            "agent_return_grid.npz", "agent_robustness.pdf", "agent_robustness.png",
             "agent_score.json"]
 
 

@@ -8,7 +8,7 @@ import pytest
 import torch.nn as nn
 
 from sigqd_utils.engine.policy import MLP
-from sigqd_utils.evaluation.robustness import Grid, Protocol, profiles
+from sigqd_utils.evaluation.robustness import Grid, Protocol, evaluate
 from sigqd_utils.methods import baselines
 from sigqd_utils.presentation import challenge
 
@@ -37,34 +37,34 @@ def test_an_sb3_zip_of_any_widths_runs_on_the_engine(tmp_path, method, kwargs, h
     assert (ours == model.predict(obs, deterministic=True)[0]).mean() > 0.999
 
 
-def test_the_cli_writes_profile_heat_map_and_score(tmp_path, capsys):
+def test_the_cli_writes_return_grid_heat_map_and_score(tmp_path, capsys):
     path, _ = saved(tmp_path, "PPO", net_arch=[16, 16])
     out = tmp_path / "out"
     assert challenge.main([str(path), "--grid", "4x5", "--rollouts", "2", "--out",
                            str(out)]) == 0
     text = capsys.readouterr().out
     assert "robustness score" in text and "no ranking" in text  # the paper grid is 20x20
-    with np.load(out / "ppo_profile.npz") as z:
-        fit = z["profile"]
+    with np.load(out / "ppo_return_grid.npz") as z:
+        grids = z["return_grid"]
     pop = challenge.load_agent(path)
-    again = profiles(MLP(), pop.params, Grid(shape=(4, 5)), rollouts=2, seed=0)[0]
-    assert np.array_equal(fit, again)
+    again = evaluate(MLP(), pop.params, Grid(shape=(4, 5)), rollouts=2, seed=0)[0]
+    assert np.array_equal(grids, again)
     score = json.loads((out / "ppo_score.json").read_text())
-    assert score["robustness_score"] == fit.sum() and score["hidden"] == [16, 16]
+    assert score["robustness_score"] == grids.sum() and score["hidden"] == [16, 16]
     assert (out / "ppo_robustness.png").stat().st_size > 5_000
 
 
 def test_ranks_against_a_profile_with_the_same_settings(tmp_path):
     rng = np.random.default_rng(0)
-    from sigqd_utils.evaluation.robustness import save_profiles
+    from sigqd_utils.evaluation.robustness import save_return_grids
     grid = Grid(shape=(2, 2))
-    save_profiles(tmp_path / "profiles", {"me_last": rng.uniform(0, 500, (3, 2, 2))}, grid,
+    save_return_grids(tmp_path / "return_grids", {"me_last": rng.uniform(0, 500, (3, 2, 2))}, grid,
                   dict(seed=0, episode="terminate", rollouts=10, protocol=Protocol().record()))
-    scores = np.sort(np.load(tmp_path / "profiles.npz")["me_last"].sum(axis=(1, 2)))
+    scores = np.sort(np.load(tmp_path / "return_grids.npz")["me_last"].sum(axis=(1, 2)))
     assert challenge.ranks(scores[1] + 1e-9, tmp_path, grid, 10, 0, "terminate") == {
         "ME-Last": (2, 3)}
     assert challenge.ranks(0.0, tmp_path, grid, 5, 0, "terminate") is None
-    save_profiles(tmp_path / "profiles", {"me_last": rng.uniform(0, 500, (3, 2, 2))}, grid,
+    save_return_grids(tmp_path / "return_grids", {"me_last": rng.uniform(0, 500, (3, 2, 2))}, grid,
                   dict(seed=0, episode="terminate", rollouts=10,
                        protocol=Protocol("full").record()))
     assert challenge.ranks(0.0, tmp_path, grid, 10, 0, "terminate") is None  # other protocol

@@ -276,14 +276,15 @@ def test_your_own_agent_on_another_environment_and_its_cells_replay_in_gymnasium
     assert challenge.main([str(tmp_path / "mine.zip"), "--env", env_id, "--grid", "3x4",
                            "--rollouts", "2", "--out", str(tmp_path)]) == 0
     assert f"on {env_id}" in capsys.readouterr().out
-    with np.load(tmp_path / "mine_profile.npz", allow_pickle=False) as z:
+    with np.load(tmp_path / "mine_return_grid.npz", allow_pickle=False) as z:
         saved = {k: z[k] for k in z.files}
-    assert str(saved["env_id"]) == env_id and saved["profile"].shape == (3, 4)
+    assert str(saved["env_id"]) == env_id and saved["return_grid"].shape == (3, 4)
     assert list(saved["attribute_names"]) == list(env.attributes)
     assert saved["attribute_values"].shape == (12, len(env.attributes))
     assert saved["reset_seeds"].shape == (12, 2)
     score = json.loads((tmp_path / "mine_score.json").read_text())["robustness_score"]
-    assert score == pytest.approx((saved["profile"] - env.return_bounds[0]).sum())  # above worst
+    # the score counts the returns above the worst
+    assert score == pytest.approx((saved["return_grid"] - env.return_bounds[0]).sum())
     agent = read_zip(tmp_path / "mine.zip", env.obs_dim, env.n_actions, env.continuous)
     mlp = MLP(hidden=agent["hidden"], activation=agent["activation"], n_inputs=env.obs_dim,
               n_outputs=env.n_actions)
@@ -301,14 +302,14 @@ def test_your_own_agent_on_another_environment_and_its_cells_replay_in_gymnasium
                 obs, reward, term, trunc, _ = g.step(action_of(env, y))
                 total += float(reward)
                 done = term or trunc
-        assert saved["profile"].ravel()[cell] == pytest.approx(total / 2, rel=1e-12, abs=1e-9)
+        assert saved["return_grid"].ravel()[cell] == pytest.approx(total / 2, rel=1e-12, abs=1e-9)
 
 
-def test_any_gymnasium_environment_the_generic_way_gives_the_engines_profiles():
+def test_any_gymnasium_environment_the_generic_way_gives_the_engines_return_grids():
     """The generic path (gymnasium's vector env, any registered id, two attributes) on
     environments the engine also runs: the same mean return in every cell."""
     from sigqd_utils.evaluation import generic
-    from sigqd_utils.evaluation.robustness import Grid, Protocol, profiles
+    from sigqd_utils.evaluation.robustness import Grid, Protocol, evaluate
     for env_id, axes, grid_axes in [
             ("MountainCar-v0", {"force": (0.0, 0.003), "gravity": (0.0, 0.0075)},
              {"force": (0.0, 0.003), "gravity": (0.0, 0.0075)}),
@@ -319,11 +320,11 @@ def test_any_gymnasium_environment_the_generic_way_gives_the_engines_profiles():
         env = environment(env_id)
         mlp = mlp_of(env)
         params = agents(env, 2, seed=4)[int(env_id == "CartPole-v1")]
-        theirs = generic.profile(generic.mlp_policy(mlp, params, env_id), env_id, axes,
+        theirs = generic.evaluate(generic.mlp_policy(mlp, params, env_id), env_id, axes,
                                  shape=(3, 4), rollouts=3, seed=5, batch=16)
-        ours = profiles(mlp, params[None], Grid((3, 4), env, **grid_axes), rollouts=3, seed=5,
+        ours = evaluate(mlp, params[None], Grid((3, 4), env, **grid_axes), rollouts=3, seed=5,
                         protocol=Protocol(pole_length_mode="half_stale", max_steps=env.horizon))
-        assert np.array_equal(theirs["profile"], ours[0]), env_id
+        assert np.array_equal(theirs["return_grid"], ours[0]), env_id
         assert theirs["reset_seeds"].shape == (12, 3)
 
 
@@ -332,10 +333,10 @@ def test_the_generic_way_says_what_is_wrong_in_one_line():
     with pytest.raises(ValueError, match="no environment"):
         generic.spaces_of("NoSuchEnv-v9")
     with pytest.raises(ValueError, match="no attribute 'gravty'"):
-        generic.profile(lambda obs: np.zeros(len(obs), dtype=int), "CartPole-v1",
+        generic.evaluate(lambda obs: np.zeros(len(obs), dtype=int), "CartPole-v1",
                         {"gravty": (0, 1), "length": (0.1, 1)}, shape=(2, 2), rollouts=1)
     with pytest.raises(ValueError, match="two attributes"):
-        generic.profile(lambda obs: obs, "CartPole-v1", {"gravity": (0, 1)})
+        generic.evaluate(lambda obs: obs, "CartPole-v1", {"gravity": (0, 1)})
 
 
 def test_the_generic_way_from_the_command_line(tmp_path, capsys):
@@ -346,8 +347,9 @@ def test_the_generic_way_from_the_command_line(tmp_path, capsys):
                            "force=0:0.003", "--axis", "gravity=0:0.0075", "--grid", "2x3",
                            "--rollouts", "2", "--out", str(tmp_path)]) == 0
     assert "gymnasium's vector env" in capsys.readouterr().out
-    with np.load(tmp_path / "car_profile.npz") as z:
-        assert z["profile"].shape == (2, 3) and list(z["attribute_names"]) == ["force", "gravity"]
+    with np.load(tmp_path / "car_return_grid.npz") as z:
+        assert z["return_grid"].shape == (2, 3)
+        assert list(z["attribute_names"]) == ["force", "gravity"]
     assert (tmp_path / "car_robustness.png").stat().st_size > 5_000
     assert challenge.main([str(tmp_path / "car.npy"), "--gym", "MountainCar-v0", "--axis",
                            "force=0:1"]) == 2

@@ -49,7 +49,7 @@ def test_references_and_floors_equal_gymnasium_itself(env_id):
     if env_id != "CartPole-v1":  # CartPole's floor is random: its own test below
         policies.append(references.floor_policy(env_id))
     for policy in policies:
-        ours = references.policy_profile(policy, grid, rollouts=2, seed=3)
+        ours = references.policy_return_grid(policy, grid, rollouts=2, seed=3)
         assert np.array_equal(ours, gymnasium_returns(policy, grid, 2, seed=3)), policy.name
 
 
@@ -59,22 +59,22 @@ def test_the_references_solve_the_default_environment():
         grid = Grid((1, 1), env, **{a.name: (0.5 * a.default, 1.5 * a.default)
                                     for a in env.axes})
         for policy in references.reference_policies(env_id):
-            assert references.policy_profile(policy, grid, rollouts=10)[0, 0] >= \
+            assert references.policy_return_grid(policy, grid, rollouts=10)[0, 0] >= \
                 env.solved_return, (env_id, policy.name)
 
 
 def test_cartpoles_random_floor_is_random_and_reproducible():
     grid = Grid((2, 2), "CartPole-v1", gravity=(5, 15), pole_length=(0.5, 1.5))
     floor = references.floor_policy("CartPole-v1")
-    a = references.policy_profile(floor, grid, rollouts=20, seed=0)
-    assert np.array_equal(a, references.policy_profile(floor, grid, rollouts=20, seed=0))
-    assert not np.array_equal(a, references.policy_profile(floor, grid, rollouts=20, seed=1))
+    a = references.policy_return_grid(floor, grid, rollouts=20, seed=0)
+    assert np.array_equal(a, references.policy_return_grid(floor, grid, rollouts=20, seed=0))
+    assert not np.array_equal(a, references.policy_return_grid(floor, grid, rollouts=20, seed=1))
     assert 10 < a.mean() < 40  # a random CartPole policy lasts about 22 steps
 
 
-def test_policy_profile_refuses_what_is_not_a_policy():
+def test_policy_return_grid_refuses_what_is_not_a_policy():
     with pytest.raises(ValueError, match="references.Policy"):
-        references.policy_profile(lambda obs, rng: obs, Grid((2, 2)))
+        references.policy_return_grid(lambda obs, rng: obs, Grid((2, 2)))
     with pytest.raises(ValueError, match="no floor policy for LunarLander-v3"):
         references.floor_policy("LunarLander-v3")
 
@@ -252,7 +252,7 @@ def test_scores_give_every_population_both_scores_with_intervals():
 
 def specialists(cells: int = 20, seeds: int = 6) -> list[np.ndarray]:
     """Per seed, ``cells`` agents each solving one cell of a 4 x 5 CartPole grid (500 there,
-    0 elsewhere): a team needs all of them for the joint profile."""
+    0 elsewhere): a team needs all of them for the joint return grid."""
     rng = np.random.default_rng(1)
     out = []
     for _ in range(seeds):
@@ -264,7 +264,7 @@ def specialists(cells: int = 20, seeds: int = 6) -> list[np.ndarray]:
 
 def test_claims_at_equal_team_size_see_what_whole_populations_hide():
     """A positive control for the equal-size claims: CVT-Sig's agents each solve every cell
-    (one is as good as all), ME-Last's each one cell (its joint profile needs all 20).
+    (one is as good as all), ME-Last's each one cell (its joint return grid needs all 20).
     Whole, the two are equal; at k = 1 CVT-Sig is 20 times ME-Last, at k = 5 four times,
     at k = 10 twice, and a team of k from a population of fewer agents is all of it."""
     from sigqd_utils.analysis import equal_standing
@@ -275,7 +275,7 @@ def test_claims_at_equal_team_size_see_what_whole_populations_hide():
     rl = np.full((4, 4, 5), 500.0)
     c = contestants.Contestants("CartPole-v1", list(range(len(me))), joints, rl,
                                    np.array(["PPO"] * 2 + ["A2C"] * 2),
-                                   profiles={"ME-Last": me, "CVT-Sig": cvt})
+                                   return_grids={"ME-Last": me, "CVT-Sig": cvt})
     claims = discrimination.claim_rows(c, "paper", np.zeros((4, 5)), c.best(), resamples=100)
     first = claims[claims["claim"] == discrimination.table.CLAIMS[0].text].set_index("k")
     whole = first[first.index.isna()].iloc[0]

@@ -78,7 +78,7 @@ def test_your_own_agent_joins_as_a_population_of_one(ex, tmp_path):
     np.save(tmp_path / "mine.npy", best)
     key = ex.add_agent(tmp_path / "mine.npy")
     assert key == "own: mine" and ex.key == key and len(ex.results.populations[key]) == 1
-    assert np.array_equal(ex.results.fits[key][0], ex.results.fits["cvt_sig"][0])
+    assert np.array_equal(ex.results.return_grids[key][0], ex.results.return_grids["cvt_sig"][0])
     assert "rank" in ex.own_label.value and "among CVT-Sig" in ex.own_label.value
     assert ex.add_agent(tmp_path / "missing.npy") is None
     assert "error:" in ex.own_label.value and "does not exist" in ex.own_label.value
@@ -88,13 +88,13 @@ def test_the_team_view_shows_the_greedy_team_and_its_share(ex):
     from sigqd_utils.analysis import teams
     r = ex.results
     ex.select_population("cvt_sig")
-    order, scores = teams.greedy(r.fits[ex.key])
+    order, scores = teams.greedy(r.return_grids[ex.key])
     first = ex.team_size.value  # opens at the smallest team with 90% of the joint robustness
     assert first == teams.needed(scores, scores[-1], 0.9)
     ex.team_size.value = 2
     members, joint = r.team(ex.key, 2)
     assert list(members) == list(order[:2])
-    assert np.array_equal(joint, r.fits[ex.key][order[:2]].max(axis=0))
+    assert np.array_equal(joint, r.return_grids[ex.key][order[:2]].max(axis=0))
     assert ex.team_label.value.startswith("the greedy team of <b>2</b>")
     assert f"{joint.sum():,.0f}" in ex.team_label.value
     ex.select_population("me_last")

@@ -69,18 +69,18 @@ def test_a_corrupt_population_is_named_and_refused(tmp_path, damage):
     assert Population.saved(tmp_path / "p") is None  # a step's reuse: discarded, recomputed
 
 
-def test_corrupt_profile_json_is_discarded_not_used(tmp_path):
+def test_corrupt_return_grids_json_is_discarded_not_used(tmp_path):
     from sigqd_utils import Grid
-    from sigqd_utils.evaluation.robustness import ProfileSettings, save_profiles
+    from sigqd_utils.evaluation.robustness import ReturnGridSettings, save_return_grids
     grid = Grid(shape=(2, 2))
-    settings = ProfileSettings(grid)
-    save_profiles(tmp_path / "profiles", {"x": np.zeros((1, 2, 2))}, grid,
+    settings = ReturnGridSettings(grid)
+    save_return_grids(tmp_path / "return_grids", {"x": np.zeros((1, 2, 2))}, grid,
                   settings.record() | {})
-    assert settings.made(tmp_path / "profiles")
-    (tmp_path / "profiles.json").write_text("{not json")
-    assert not settings.made(tmp_path / "profiles")  # recomputed by the step that reuses it
-    write_json(tmp_path / "profiles.json", {"seed": 1})
-    assert not settings.made(tmp_path / "profiles")
+    assert settings.made(tmp_path / "return_grids")
+    (tmp_path / "return_grids.json").write_text("{not json")
+    assert not settings.made(tmp_path / "return_grids")  # recomputed by the step that reuses it
+    write_json(tmp_path / "return_grids.json", {"seed": 1})
+    assert not settings.made(tmp_path / "return_grids")
 
 
 def test_a_dask_worker_killed_mid_study_reruns_its_job_with_the_same_result(tmp_path):

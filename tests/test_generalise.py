@@ -11,7 +11,7 @@ from sigqd_utils.plumbing import layout
 
 def fake_study(folder, ratios, verdicts, score=1000.0, shape=(4, 5), returns=None):
     """A profile folder with a seed study's claims and summary and a profiles grid."""
-    from sigqd_utils.evaluation.robustness import Grid, save_profiles
+    from sigqd_utils.evaluation.robustness import Grid, save_return_grids
     (folder / layout.SEEDS).mkdir(parents=True)
     pd.DataFrame({"claim": [c.text for c in CLAIMS], "paper": 1.0, "ours": ratios,
                   "reproduces": False, "basis": "10 paired seeds",
@@ -24,7 +24,7 @@ def fake_study(folder, ratios, verdicts, score=1000.0, shape=(4, 5), returns=Non
         folder / layout.SEEDS / "summary.csv", index=False)
     grid = Grid(shape=shape)
     returns = np.zeros((1, *shape)) if returns is None else returns
-    save_profiles(folder / layout.PROFILES, {"me_last": returns}, grid, {})
+    save_return_grids(folder / layout.RETURN_GRIDS, {"me_last": returns}, grid, {})
     pd.DataFrame({"method": ["PPO", "PPO", "A2C"], "seed": [0, 1, 0], "solved": [True, False, True],
                   "kept": [True, False, True]}).to_csv(folder / layout.rl_agents(), index=False)
 

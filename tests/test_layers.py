@@ -66,9 +66,9 @@ def test_the_public_api_imports_from_the_top_level():
         Grid,
         Physics,
         Population,
-        load_profiles,
-        population_profiles,
-        profiles,
+        evaluate,
+        evaluate_population,
+        load_return_grids,
         rollout,
         signature,
         summarize,
@@ -77,6 +77,13 @@ def test_the_public_api_imports_from_the_top_level():
         assert getattr(sigqd_utils, name) is not None, name
     with pytest.raises(AttributeError):
         sigqd_utils.nothing_here  # noqa: B018
+
+
+def test_the_names_before_the_rename_still_import_with_a_warning():
+    import sigqd_utils
+    for old, new in sigqd_utils.RENAMED.items():
+        with pytest.warns(DeprecationWarning, match=f"sigqd_utils.{new}"):
+            assert getattr(sigqd_utils, old) is getattr(sigqd_utils, new)
 
 
 @pytest.mark.parametrize("argv", [["-m", "sigqd_utils", "--help"],

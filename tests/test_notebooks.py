@@ -73,11 +73,11 @@ def test_04_rl_baselines(out):
 def test_05_robustness(out):
     params = ran("05_robustness", out)
     shape = tuple(params["grid_shape"])
-    with np.load(out / "profiles.npz") as z:
+    with np.load(out / "return_grids.npz") as z:
         for key in ("me_last", "cvt_sig", "rl_all"):
-            fit = z[key]
-            assert fit.shape == (len(Population.load(out / key)), *shape)
-            assert ((fit >= 0) & (fit <= 500)).all()
+            grids = z[key]
+            assert grids.shape == (len(Population.load(out / key)), *shape)
+            assert ((grids >= 0) & (grids <= 500)).all()
             for ext in ("pdf", "png"):
                 assert (out / "figures" / f"fig2_robustness_{key}.{ext}").stat().st_size > 5_000
 
@@ -91,10 +91,10 @@ def test_06_table1(out):
     assert t["population"].tolist() == ["ME-Last", "CVT-Sig", "RL-All"]
     assert np.allclose(t["average_reward"] * np.prod(SMOKE["notebooks"]["05_robustness"][
         "grid_shape"]), t["robustness_score"])
-    # the table is Table 1 recomputed from the saved populations and profiles
+    # the table is Table 1 recomputed from the saved populations and return grids
     from sigqd_utils.evaluation import robustness, table
-    fits, _ = robustness.load_profiles(out / "profiles")
-    again = table.table1({k: Population.load(out / k) for k in NAMES}, fits)
+    return_grids, _ = robustness.load_return_grids(out / "return_grids")
+    again = table.table1({k: Population.load(out / k) for k in NAMES}, return_grids)
     ours = table.read_csv(out / "table1.csv")
     assert np.allclose(again.to_numpy(float), ours.to_numpy(float), rtol=1e-6, equal_nan=True)
     text = (out / "table1.md").read_text()
@@ -147,16 +147,16 @@ def test_07_seeds(out, tmp_path):
         assert (out / "figures" / f"seeds_{name}.png").stat().st_size > 10_000
     # a seed job recomputing the main run's seed gives the main steps' population
     settings = study.StudySettings.from_parameters(params)
-    fits = np.load(out / "profiles.npz")
+    return_grids = np.load(out / "return_grids.npz")
     for kind in study.KINDS:
         study.run_job(settings, kind, params["seed"], tmp_path)
         again = Population.load(study.seed_dir(tmp_path, params["seed"]) / kind)
         main_pop = Population.load(out / kind)
         assert np.array_equal(again.params, main_pop.params)
         assert np.array_equal(again.descriptors, main_pop.descriptors)
-        with np.load(study.profiles_path(tmp_path, params["seed"], kind)
+        with np.load(study.return_grids_path(tmp_path, params["seed"], kind)
                      .with_suffix(".npz")) as z:
-            assert np.array_equal(z["fit"], fits[kind])
+            assert np.array_equal(z[layout.GRIDS_KEY], return_grids[kind])
 
 
 def test_a_notebook_run_by_hand_reads_the_profile_and_writes_to_scratch():
@@ -206,14 +206,14 @@ def test_09_populations(out):
     teams_csv = pd.read_csv(out / "teams" / "teams.csv")
     assert {"population", "seed", "k", "robustness_score", "method"} <= set(teams_csv.columns)
     assert set(teams_csv["method"]) == {"greedy", "exact"}
-    # teams.csv recomputes from the profiles it was made from
+    # teams.csv recomputes from the return grids it was made from
     settings = rp.Settings.from_parameters(params)
     runs = {s: study.load_seed(settings.study, s, out / "seeds", out) for s in params["seeds"]}
     for s, r in runs.items():
-        _, fit = r["cvt_sig"]
+        _, grids = r["cvt_sig"]
         got = teams_csv[(teams_csv.population == "CVT-Sig") & (teams_csv.seed == s)
                         & (teams_csv.method == "greedy")].sort_values("k")
-        _, scores = teams.greedy(fit)
+        _, scores = teams.greedy(grids)
         assert np.allclose(got["robustness_score"].to_numpy()[:len(scores)], scores)
         exact = teams_csv[(teams_csv.population == "CVT-Sig") & (teams_csv.seed == s)
                           & (teams_csv.method == "exact")].set_index("k")["robustness_score"]
@@ -247,7 +247,7 @@ def test_steps_02_to_07_on_another_environment(tmp_path):
     import pandas as pd
 
     from sigqd_utils.envs import environment
-    from sigqd_utils.evaluation.robustness import load_profiles
+    from sigqd_utils.evaluation.robustness import load_return_grids
     cfg = yaml.safe_load(open(CHECKOUT.params / "smoke_envs.yaml"))
     env = environment(cfg["common"]["env"])
     steps = [s.name for s in CHECKOUT.profile_steps(cfg)]
@@ -267,10 +267,10 @@ def test_steps_02_to_07_on_another_environment(tmp_path):
     assert (np.abs(pops["me_last"].descriptors[:, 0]) <= np.pi).all()  # θ wrapped
     assert pops["cvt_sig"].descriptors.shape[1] == 84  # (t, cos θ, sin θ, θ̇/8), depth 3
     assert pops["rl_all"].labels.tolist() == ["SAC", "TD3", "TQC"]
-    fits, grid = load_profiles(tmp_path / "profiles")
-    assert grid.env is env and fits["me_last"].shape == (len(pops["me_last"]), 4, 5)
+    return_grids, grid = load_return_grids(tmp_path / "return_grids")
+    assert grid.env is env and return_grids["me_last"].shape == (len(pops["me_last"]), 4, 5)
     table = pd.read_csv(tmp_path / "table1.csv").set_index("population")
-    joint = fits["cvt_sig"].max(axis=0)
+    joint = return_grids["cvt_sig"].max(axis=0)
     assert np.isclose(table.loc["CVT-Sig", "robustness_score"],
                       (joint - env.return_bounds[0]).sum())
     assert "published" not in (tmp_path / "table1.md").read_text()
@@ -313,15 +313,15 @@ def test_10_challenge(out):
 
     from sigqd_utils.analysis import discrimination
     from sigqd_utils.evaluation import calibration
-    from sigqd_utils.evaluation.robustness import load_profiles, population_profiles
+    from sigqd_utils.evaluation.robustness import evaluate_population, load_return_grids
     params = ran("10_challenge", out)
-    fits, grid = load_profiles(out / "profiles")
+    return_grids, grid = load_return_grids(out / "return_grids")
     with np.load(out / layout.CHALLENGE_ARRAYS) as z:
         arrays = {k: z[k] for k in z.files}
     assert {"floor", "ceiling", "deciding", "reference_lqr"} <= set(arrays)
     assert arrays["floor"].shape == grid.shape
-    for fit in [*fits.values()]:
-        assert (arrays["ceiling"] >= fit.max(axis=0)).all()
+    for grids in [*return_grids.values()]:
+        assert (arrays["ceiling"] >= grids.max(axis=0)).all()
     assert (arrays["ceiling"] >= arrays["reference_lqr"]).all()
     record = read_json(out / layout.CHALLENGE_RECORD)
     assert record["search"]["shape"] == params["search_shape"]
@@ -369,8 +369,8 @@ def test_10_challenge(out):
     cal_grid = calibration.calibrated_grid(record, grid.shape)
     with np.load(out / layout.CHALLENGE_CALIBRATED) as z:
         cal = {k: z[k] for k in z.files}
-    me_last = Population.load(out / "me_last")  # seed 0's run, profiled here on that grid
-    joint = population_profiles(me_last, cal_grid, params["robustness"]["rollouts"]).max(axis=0)
+    me_last = Population.load(out / "me_last")  # seed 0's run, evaluated here on that grid
+    joint = evaluate_population(me_last, cal_grid, params["robustness"]["rollouts"]).max(axis=0)
     runs = out / layout.CHALLENGE_CALIBRATED_RUNS / "seed_0"
     with np.load(runs / "me_last_joint.npz") as z:
         assert np.array_equal(z["joint"], joint)
@@ -411,7 +411,7 @@ def check_cvt_sig_fit(out, params, record, scores, teams):
         again, again_steps, _ = cvt_fit.fit_centroids(config,
                                                       np.load(uniform_dir / layout.CENTROIDS))
         assert np.array_equal(again, fitted) and again_steps == steps > 0
-        job = read_json(folder / f"seed_{s}" / "cvt_sig_fit_profiles.json")
+        job = read_json(folder / f"seed_{s}" / "cvt_sig_fit_return_grids.json")
         assert job["env_steps"]["warm_up"] == steps and job["env_steps"]["run"] > 0
         row = cells[(cells["seed"] == s) & (cells["population"] == "CVT-Sig-fit")].iloc[0]
         assert row["occupied"] == len(pop) and row["warm_up_env_steps"] == steps
@@ -425,15 +425,15 @@ def check_cvt_sig_fit(out, params, record, scores, teams):
     from sigqd_utils.envs import environment
     worst = environment(settings.env).return_bounds[0]
 
-    def best_agent(fit):
-        return (fit - worst).sum(axis=(1, 2)).max()
-    with np.load(out / "profiles.npz") as z:
+    def best_agent(grids):
+        return (grids - worst).sum(axis=(1, 2)).max()
+    with np.load(out / "return_grids.npz") as z:
         main = {k: z[k] for k in ("me_last", "cvt_sig")}
     per_seed = {k: [best_agent(main[k])] for k in main}
     for s in params["seeds"][1:]:
         for k in main:
-            with np.load(out / "seeds" / f"seed_{s}" / f"{k}_profiles.npz") as z:
-                per_seed[k].append(best_agent(z["fit"]))
+            with np.load(out / "seeds" / f"seed_{s}" / f"{k}_return_grids.npz") as z:
+                per_seed[k].append(best_agent(z[layout.GRIDS_KEY]))
     first = teams[(teams["k"] == 1) & (teams["score"] == "paper")].iloc[0]
     assert first["claim"].startswith("CVT-Sig's robustness is almost double")
     assert abs(first["ours"] - np.mean(per_seed["cvt_sig"]) / np.mean(per_seed["me_last"])) \

@@ -17,9 +17,9 @@ sys.modules["peers"] = peers  # its dataclasses look their module up
 spec.loader.exec_module(peers)
 
 
-def test_engine_rows_check_against_the_committed_profiles():
+def test_engine_rows_check_against_the_committed_return_grids():
     clock, compile_clock, arrays, extra = peers.robustness_sigqd("test")
-    assert extra["note"] == "mean returns equal the committed profiles"
+    assert extra["note"] == "mean returns equal the committed return grids"
     assert arrays["lengths"].shape == (2, 400, peers.paper().rollouts)
     assert extra["computed_steps"] == arrays["lengths"].sum() and clock.wall > 0
 

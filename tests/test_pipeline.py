@@ -22,7 +22,7 @@ def test_unknown_step_lists_valid_ones(capsys):
     assert "unknown step '07_x'" in err and "01_signature_demo" in err
 
 
-def test_profiles_exist():
+def test_return_grids_exist():
     assert {"smoke", "quick", "paper", "paper_fixed_horizon"} <= set(CHECKOUT.profiles())
 
 
@@ -115,11 +115,11 @@ def test_compared_profile_table_enters_the_hash(sandbox):
 def test_files_a_step_uses_enter_its_hash_as_they_are(sandbox):
     """Step.uses (step 10's own profile's results): no upstream stamp is needed, and the
     hash follows the files matching each pattern, added, edited or removed."""
-    step = Step("01_signature_demo", (), uses=("seeds/seed_*/*_profiles.npz",))
+    step = Step("01_signature_demo", (), uses=("seeds/seed_*/*_return_grids.npz",))
     data = sandbox / "data" / "t"
     params, pipe = {"data_dir": str(data)}, sandbox_pipeline(sandbox)
     before = pipe.input_hash(step, params, sandbox / "stamps")
-    found = data / "seeds" / "seed_1" / "me_last_profiles.npz"
+    found = data / "seeds" / "seed_1" / "me_last_return_grids.npz"
     found.parent.mkdir(parents=True)
     found.write_bytes(b"a")
     added = pipe.input_hash(step, params, sandbox / "stamps")

@@ -42,8 +42,8 @@ def test_sweep_resumes_and_never_recomputes_a_finished_job(smoke_run, tmp_path):
     jobs = sorted((tmp_path / "protocols").rglob("*.npz"))
     stamps = {p: p.stat().st_mtime_ns for p in jobs}
     assert len(first) >= 8 + 2 and jobs
-    # a kill: one finished profile job lost; the rerun redoes exactly that one
-    lost = next(p for p in jobs if "profiles" in p.parts)
+    # a kill: one finished return-grid job lost; the rerun redoes exactly that one
+    lost = next(p for p in jobs if "return_grids" in p.parts)
     lost.unlink()
     again = protocols.Sweep(settings, smoke_run, tmp_path, progress=False).run()
     assert lost.exists()

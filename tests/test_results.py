@@ -1,5 +1,5 @@
 """The explorer's data (``analysis.results.Results``) against independent references: the
-saved profiles, the engine, pyribs' grid, scikit-learn. No widgets needed. Committed quick
+saved return grids, the engine, pyribs' grid, scikit-learn. No widgets needed. Committed quick
 results."""
 
 import numpy as np
@@ -16,15 +16,15 @@ def results():
 
 
 def test_agents_at_a_cell_are_those_reaching_its_joint_maximum(results):
-    fit = results.fits["cvt_sig"]
+    grids = results.return_grids["cvt_sig"]
     for i, j in [(0, 0), (5, 7), (19, 19)]:
         got = results.agents_at("cvt_sig", i, j)
-        assert set(got) == {k for k in range(len(fit)) if fit[k, i, j] == fit[:, i, j].max()}
-        scores = fit.reshape(len(fit), -1).sum(axis=1)[got]
+        assert set(got) == {k for k in range(len(grids)) if grids[k, i, j] == grids[:, i, j].max()}
+        scores = grids.reshape(len(grids), -1).sum(axis=1)[got]
         assert (np.diff(scores) <= 0).all()  # best robustness score first
 
 
-def test_the_rollout_shown_is_the_profiles_first_episode_at_that_cell(results):
+def test_the_rollout_shown_is_the_return_grids_first_episode_at_that_cell(results):
     pop = results.populations["me_last"]
     mlp = next(m for m, idx in pop.groups() if 4 in idx)
     i, j = 3, 2
@@ -38,8 +38,8 @@ def test_the_rollout_shown_is_the_profiles_first_episode_at_that_cell(results):
     assert ep["ret"] == again.returns[0, 0, 0]
     assert np.array_equal(ep["states"], again.paths[0, 0, 0, :ep["steps"] + 1])
     assert tuple(ep["values"].values()) == results.physics(i, j)
-    # the cell's episodes, averaged, are the saved profile there
-    assert again.returns[0, 0].mean() == results.fits["me_last"][4, i, j]
+    # the cell's episodes, averaged, are the saved return grid there
+    assert again.returns[0, 0].mean() == results.return_grids["me_last"][4, i, j]
 
 
 def test_signatures_and_last_states_are_the_archives_descriptors(results):
@@ -97,7 +97,7 @@ def test_a_profile_without_results_is_one_clear_error(tmp_path):
 
 def test_cvt_sig_fit_joins_where_step_10_ran_it(tmp_path):
     """A profile whose step 10 ran CVT-Sig-fit offers it beside the paper's populations,
-    with its own run's profiles, history and settings; one without does not."""
+    with its own run's return grids, history and settings; one without does not."""
     import shutil
 
     from sigqd_utils.plumbing import layout
@@ -112,10 +112,10 @@ def test_cvt_sig_fit_joins_where_step_10_ran_it(tmp_path):
     fitted.mkdir(parents=True, exist_ok=True)
     for name in ("cvt_sig.npz", "cvt_sig.json", "cvt_sig_history.csv"):
         shutil.copy(folder / name, fitted / name.replace("cvt_sig", "cvt_sig_fit"))
-    with np.load(folder / "profiles.npz") as z:
-        np.savez(fitted / "cvt_sig_fit_profiles.npz", fit=z["cvt_sig"])
+    with np.load(folder / "return_grids.npz") as z:
+        np.savez(fitted / "cvt_sig_fit_return_grids.npz", return_grids=z["cvt_sig"])
     r = explored.Results.load("quick", folder)
     assert r.label("cvt_sig_fit") == "CVT-Sig-fit"
-    assert np.array_equal(r.fits["cvt_sig_fit"], r.fits["cvt_sig"])
+    assert np.array_equal(r.return_grids["cvt_sig_fit"], r.return_grids["cvt_sig"])
     assert len(r.populations["cvt_sig_fit"]) == len(r.populations["cvt_sig"])
     assert "cvt_sig_fit" in r.histories and r.configs["cvt_sig_fit"].kind == "cvt_sig"

@@ -12,7 +12,7 @@ import pytest
 from sigqd_utils.analysis import retraining
 from sigqd_utils.core.population import Population
 from sigqd_utils.engine.policy import MLP
-from sigqd_utils.evaluation.robustness import challenge_grid, profile_and_save
+from sigqd_utils.evaluation.robustness import challenge_grid, evaluate_and_save
 from sigqd_utils.methods import baselines
 from sigqd_utils.plumbing import layout
 from sigqd_utils.workflow import verify
@@ -20,8 +20,8 @@ from sigqd_utils.workflow import verify
 METHODS = ("PPO", "A2C")
 
 
-def fits(rng, n, level, spread=20.0, cells=(4, 5)):
-    """n profiles around ``level`` (CartPole returns in [0, 500])."""
+def return_grids(rng, n, level, spread=20.0, cells=(4, 5)):
+    """n return grids around ``level`` (CartPole returns in [0, 500])."""
     return np.clip(rng.normal(level, spread, (n, *cells)), 0, 500)
 
 
@@ -29,10 +29,10 @@ def fits(rng, n, level, spread=20.0, cells=(4, 5)):
 def test_a_retraining_like_the_committed_pool_passes_one_much_worse_fails(per_method):
     rng = np.random.default_rng(1)
     labels = np.repeat(METHODS, per_method)
-    committed = fits(rng, len(labels), 250)
-    alike = retraining.score_tests(committed, labels, fits(rng, len(labels), 250), labels,
+    committed = return_grids(rng, len(labels), 250)
+    alike = retraining.score_tests(committed, labels, return_grids(rng, len(labels), 250), labels,
                                    "CartPole-v1", splits=500)
-    worse = retraining.score_tests(committed, labels, fits(rng, len(labels), 120), labels,
+    worse = retraining.score_tests(committed, labels, return_grids(rng, len(labels), 120), labels,
                                    "CartPole-v1", splits=500)
     assert list(alike["pool"]) == ["RL-All", *METHODS]
     assert alike["within"].all() and alike["can_fail"].all()
@@ -46,7 +46,8 @@ def test_a_method_of_two_agents_cannot_fail_and_says_so():
     the Bonferroni level; the pool's 6^4 can, and do for a much worse retraining."""
     rng = np.random.default_rng(2)
     labels = np.repeat(("PPO", "A2C", "TRPO", "ARS"), 2)
-    out = retraining.score_tests(fits(rng, 8, 250), labels, fits(rng, 8, 50), labels,
+    good, bad = return_grids(rng, 8, 250), return_grids(rng, 8, 50)
+    out = retraining.score_tests(good, labels, bad, labels,
                                  "CartPole-v1", splits=2000)
     per_method = out[out["pool"] != "RL-All"]
     assert not per_method["can_fail"].any() and per_method["within"].all()
@@ -85,7 +86,7 @@ def committed(tmp_path):
     params = np.random.default_rng(3).normal(0, 1, (8, MLP().n_params))
     pop, cpu = pool(params, "Intel Xeon")
     save_pool(tmp_path, pop, cpu)
-    profile_and_save({"rl_all": pop}, challenge_grid((4, 5)), tmp_path / layout.PROFILES,
+    evaluate_and_save({"rl_all": pop}, challenge_grid((4, 5)), tmp_path / layout.RETURN_GRIDS,
                      rollouts=2, progress=False)
     return tmp_path, params
 
@@ -103,14 +104,14 @@ def test_identical_weights_pass_bit_for_bit(committed):
                              "EPYC, committed from Intel Xeon)")
 
 
-def test_other_weights_are_profiled_as_the_committed_ones_and_tested(committed):
+def test_other_weights_are_evaluated_as_the_committed_ones_and_tested(committed):
     data_dir, params = committed
     noisy = params + np.random.default_rng(4).normal(0, 1e-9, params.shape)
     save_pool(data_dir / layout.RETRAINED, *pool(noisy, "AMD EPYC"))
     out = retraining.check(data_dir, splits=200)
     assert not out.identical and out.seeds == []
     assert list(out.scores["pool"]) == ["RL-All", *METHODS]
-    assert out.passed  # weights 1e-9 apart: the same profiles, within tolerance
+    assert out.passed  # weights 1e-9 apart: the same return grids, within tolerance
     assert "within tolerance" in out.summary()
     assert any("robustness score" in line for line in out.lines())
 

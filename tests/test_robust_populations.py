@@ -17,34 +17,34 @@ from sigqd_utils.methods import baselines, qd
 from sigqd_utils.plumbing import layout
 
 
-def random_profiles(n=12, shape=(4, 5), seed=0):
+def random_return_grids(n=12, shape=(4, 5), seed=0):
     rng = np.random.default_rng(seed)
     return rng.uniform(0, 500, (n, *shape)) * (rng.random((n, *shape)) < 0.4)
 
 
-def brute_force(fit, k):
-    flat = fit.reshape(len(fit), -1)
-    return max(flat[list(team)].max(axis=0).sum() for team in combinations(range(len(fit)), k))
+def brute_force(grids, k):
+    flat = grids.reshape(len(grids), -1)
+    return max(flat[list(team)].max(axis=0).sum() for team in combinations(range(len(grids)), k))
 
 
 @pytest.mark.parametrize("seed", range(5))
 def test_exact_is_the_brute_force_optimum_and_greedy_is_within_its_guarantee(seed):
-    fit = random_profiles(seed=seed)
-    _, scores = teams.greedy(fit)
+    grids = random_return_grids(seed=seed)
+    _, scores = teams.greedy(grids)
     for k in (1, 2, 3):
-        team, best = teams.exact(fit, k)
-        assert best == pytest.approx(brute_force(fit, k))
-        assert teams.score(fit, team) == pytest.approx(best) and len(set(team)) == k
+        team, best = teams.exact(grids, k)
+        assert best == pytest.approx(brute_force(grids, k))
+        assert teams.score(grids, team) == pytest.approx(best) and len(set(team)) == k
         assert scores[k - 1] <= best + 1e-9
         assert scores[k - 1] >= teams.GUARANTEE * best
 
 
-def test_greedy_adds_the_largest_gain_and_ends_at_the_joint_profile():
-    fit = random_profiles(seed=7)
-    order, scores = teams.greedy(fit)
-    assert scores[-1] == pytest.approx(fit.max(axis=0).sum())
+def test_greedy_adds_the_largest_gain_and_ends_at_the_joint_return_grid():
+    grids = random_return_grids(seed=7)
+    order, scores = teams.greedy(grids)
+    assert scores[-1] == pytest.approx(grids.max(axis=0).sum())
     assert np.all(np.diff(scores) > 0) and len(set(order)) == len(order)
-    flat = fit.reshape(len(fit), -1)
+    flat = grids.reshape(len(grids), -1)
     for k in range(1, len(order)):
         best = flat[order[:k]].max(axis=0)
         gains = np.maximum(flat, best).sum(axis=1)
@@ -55,16 +55,16 @@ def test_greedy_adds_the_largest_gain_and_ends_at_the_joint_profile():
 
 def test_team_search_refuses_what_it_cannot_guarantee():
     with pytest.raises(ValueError, match="returns >= 0"):
-        teams.greedy(-random_profiles())
+        teams.greedy(-random_return_grids())
     with pytest.raises(ValueError, match="exhaustive up to k = 3"):
-        teams.exact(random_profiles(), 4)
+        teams.exact(random_return_grids(), 4)
 
 
 def test_rl_team_bootstrap_never_beats_the_whole_pool():
-    fit = random_profiles(n=8, seed=3)
+    grids = random_return_grids(n=8, seed=3)
     labels = np.array(["PPO", "A2C"] * 4)
-    boot = teams.rl_bootstrap(fit, labels, k_max=5, resamples=50)
-    _, scores = teams.greedy(fit, 5)
+    boot = teams.rl_bootstrap(grids, labels, k_max=5, resamples=50)
+    _, scores = teams.greedy(grids, 5)
     assert boot.shape == (50, 5) and (np.diff(boot, axis=1) >= 0).all()
     assert (boot[:, :len(scores)] <= scores + 1e-9).all()
 

@@ -1,4 +1,4 @@
-"""Robustness profiles and Table 1 arithmetic on constructed and engine-made profiles."""
+"""Return grids and Table 1 arithmetic on constructed and engine-made return grids."""
 
 import numpy as np
 import pytest
@@ -7,7 +7,7 @@ from sigqd_utils.core.population import NAMES, Population
 from sigqd_utils.core.rollout import rollout
 from sigqd_utils.engine.policy import MLP
 from sigqd_utils.evaluation import robustness, table
-from sigqd_utils.evaluation.robustness import Grid, population_profiles, profiles, summarize
+from sigqd_utils.evaluation.robustness import Grid, evaluate, evaluate_population, summarize
 
 MLP_TANH = MLP()
 
@@ -27,43 +27,43 @@ def test_grid_centres_and_cell_order():
 
 
 def test_one_agent_best_everywhere_is_the_only_contributor():
-    fit = np.random.default_rng(0).uniform(0, 400, (5, 3, 4))
-    fit[2] = 500
-    s = summarize(fit)
+    grids = np.random.default_rng(0).uniform(0, 400, (5, 3, 4))
+    grids[2] = 500
+    s = summarize(grids)
     assert s["contributing"].tolist() == [2]
     assert s["robustness_score"] == 500 * 12 and s["average_reward"] == 500
 
 
 def test_duplicate_agents_count_once():
-    fit = np.zeros((4, 2, 2))
-    fit[0] = fit[3] = [[500, 0], [0, 500]]   # the same agent twice
-    fit[1] = [[0, 500], [0, 0]]
-    fit[2] = [[0, 0], [500, 0]]
-    s = summarize(fit)
+    grids = np.zeros((4, 2, 2))
+    grids[0] = grids[3] = [[500, 0], [0, 500]]   # the same agent twice
+    grids[1] = [[0, 500], [0, 0]]
+    grids[2] = [[0, 0], [500, 0]]
+    s = summarize(grids)
     assert sorted(s["contributing"].tolist()) == [0, 1, 2]
     assert np.array_equal(s["joint"], np.full((2, 2), 500.0))
 
 
 def test_greedy_takes_the_widest_agent_first():
-    fit = np.zeros((3, 1, 4))
-    fit[0, 0] = [10, 10, 10, 0]
-    fit[1, 0] = [0, 0, 0, 10]
-    fit[2, 0] = [10, 0, 0, 0]
-    s = summarize(fit)
+    grids = np.zeros((3, 1, 4))
+    grids[0, 0] = [10, 10, 10, 0]
+    grids[1, 0] = [0, 0, 0, 10]
+    grids[2, 0] = [10, 0, 0, 0]
+    s = summarize(grids)
     assert s["contributing"].tolist() == [0, 1]
     assert s["robustness_score"] == 40 and s["average_reward"] == 10
 
 
-def test_profiles_are_the_mean_of_the_engine_returns():
+def test_return_grids_are_the_mean_of_the_engine_returns():
     params = random_params(6, seed=1)
     grid = Grid(gravity=(0, 40), pole_length=(0, 3), shape=(3, 4))
-    fit = profiles(MLP_TANH, params, grid, rollouts=3, seed=5)
+    grids = evaluate(MLP_TANH, params, grid, rollouts=3, seed=5)
     out = rollout(MLP_TANH, params, grid.physics(), rollouts=3, seed=5)
-    assert fit.shape == (6, 3, 4)
-    assert np.array_equal(fit, out.returns.mean(axis=2).reshape(6, 3, 4))
+    assert grids.shape == (6, 3, 4)
+    assert np.array_equal(grids, out.returns.mean(axis=2).reshape(6, 3, 4))
     # batching does not change anything: every agent meets the same starts
-    assert np.array_equal(fit, profiles(MLP_TANH, params, grid, rollouts=3, seed=5, batch=4))
-    assert np.array_equal(fit[4:5], profiles(MLP_TANH, params[4:5], grid, rollouts=3, seed=5))
+    assert np.array_equal(grids, evaluate(MLP_TANH, params, grid, rollouts=3, seed=5, batch=4))
+    assert np.array_equal(grids[4:5], evaluate(MLP_TANH, params[4:5], grid, rollouts=3, seed=5))
 
 
 def test_mixed_population_is_evaluated_per_activation():
@@ -72,10 +72,10 @@ def test_mixed_population_is_evaluated_per_activation():
     pop = Population(params=params, activation=act, labels=["x"] * 4, objective=np.zeros(4),
                      descriptors=np.empty((4, 0)))
     grid = Grid(shape=(2, 3))
-    fit = population_profiles(pop, grid, rollouts=2, seed=0, episode="fixed_horizon")
+    grids = evaluate_population(pop, grid, rollouts=2, seed=0, episode="fixed_horizon")
     for a in ("tanh", "relu"):
         idx = np.flatnonzero(act == a)
-        assert np.array_equal(fit[idx], profiles(MLP(activation=a), params[idx], grid, 2, 0,
+        assert np.array_equal(grids[idx], evaluate(MLP(activation=a), params[idx], grid, 2, 0,
                                                  "fixed_horizon"))
 
 
@@ -89,21 +89,21 @@ def test_the_protocol_samples_only_stochastic_rl_agents_and_sets_the_physics(tmp
     pop = Population(params=params, activation=["tanh"] * 4, labels=labels,
                      objective=np.zeros(4), descriptors=np.empty((4, 0)))
     grid = Grid(shape=(2, 3))
-    greedy = population_profiles(pop, grid, rollouts=3, seed=1)
-    sampled = population_profiles(pop, grid, rollouts=3, seed=1,
+    greedy = evaluate_population(pop, grid, rollouts=3, seed=1)
+    sampled = evaluate_population(pop, grid, rollouts=3, seed=1,
                                   protocol=Protocol(rl_actions="sampled"))
     assert np.array_equal(greedy[[1, 2]], sampled[[1, 2]])
     assert not np.array_equal(greedy[[0, 3]], sampled[[0, 3]])
-    full = population_profiles(pop, grid, rollouts=3, seed=1,
+    full = evaluate_population(pop, grid, rollouts=3, seed=1,
                                protocol=Protocol("full_stale", max_steps=50))
     cells = grid.physics()
     out = rollout(MLP_TANH, params, Physics(cells.gravity, cells.pole_length, "full_stale"),
                   rollouts=3, seed=1, max_steps=50)
     assert np.array_equal(full, out.returns.mean(axis=2).reshape(4, 2, 3))
     import json
-    robustness.profile_and_save({"x": pop}, grid, tmp_path / "profiles", rollouts=1,
+    robustness.evaluate_and_save({"x": pop}, grid, tmp_path / "return_grids", rollouts=1,
                                 progress=False, protocol=Protocol("full", "sampled", 300))
-    meta = json.loads((tmp_path / "profiles.json").read_text())
+    meta = json.loads((tmp_path / "return_grids.json").read_text())
     assert meta["protocol"] == dict(pole_length_mode="full", rl_actions="sampled",
                                     max_steps=300)
 
@@ -112,38 +112,38 @@ def test_the_protocol_samples_only_stochastic_rl_agents_and_sets_the_physics(tmp
     (lambda: robustness.Protocol(rl_actions="greedy"), "rl_actions must be one of"),
     (lambda: robustness.Protocol(pole_length_mode="x"), "pole_length_mode must be one of"),
     (lambda: robustness.Protocol(max_steps=0), "max_steps"),
-    (lambda: profiles(MLP_TANH, np.empty((0, 386)), Grid(), 10), "population is empty"),
+    (lambda: evaluate(MLP_TANH, np.empty((0, 386)), Grid(), 10), "population is empty"),
     (lambda: Grid(shape=(0, 20)), "grid shape"),
     (lambda: Grid(gravity=(5, 5)), "gravity range"),
-    (lambda: profiles(MLP_TANH, random_params(1), Grid(shape=(2, 2)), rollouts=0), "rollouts"),
-    (lambda: profiles(MLP_TANH, random_params(1), (20, 20), 10), "grid must be"),
-    (lambda: profiles(MLP_TANH, random_params(1), Grid(), 10, episode="x"), "episode"),
-    (lambda: summarize(np.empty((0, 20, 20))), "fit must have shape"),
+    (lambda: evaluate(MLP_TANH, random_params(1), Grid(shape=(2, 2)), rollouts=0), "rollouts"),
+    (lambda: evaluate(MLP_TANH, random_params(1), (20, 20), 10), "grid must be"),
+    (lambda: evaluate(MLP_TANH, random_params(1), Grid(), 10, episode="x"), "episode"),
+    (lambda: summarize(np.empty((0, 20, 20))), "grids must have shape"),
 ])
 def test_bad_input_gives_one_clear_error(call, match):
     with pytest.raises(ValueError, match=match):
         call()
 
 
-def test_profiles_round_trip(tmp_path):
+def test_return_grids_round_trip(tmp_path):
     grid = Grid(shape=(2, 3))
-    fits = {"me_last": np.arange(12.0).reshape(2, 2, 3), "rl_all": np.ones((1, 2, 3))}
-    robustness.save_profiles(tmp_path / "profiles", fits, grid, dict(seed=0))
-    back, g = robustness.load_profiles(tmp_path / "profiles")
-    assert g == grid and set(back) == set(fits)
-    assert all(np.array_equal(back[k], fits[k]) for k in fits)
+    return_grids = {"me_last": np.arange(12.0).reshape(2, 2, 3), "rl_all": np.ones((1, 2, 3))}
+    robustness.save_return_grids(tmp_path / "return_grids", return_grids, grid, dict(seed=0))
+    back, g = robustness.load_return_grids(tmp_path / "return_grids")
+    assert g == grid and set(back) == set(return_grids)
+    assert all(np.array_equal(back[k], return_grids[k]) for k in return_grids)
     with pytest.raises(ValueError, match="missing"):
-        robustness.load_profiles(tmp_path / "nope")
+        robustness.load_return_grids(tmp_path / "nope")
 
 
 def test_table1_rows_follow_the_definitions():
-    fit = np.zeros((3, 2, 2))
-    fit[0] = 500
+    grids = np.zeros((3, 2, 2))
+    grids[0] = 500
     pops = {k: Population(params=random_params(3), activation=["tanh"] * 3, labels=["x"] * 3,
                           objective=np.zeros(3), descriptors=np.empty((3, 0)),
                           meta={"qd_score": 123.0} if k != "rl_all" else {})
             for k in NAMES}
-    t = table.table1(pops, {k: fit for k in pops})
+    t = table.table1(pops, {k: grids for k in pops})
     assert list(t.index) == ["ME-Last", "CVT-Sig", "RL-All"]
     row = t.loc["ME-Last"]
     assert (row["number_of_solutions"], row["contributing_solutions"], row["qd_score"],
@@ -152,7 +152,7 @@ def test_table1_rows_follow_the_definitions():
     claims = table.claims(table.PAPER)
     assert claims["reproduces"].all()   # the paper agrees with itself
     with pytest.raises(ValueError, match="rerun the robustness step"):
-        table.table1(pops, {k: fit[:2] for k in pops})
+        table.table1(pops, {k: grids[:2] for k in pops})
 
 
 def test_report_checks_the_claims_and_names_the_closest_table():
@@ -174,15 +174,15 @@ def test_contributor_figure_is_drawn_as_panel_by_panel(tmp_path):
     from sigqd_utils.presentation import plots
 
     grid = Grid((4, 5))
-    fit = np.random.default_rng(0).uniform(0, 500, (11, 4, 5))
+    grids = np.random.default_rng(0).uniform(0, 500, (11, 4, 5))
     agents = [0, 3, 4, 7, 8, 10]
-    fast = plots.contributor_profiles(fit, agents, grid, "ME-Last")
+    fast = plots.contributor_return_grids(grids, agents, grid, "ME-Last")
     plots.save(fast, tmp_path / "fast")
     slow, axes = plt.subplots(1, 8, figsize=(1.6 * 8, 1.5 + 0.6), squeeze=False)
     for ax in axes.flat[len(agents):]:
         ax.axis("off")
     for ax, i in zip(axes.flat, agents):
-        plots.robustness_heatmap(fit[i], grid, f"#{i}: {fit[i].sum():,.0f}", ax=ax, cbar=False,
+        plots.robustness_heatmap(grids[i], grid, f"#{i}: {grids[i].sum():,.0f}", ax=ax, cbar=False,
                                  ticks=False)
     slow.suptitle(fast.get_suptitle(), fontsize=10)
     slow.tight_layout()

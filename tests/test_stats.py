@@ -40,10 +40,10 @@ def test_probability_of_improvement():
 
 def test_rl_bootstrap_resamples_within_each_method():
     # method A balances every cell (return 1), method B none: a stratified resample always
-    # holds 3 A agents, so the joint profile is always 1; an unstratified one would miss
+    # holds 3 A agents, so the joint return grid is always 1; an unstratified one would miss
     # all A agents in about 1.6% of the resamples.
-    fit = np.concatenate([np.ones((3, 2, 3)), np.zeros((3, 2, 3))])
-    boot = stats.rl_bootstrap(fit, np.array(["A"] * 3 + ["B"] * 3), resamples=2000)
+    grids = np.concatenate([np.ones((3, 2, 3)), np.zeros((3, 2, 3))])
+    boot = stats.rl_bootstrap(grids, np.array(["A"] * 3 + ["B"] * 3), resamples=2000)
     assert len(boot) == 2000
     assert (boot["robustness_score"] == 6).all() and (boot["average_reward"] == 1).all()
     assert (boot["contributing_solutions"] == 1).all()
@@ -51,14 +51,14 @@ def test_rl_bootstrap_resamples_within_each_method():
 
 def test_rl_bootstrap_spread_and_bounds():
     rng = np.random.default_rng(1)
-    fit = rng.uniform(0, 500, (8, 4, 4))
+    grids = rng.uniform(0, 500, (8, 4, 4))
     labels = np.array(["PPO", "A2C"] * 4)
-    boot = stats.rl_bootstrap(fit, labels, resamples=500)
-    full = fit.max(axis=0).sum()
+    boot = stats.rl_bootstrap(grids, labels, resamples=500)
+    full = grids.max(axis=0).sum()
     assert (boot["robustness_score"] <= full + 1e-9).all()  # a resample is a subset
     assert boot["robustness_score"].std() > 0
     with pytest.raises(ValueError, match="one label per agent"):
-        stats.rl_bootstrap(fit, labels[:3])
+        stats.rl_bootstrap(grids, labels[:3])
 
 
 CLAIM1 = table.CLAIMS[0]  # CVT-Sig / ME-Last robustness >= 1.5, paper 1.74

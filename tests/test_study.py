@@ -68,7 +68,7 @@ def test_missing_upstream_population_is_one_clear_error(tmp_path):
 
 
 def test_killed_study_resumes_and_new_seeds_compute_alone(tmp_path, uninterrupted):
-    # a study killed during seed 1's ME-Last run: a checkpoint, no profiles
+    # a study killed during seed 1's ME-Last run: a checkpoint, no return grids
     config = SETTINGS.config("me_last", 1)
     qd.run(config, study.seed_dir(tmp_path, 1), name="me_last", progress=False, stop_after=3)
     assert not study.is_done(SETTINGS, tmp_path, 1, "me_last")
@@ -98,7 +98,7 @@ def test_results_without_run_records_are_recomputed_to_the_same_bytes(tmp_path, 
     assert len(study.run(SETTINGS, [1], tmp_path, tmp_path, progress=False)) == 2
     after = {p.name: p.read_bytes() for p in study.seed_dir(tmp_path, 1).iterdir()
              if p.is_file()}
-    assert after == before and "seconds" not in after["me_last_profiles.json"].decode()
+    assert after == before and "seconds" not in after["me_last_return_grids.json"].decode()
     assert "wall_seconds" not in after["me_last.json"].decode()
 
 
@@ -109,7 +109,7 @@ def test_each_seed_builds_its_own_centroids(uninterrupted, tmp_path):
     assert c1.shape == c2.shape == (625, 155) and not np.array_equal(c1, c2)
 
 
-def test_robustness_tasks_give_the_profiles_of_one_whole_job(tmp_path, uninterrupted,
+def test_robustness_tasks_give_the_return_grids_of_one_whole_job(tmp_path, uninterrupted,
                                                                monkeypatch):
     monkeypatch.setattr(study, "AGENTS_PER_TASK", 2)  # several tasks per population
     for kind in study.KINDS:
@@ -132,8 +132,8 @@ def test_the_progress_bar_counts_tasks_and_names_the_jobs_saved(tmp_path, monkey
 
 def test_a_killed_study_reuses_its_finished_qd_runs(tmp_path, uninterrupted, monkeypatch):
     study.run(SETTINGS, [1], tmp_path, tmp_path, progress=False)
-    for kind in study.KINDS:  # killed during the robustness tasks: no profiles, no marker
-        path = study.profiles_path(tmp_path, 1, kind)
+    for kind in study.KINDS:  # killed during the robustness tasks: no return grids, no marker
+        path = study.return_grids_path(tmp_path, 1, kind)
         for f in (path.with_suffix(".npz"), run_path(path.parent, path.name)):
             f.unlink()
     monkeypatch.setattr(qd, "run", None)  # evolving again would fail

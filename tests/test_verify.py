@@ -20,7 +20,7 @@ def repo(tmp_path, monkeypatch):
     git("config", "user.email", "t@t")
     git("config", "user.name", "t")
     (tmp_path / ".gitignore").write_text("ignored/\n")
-    provenance.write_npz(tmp_path / "a.npz", fit=np.arange(6.0).reshape(2, 3))
+    provenance.write_npz(tmp_path / "a.npz", grids=np.arange(6.0).reshape(2, 3))
     (tmp_path / "t.csv").write_text("population,score\nME-Last,1.5\nCVT-Sig,2\n")
     provenance.write_json(tmp_path / "m.json", {"seed": 0, "grid": {"shape": [20, 20]},
                                                 "agents": [{"steps": 1}, {"steps": 2}]})
@@ -42,14 +42,14 @@ def test_identical_files_are_reproduced(repo):
 
 
 def test_differences_are_described_per_kind_of_file(repo):
-    provenance.write_npz(repo / "a.npz", fit=np.arange(6.0).reshape(2, 3) + [0, 0, 0.25])
+    provenance.write_npz(repo / "a.npz", grids=np.arange(6.0).reshape(2, 3) + [0, 0, 0.25])
     (repo / "t.csv").write_text("population,score\nME-Last,1.5\nCVT-Sig,3\n")
     provenance.write_json(repo / "m.json", {"seed": 0, "grid": {"shape": [20, 5]},
                                             "agents": [{"steps": 1}, {"steps": 3}]})
     (repo / "f.png").write_bytes(b"png2")
     check = verify.check(files(repo))
     assert not check.reproduced
-    assert check.differ["a.npz"] == "fit: 2 of 6 entries differ, largest |difference| 0.25"
+    assert check.differ["a.npz"] == "grids: 2 of 6 entries differ, largest |difference| 0.25"
     assert check.differ["t.csv"] == "1 of 4 cells differ: row 1 score: 2.0 -> 3.0"
     assert check.differ["m.json"] == "2 keys differ: agents.1.steps: 2 -> 3; grid.shape.1: 20 -> 5"
     assert check.differ["f.png"] == "bytes differ (3 -> 4 bytes)"

@@ -1,6 +1,6 @@
 """Single agents: who is robust, and what goes with it.
 
-An agent's robustness score is the sum of its own profile (P, n_g, n_l) over the grid,
+An agent's robustness score is the sum of its own return grid (P, n_g, n_l) over the grid,
 as a team of one. ``spearman`` and ``term_rhos`` are Spearman's rho between per-agent
 quantities (``scipy.stats``): does the training objective predict robustness, does a
 descriptor term go with it; step 09 puts intervals over seeds on them.
@@ -15,10 +15,10 @@ from sigqd_utils.core.signature import channel_labels, labels
 from sigqd_utils.envs import environment
 
 
-def robustness_scores(fit) -> np.ndarray:
-    """(P, n_g, n_l) profiles -> (P,) each agent's own robustness score."""
-    fit = np.asarray(fit, dtype=np.float64)
-    return fit.reshape(fit.shape[0], -1).sum(axis=1)
+def robustness_scores(grids) -> np.ndarray:
+    """(P, n_g, n_l) return grids -> (P,) each agent's own robustness score."""
+    grids = np.asarray(grids, dtype=np.float64)
+    return grids.reshape(grids.shape[0], -1).sum(axis=1)
 
 
 def spearman(x, y) -> float:

@@ -87,7 +87,7 @@ def report(result: dict, title: str) -> str:
     cal = rec.get("calibrated_challenge")
     if cal:
         lines += [f"- The calibrated challenge (the populations of seeds "
-                  f"{', '.join(map(str, cal['seeds']))} profiled on the calibrated grid, against "
+                  f"{', '.join(map(str, cal['seeds']))} evaluated on the calibrated grid, against "
                   f"robustness-aware runs of the same seeds drawing their physics from its "
                   f"ranges): {cal['deciding']} of {cal['cells']} cells decide (the ceiling over "
                   f"these and the references); discriminates: **{cal['discriminates']}**.", ""]

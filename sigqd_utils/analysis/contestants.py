@@ -2,7 +2,7 @@
 populations apart"): a profile's populations on a grid, loaded from its results or made
 here.
 
-``Contestants`` holds, per grid, the seed study's ME-Last and CVT-Sig joint profiles (seed
+``Contestants`` holds, per grid, the seed study's ME-Last and CVT-Sig joint return grids (seed
 0 from step 05, the others from step 07; CVT-Sig-fit's where step 10 ran it), RL-All's
 agents (trained once), the **positive controls** (the robustness-aware ME-Last-DR and
 CVT-Sig-DR of step 09 or of step 10's own runs, paired by seed with their plain
@@ -22,14 +22,14 @@ from sigqd_utils.analysis import equal_standing, study
 from sigqd_utils.analysis.robustness_aware import RANDOMISED as DR_LABEL
 from sigqd_utils.analysis.robustness_aware import (
     RL_DR,
-    cached_profiles,
-    load_pool_profiles,
+    cached_return_grids,
+    load_pool_return_grids,
     randomised_name,
     randomised_population,
     randomised_run,
 )
 from sigqd_utils.core.population import NAMES, Population
-from sigqd_utils.evaluation.robustness import Grid, load_profiles
+from sigqd_utils.evaluation.robustness import Grid, load_return_grids
 from sigqd_utils.plumbing import layout, parallel
 from sigqd_utils.plumbing.progress import bar as progress_bar
 from sigqd_utils.plumbing.provenance import read_json
@@ -37,33 +37,33 @@ from sigqd_utils.plumbing.provenance import read_json
 
 @dataclass
 class Contestants:
-    """A profile's populations on its challenge grid: per-seed joint profiles {name: (S,
-    n_0, n_1)} of the QD populations (``seeds`` in order), RL-All's agents' profiles (P,
+    """A profile's populations on its challenge grid: per-seed joint return grids {name: (S,
+    n_0, n_1)} of the QD populations (``seeds`` in order), RL-All's agents' return grids (P,
     n_0, n_1) with their method labels, the positive controls {name: (baseline, their
     seeds (some of ``seeds``), (S_c, n_0, n_1))}, the RL positive controls {name: (the
-    RL-All method they are trained as, their agents' profiles (P_c, n_0, n_1))}, and where
-    the claims are also made at equal team size, the QD populations' agents' profiles
+    RL-All method they are trained as, their agents' return grids (P_c, n_0, n_1))}, and where
+    the claims are also made at equal team size, the QD populations' agents' return grids
     {name: [(P, n_0, n_1) per seed]}."""
 
     env: str
     seeds: list
     joints: dict
-    rl_fit: np.ndarray
+    rl_grids: np.ndarray
     rl_labels: np.ndarray
     controls: dict = field(default_factory=dict)
-    profiles: dict = field(default_factory=dict)
+    return_grids: dict = field(default_factory=dict)
     pools: dict = field(default_factory=dict)
 
     def best(self) -> np.ndarray:
         """The best return of any of their agents in every cell (n_0, n_1)."""
-        parts = [j.max(axis=0) for j in self.joints.values()] + [self.rl_fit.max(axis=0)]
+        parts = [j.max(axis=0) for j in self.joints.values()] + [self.rl_grids.max(axis=0)]
         parts += [j.max(axis=0) for _, _, j in self.controls.values()]
-        parts += [fit.max(axis=0) for _, fit in self.pools.values()]
+        parts += [grids.max(axis=0) for _, grids in self.pools.values()]
         return np.max(parts, axis=0)
 
     def rl_method(self, method: str) -> np.ndarray:
-        """RL-All's agents of ``method``: their profiles (P_m, n_0, n_1)."""
-        return self.rl_fit[self.rl_labels == method]
+        """RL-All's agents of ``method``: their return grids (P_m, n_0, n_1)."""
+        return self.rl_grids[self.rl_labels == method]
 
     def baseline(self, control: str) -> tuple[np.ndarray, np.ndarray]:
         """A control's joints and its baseline's, paired by seed: ((S_c, ...), (S_c, ...))."""
@@ -74,57 +74,58 @@ class Contestants:
 def load_contestants(data_dir, seeds, controls_dir=None) -> tuple[Contestants, object]:
     """A profile's contestants from its results folder (steps 05 and 07; the positive
     controls of step 09's ``randomised/``, or else of step 10's ``challenge/controls/`` in
-    ``controls_dir``, default ``data_dir``; the RL positive controls, ``rl_dr_profiles``;
+    ``controls_dir``, default ``data_dir``; the RL positive controls, ``rl_dr_return_grids``;
     CVT-Sig-fit where step 10 ran it for every seed, in ``controls_dir``) -> (Contestants,
     the challenge's Grid)."""
     data_dir = Path(data_dir)
-    fits, grid = load_profiles(data_dir / layout.PROFILES)
+    main, grid = load_return_grids(data_dir / layout.RETURN_GRIDS)  # step 05's, seed 0
     seeds = study.check_seeds(seeds)
     study_dir = data_dir / layout.SEEDS
-    profiles = {}
+    return_grids = {}
     for kind in study.KINDS:
         per_seed = []
         for s in seeds:
             if s == seeds[0]:
-                per_seed.append(fits[kind])
+                per_seed.append(main[kind])
                 continue
-            path = study.profiles_path(study_dir, s, kind).with_suffix(".npz")
+            path = study.return_grids_path(study_dir, s, kind).with_suffix(".npz")
             if not path.exists():
                 raise ValueError(f"{path} is missing: run step 07 (the seed study) first")
             with np.load(path, allow_pickle=False) as z:
-                per_seed.append(z["fit"])
-        profiles[NAMES[kind]] = per_seed
-    fitted = equal_standing.fit_profiles(controls_dir or data_dir, seeds)
+                per_seed.append(z[layout.GRIDS_KEY])
+        return_grids[NAMES[kind]] = per_seed
+    fitted = equal_standing.fit_return_grids(controls_dir or data_dir, seeds)
     if fitted is not None:
-        profiles[equal_standing.FIT_LABEL] = fitted
+        return_grids[equal_standing.FIT_LABEL] = fitted
     joints = {name: np.stack([f.max(axis=0) for f in per_seed])
-              for name, per_seed in profiles.items()}
+              for name, per_seed in return_grids.items()}
     controls = {}
     for kind in study.KINDS:
-        found = control_profiles(data_dir, controls_dir or data_dir, kind, seeds)
+        found = control_return_grids(data_dir, controls_dir or data_dir, kind, seeds)
         if found is not None:
             controls[DR_LABEL[False].format(label=NAMES[kind])] = (NAMES[kind], *found)
     rl = Population.load(data_dir / layout.RL)
-    return Contestants(grid.env.id, seeds, joints, fits[layout.RL], np.asarray(rl.labels),
-                       controls, profiles, rl_dr_profiles(data_dir, controls_dir or data_dir)), grid
+    rl_dr = rl_dr_return_grids(data_dir, controls_dir or data_dir)
+    return Contestants(grid.env.id, seeds, joints, main[layout.RL], np.asarray(rl.labels),
+                       controls, return_grids, rl_dr), grid
 
 
-def rl_dr_profiles(data_dir, controls_dir) -> dict:
+def rl_dr_return_grids(data_dir, controls_dir) -> dict:
     """The RL positive controls there are: step 09's PPO-DR (``data_dir/randomised/``) and
     step 10's ``robustness_aware.rl_dr_pool`` (``controls_dir/challenge/rl_dr/``) ->
     {"PPO-DR": ("PPO", (P_c, n_0, n_1)), ...}."""
     found = {}
-    if (Path(data_dir) / layout.PPO_DR_PROFILES).exists():
-        found[RL_DR.format(method="PPO")] = ("PPO", load_pool_profiles(
+    if (Path(data_dir) / layout.PPO_DR_RETURN_GRIDS).exists():
+        found[RL_DR.format(method="PPO")] = ("PPO", load_pool_return_grids(
             Path(data_dir) / layout.RANDOMISED))
     for meta in sorted((Path(controls_dir) / layout.CHALLENGE_RL_DR).glob("*_dr.json")):
         method = read_json(meta)["parameters"]["methods"][0]
-        with np.load(meta.with_name(f"{meta.stem}_profiles.npz"), allow_pickle=False) as z:
-            found[RL_DR.format(method=method)] = (method, z["fit"])
+        with np.load(meta.with_name(f"{meta.stem}_return_grids.npz"), allow_pickle=False) as z:
+            found[RL_DR.format(method=method)] = (method, z[layout.GRIDS_KEY])
     return found
 
 
-def control_profiles(data_dir, controls_dir, kind: str, seeds):
+def control_return_grids(data_dir, controls_dir, kind: str, seeds):
     """A positive control's (seeds, (S_c, n_0, n_1) joints), or None: step 09's
     robustness-aware runs of every study seed (``data_dir/randomised/``) where they exist,
     else step 10's own (``controls_dir/challenge/controls/``, ``run_controls``) for the
@@ -133,13 +134,13 @@ def control_profiles(data_dir, controls_dir, kind: str, seeds):
     if controls_dir is not None:
         places.append((Path(controls_dir) / layout.CHALLENGE_CONTROLS, None))
     for folder, wanted in places:
-        paths = {s: folder / f"seed_{s}" / f"{kind}_dr_profiles.npz" for s in seeds}
+        paths = {s: folder / f"seed_{s}" / f"{kind}_dr_return_grids.npz" for s in seeds}
         have = [s for s, p in paths.items() if p.exists()]
         if have and (wanted is None or have == list(wanted)):
             joints = []
             for s in have:
                 with np.load(paths[s], allow_pickle=False) as z:
-                    joints.append(z["fit"].max(axis=0))
+                    joints.append(z[layout.GRIDS_KEY].max(axis=0))
             return have, np.stack(joints)
     return None
 
@@ -149,7 +150,7 @@ def run_controls(settings: study.StudySettings, seeds, data_dir, out_dir,
     """Step 10's own positive controls (where step 09 did not run): the robustness-aware
     ME-Last-DR and CVT-Sig-DR of each of ``seeds`` (``robustness_aware.randomised_run``:
     the study's settings with physics drawn from its grid's ranges, each seed's own CVT
-    centroids) with their profiles, in ``out_dir/challenge/controls/seed_<s>/`` on local
+    centroids) with their return grids, in ``out_dir/challenge/controls/seed_<s>/`` on local
     processes (finished runs reused, an interrupted one resumed)."""
     seeds = study.check_seeds(seeds)
     threads = study.local_threads(None, workers)
@@ -164,15 +165,15 @@ def run_controls(settings: study.StudySettings, seeds, data_dir, out_dir,
 
 def calibrated_job(settings: study.StudySettings, kind: str, seed: int, data_dir, folder,
                    grid: Grid, threads: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """One seed and kind of the calibrated challenge -> the joint profiles (n_0, n_1) on
+    """One seed and kind of the calibrated challenge -> the joint return grids (n_0, n_1) on
     ``grid`` of the plain run and of a robustness-aware run drawing its physics from
     ``grid``'s ranges (made in ``folder``; all three saved there and reused)."""
     study.set_threads(threads)
     folder = Path(folder)
     plain_run = Population.load(study.seed_folder(settings, seed, data_dir) / kind)
-    joint = cached_profiles(plain_run, folder / f"{kind}_joint", settings, grid, joint=True)
+    joint = cached_return_grids(plain_run, folder / f"{kind}_joint", settings, grid, joint=True)
     dr = randomised_population(settings, kind, seed, data_dir, folder, grid=grid)
-    dr_joint = cached_profiles(dr, folder / f"{randomised_name(kind)}_joint", settings, grid,
+    dr_joint = cached_return_grids(dr, folder / f"{randomised_name(kind)}_joint", settings, grid,
                                joint=True)
     return joint, dr_joint
 
@@ -181,7 +182,7 @@ def calibrated_contestants(settings: study.StudySettings, seeds, data_dir, out_d
                            grid: Grid, workers: int | None = None,
                            progress: bool = True) -> Contestants:
     """The contestants on the calibrated ``grid`` (the second challenge): ME-Last's and
-    CVT-Sig's joint profiles of ``seeds``, RL-All's agents, and as positive controls the
+    CVT-Sig's joint return grids of ``seeds``, RL-All's agents, and as positive controls the
     robustness-aware runs of the same seeds on ``grid``'s own ranges (``calibrated_job``
     on local processes, in ``out_dir/challenge/calibrated/``; finished work reused)."""
     seeds = study.check_seeds(seeds)
@@ -194,9 +195,9 @@ def calibrated_contestants(settings: study.StudySettings, seeds, data_dir, out_d
                          disable=not progress) as bar:
         done = dict(zip(jobs, parallel.run_jobs(pool, calibrated_job, jobs.values(), bar)))
     rl = Population.load(Path(data_dir) / layout.RL)
-    rl_fit = cached_profiles(rl, folder / f"{layout.RL}_profiles", settings, grid)
+    rl_grids = cached_return_grids(rl, folder / f"{layout.RL}_return_grids", settings, grid)
     joints = {NAMES[k]: np.stack([done[k, s][0] for s in seeds]) for k in study.KINDS}
     controls = {DR_LABEL[False].format(label=NAMES[k]):
                 (NAMES[k], seeds, np.stack([done[k, s][1] for s in seeds]))
                 for k in study.KINDS}
-    return Contestants(grid.env.id, seeds, joints, rl_fit, np.asarray(rl.labels), controls)
+    return Contestants(grid.env.id, seeds, joints, rl_grids, np.asarray(rl.labels), controls)

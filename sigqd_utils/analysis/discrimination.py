@@ -2,11 +2,11 @@
 equivalence (issue 36; docs/design.md, "A challenge that can tell populations apart").
 
 A profile's contestants (``analysis.contestants``) are its seed study's ME-Last and CVT-Sig
-joint profiles, RL-All's agents (trained once: a stratified bootstrap over them, as step
+joint return grids, RL-All's agents (trained once: a stratified bootstrap over them, as step
 07), and the **positive controls**, populations that should come out more robust than their
 plain counterparts (robustness-aware QD runs, paired by seed; RL pools trained on
 randomised physics, resampled over their agents). Each is scored two ways
-(``SCORES``): the paper's robustness score (the joint profile's sum above the worst
+(``SCORES``): the paper's robustness score (the joint return grid's sum above the worst
 return) and the gap closed (``evaluation.calibration``). Every ratio gets its 95% interval
 and its 90% one: the verdicts read the first as step 07 does; *equivalent* (TOST at 5%)
 means the 90% interval lies inside ``stats.EQUIVALENCE_MARGIN``. The challenge
@@ -24,7 +24,7 @@ from sigqd_utils.analysis import equal_standing, stats, study
 from sigqd_utils.analysis.contestants import (
     Contestants,
     calibrated_contestants,
-    control_profiles,
+    control_return_grids,
     load_contestants,
     run_controls,
 )
@@ -33,8 +33,8 @@ from sigqd_utils.analysis.robustness_aware import rl_dr_pool
 from sigqd_utils.envs import environment
 from sigqd_utils.evaluation import calibration, table
 from sigqd_utils.evaluation.calibration import calibrate, calibrated_grid, search_grid
-from sigqd_utils.evaluation.references import floor_policy, named_profile, reference_policies
-from sigqd_utils.evaluation.robustness import Grid, ProfileSettings, load_profiles
+from sigqd_utils.evaluation.references import floor_policy, named_return_grid, reference_policies
+from sigqd_utils.evaluation.robustness import Grid, ReturnGridSettings, load_return_grids
 from sigqd_utils.plumbing import layout, parallel
 from sigqd_utils.plumbing.progress import bar as progress_bar
 from sigqd_utils.plumbing.provenance import read_json, write_json, write_npz, write_text
@@ -46,7 +46,7 @@ RL_BASELINE = "RL-All's {method}"  # what an RL positive control is compared wit
 
 
 def scorer(score: str, floor, ceiling, env):
-    """Joint profiles (..., n_0, n_1) -> (...,) under ``score`` (one of SCORES)."""
+    """Joint return grids (..., n_0, n_1) -> (...,) under ``score`` (one of SCORES)."""
     if score == "paper":
         worst = environment(env).return_bounds[0]
         return lambda joint: (np.asarray(joint, dtype=np.float64) - worst).sum(axis=(-2, -1))
@@ -69,34 +69,34 @@ def paired_ratio(x, y) -> dict:
                 basis=f"{len(x)} paired seeds")
 
 
-def pool_scores(fit, score_of, resamples: int = stats.RL_RESAMPLES, seed: int = 0,
+def pool_scores(grids, score_of, resamples: int = stats.RL_RESAMPLES, seed: int = 0,
                 size: int | None = None) -> tuple[float, np.ndarray]:
-    """A pool's score (its agents' joint profile) and its bootstrap (resamples,): each
+    """A pool's score (its agents' joint return grid) and its bootstrap (resamples,): each
     resample ``size`` agents (default: as many as it has) drawn with replacement."""
-    fit = np.asarray(fit)
+    grids = np.asarray(grids)
     rng = np.random.default_rng(seed)
-    draws = rng.integers(0, len(fit), size=(resamples, size or len(fit)))
-    boot = np.stack([fit[idx].max(axis=0) for idx in draws])
-    return float(score_of(fit.max(axis=0))), np.asarray(score_of(boot), dtype=np.float64)
+    draws = rng.integers(0, len(grids), size=(resamples, size or len(grids)))
+    boot = np.stack([grids[idx].max(axis=0) for idx in draws])
+    return float(score_of(grids.max(axis=0))), np.asarray(score_of(boot), dtype=np.float64)
 
 
 def rl_control_claim(c: Contestants, name: str, score_of,
                      resamples: int = stats.RL_RESAMPLES) -> dict:
     """An RL positive control at equal size: pool ``name`` against RL-All's agents of the
     method it was trained as, as many agents drawn from each (with replacement) as the
-    smaller has, in every resample (a joint profile is a maximum over agents, so a larger
+    smaller has, in every resample (a joint return grid is a maximum over agents, so a larger
     pool would win by its size) -> the ratio of their mean scores over the resamples, its
     95% and 90% percentile CIs, the verdict against ``CONTROL_REGION``."""
-    method, fit = c.pools[name]
+    method, grids = c.pools[name]
     base = c.rl_method(method)
     if not len(base):
         raise ValueError(f"{name}: RL-All has no {method} agents to compare it with")
-    n = min(len(fit), len(base))
+    n = min(len(grids), len(base))
     (_, xb), (_, yb) = (pool_scores(f, score_of, resamples, seed, n)
-                        for f, seed in ((fit, 1), (base, 2)))
+                        for f, seed in ((grids, 1), (base, 2)))
     with np.errstate(divide="ignore", invalid="ignore"):
         r = dict(ours=float(xb.mean() / yb.mean()), **_intervals(xb / yb),
-                 basis=f"{n} of {len(fit)} {name} x {n} of {len(base)} RL-All {method} "
+                 basis=f"{n} of {len(grids)} {name} x {n} of {len(base)} RL-All {method} "
                        f"agents, {resamples} resamples")
     return dict(claim=control_claim(name, RL_BASELINE.format(method=method)), **r,
                 verdict=verdict((r["ci_low"], r["ci_high"]), CONTROL_REGION))
@@ -105,9 +105,9 @@ def rl_control_claim(c: Contestants, name: str, score_of,
 def rl_scores(c: Contestants, score_of, resamples: int = stats.RL_RESAMPLES,
               seed: int = 0) -> tuple[float, np.ndarray]:
     """RL-All's score and its stratified bootstrap (resamples,), as step 07's."""
-    boot = [score_of(c.rl_fit[idx].max(axis=0))
+    boot = [score_of(c.rl_grids[idx].max(axis=0))
             for idx in stats.stratified_resamples(c.rl_labels, resamples, seed)]
-    return float(score_of(c.rl_fit.max(axis=0))), np.asarray(boot, dtype=np.float64)
+    return float(score_of(c.rl_grids.max(axis=0))), np.asarray(boot, dtype=np.float64)
 
 
 def scores(c: Contestants, score: str, floor, ceiling,
@@ -123,10 +123,10 @@ def scores(c: Contestants, score: str, floor, ceiling,
     point, boot = rl_scores(c, score_of, resamples)
     rows.append((score, "RL-All", point, *stats.percentile_ci(boot),
                  f"{len(boot)} stratified resamples of {len(c.rl_labels)} agents"))
-    for name, (_, fit) in c.pools.items():
-        point, boot = pool_scores(fit, score_of, resamples, seed=1)
+    for name, (_, grids) in c.pools.items():
+        point, boot = pool_scores(grids, score_of, resamples, seed=1)
         rows.append((score, name, point, *stats.percentile_ci(boot),
-                     f"{len(boot)} resamples of {len(fit)} agents"))
+                     f"{len(boot)} resamples of {len(grids)} agents"))
     return pd.DataFrame(rows, columns=["score", "population", "estimate", "ci_low", "ci_high",
                                        "basis"])
 
@@ -156,7 +156,7 @@ def paper_claims(seed_scores: dict, rl: tuple[float, np.ndarray]) -> list[dict]:
 def claim_rows(c: Contestants, score: str, floor, ceiling,
                resamples: int = stats.RL_RESAMPLES) -> pd.DataFrame:
     """The paper's two robustness claims (``paper_claims``) and the positive controls under
-    ``score``, and where ``c`` has its agents' profiles the paper's claims at equal team size
+    ``score``, and where ``c`` has its agents' return grids the paper's claims at equal team size
     (``equal_standing.KS``) -> rows: score, claim, k (the team size; empty: whole
     populations), ours, ci_low, ci_high, ci90_low, ci90_high, basis, verdict, equivalent
     (the 90% CI inside the margin: "no difference")."""
@@ -170,9 +170,9 @@ def claim_rows(c: Contestants, score: str, floor, ceiling,
                          verdict=verdict((r["ci_low"], r["ci_high"]), CONTROL_REGION)))
     rows += [rl_control_claim(c, name, score_of, resamples) for name in c.pools]
     out = pd.DataFrame(rows)
-    if c.profiles:
+    if c.return_grids:
         out = pd.concat([out, equal_standing.equal_size_claims(
-            c.profiles, c.rl_fit, c.rl_labels, equal_standing.cell_values(
+            c.return_grids, c.rl_grids, c.rl_labels, equal_standing.cell_values(
                 score, floor, ceiling, c.env), score_of, paper_claims,
             resamples=resamples)], ignore_index=True)
     else:
@@ -237,7 +237,8 @@ def challenge(data_dir, out_dir, seeds, search_shape=calibration.SEARCH_SHAPE,
     fit_record, cells = run_contestants(data_dir, out_dir, seeds, controls, settings, rl_dr,
                                         progress)
     contestants, grid = load_contestants(data_dir, seeds, controls_dir=out_dir)
-    made = ProfileSettings.of(read_json(Path(data_dir) / f"{layout.PROFILES}.json") or {}, grid)
+    record = read_json(Path(data_dir) / f"{layout.RETURN_GRIDS}.json") or {}
+    made = ReturnGridSettings.of(record, grid)
     env = grid.env.id
 
     policies = (floor_policy(env), *reference_policies(env))
@@ -287,7 +288,7 @@ def run_contestants(data_dir, out_dir, seeds, controls: tuple = (),
     runs for every seed (``equal_standing.cvt_fit_contestant``; its cells beside CVT-Sig's
     in ``layout.CVT_FIT_OCCUPANCY``) -> (CVT-Sig-fit's record {"cvt_sig_fit": ...} or {},
     its occupancy or None)."""
-    if controls and not all(control_profiles(data_dir, None, k, seeds) for k in study.KINDS):
+    if controls and not all(control_return_grids(data_dir, None, k, seeds) for k in study.KINDS):
         run_controls(*controls, data_dir, out_dir, progress=progress)
     if rl_dr:
         if settings is None:
@@ -317,18 +318,18 @@ def write_challenge(out_dir, result: dict) -> None:
     write_json(out / layout.CHALLENGE_RECORD, result["record"])
 
 
-def calibration_run(grid: Grid, search: Grid, names, made: ProfileSettings,
+def calibration_run(grid: Grid, search: Grid, names, made: ReturnGridSettings,
                     search_rollouts: int, progress: bool = True):
     """The floor and references (``names``) on the challenge ``grid`` and the ``search``
     grid, the calibration from the search, and the floor and references again on the
     calibrated grid -> (on grid, on search, calibration record, calibrated Grid, on it)."""
     env = grid.env.id
-    on_grid, on_search = reference_profiles(
+    on_grid, on_search = reference_return_grids(
         env, names, [(grid, made.rollouts), (search, search_rollouts)], made, progress)
     record = calibrate(on_search["floor"], {k: v for k, v in on_search.items() if k != "floor"},
                        search)
     calibrated = calibrated_grid(record, grid.shape)
-    on_calibrated, = reference_profiles(env, names, [(calibrated, made.rollouts)], made,
+    on_calibrated, = reference_return_grids(env, names, [(calibrated, made.rollouts)], made,
                                         progress)
     return on_grid, on_search, record, calibrated, on_calibrated
 
@@ -356,17 +357,17 @@ def read_occupancy(out_dir) -> pd.DataFrame | None:
     return pd.read_csv(path) if path.exists() else None
 
 
-def reference_profiles(env: str, names, grids, made: ProfileSettings,
+def reference_return_grids(env: str, names, grids, made: ReturnGridSettings,
                        progress: bool = True) -> list[dict]:
-    """The floor's and references' profiles (``names``) on each of ``grids`` [(Grid,
-    rollouts)] in gymnasium, one profile per task on local processes (gymnasium steps in
+    """The floor's and references' return grids (``names``) on each of ``grids`` [(Grid,
+    rollouts)] in gymnasium, one return grid per task on local processes (gymnasium steps in
     Python, one core each) -> [{name: (n_0, n_1)} per grid]."""
     jobs = [(env, name, on, rollouts, made.seed, made.protocol)
             for on, rollouts in grids for name in names]
     with parallel.executor() as pool, \
-            progress_bar(total=len(jobs), desc=f"{env} floor and references", unit="profile",
+            progress_bar(total=len(jobs), desc=f"{env} floor and references", unit="grid",
                          disable=not progress) as bar:
-        found = iter(parallel.run_jobs(pool, named_profile, jobs, bar))
+        found = iter(parallel.run_jobs(pool, named_return_grid, jobs, bar))
     return [{name: next(found) for name in names} for _ in grids]
 
 
@@ -399,10 +400,10 @@ def load_challenge(out_dir) -> dict:
     record = read_json(out / layout.CHALLENGE_RECORD)
     if record is None:
         raise ValueError(f"{out / layout.CHALLENGE_RECORD} is missing: run step 10 first")
-    # arrays beside their grid, as robustness profiles are saved
-    main, grid = load_profiles(out / layout.CHALLENGE_ARRAYS)
-    calibrated, cal_grid = load_profiles(out / layout.CHALLENGE_CALIBRATED)
-    search, search_grid_ = load_profiles(out / layout.CHALLENGE_SEARCH)
+    # arrays beside their grid, as return grids are saved
+    main, grid = load_return_grids(out / layout.CHALLENGE_ARRAYS)
+    calibrated, cal_grid = load_return_grids(out / layout.CHALLENGE_CALIBRATED)
+    search, search_grid_ = load_return_grids(out / layout.CHALLENGE_SEARCH)
 
     def by_policy(found):  # {"floor": ..., "reference_<name>": ...} -> {"floor", "<name>"}
         return {k.removeprefix("reference_"): v for k, v in found.items()

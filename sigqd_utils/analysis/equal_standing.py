@@ -1,7 +1,7 @@
 """Contestants of equal standing (docs/design.md, "Contestants of equal standing").
 
 - **CVT-Sig-fit**: every seed of the study (the profile's own seed too) evolved on centroids
-  fitted to the signatures of a warm-up (``methods.cvt_fit``), profiled on the challenge grid,
+  fitted to the signatures of a warm-up (``methods.cvt_fit``), evaluated on the challenge grid,
   in ``data/<profile>/cvt_sig_fit/seed_<k>/``: ``study.run``'s jobs (resumable, each run's
   robustness in tasks of a few agents, on local processes or a Dask cluster).
 - **Occupancy**: per seed, the centroids CVT-Sig and CVT-Sig-fit occupy and the share of
@@ -11,7 +11,7 @@
 - **Equal team size**: the paper's claims with every population cut to its greedy team of
   k agents (``teams.greedy``), for each score the team that score ranks best (greedy on each
   cell's contribution to it); a population of fewer agents, or whose smaller team already
-  reaches its joint profile, counts whole. RL-All's team is chosen anew in each stratified
+  reaches its joint return grid, counts whole. RL-All's team is chosen anew in each stratified
   resample of its agents.
 """
 
@@ -62,16 +62,16 @@ def cvt_fit_contestant(settings: study.StudySettings, seeds, data_dir, out_dir,
     return record, cells
 
 
-def fit_profiles(out_dir, seeds) -> list[np.ndarray] | None:
-    """CVT-Sig-fit's profiles [(P, n_0, n_1) per seed], or None where a seed has none."""
-    paths = [study.profiles_path(Path(out_dir) / layout.CVT_FIT, s, study.FIT).with_suffix(
+def fit_return_grids(out_dir, seeds) -> list[np.ndarray] | None:
+    """CVT-Sig-fit's return_grids [(P, n_0, n_1) per seed], or None where a seed has none."""
+    paths = [study.return_grids_path(Path(out_dir) / layout.CVT_FIT, s, study.FIT).with_suffix(
         ".npz") for s in seeds]
     if not all(p.exists() for p in paths):
         return None
     found = []
     for p in paths:
         with np.load(p, allow_pickle=False) as z:
-            found.append(z["fit"])
+            found.append(z[layout.GRIDS_KEY])
     return found
 
 
@@ -86,7 +86,7 @@ def occupancy(settings: study.StudySettings, seeds, data_dir, out_dir) -> pd.Dat
         fit_dir = study.seed_dir(folder, s)
         with np.load(fit_dir / layout.FIT_CENTROIDS, allow_pickle=False) as z:
             fitted = z["centroids"]
-        steps = (read_json(study.profiles_path(folder, s, study.FIT).with_suffix(".json"))
+        steps = (read_json(study.return_grids_path(folder, s, study.FIT).with_suffix(".json"))
                  or {}).get("env_steps", {})
         for kind, centroids, warm, run in (
                 ("cvt_sig", np.load(plain / layout.CENTROIDS, allow_pickle=False), 0, np.nan),
@@ -103,35 +103,35 @@ def occupancy(settings: study.StudySettings, seeds, data_dir, out_dir) -> pd.Dat
 
 
 def cell_values(score: str, floor, ceiling, env):
-    """Profiles (..., n_0, n_1) -> each cell's contribution to ``score`` (>= 0, same shape):
+    """Return grids (..., n_0, n_1) -> each cell's contribution to ``score`` (>= 0, same shape):
     the paper's, the return above the worst; gap closed's, the return above the floor in the
     deciding cells (0 elsewhere)."""
     if score == "paper":
         worst = environment(env).return_bounds[0]
-        return lambda fit: np.asarray(fit, dtype=np.float64) - worst
-    return lambda fit: calibration.closed_cells(fit, floor, ceiling, env)
+        return lambda grids: np.asarray(grids, dtype=np.float64) - worst
+    return lambda grids: calibration.closed_cells(grids, floor, ceiling, env)
 
 
-def team_joints(fit: np.ndarray, values: np.ndarray, ks) -> list[np.ndarray]:
-    """The joint profiles (n_0, n_1) of the greedy teams of each k of ``ks`` agents of
-    profiles ``fit`` (P, n_0, n_1), chosen on their cell ``values`` (P, n_0, n_1) by one
+def team_joints(grids: np.ndarray, values: np.ndarray, ks) -> list[np.ndarray]:
+    """The joint return grids (n_0, n_1) of the greedy teams of each k of ``ks`` agents of
+    the return grids ``grids`` (P, n_0, n_1), chosen on their cell ``values`` (P, n_0, n_1) by one
     greedy search to the largest k (the team of k is its first k agents; fewer when they
-    already cover the population's joint profile, all of them when P <= k)."""
+    already cover the population's joint return grid, all of them when P <= k)."""
     order, _ = teams.greedy(values, max(ks))
-    return [fit[order[:k]].max(axis=0) for k in ks]
+    return [grids[order[:k]].max(axis=0) for k in ks]
 
 
-def rl_team_scores(fit, labels, ks, values_of, score_of, resamples: int = stats.RL_RESAMPLES,
+def rl_team_scores(grids, labels, ks, values_of, score_of, resamples: int = stats.RL_RESAMPLES,
                    seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """RL-All's greedy teams of each k of ``ks`` scored -> ((len(ks),) their scores,
     (len(ks), resamples) the same in each stratified resample of its agents, the team
     chosen anew, repeats counted once)."""
-    values = values_of(fit)
+    values = values_of(grids)
     boot = []
     for idx in stats.stratified_resamples(labels, resamples, seed):
         unique = np.unique(idx)
-        boot.append([score_of(j) for j in team_joints(fit[unique], values[unique], ks)])
-    points = [float(score_of(j)) for j in team_joints(fit, values, ks)]
+        boot.append([score_of(j) for j in team_joints(grids[unique], values[unique], ks)])
+    points = [float(score_of(j)) for j in team_joints(grids, values, ks)]
     return np.asarray(points), np.asarray(boot, dtype=np.float64).T
 
 
@@ -142,16 +142,16 @@ def claim_for(claim: table.Claim, name: str) -> table.Claim:
     return replace(claim, text=claim.text.replace(claim.numerator, name, 1), numerator=name)
 
 
-def equal_size_claims(profiles: dict, rl_fit, rl_labels, values_of, score_of, claims_of,
+def equal_size_claims(return_grids: dict, rl_grids, rl_labels, values_of, score_of, claims_of,
                       ks=KS, resamples: int = stats.RL_RESAMPLES) -> pd.DataFrame:
     """The paper's claims at team size k for each of ``ks``: ``claims_of(per-seed scores
     {population: (S,)}, RL-All's (score, bootstrap))`` (``discrimination.paper_claims``) on
-    each population's greedy team of k per seed, from their per-seed profiles {population:
+    each population's greedy team of k per seed, from their per-seed return grids {population:
     [(P, n_0, n_1)]}, a score's ``values_of`` (``cell_values``) and ``score_of`` (joint
-    profiles -> scores) -> its rows with a column ``k``."""
+    return grids -> scores) -> its rows with a column ``k``."""
     seeds = {name: np.array([[score_of(j) for j in team_joints(f, values_of(f), ks)]
-                             for f in per_seed]) for name, per_seed in profiles.items()}
-    points, boots = rl_team_scores(rl_fit, rl_labels, ks, values_of, score_of, resamples)
+                             for f in per_seed]) for name, per_seed in return_grids.items()}
+    points, boots = rl_team_scores(rl_grids, rl_labels, ks, values_of, score_of, resamples)
     frames = [pd.DataFrame(claims_of({name: x[:, i] for name, x in seeds.items()},
                                      (float(points[i]), boots[i]))).assign(k=k)
               for i, k in enumerate(ks)]

@@ -30,7 +30,7 @@ from sigqd_utils.analysis.discrimination import (
 )
 from sigqd_utils.analysis.equal_standing import FIT_LABEL, claim_for
 from sigqd_utils.envs import environment
-from sigqd_utils.evaluation.robustness import load_profiles
+from sigqd_utils.evaluation.robustness import load_return_grids
 from sigqd_utils.evaluation.table import CLAIMS
 from sigqd_utils.plumbing import layout
 from sigqd_utils.plumbing.provenance import read_json
@@ -65,8 +65,8 @@ def study(profile_dir) -> tuple[pd.DataFrame, pd.DataFrame, tuple] | None:
     (or if any of ``layout.GENERALISE_STUDY`` is)."""
     if not has_study(profile_dir):
         return None
-    claims, summary, profiles, _ = (Path(profile_dir) / f for f in layout.GENERALISE_STUDY)
-    _, grid = load_profiles(profiles)
+    claims, summary, grids_path, _ = (Path(profile_dir) / f for f in layout.GENERALISE_STUDY)
+    _, grid = load_return_grids(grids_path)
     return pd.read_csv(claims), pd.read_csv(summary), grid.shape
 
 
@@ -168,7 +168,7 @@ FAILED = 0.05  # a cell every agent fails: its joint return within 5% of the spa
 
 def challenge_reach(folders: dict) -> pd.DataFrame:
     """{environment: results folder} -> per environment how hard its robustness challenge
-    is, from its main run's profiles (every agent of every population, seed 0): the axes
+    is, from its main run's return grids (every agent of every population, seed 0): the axes
     with their ranges and defaults, the share of cells where some agent solves (the
     joint return >= the environment's solved return) and the share where every agent
     fails (the joint return within ``FAILED`` of the span above the worst return); how
@@ -181,9 +181,9 @@ def challenge_reach(folders: dict) -> pd.DataFrame:
     for env_id, folder in folders.items():
         if not has_study(folder):
             continue
-        fits, grid = load_profiles(Path(folder) / layout.PROFILES)
+        return_grids, grid = load_return_grids(Path(folder) / layout.RETURN_GRIDS)
         env = grid.env
-        joint = np.max([np.max(f, axis=0) for f in fits.values()], axis=0)  # (n_0, n_1)
+        joint = np.max([np.max(f, axis=0) for f in return_grids.values()], axis=0)  # (n_0, n_1)
         worst, best = env.return_bounds
         agents = pd.read_csv(Path(folder) / layout.rl_agents())
         kept = agents[agents["kept"].astype(bool)]

@@ -210,7 +210,7 @@ def report(table: pd.DataFrame, normalised: pd.DataFrame, title: str,
                   markdown(claims_table(table, "gap_closed").rename_axis("environment")), ""]
     if len(normalised):
         lines += ["## Robustness scores normalised to [0, 1]", "",
-                  "The paper's score: the joint profile's mean return, 0 at the environment's "
+                  "The paper's score: the joint return grid's mean return, 0 at the environment's "
                   "worst return and 1 at its best, comparable across environments.", "",
                   markdown(_wide_scores(normalised, "normalised").rename_axis("environment")),
                   ""]

@@ -9,17 +9,17 @@ A *variant* is one setting of every switch the paper leaves open:
   ``population`` (the elitist "result" archive or the annealed "main" one: no new run, both
   are kept by steps 02 and 03) and overrides of ``qd.QDConfig`` (``max_steps``,
   ``sig_time``, ``sig_basepoint``; the ``episode`` and ``objective`` of the two paper
-  profiles are the sweep's two bases).
+  return grids are the sweep's two bases).
 
 Every variant gets its Table 1 and two distances to the paper: the mean relative
 difference over its 13 published numbers (RL-All's 48 solutions are fixed by design),
 and over the two robustness claims' ratios (CVT-Sig/ME-Last 1.74, CVT-Sig/RL-All 1.01).
 Files under ``data/<profile>/protocols/``:
 
-    profiles/<population>-<source>-<mode>-<actions>.npz/.json   one population's profiles
-    training/<variant>/<kind>.npz/.json ...                      a training variant's QD run
-    variants.csv                                                 every variant, ranked
-    ranking.md                                                   the ranked table (Markdown)
+    return_grids/<population>-<source>-<mode>-<actions>.npz/.json   a population's return grids
+    training/<variant>/<kind>.npz/.json ...                         a training variant's QD run
+    variants.csv                                                    every variant, ranked
+    ranking.md                                                      the ranked table (Markdown)
 
 Each job's file is written atomically and is its done marker (its JSON holds the settings
 it was made with): a killed sweep resumes, a finished job is never recomputed, a job made
@@ -44,11 +44,11 @@ from sigqd_utils.core.rollout import ACTIONS, check_episode
 from sigqd_utils.envs.cartpole import POLE_LENGTH_MODES
 from sigqd_utils.evaluation.robustness import (
     Grid,
-    ProfileSettings,
     Protocol,
+    ReturnGridSettings,
     challenge_grid,
-    load_profiles,
-    population_profiles,
+    evaluate_population,
+    load_return_grids,
 )
 from sigqd_utils.evaluation.table import (
     CLAIMS,
@@ -141,9 +141,9 @@ class SweepSettings:
         object.__setattr__(self, "training", tuple(Variant(training=tuple(dict(t).items()))
                                                    .training for t in self.training))
 
-    def profile_settings(self, protocol: Protocol) -> ProfileSettings:
+    def return_grid_settings(self, protocol: Protocol) -> ReturnGridSettings:
         """The sweep's robustness settings under ``protocol``."""
-        return ProfileSettings(self.grid, self.rollouts, self.seed, self.episode, protocol)
+        return ReturnGridSettings(self.grid, self.rollouts, self.seed, self.episode, protocol)
 
     @classmethod
     def from_parameters(cls, params: dict) -> "SweepSettings":
@@ -180,7 +180,7 @@ def table_of(row) -> pd.DataFrame:
 
 class Sweep:
     """The sweep of one profile's results folder ``data_dir`` (its populations, main
-    archives and robustness profiles, as steps 02-05 leave them), written to
+    archives and return grids, as steps 02-05 leave them), written to
     ``out_dir``/protocols (default: ``data_dir``)."""
 
     def __init__(self, settings: SweepSettings, data_dir, out_dir=None, progress: bool = True):
@@ -234,47 +234,47 @@ class Sweep:
         return Population.load(folder / (key if archive == "result"
                                          else layout.main_archive(key)))
 
-    # -- profiles ------------------------------------------------------------------------
-    def profiles(self, key: str, variant: Variant) -> tuple[Population, np.ndarray]:
-        """The population ``key`` of ``variant`` and its profiles under the variant's
-        protocol: the step-05 profiles for today's protocol, else a cached job."""
+    # -- return grids ------------------------------------------------------------------------
+    def return_grids(self, key: str, variant: Variant) -> tuple[Population, np.ndarray]:
+        """The population ``key`` of ``variant`` and its return grids under the variant's
+        protocol: the step-05 return grids for today's protocol, else a cached job."""
         s = self.settings
         pop, source = self.population(key, variant)
         protocol = variant.protocol if key == "rl_all" else Protocol(variant.pole_length_mode)
         if protocol == Protocol() and source in ("main_run", "result"):
-            step05 = self.data_dir / layout.PROFILES
-            if s.profile_settings(protocol).made(step05):
-                fits, _ = load_profiles(step05)
-                if fits[key].shape[0] == len(pop):
-                    return pop, fits[key]
-        path = self.out / "profiles" / (f"{key}-{source}-{protocol.pole_length_mode}-"
+            step05 = self.data_dir / layout.RETURN_GRIDS
+            if s.return_grid_settings(protocol).made(step05):
+                return_grids, _ = load_return_grids(step05)
+                if return_grids[key].shape[0] == len(pop):
+                    return pop, return_grids[key]
+        path = self.out / layout.RETURN_GRIDS / (f"{key}-{source}-{protocol.pole_length_mode}-"
                                         f"{protocol.rl_actions}")
-        return pop, self.cached_profiles(pop, path, protocol, key, source)
+        return pop, self.cached_return_grids(pop, path, protocol, key, source)
 
-    def cached_profiles(self, pop: Population, path: Path, protocol: Protocol, key: str,
+    def cached_return_grids(self, pop: Population, path: Path, protocol: Protocol, key: str,
                         source: str = "") -> np.ndarray:
-        """One job: ``pop``'s profiles under ``protocol`` at ``path`` (.npz, then .json),
+        """One job: ``pop``'s return grids under ``protocol`` at ``path`` (.npz, then .json),
         loaded when made with these settings, else computed and saved."""
         s = self.settings
         job = dict(source=source, agents=len(pop), parameters=pop.meta.get("parameters"),
                    populations=[key])
-        if s.profile_settings(protocol).made(path, **job):  # the JSON is written last
-            return load_profiles(path)[0][key]
+        if s.return_grid_settings(protocol).made(path, **job):  # the JSON is written last
+            return load_return_grids(path)[0][key]
         t0 = time.perf_counter()
-        fit = population_profiles(pop, s.grid, rollouts=s.rollouts, seed=s.seed,
+        grids = evaluate_population(pop, s.grid, rollouts=s.rollouts, seed=s.seed,
                                   episode=s.episode, protocol=protocol)
-        # as robustness.save_profiles writes them, compressed (many cells are 500 or 0)
-        write_npz_compressed(path.with_suffix(".npz"), **{key: fit}, **s.grid.arrays())
-        write_json(path.with_suffix(".json"), s.profile_settings(protocol).record(**job))
+        # as robustness.save_return_grids writes them, compressed (many cells are 500 or 0)
+        write_npz_compressed(path.with_suffix(".npz"), **{key: grids}, **s.grid.arrays())
+        write_json(path.with_suffix(".json"), s.return_grid_settings(protocol).record(**job))
         record_run(path.parent, path.name, seconds=time.perf_counter() - t0, agents=len(pop))
-        return fit
+        return grids
 
     def variant_row(self, variant: Variant) -> dict:
         """A variant's Table 1 (its 15 numbers) and distances -> one row of variants.csv."""
-        pops, fits = {}, {}
+        pops, return_grids = {}, {}
         for key in NAMES:
-            pops[key], fits[key] = self.profiles(key, variant)
-        t = table1(pops, fits)
+            pops[key], return_grids[key] = self.return_grids(key, variant)
+        t = table1(pops, return_grids)
         row = dict(variant=variant.name, **variant.record())
         row["training"] = json.dumps(row["training"], sort_keys=True)
         for pop_name in t.index:
@@ -374,7 +374,7 @@ def seed_study(sweep: Sweep, variant: Variant, seeds, study_dir,
                resamples: int = 2000) -> tuple[pd.DataFrame, pd.DataFrame]:
     """The claims of the paper under ``variant`` (a robustness-side one: the result
     archives, no training override) with the seed study's populations: every seed's
-    ME-Last and CVT-Sig profiled under the variant's protocol (cached jobs under
+    ME-Last and CVT-Sig evaluated under the variant's protocol (cached jobs under
     ``protocols/seeds/seed_<k>/``), RL-All stratified-bootstrapped -> (the seed table,
     ``stats.claims``: the ratios' CIs and verdicts)."""
     from sigqd_utils.analysis import stats, study
@@ -385,23 +385,23 @@ def seed_study(sweep: Sweep, variant: Variant, seeds, study_dir,
     rows = []
     for seed in progress_bar(study.check_seeds(seeds), desc="seeds under the variant",
                              unit="seed", disable=not sweep.progress):
-        pops, fits = {}, {}
+        pops, return_grids = {}, {}
         for kind in study.KINDS:
             if seed == s.seed:  # the main run: the sweep's own job
-                pops[kind], fits[kind] = sweep.profiles(kind, variant)
+                pops[kind], return_grids[kind] = sweep.return_grids(kind, variant)
                 continue
             folder = study.seed_dir(study_dir, seed)
             if not (folder / layout.pair(kind)[0]).exists():
                 raise ValueError(f"{folder / kind}.npz is missing: run the seed study "
                                  f"(step 07) first")
             pops[kind] = Population.load(folder / kind)
-            fits[kind] = sweep.cached_profiles(
+            return_grids[kind] = sweep.cached_return_grids(
                 pops[kind], sweep.out / "seeds" / f"seed_{seed}" / f"{kind}-"
                 f"{variant.pole_length_mode}", Protocol(variant.pole_length_mode), kind)
-        rows.append(table1(pops, fits).reset_index().assign(seed=seed))
+        rows.append(table1(pops, return_grids).reset_index().assign(seed=seed))
     seed_rows = pd.concat(rows, ignore_index=True)
-    rl_pop, rl_fit = sweep.profiles("rl_all", variant)
-    claims = stats.judge(seed_rows, rl_pop, rl_fit, resamples, seed=s.seed).claims
+    rl_pop, rl_grids = sweep.return_grids("rl_all", variant)
+    claims = stats.judge(seed_rows, rl_pop, rl_grids, resamples, seed=s.seed).claims
     out = sweep.out / "seeds"
     write_csv(seed_rows.set_index("seed"), out / layout.SEED_TABLE)
     write_text(out / "claims.csv", claims.to_csv(index=False, float_format="%.6g"))

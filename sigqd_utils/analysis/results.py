@@ -1,5 +1,5 @@
 """One profile's results as a reader explores them (the explorer's data, ``presentation.explore``
-its widgets): the populations and their robustness profiles on the challenge grid, the QD
+its widgets): the populations and their return grids on the challenge grid, the QD
 histories and settings, and what a reader asks of them (agents at a cell, one agent's episode,
 its descriptors as either archive sees it, nearest CVT-Sig neighbours, the PCA of CVT-Sig's
 descriptors, greedy teams). Reads files only; computes on demand and keeps what it computed.
@@ -18,9 +18,9 @@ from sigqd_utils.core.rollout import Physics, rollout
 from sigqd_utils.envs.base import episode_seeds
 from sigqd_utils.evaluation.robustness import (
     Grid,
-    ProfileSettings,
-    load_profiles,
-    population_profiles,
+    ReturnGridSettings,
+    evaluate_population,
+    load_return_grids,
     robustness_scores,
 )
 from sigqd_utils.methods import qd
@@ -34,26 +34,26 @@ LABELS = {**NAMES, **qd.ARCHIVE_KINDS}  # key -> the label a reader sees
 
 
 def profile_environment(profile: str) -> str:
-    """The gymnasium id a profile's results are in (from its robustness profiles' grid)."""
-    return load_profiles(layout.profile_dir(profile) / layout.PROFILES)[1].env.id
+    """The gymnasium id a profile's results are in (from its return grids' grid)."""
+    return load_return_grids(layout.profile_dir(profile) / layout.RETURN_GRIDS)[1].env.id
 
 
 def available_profiles() -> list[str]:
-    """Profiles of this checkout that have robustness profiles to explore."""
+    """Profiles of this checkout that have return grids to explore."""
     root = layout.profile_dir("x").parent
     return sorted(p.name for p in root.iterdir()
-                  if (p / layout.pair(layout.PROFILES)[0]).exists())
+                  if (p / layout.pair(layout.RETURN_GRIDS)[0]).exists())
 
 
 @dataclass
 class Results:
-    """One profile's results: populations {key: Population}, their robustness profiles
-    {key: (P, n_g, n_l)} on ``grid``, the profiles' settings (seed, rollouts, episode),
+    """One profile's results: populations {key: Population}, their return grids
+    {key: (P, n_g, n_l)} on ``grid``, the return grids' settings (seed, rollouts, episode),
     the QD runs' histories {key: {column: (G,)}} and settings."""
 
     profile: str
     populations: dict
-    fits: dict
+    return_grids: dict
     grid: Grid
     settings: dict
     histories: dict = field(default_factory=dict)
@@ -64,19 +64,19 @@ class Results:
     @classmethod
     def load(cls, profile: str = "paper", folder=None) -> "Results":
         folder = Path(folder) if folder is not None else layout.profile_dir(profile)
-        if not (folder / layout.pair(layout.PROFILES)[0]).exists():
+        if not (folder / layout.pair(layout.RETURN_GRIDS)[0]).exists():
             have = ", ".join(available_profiles()) or "none"
             raise ValueError(f"profile {profile!r} has no results in {folder}: run "
                              f"`make reproduce PROFILE={profile}` (profiles with results: {have})")
-        fits, grid = load_profiles(folder / layout.PROFILES)
-        settings = read_json(folder / layout.pair(layout.PROFILES)[1]) or {}
-        pops = {k: Population.load(folder / k) for k in NAMES if k in fits}
-        fits = {k: fits[k] for k in pops}
-        seed = ProfileSettings.of(settings, grid).seed
+        return_grids, grid = load_return_grids(folder / layout.RETURN_GRIDS)
+        settings = read_json(folder / layout.pair(layout.RETURN_GRIDS)[1]) or {}
+        pops = {k: Population.load(folder / k) for k in NAMES if k in return_grids}
+        return_grids = {k: return_grids[k] for k in pops}
+        seed = ReturnGridSettings.of(settings, grid).seed
         fitted = study.seed_dir(folder / layout.CVT_FIT, seed)
-        found = equal_standing.fit_profiles(folder, [seed])  # step 10's, where it ran
+        found = equal_standing.fit_return_grids(folder, [seed])  # step 10's, where it ran
         if found is not None:
-            pops[FIT], fits[FIT] = Population.load(fitted / FIT), found[0]
+            pops[FIT], return_grids[FIT] = Population.load(fitted / FIT), found[0]
         histories, configs = {}, {}
         for key in (*qd.KINDS, FIT):
             where = fitted if key == FIT else folder
@@ -84,28 +84,28 @@ class Results:
                 histories[key] = load_history(where / layout.history(key))
             if key in pops:
                 configs[key] = QDConfig.from_record(pops[key].meta.get("parameters", {}))
-        return cls(profile, pops, fits, grid, settings, histories, configs)
+        return cls(profile, pops, return_grids, grid, settings, histories, configs)
 
     @property
-    def profile_settings(self) -> ProfileSettings:
-        """What the profile's robustness profiles were made with (its JSON): rollouts,
+    def return_grid_settings(self) -> ReturnGridSettings:
+        """What the profile's return grids were made with (its JSON): rollouts,
         seed, episode mode, protocol."""
-        return ProfileSettings.of(self.settings, self.grid)
+        return ReturnGridSettings.of(self.settings, self.grid)
 
     # -- robustness --------------------------------------------------------------------
     def joint(self, key: str) -> np.ndarray:
-        """The population's joint profile (n_g, n_l): the cell-wise best agent."""
-        return self.fits[key].max(axis=0)
+        """The population's joint return grid (n_g, n_l): the cell-wise best agent."""
+        return self.return_grids[key].max(axis=0)
 
     def scores(self, key: str) -> np.ndarray:
-        """Each agent's robustness score (P,): its profile's sum over cells of the returns
+        """Each agent's robustness score (P,): its return grid's sum over cells of the returns
         above the environment's worst (CartPole's 0)."""
-        return robustness_scores(self.fits[key], self.grid.env)
+        return robustness_scores(self.return_grids[key], self.grid.env)
 
     def agents_at(self, key: str, i: int, j: int) -> np.ndarray:
         """Agents reaching the joint maximum at cell (i, j), best robustness score first."""
-        fit = self.fits[key]
-        idx = np.flatnonzero(fit[:, i, j] == fit[:, i, j].max())
+        grids = self.return_grids[key]
+        idx = np.flatnonzero(grids[:, i, j] == grids[:, i, j].max())
         return idx[np.argsort(-self.scores(key)[idx], kind="stable")]
 
     def cell(self, first: float, second: float) -> tuple[int, int] | None:
@@ -137,11 +137,11 @@ class Results:
         raise ValueError(f"{key} has no agent {k} (it has {len(pop)})")
 
     def episode(self, key: str, k: int, cell: tuple[int, int] | None) -> dict:
-        """Agent k's first episode of the robustness profile at ``cell`` (None: the
+        """Agent k's first episode of the profile at ``cell`` (None: the
         environment's default physics from the profile's first start): states (T + 1, S),
         return, the axes' values {name: value}."""
         mlp, params = self.agent(key, k)
-        s = self.profile_settings
+        s = self.return_grid_settings
         protocol = s.protocol
         env = self.grid.env
         if cell is None:
@@ -217,13 +217,13 @@ class Results:
 
     # -- your own agent ------------------------------------------------------------------
     def add_population(self, pop: Population) -> str:
-        """Profile a reader's agent (a population of one, e.g. ``challenge.load_agent``'s) on
+        """Evaluate a reader's agent (a population of one, e.g. ``challenge.load_agent``'s) on
         this profile's grid and settings, and add it -> its key."""
-        s = self.profile_settings
-        fit = population_profiles(pop, self.grid, rollouts=s.rollouts, seed=s.seed,
+        s = self.return_grid_settings
+        grids = evaluate_population(pop, self.grid, rollouts=s.rollouts, seed=s.seed,
                                   episode=s.episode, protocol=s.protocol)
         key = f"own: {pop.labels[0]}"
-        self.populations[key], self.fits[key] = pop, fit
+        self.populations[key], self.return_grids[key] = pop, grids
         self.own.add(key)
         return key
 
@@ -233,7 +233,7 @@ class Results:
     # -- teams ---------------------------------------------------------------------------
     def team_order(self, key: str) -> np.ndarray:
         """The greedy team order of population ``key`` (``analysis.teams.greedy``): the team
-        of k is its first k agents; it ends where the team covers the joint profile."""
+        of k is its first k agents; it ends where the team covers the joint return grid."""
         return self._greedy(key)[0]
 
     def team_scores(self, key: str) -> np.ndarray:
@@ -242,11 +242,11 @@ class Results:
 
     def _greedy(self, key: str):
         if ("team", key, 0) not in self._computed:
-            self._computed["team", key, 0] = teams.greedy(self.fits[key] - self.worst())
+            self._computed["team", key, 0] = teams.greedy(self.return_grids[key] - self.worst())
         return self._computed["team", key, 0]
 
     def team(self, key: str, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """(members (k,), joint profile (n_g, n_l)) of the greedy team of ``k`` agents."""
+        """(members (k,), joint return grid (n_g, n_l)) of the greedy team of ``k`` agents."""
         order = self.team_order(key)
         members = order[:max(1, min(int(k), len(order)))]
-        return members, self.fits[key][members].max(axis=0) - self.worst()
+        return members, self.return_grids[key][members].max(axis=0) - self.worst()

@@ -9,7 +9,7 @@ trains the pool again into ``data/<profile>/runs/retrained/``
 are compared in the field, with the pool's own seed spread as the yardstick:
 
 - **seeds**: every (method, seed) solves, or fails, as committed;
-- **scores**: the retrained pool's robustness score (Table 1's: the joint profile's sum
+- **scores**: the retrained pool's robustness score (Table 1's: the joint return grid's sum
   above the worst return), the whole pool's and each method's, against the committed
   one's, by a permutation test: the two pools' agents of each method are pooled and split
   at random into two pools of the same sizes (``SPLITS`` times, seeded); the retraining
@@ -17,8 +17,8 @@ are compared in the field, with the pool's own seed spread as the yardstick:
   splits give (Bonferroni over the pool and its methods). A method with too few agents
   for the test to reject at that level is marked so (``can_fail``).
 
-The retrained agents are profiled exactly as the committed ones were (the settings in
-``profiles.json``). Identical weights pass without a test.
+The retrained agents are evaluated exactly as the committed ones were (the settings in
+``return_grids.json``). Identical weights pass without a test.
 """
 
 from __future__ import annotations
@@ -32,9 +32,9 @@ import pandas as pd
 
 from sigqd_utils.core.population import Population
 from sigqd_utils.evaluation.robustness import (
-    ProfileSettings,
-    load_profiles,
-    population_profiles,
+    ReturnGridSettings,
+    evaluate_population,
+    load_return_grids,
     robustness_scores,
 )
 from sigqd_utils.methods import rl_files
@@ -57,7 +57,7 @@ class Retraining:
         scores: a row per pool (``RL-All``, then each method): committed and retrained
             robustness score, their relative difference, the permutation p-value, the level
             it is held to, ``can_fail`` and ``within``.
-        problem: why the check could not be made (e.g. no committed profiles), or None.
+        problem: why the check could not be made (e.g. no committed return grids), or None.
     """
 
     committed_cpu: str
@@ -120,16 +120,16 @@ def check(data_dir, splits: int = SPLITS, seed: int = 0) -> Retraining | None:
     if out.identical:
         return out
     out.seeds = seed_differences(committed.meta, retrained.meta)
-    path = data_dir / layout.PROFILES
+    path = data_dir / layout.RETURN_GRIDS
     record = read_json(path.with_suffix(".json"))
     if record is None or not path.with_suffix(".npz").exists():
         out.problem = f"{path}.npz is missing: run 05_robustness"
         return out
-    fits, grid = load_profiles(path)
-    settings = ProfileSettings.of(record, grid)
-    fit = population_profiles(retrained, grid, settings.rollouts, settings.seed,
+    return_grids, grid = load_return_grids(path)
+    settings = ReturnGridSettings.of(record, grid)
+    grids = evaluate_population(retrained, grid, settings.rollouts, settings.seed,
                               settings.episode, protocol=settings.protocol)
-    out.scores = score_tests(fits[layout.RL], committed.labels, fit, retrained.labels,
+    out.scores = score_tests(return_grids[layout.RL], committed.labels, grids, retrained.labels,
                              grid.env, splits, seed)
     return out
 
@@ -159,32 +159,32 @@ def seed_differences(committed: dict, retrained: dict) -> list[str]:
     return out
 
 
-def score_tests(committed_fit, committed_labels, retrained_fit, retrained_labels, env,
+def score_tests(committed_grids, committed_labels, retrained_grids, retrained_labels, env,
                 splits: int = SPLITS, seed: int = 0) -> pd.DataFrame:
     """The permutation test of the whole pool (stratified by method) and of each method:
-    fits (P, n_0, n_1) and their labels -> one row per pool (see the module docstring)."""
-    fit = np.concatenate([committed_fit, retrained_fit])
+    return_grids (P, n_0, n_1) and their labels -> one row per pool (see the module docstring)."""
+    grids = np.concatenate([committed_grids, retrained_grids])
     labels = np.concatenate([np.asarray(committed_labels), np.asarray(retrained_labels)])
-    side = np.r_[np.zeros(len(committed_fit), bool), np.ones(len(retrained_fit), bool)]
+    side = np.r_[np.zeros(len(committed_grids), bool), np.ones(len(retrained_grids), bool)]
     methods = list(dict.fromkeys(labels.tolist()))
     level = ALPHA / (1 + len(methods))
     rows = []
-    for pool, mask in [("RL-All", np.ones(len(fit), bool))] + [
+    for pool, mask in [("RL-All", np.ones(len(grids), bool))] + [
             (m, labels == m) for m in methods]:
         rows.append(dict(pool=pool, level=level, **permutation_test(
-            fit[mask], labels[mask], side[mask], env, splits, seed, level)))
+            grids[mask], labels[mask], side[mask], env, splits, seed, level)))
     return pd.DataFrame(rows)
 
 
-def permutation_test(fit, labels, side, env, splits: int, seed: int, level: float) -> dict:
+def permutation_test(grids, labels, side, env, splits: int, seed: int, level: float) -> dict:
     """Robustness score of the agents with ``side`` False (committed) against those with
     it True (retrained), and the share of random within-label splits of the same sizes
     whose scores differ at least as much -> committed, retrained, difference (relative),
     p, can_fail, within."""
-    fit = np.asarray(fit, dtype=np.float64)
+    grids = np.asarray(grids, dtype=np.float64)
 
-    def score(rows):  # the joint profile's robustness score, Table 1's
-        return float(robustness_scores(fit[rows].max(axis=0, keepdims=True), env)[0])
+    def score(rows):  # the joint return grid's robustness score, Table 1's
+        return float(robustness_scores(grids[rows].max(axis=0, keepdims=True), env)[0])
 
     committed, retrained = score(~side), score(side)
     observed = abs(retrained - committed)

@@ -10,14 +10,14 @@ Four parts, each over seeds, each answer a verdict from intervals (``verdict``):
   which descriptor terms go with it (``analysis.agents``).
 - **stepping stones** (``stepping_seeds``): the contributors of ME-Last and CVT-Sig, as
   many randomly chosen agents of each, and RL-All's PPO agents, each fine-tuned by PPO
-  from its own weights for ``finetune_timesteps`` (``methods.ppo``), then profiled.
+  from its own weights for ``finetune_timesteps`` (``methods.ppo``), then evaluated.
 - **robustness-aware search** (``randomised_seeds``; ``analysis.robustness_aware``): ME-Last
   and CVT-Sig whose objective is the mean return on physics drawn from the grid's ranges
   (``QDConfig.randomise``), at the profile's generations and again stopped at the
   environment steps of a PPO pool trained with the same randomisation (``ppo_agents`` x
   ``ppo_timesteps``, which PPO rounds up to whole rollouts of 2048 steps).
 
-Every job's result is saved as it finishes (populations and their profiles, atomically)
+Every job's result is saved as it finishes (populations and their return grids, atomically)
 with what it was made from; a rerun skips what is done, so an interrupted run resumes.
 """
 
@@ -118,17 +118,17 @@ def versus_pool(x, pool_samples, seed: int = 0) -> tuple:
 
 # ---- teams -------------------------------------------------------------------------------
 
-def team_table(runs: dict, rl_pop: Population, rl_fit) -> pd.DataFrame:
+def team_table(runs: dict, rl_pop: Population, rl_grids) -> pd.DataFrame:
     """teams.csv: per population and seed, k = 1 .. max(contributing, greedy's covering
     team) -> columns population, seed, k, robustness_score, method, team.
-    ``runs``: {seed: {kind: (Population, profiles)}} of the study's seeds."""
+    ``runs``: {seed: {kind: (Population, return grids)}} of the study's seeds."""
     frames = []
     rl_seed = int(rl_pop.meta.get("seed", 0))
-    for seed, label, fit in [(s, NAMES[k], f) for s, r in runs.items()
-                             for k, (_, f) in r.items()] + [(rl_seed, "RL-All", rl_fit)]:
-        order, _ = teams.greedy(fit)
-        k_max = max(len(summarize(fit)["contributing"]), len(order))
-        frames.append(teams.curve(fit, k_max).assign(population=label, seed=seed))
+    for seed, label, grids in [(s, NAMES[k], f) for s, r in runs.items()
+                             for k, (_, f) in r.items()] + [(rl_seed, "RL-All", rl_grids)]:
+        order, _ = teams.greedy(grids)
+        k_max = max(len(summarize(grids)["contributing"]), len(order))
+        frames.append(teams.curve(grids, k_max).assign(population=label, seed=seed))
     out = pd.concat(frames, ignore_index=True)
     return out[["population", "seed", "k", "robustness_score", "method", "team"]]
 
@@ -173,12 +173,12 @@ class TeamAnswers:
         write_csv(self.versus.set_index("k"), Path(folder) / "versus.csv")
 
 
-def team_answers(table: pd.DataFrame, rl_pop: Population, rl_fit,
+def team_answers(table: pd.DataFrame, rl_pop: Population, rl_grids,
                  settings: Settings) -> TeamAnswers:
     """The teams' answers (``TeamAnswers``) from ``team_table``'s rows."""
     k_max = int(table["k"].max())
     greedy = {p: greedy_matrix(table, p, k_max) for p in ("ME-Last", "CVT-Sig", "RL-All")}
-    boot = teams.rl_bootstrap(rl_fit, rl_pop.labels, k_max, settings.rl_resamples,
+    boot = teams.rl_bootstrap(rl_grids, rl_pop.labels, k_max, settings.rl_resamples,
                               seed=settings.study.seed)
     needed = []
     for p, g in greedy.items():
@@ -215,16 +215,16 @@ def team_answers(table: pd.DataFrame, rl_pop: Population, rl_fit,
 
 # ---- single agents -----------------------------------------------------------------------
 
-def agent_table(runs: dict, rl_pop: Population, rl_fit) -> pd.DataFrame:
+def agent_table(runs: dict, rl_pop: Population, rl_grids) -> pd.DataFrame:
     """agents.csv: every agent of every seed's populations and RL-All -> population, seed,
     agent, objective, robustness_score."""
     frames = []
     items = [(s, NAMES[k], p, f) for s, r in runs.items() for k, (p, f) in r.items()]
-    for seed, label, pop, fit in items + [(int(rl_pop.meta.get("seed", 0)), "RL-All", rl_pop,
-                                           rl_fit)]:
+    for seed, label, pop, grids in items + [(int(rl_pop.meta.get("seed", 0)), "RL-All", rl_pop,
+                                           rl_grids)]:
         frames.append(pd.DataFrame(dict(population=label, seed=seed, agent=np.arange(len(pop)),
                                         objective=pop.objective,
-                                        robustness_score=agents.robustness_scores(fit))))
+                                        robustness_score=agents.robustness_scores(grids))))
     return pd.concat(frames, ignore_index=True)
 
 
@@ -247,10 +247,10 @@ class SingleAnswers:
             write_csv(getattr(self, name).set_index("population"), Path(folder) / f"{name}.csv")
 
 
-def single_answers(table: pd.DataFrame, runs: dict, rl_pop: Population, rl_fit,
+def single_answers(table: pd.DataFrame, runs: dict, rl_pop: Population, rl_grids,
                    settings: Settings) -> SingleAnswers:
     """The single agents' answers (``SingleAnswers``) from ``agent_table``'s rows."""
-    rl_scores = agents.robustness_scores(rl_fit)
+    rl_scores = agents.robustness_scores(rl_grids)
     boot_best = rl_best_bootstrap(rl_scores, rl_pop.labels, settings.rl_resamples,
                                   settings.study.seed)
     best, corr, answers = [], [], []
@@ -281,9 +281,9 @@ def single_answers(table: pd.DataFrame, runs: dict, rl_pop: Population, rl_fit,
         names = None
         rhos = []
         for r in runs.values():
-            pop, fit = r[kind]
+            pop, grids = r[kind]
             names = names or agents.term_names(kind, pop.meta.get("parameters", {}))
-            rhos.append(agents.term_rhos(pop.descriptors, agents.robustness_scores(fit)))
+            rhos.append(agents.term_rhos(pop.descriptors, agents.robustness_scores(grids)))
         rhos = np.array(rhos)
         lo, hi = stats.mean_ci(rhos) if len(rhos) > 1 else (rhos[0], rhos[0])
         terms.append(pd.DataFrame(dict(population=NAMES[kind], term=names,

@@ -3,7 +3,7 @@ CVT-Sig whose objective is the mean return on physics drawn uniformly from a gri
 (``QDConfig.randomise``), at the profile's generations and again stopped at the environment
 steps of a PPO pool trained with the same randomisation (PPO-DR), and on every environment
 an RL-All method's pool trained so (``rl_dr_pool``: SAC-DR, DQN-DR, ...), each with its
-robustness profiles, saved as it finishes and reused by a rerun (docs/design.md, "Robust
+return grids, saved as it finishes and reused by a rerun (docs/design.md, "Robust
 populations").
 """
 
@@ -25,7 +25,7 @@ from sigqd_utils.analysis.robust_populations import (
 )
 from sigqd_utils.analysis.stepping_stones import default_returns
 from sigqd_utils.core.population import NAMES, Population
-from sigqd_utils.evaluation.robustness import Grid, population_profiles, summarize
+from sigqd_utils.evaluation.robustness import Grid, evaluate_population, summarize
 from sigqd_utils.methods import baselines, cvt, ppo, qd
 from sigqd_utils.plumbing import layout, parallel
 from sigqd_utils.plumbing.checks import check_int
@@ -74,22 +74,22 @@ def randomised_name(kind: str, max_env_steps: int = 0) -> str:
 
 def randomised_run(settings: study.StudySettings, kind: str, seed: int, data_dir, folder,
                    max_env_steps: int = 0, threads: int | None = None):
-    """``randomised_population`` on the study's ranges and its robustness profiles on the
-    study's grid, saved beside it -> (Population, (P, n_g, n_l) profiles). ``threads``:
+    """``randomised_population`` on the study's ranges and its return grids on the
+    study's grid, saved beside it -> (Population, (P, n_g, n_l) return grids). ``threads``:
     numba's."""
     study.set_threads(threads)
     pop = randomised_population(settings, kind, seed, data_dir, folder, max_env_steps)
-    path = Path(folder) / f"{randomised_name(kind, max_env_steps)}_profiles"
-    return pop, cached_profiles(pop, path, settings)
+    path = Path(folder) / f"{randomised_name(kind, max_env_steps)}_return_grids"
+    return pop, cached_return_grids(pop, path, settings)
 
 
 RANDOMISED = {False: "{label}-DR", True: "{label}-DR (PPO's steps)"}
 
 
-def run_randomised(runs: dict, rl_pop: Population, rl_fit, settings: Settings, data_dir,
+def run_randomised(runs: dict, rl_pop: Population, rl_grids, settings: Settings, data_dir,
                    out_dir, executor=None, progress: bool = True) -> pd.DataFrame:
     """The robustness-aware runs of every ``randomised_seeds`` seed and the PPO-DR pool,
-    with profiles and CartPole-v1's own return -> randomised.csv rows: seed, population,
+    with return grids and CartPole-v1's own return -> randomised.csv rows: seed, population,
     agents, env_steps, robustness_score, contributing, default_return_mean,
     default_return_best."""
     out_dir, data_dir = Path(out_dir), Path(data_dir)
@@ -101,22 +101,22 @@ def run_randomised(runs: dict, rl_pop: Population, rl_fit, settings: Settings, d
                        disable=not progress)
     pool = ppo_pool(settings, out_dir / "ppo_dr", executor)
     pool_steps = int(sum(pool.meta["timesteps"]))  # PPO rounds up to whole rollouts
-    pool_fit = cached_profiles(pool, out_dir / layout.PPO_DR, s)
-    rows.append(_row(s.seed, "PPO-DR", pool, pool_fit, pool_steps))
+    pool_grids = cached_return_grids(pool, out_dir / layout.PPO_DR, s)
+    rows.append(_row(s.seed, "PPO-DR", pool, pool_grids, pool_steps))
     bar.update(1)
     for seed, kind, eq in jobs:
-        pop, fit = randomised_run(s, kind, seed, data_dir, out_dir / f"seed_{seed}",
+        pop, grids = randomised_run(s, kind, seed, data_dir, out_dir / f"seed_{seed}",
                                   pool_steps if eq else 0)
-        rows.append(_row(seed, RANDOMISED[eq].format(label=NAMES[kind]), pop, fit,
+        rows.append(_row(seed, RANDOMISED[eq].format(label=NAMES[kind]), pop, grids,
                          pop.meta.get("env_steps")))
-        base_pop, base_fit = runs[seed][kind]
+        base_pop, base_grids = runs[seed][kind]
         if not eq:
-            rows.append(_row(seed, NAMES[kind], base_pop, base_fit, None))
+            rows.append(_row(seed, NAMES[kind], base_pop, base_grids, None))
         bar.update(1)
     ppo_idx = np.flatnonzero(rl_pop.labels == "PPO")
     rl_steps = sum(a["timesteps"] for a in rl_pop.meta.get("agents", [])
                    if a["method"] == "PPO" and a["seed"] in rl_pop.meta["seeds"]["PPO"])
-    rows.append(_row(s.seed, "RL-All's PPO", rl_pop.subset(ppo_idx), rl_fit[ppo_idx], rl_steps))
+    rows.append(_row(s.seed, "RL-All's PPO", rl_pop.subset(ppo_idx), rl_grids[ppo_idx], rl_steps))
     bar.close()
     return pd.DataFrame(rows)
 
@@ -141,50 +141,50 @@ def ppo_pool(settings: Settings, path: Path, executor=None) -> Population:
     return pop
 
 
-def load_pool_profiles(out_dir) -> np.ndarray:
-    """The PPO-DR pool's profiles (P, n_g, n_l) saved by ``run_randomised``."""
+def load_pool_return_grids(out_dir) -> np.ndarray:
+    """The PPO-DR pool's return grids (P, n_g, n_l) saved by ``run_randomised``."""
     with np.load(Path(out_dir) / f"{layout.PPO_DR}.npz", allow_pickle=False) as z:
-        return z["fit"]
+        return z[layout.GRIDS_KEY]
 
 
-def cached_profiles(pop: Population, path: Path, settings: study.StudySettings,
+def cached_return_grids(pop: Population, path: Path, settings: study.StudySettings,
                     grid: Grid | None = None, joint: bool = False) -> np.ndarray:
-    """The robustness profiles of ``pop`` on ``grid`` (default: the study's) at ``path``
+    """The return grids of ``pop`` on ``grid`` (default: the study's) at ``path``
     (.npz), computed unless saved for this pop -> (P, n_0, n_1), or with ``joint`` only
     their maximum over agents (n_0, n_1), which is all that is saved then."""
     grid = grid or settings.grid
     marker = dict(agents=len(pop), params_sum=float(pop.params.sum()),
                   grid=grid.record(), rollouts=settings.rollouts)
-    key = "joint" if joint else "fit"
+    key = "joint" if joint else layout.GRIDS_KEY
     saved = read_json(path.with_suffix(".json"))
     if saved == plain(marker) and path.with_suffix(".npz").exists():
         with np.load(path.with_suffix(".npz"), allow_pickle=False) as z:
             if key in z.files:
                 return z[key]
-    fit = population_profiles(pop, grid, settings.rollouts,
+    grids = evaluate_population(pop, grid, settings.rollouts,
                               seed=settings.seed, episode=settings.episode)
     if joint:
-        fit = fit.max(axis=0)
-    write_npz_compressed(path.with_suffix(".npz"), **{key: fit})
+        grids = grids.max(axis=0)
+    write_npz_compressed(path.with_suffix(".npz"), **{key: grids})
     write_json(path.with_suffix(".json"), marker)
-    return fit
+    return grids
 
 
-def _row(seed, label, pop: Population, fit, env_steps) -> dict:
+def _row(seed, label, pop: Population, grids, env_steps) -> dict:
     own = np.concatenate([default_returns(pop.params[g], mlp.activation)
                           for mlp, g in pop.groups()])  # in group order: only mean and max
-    s = summarize(fit)
+    s = summarize(grids)
     return dict(seed=seed, population=label, agents=len(pop),
                 env_steps=np.nan if env_steps is None else int(env_steps),
                 robustness_score=s["robustness_score"], contributing=len(s["contributing"]),
                 default_return_mean=float(own.mean()), default_return_best=float(own.max()))
 
 
-def randomised_answers(rows: pd.DataFrame, settings: Settings, pool_fit) -> pd.DataFrame:
+def randomised_answers(rows: pd.DataFrame, settings: Settings, pool_grids) -> pd.DataFrame:
     """The robustness-aware search's questions: DR against plain QD (paired seeds), the
     cost in CartPole-v1's return, DR QD against PPO-DR (bootstrap over PPO-DR's agents)."""
     answers = []
-    pool_boot = pool_bootstrap(pool_fit, settings.rl_resamples, settings.study.seed)
+    pool_boot = pool_bootstrap(pool_grids, settings.rl_resamples, settings.study.seed)
     for label in ("CVT-Sig", "ME-Last"):
         dr = rows[rows.population == f"{label}-DR"].sort_values("seed")
         base = rows[rows.population == label].sort_values("seed")
@@ -197,13 +197,13 @@ def randomised_answers(rows: pd.DataFrame, settings: Settings, pool_fit) -> pd.D
                                 f"{label}'s (mean over agents)", est, ci, n))
         for rows_, text in ((dr, f"{label}-DR (all generations)"),
                             (eq, f"{label}-DR at PPO-DR's environment steps")):
-            pool = float(pool_fit.max(axis=0).sum())
+            pool = float(pool_grids.max(axis=0).sum())
             answers.append(question(f"{text} is more robust than PPO-DR",
                                     rows_.robustness_score.mean() / pool,
                                     versus_pool(rows_.robustness_score, pool_boot,
                                                 settings.study.seed),
                                     f"{len(rows_)} seeds x {len(pool_boot)} resamples of "
-                                    f"PPO-DR's {len(pool_fit)} agents"))
+                                    f"PPO-DR's {len(pool_grids)} agents"))
     return pd.DataFrame(answers)
 
 
@@ -231,7 +231,7 @@ def rl_dr_pool(settings: study.StudySettings, rl_dr: dict, data_dir, folder,
     ``agents`` agents of RL-All's ``method`` (its zoo hyperparameters and network widths),
     seeds 0, 1, ..., each trained for ``timesteps`` on physics drawn anew at every reset
     from the study grid's ranges (``baselines.TrainConfig.randomise``), saved in ``folder``
-    as ``<method>_dr`` with its profiles on the study's grid (each agent kept as it
+    as ``<method>_dr`` with its return grids on the study's grid (each agent kept as it
     finishes; reused when made) -> (Population labelled ``<method>-DR``, (P, n_0, n_1))."""
     rl_dr = check_rl_dr(rl_dr, settings.env)
     grid, folder = settings.grid, Path(folder)
@@ -252,10 +252,10 @@ def rl_dr_pool(settings: study.StudySettings, rl_dr: dict, data_dir, folder,
         pop.labels = np.full(len(pop), RL_DR.format(method=rl_dr["method"]))
         pop.meta["kind"] = "rl_dr"
         pop.save(folder / name)
-    return pop, cached_profiles(pop, folder / f"{name}_profiles", settings)
+    return pop, cached_return_grids(pop, folder / f"{name}_return_grids", settings)
 
 
-def pool_bootstrap(fit, resamples: int, seed: int = 0) -> np.ndarray:
+def pool_bootstrap(grids, resamples: int, seed: int = 0) -> np.ndarray:
     """Joint robustness of a pool's agents resampled with replacement -> (resamples,)."""
-    return stats.rl_bootstrap(fit, np.zeros(len(fit), dtype=int), resamples,
+    return stats.rl_bootstrap(grids, np.zeros(len(grids), dtype=int), resamples,
                               seed)["robustness_score"].to_numpy()

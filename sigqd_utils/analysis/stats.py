@@ -134,23 +134,24 @@ def stratified_resamples(labels, resamples: int, seed: int = 0):
         yield np.concatenate([rng.choice(g, size=len(g), replace=True) for g in groups])
 
 
-def rl_bootstrap(fit, labels, resamples: int = RL_RESAMPLES, seed: int = 0,
+def rl_bootstrap(grids, labels, resamples: int = RL_RESAMPLES, seed: int = 0,
                  env: str | None = None) -> pd.DataFrame:
     """Stratified bootstrap of RL-All: resample each method's agents with replacement
-    (as many as it has), recompute the joint profile -> one row per resample with
+    (as many as it has), recompute the joint return grid -> one row per resample with
     robustness_score, average_reward, contributing_solutions (duplicates count once).
 
     A resample of 12 holds 1 - (11/12)^12, about 65%, distinct agents, and a joint
     maximum can only lose by that: the distribution lies at or below the full set's
     value, so RL-All's interval is conservative (low), which favours CVT-Sig.
     """
-    fit, labels = np.asarray(fit), np.asarray(labels)
-    if resamples < 1 or fit.shape[0] != labels.shape[0]:
+    grids, labels = np.asarray(grids), np.asarray(labels)
+    if resamples < 1 or grids.shape[0] != labels.shape[0]:
         raise ValueError(f"rl_bootstrap needs resamples >= 1 and one label per agent, got "
-                         f"{resamples} resamples, {fit.shape[0]} agents, {labels.shape[0]} labels")
+                         f"{resamples} resamples, {grids.shape[0]} agents, "
+                         f"{labels.shape[0]} labels")
     rows = []
     for idx in stratified_resamples(labels, resamples, seed):
-        s = summarize(fit[idx], env)
+        s = summarize(grids[idx], env)
         rows.append((s["robustness_score"], s["average_reward"],
                      len(np.unique(idx[s["contributing"]]))))
     return pd.DataFrame(rows, columns=["robustness_score", "average_reward",
@@ -242,7 +243,7 @@ def per_seed_ratios(seed_table: pd.DataFrame) -> pd.DataFrame:
 
 
 def cell_difference(a, b, confidence: float = CONFIDENCE, resamples: int = RESAMPLES):
-    """Per-cell mean difference of joint profiles a - b ((n_seeds, n_g, n_l) each, paired
+    """Per-cell mean difference of joint return grids a - b ((n_seeds, n_g, n_l) each, paired
     by seed) -> (mean, ci_low, ci_high), each (n_g, n_l)."""
     a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     d = a - b
@@ -263,13 +264,13 @@ class Judgement:
     improvement: dict
 
 
-def judge(seed_table: pd.DataFrame, rl_pop, rl_fit, resamples: int = RL_RESAMPLES,
+def judge(seed_table: pd.DataFrame, rl_pop, rl_grids, resamples: int = RL_RESAMPLES,
           seed: int = 0) -> Judgement:
     """The verdicts of a seed study: ``seed_table`` (Table 1 of ME-Last and CVT-Sig per
-    seed), RL-All's population and profiles (P, n_g, n_l), bootstrapped ``resamples``
+    seed), RL-All's population and return grids (P, n_g, n_l), bootstrapped ``resamples``
     times from ``seed``."""
-    rl_point = table.table1({"rl_all": rl_pop}, {"rl_all": rl_fit}).loc["RL-All"]
-    rl_boot = rl_bootstrap(rl_fit, rl_pop.labels, resamples, seed=seed, env=rl_pop.env)
+    rl_point = table.table1({"rl_all": rl_pop}, {"rl_all": rl_grids}).loc["RL-All"]
+    rl_boot = rl_bootstrap(rl_grids, rl_pop.labels, resamples, seed=seed, env=rl_pop.env)
     robust = {p: g.sort_values("seed")["robustness_score"].to_numpy()
               for p, g in seed_table.groupby("population")}
     improvement = dict(p=probability_of_improvement(robust["CVT-Sig"], robust["ME-Last"]),

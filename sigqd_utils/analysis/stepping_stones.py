@@ -1,7 +1,7 @@
 """Stepping stones (step 09; paper, section 6): do a population's agents make better
 starting points for PPO than others? Teams of each QD population (its contributors, and as
 many random agents) and of RL-All are fine-tuned agent by agent for a fixed budget
-(``methods.ppo.train`` from their own weights), profiled on the challenge grid, and their
+(``methods.ppo.train`` from their own weights), evaluated on the challenge grid, and their
 joint robustness compared (``stepping_answers``); each team is saved as it finishes and
 reused by a rerun (docs/design.md, "Robust populations").
 """
@@ -24,8 +24,9 @@ from sigqd_utils.analysis.robust_populations import (
 from sigqd_utils.core.population import NAMES, Population
 from sigqd_utils.core.rollout import rollout
 from sigqd_utils.engine.policy import MLP
-from sigqd_utils.evaluation.robustness import population_profiles, summarize
+from sigqd_utils.evaluation.robustness import evaluate_population, summarize
 from sigqd_utils.methods import ppo
+from sigqd_utils.plumbing import layout
 from sigqd_utils.plumbing.progress import bar as progress_bar
 from sigqd_utils.plumbing.provenance import (
     plain,
@@ -38,27 +39,27 @@ TEAMS = ("contributors", "random")  # the stepping stones' teams of a QD populat
 DEFAULT_EPISODES = 100  # episodes of default CartPole-v1 per agent: its own return
 
 
-def team_members(pop: Population, fit, team: str, n: int, seed: int) -> np.ndarray:
+def team_members(pop: Population, grids, team: str, n: int, seed: int) -> np.ndarray:
     """The agents of a stepping-stone team: the contributors (Table 1's), or ``n`` agents
     drawn without replacement from the population (seeded by ``seed``)."""
     if team == "contributors":
-        return summarize(fit)["contributing"][:n]
+        return summarize(grids)["contributing"][:n]
     rng = np.random.default_rng(np.random.SeedSequence([seed, 22]))
     return np.sort(rng.choice(len(pop), size=min(n, len(pop)), replace=False))
 
 
-def stepping_jobs(runs: dict, rl_pop: Population, rl_fit, settings: Settings) -> dict:
+def stepping_jobs(runs: dict, rl_pop: Population, rl_grids, settings: Settings) -> dict:
     """{(seed, population, team): (source Population, member indices)} of every team to
     fine-tune: per stepping seed, each QD population's contributors and as many random
     agents; RL-All's PPO agents once (seed: RL-All's)."""
     jobs = {}
     for s in settings.stepping_seeds:
         for kind in QD_KINDS:
-            pop, fit = runs[s][kind]
-            n = len(summarize(fit)["contributing"])
+            pop, grids = runs[s][kind]
+            n = len(summarize(grids)["contributing"])
             n = min(n, settings.team_limit or n)
             for team in TEAMS:
-                jobs[(s, NAMES[kind], team)] = (pop, team_members(pop, fit, team, n, s))
+                jobs[(s, NAMES[kind], team)] = (pop, team_members(pop, grids, team, n, s))
     ppo_idx = np.flatnonzero(rl_pop.labels == "PPO")[:settings.team_limit or None]
     jobs[(int(rl_pop.meta.get("seed", 0)), "RL-All", "PPO")] = (rl_pop, ppo_idx)
     return jobs
@@ -69,14 +70,14 @@ def finetune_seed(seed: int, index: int) -> int:
     return int(np.random.SeedSequence([seed, index, 22]).generate_state(1)[0] % 2**31)
 
 
-def run_stepping(runs: dict, rl_pop: Population, rl_fit, settings: Settings, out_dir,
+def run_stepping(runs: dict, rl_pop: Population, rl_grids, settings: Settings, out_dir,
                  executor=None, progress: bool = True) -> pd.DataFrame:
-    """Fine-tune every team of ``stepping_jobs`` (PPO per agent, on ``executor``), profile
+    """Fine-tune every team of ``stepping_jobs`` (PPO per agent, on ``executor``), evaluate
     it, save each as ``<out_dir>/seed_<s>/<population>_<team>`` (Population and
     ``_profiles``) -> stepping.csv rows: seed, population, team, agents, timesteps,
     original (the team's joint robustness), finetuned, population_robustness."""
     out_dir = Path(out_dir)
-    jobs = stepping_jobs(runs, rl_pop, rl_fit, settings)
+    jobs = stepping_jobs(runs, rl_pop, rl_grids, settings)
     made = dict(finetune_timesteps=settings.finetune_timesteps, grid=settings.study.grid.record(),
                 rollouts=settings.study.rollouts, robustness_seed=settings.study.seed)
     todo = {key: v for key, v in jobs.items()
@@ -101,13 +102,13 @@ def run_stepping(runs: dict, rl_pop: Population, rl_fit, settings: Settings, out
     rows = []
     for key, (_, members) in jobs.items():
         seed, label, team = key
-        saved, fit = _load_team(_team_path(out_dir, key))
-        source_fit = rl_fit if label == "RL-All" else runs[seed][_kind(label)][1]
+        saved, grids = _load_team(_team_path(out_dir, key))
+        source_grids = rl_grids if label == "RL-All" else runs[seed][_kind(label)][1]
         rows.append(dict(seed=seed, population=label, team=team, agents=len(members),
                          timesteps_per_agent=int(np.max(saved.meta["timesteps"])),
-                         original=teams.score(source_fit, members),
-                         finetuned=float(fit.reshape(len(fit), -1).max(axis=0).sum()),
-                         population_robustness=float(source_fit.max(axis=0).sum())))
+                         original=teams.score(source_grids, members),
+                         finetuned=float(grids.reshape(len(grids), -1).max(axis=0).sum()),
+                         population_robustness=float(source_grids.max(axis=0).sum())))
     return pd.DataFrame(rows)
 
 
@@ -123,7 +124,7 @@ def _team_path(out_dir, key) -> Path:
 def _saved(path: Path, made: dict, members) -> bool:
     meta = read_json(path.with_suffix(".json")) or {}
     return meta.get("made") == plain(made) and meta.get("members") == [int(i) for i in members] \
-        and Path(f"{path}_profiles.npz").exists()
+        and Path(f"{path}_return_grids.npz").exists()
 
 
 def _save_team(out_dir, key, job, outs, made, settings: Settings) -> None:
@@ -138,15 +139,15 @@ def _save_team(out_dir, key, job, outs, made, settings: Settings) -> None:
                                  members=[int(i) for i in members], made=plain(made),
                                  timesteps=[o["timesteps"] for o in outs]))
     record_run(path.parent, path.name, seconds=[o["seconds"] for o in outs])
-    fit = population_profiles(tuned, settings.study.grid, settings.study.rollouts,
+    grids = evaluate_population(tuned, settings.study.grid, settings.study.rollouts,
                               seed=settings.study.seed, episode=settings.study.episode)
-    write_npz_compressed(Path(f"{path}_profiles.npz"), fit=fit)
+    write_npz_compressed(Path(f"{path}_return_grids.npz"), **{layout.GRIDS_KEY: grids})
     tuned.save(path)  # its .json last: the done marker
 
 
 def _load_team(path: Path):
-    with np.load(f"{path}_profiles.npz", allow_pickle=False) as z:
-        return Population.load(path), z["fit"]
+    with np.load(f"{path}_return_grids.npz", allow_pickle=False) as z:
+        return Population.load(path), z[layout.GRIDS_KEY]
 
 
 def default_returns(params, activation: str = "tanh", episodes: int = DEFAULT_EPISODES,
@@ -156,10 +157,10 @@ def default_returns(params, activation: str = "tanh", episodes: int = DEFAULT_EP
                    seed=seed).returns[:, 0].mean(axis=1)
 
 
-def stepping_answers(rows: pd.DataFrame, rl_pop: Population, rl_fit,
+def stepping_answers(rows: pd.DataFrame, rl_pop: Population, rl_grids,
                      settings: Settings) -> pd.DataFrame:
     """The stepping stones' questions, each a ratio of joint robustness with its CI."""
-    boot = stats.rl_bootstrap(rl_fit, rl_pop.labels, settings.rl_resamples,
+    boot = stats.rl_bootstrap(rl_grids, rl_pop.labels, settings.rl_resamples,
                               seed=settings.study.seed)["robustness_score"].to_numpy()
     answers = []
     for label in ("CVT-Sig", "ME-Last"):
@@ -169,7 +170,7 @@ def stepping_answers(rows: pd.DataFrame, rl_pop: Population, rl_fit,
         est, ci = seed_ratio(c.finetuned, c.population_robustness)
         answers.append(question(f"{label}'s contributors fine-tuned by PPO are more robust "
                                 f"than {label} itself (diversity alone)", est, ci, n))
-        rl = float(rl_fit.max(axis=0).sum())
+        rl = float(rl_grids.max(axis=0).sum())
         answers.append(question(f"{label}'s contributors fine-tuned by PPO are more robust "
                                 f"than RL-All (gradients alone)", c.finetuned.mean() / rl,
                                 versus_pool(c.finetuned, boot, settings.study.seed),

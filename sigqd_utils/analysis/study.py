@@ -1,4 +1,4 @@
-"""Seed studies: ME-Last and CVT-Sig rerun with other seeds, each with its robustness profiles.
+"""Seed studies: ME-Last and CVT-Sig rerun with other seeds, each with its return grids.
 
 A study is a list of seeds at one profile's settings (those of steps 02, 03 and
 05). Each (seed, population) is one independent job on an Executor (local
@@ -11,8 +11,8 @@ waits long for another at the end). A job writes its files atomically into
 
     me_last.npz/.json, me_last_history.csv       the population (``qd.run``)
     cvt_sig.npz/.json, cvt_sig_history.csv, cvt_centroids.npy
-    <kind>_profiles.npz/.json                    (P, n_g, n_l) profiles, the job's settings
-    runs/<kind>_profiles.json                    the job's seconds (git-ignored): written
+    <kind>_return_grids.npz/.json                (P, n_g, n_l) return grids, the job's settings
+    runs/<kind>_return_grids.json                the job's seconds (git-ignored): written
                                                  last, the job's done marker
 
 A killed study resumes: finished jobs are skipped, an interrupted QD run goes on
@@ -43,8 +43,8 @@ from sigqd_utils.evaluation.robustness import (
     CARTPOLE_RANGES,
     Grid,
     challenge_grid,
-    load_profiles,
-    population_profiles,
+    evaluate_population,
+    load_return_grids,
 )
 from sigqd_utils.evaluation.table import table1
 from sigqd_utils.methods import cvt, cvt_fit, qd
@@ -169,13 +169,13 @@ def seed_dir(study_dir, seed: int) -> Path:
     return Path(study_dir) / f"seed_{seed}"
 
 
-def profiles_path(study_dir, seed: int, kind: str) -> Path:
-    return seed_dir(study_dir, seed) / layout.job_profiles(kind)
+def return_grids_path(study_dir, seed: int, kind: str) -> Path:
+    return seed_dir(study_dir, seed) / layout.job_return_grids(kind)
 
 
 def is_done(settings: StudySettings, study_dir, seed: int, kind: str) -> bool:
-    """True if this checkout ran the job with these settings and its profiles are there."""
-    path = profiles_path(study_dir, seed, kind)
+    """True if this checkout ran the job with these settings and its return grids are there."""
+    path = return_grids_path(study_dir, seed, kind)
     record = read_run(path.parent, path.name) or {}
     return record.get("job") == settings.job_record(kind, seed) and all(
         path.with_suffix(ext).exists() for ext in (".npz", ".json"))
@@ -186,13 +186,13 @@ AGENTS_PER_TASK = 32  # a job's robustness runs as tasks of this many agents (lo
 
 def run_job(settings: StudySettings, kind: str, seed: int, study_dir,
             threads: int | None = None, data_dir=None) -> dict:
-    """One (seed, population), here: centroids, QD run, robustness profiles -> timings (s).
+    """One (seed, population), here: centroids, QD run, return grids -> timings (s).
 
     ``threads``: numba threads for this job (local pools run one job per core).
     """
     evolved = evolve(settings, kind, seed, study_dir, threads, data_dir)
-    fit, seconds = profile_agents(settings, kind, seed, study_dir, 0, evolved["agents"], threads)
-    return save_job(settings, kind, seed, study_dir, evolved, [fit], seconds, threads)
+    grids, seconds = evaluate_agents(settings, kind, seed, study_dir, 0, evolved["agents"], threads)
+    return save_job(settings, kind, seed, study_dir, evolved, [grids], seconds, threads)
 
 
 def evolve(settings: StudySettings, kind: str, seed: int, study_dir,
@@ -242,28 +242,29 @@ def fitted(settings: StudySettings, seed: int, out, data_dir) -> tuple[np.ndarra
                                     Path(out) / layout.FIT_CENTROIDS)
 
 
-def profile_agents(settings: StudySettings, kind: str, seed: int, study_dir, start: int,
+def evaluate_agents(settings: StudySettings, kind: str, seed: int, study_dir, start: int,
                    stop: int, threads: int | None = None) -> tuple[np.ndarray, float]:
     """A robustness task: agents start:stop of an evolved job on the grid ->
-    ((stop - start, n_g, n_l) profiles, seconds). Every agent meets the same starts, so
-    the tasks' profiles, concatenated, are the whole population's."""
+    ((stop - start, n_g, n_l) return grids, seconds). Every agent meets the same starts, so
+    the tasks' return grids, concatenated, are the whole population's."""
     set_threads(threads)
     t0 = time.perf_counter()
     pop = Population.load(seed_dir(study_dir, seed) / kind).subset(slice(start, stop))
-    fit = population_profiles(pop, settings.grid, settings.rollouts, seed=settings.seed,
+    grids = evaluate_population(pop, settings.grid, settings.rollouts, seed=settings.seed,
                               episode=settings.episode)
-    return fit, time.perf_counter() - t0
+    return grids, time.perf_counter() - t0
 
 
-def save_job(settings: StudySettings, kind: str, seed: int, study_dir, evolved: dict, fits,
+def save_job(settings: StudySettings, kind: str, seed: int, study_dir, evolved: dict, return_grids,
              robustness: float, threads: int | None) -> dict:
-    """A job's profiles (its tasks' ``fits`` in agent order) and records -> its timings."""
+    """A job's return grids (its tasks', in agent order) and records -> its timings."""
     seconds = {k: v for k, v in evolved.items() if k not in ("agents", "env_steps")}
     seconds["robustness"] = robustness
-    path = profiles_path(study_dir, seed, kind)
+    path = return_grids_path(study_dir, seed, kind)
     job = settings.job_record(kind, seed)
     steps = {k: evolved[k] for k in ("env_steps",) if k in evolved}  # CVT-Sig-fit's
-    write_npz_compressed(path.with_suffix(".npz"), fit=np.concatenate(fits))
+    grids = {layout.GRIDS_KEY: np.concatenate(return_grids)}
+    write_npz_compressed(path.with_suffix(".npz"), **grids)
     write_json(path.with_suffix(".json"), dict(job=job, agents=evolved["agents"],
                                                versions=versions(), **steps))
     record_run(path.parent, path.name, job=job, seconds=seconds, threads=threads)  # done marker
@@ -295,9 +296,9 @@ def check_main_run(settings: StudySettings, data_dir) -> None:
             raise ValueError(f"{data_dir / kind}.json was made with other settings than the "
                              f"study's (differ: {', '.join(diff)}): rerun its step "
                              f"(make reproduce) or fix the study's settings")
-    _, grid = load_profiles(data_dir / layout.PROFILES)
+    _, grid = load_return_grids(data_dir / layout.RETURN_GRIDS)
     if grid != settings.grid:
-        raise ValueError(f"{data_dir / layout.PROFILES}.npz uses grid {grid}, the study "
+        raise ValueError(f"{data_dir / layout.RETURN_GRIDS}.npz uses grid {grid}, the study "
                          f"{settings.grid}: rerun 05_robustness")
 
 
@@ -320,7 +321,7 @@ def run(settings: StudySettings, seeds, study_dir, data_dir, executor=None,
 
 def _run(settings, seeds, study_dir, data_dir, executor, threads, progress,
          kinds) -> list[dict]:
-    """Each job's ``evolve`` task, then (when it has finished) its ``profile_agents`` tasks
+    """Each job's ``evolve`` task, then (when it has finished) its ``evaluate_agents`` tasks
     of AGENTS_PER_TASK agents, all on ``executor``; a job is saved when its last task is in.
     Short last tasks keep every worker busy to the end."""
     jobs = [(s, k) for s in seeds for k in kinds if s != settings.seed or k not in KINDS]
@@ -330,7 +331,7 @@ def _run(settings, seeds, study_dir, data_dir, executor, threads, progress,
     bar = progress_bar(total=len(todo), desc="seed study", unit="task", disable=not progress)
     saved = len(jobs) - len(todo)
     submit = executor.submit if executor is not None else _run_here
-    evolved, fits, robustness = {}, {}, {}
+    evolved, return_grids, robustness = {}, {}, {}
     pending = {submit(evolve, settings, k, s, study_dir, threads, data_dir): (s, k, None)
                for s, k in todo}
     while pending:
@@ -347,20 +348,20 @@ def _run(settings, seeds, study_dir, data_dir, executor, threads, progress,
                                   + "".join(traceback.format_exception(err)))
                 continue
             if start is None:  # evolved: its robustness tasks
-                evolved[s, k], fits[s, k], robustness[s, k] = res, {}, 0.0
+                evolved[s, k], return_grids[s, k], robustness[s, k] = res, {}, 0.0
                 starts = range(0, max(res["agents"], 1), AGENTS_PER_TASK)  # 0 agents: its error
                 grow(bar, len(starts))
                 for a in starts:
                     b = min(a + AGENTS_PER_TASK, res["agents"])
-                    pending[submit(profile_agents, settings, k, s, study_dir, a, b,
+                    pending[submit(evaluate_agents, settings, k, s, study_dir, a, b,
                                    threads)] = (s, k, a)
                 continue
-            fits[s, k][start], robustness[s, k] = res[0], robustness[s, k] + res[1]
-            if sum(len(f) for f in fits[s, k].values()) < evolved[s, k]["agents"]:
+            return_grids[s, k][start], robustness[s, k] = res[0], robustness[s, k] + res[1]
+            if sum(len(f) for f in return_grids[s, k].values()) < evolved[s, k]["agents"]:
                 continue
+            parts = return_grids[s, k]
             res = save_job(settings, k, s, study_dir, evolved[s, k],
-                           [fits[s, k][a] for a in sorted(fits[s, k])], robustness[s, k],
-                           threads)
+                           [parts[a] for a in sorted(parts)], robustness[s, k], threads)
             done.append(res)
             bar.set_postfix_str(f"{saved + len(done)} of {len(jobs)} jobs; seed {s} {LABELS[k]} "
                                 f"in {res['evolution'] + res['robustness']:.0f} s", refresh=False)
@@ -389,30 +390,30 @@ def seed_folder(settings: StudySettings, seed: int, data_dir) -> Path:
 
 
 def load_seed(settings: StudySettings, seed: int, study_dir, data_dir) -> dict:
-    """{kind: (Population, (P, n_g, n_l) profiles)} of one study seed."""
+    """{kind: (Population, (P, n_g, n_l) return grids)} of one study seed."""
     if seed == settings.seed:
-        fits, _ = load_profiles(Path(data_dir) / layout.PROFILES)
-        return {k: (Population.load(Path(data_dir) / k), fits[k]) for k in KINDS}
+        return_grids, _ = load_return_grids(Path(data_dir) / layout.RETURN_GRIDS)
+        return {k: (Population.load(Path(data_dir) / k), return_grids[k]) for k in KINDS}
     out = {}
     for kind in KINDS:
         if not is_done(settings, study_dir, seed, kind):
             raise ValueError(f"seed {seed} of the study has no finished {NAMES[kind]} job "
                              f"in {seed_dir(study_dir, seed)}: run the study first")
-        with np.load(profiles_path(study_dir, seed, kind).with_suffix(".npz")) as z:
-            out[kind] = (Population.load(seed_dir(study_dir, seed) / kind), z["fit"])
+        with np.load(return_grids_path(study_dir, seed, kind).with_suffix(".npz")) as z:
+            out[kind] = (Population.load(seed_dir(study_dir, seed) / kind), z[layout.GRIDS_KEY])
     return out
 
 
 def seed_table(settings: StudySettings, seeds, study_dir, data_dir):
     """Table 1 of every seed -> (DataFrame with columns seed, population, Table 1 columns;
-    {kind: (n_seeds, n_g, n_l) joint profiles})."""
+    {kind: (n_seeds, n_g, n_l) joint return grids})."""
     rows, joints = [], {k: [] for k in KINDS}
     for s in check_seeds(seeds):
         runs = load_seed(settings, s, study_dir, data_dir)
         t = table1({k: p for k, (p, _) in runs.items()}, {k: f for k, (_, f) in runs.items()})
         rows.append(t.reset_index().assign(seed=s))
-        for k, (_, fit) in runs.items():
-            joints[k].append(fit.max(axis=0))
+        for k, (_, grids) in runs.items():
+            joints[k].append(grids.max(axis=0))
     table = pd.concat(rows, ignore_index=True)
     table = table[["seed"] + [c for c in table.columns if c != "seed"]]
     return table, {k: np.stack(v) for k, v in joints.items()}
@@ -424,7 +425,7 @@ def timings(settings: StudySettings, seeds, study_dir) -> pd.DataFrame:
     rows = []
     for s in check_seeds(seeds):
         for kind in KINDS:
-            path = profiles_path(study_dir, s, kind)
+            path = return_grids_path(study_dir, s, kind)
             info = read_run(path.parent, path.name)
             if s != settings.seed and info is not None:
                 agents = Population.load(seed_dir(study_dir, s) / kind).params.shape[0]

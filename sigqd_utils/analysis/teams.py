@@ -24,25 +24,25 @@ EXACT_MAX_K = 3  # exhaustive search up to this team size
 SHARES = (0.9, 0.99)  # "agents needed for this share of the joint robustness"
 
 
-def _flat(fit) -> np.ndarray:
-    fit = np.asarray(fit, dtype=np.float64)
-    if fit.ndim != 3 or fit.shape[0] == 0:
-        raise ValueError(f"profiles must have shape (P >= 1, n_g, n_l), got {fit.shape}")
-    if (fit < 0).any():
+def _flat(grids) -> np.ndarray:
+    grids = np.asarray(grids, dtype=np.float64)
+    if grids.ndim != 3 or grids.shape[0] == 0:
+        raise ValueError(f"return grids must have shape (P >= 1, n_g, n_l), got {grids.shape}")
+    if (grids < 0).any():
         raise ValueError("team search needs returns >= 0 (its guarantee does); shift them")
-    return fit.reshape(fit.shape[0], -1)
+    return grids.reshape(grids.shape[0], -1)
 
 
-def score(fit, team) -> float:
-    """Joint robustness of the agents ``team`` (indices) of profiles (P, n_g, n_l)."""
-    return float(_flat(fit)[np.asarray(team, dtype=np.int64)].max(axis=0).sum())
+def score(grids, team) -> float:
+    """Joint robustness of the agents ``team`` (indices) of return grids (P, n_g, n_l)."""
+    return float(_flat(grids)[np.asarray(team, dtype=np.int64)].max(axis=0).sum())
 
 
-def greedy(fit, k_max: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """The greedy teams of profiles (P, n_g, n_l): (order (k,), scores (k,)), the team of
+def greedy(grids, k_max: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The greedy teams of return grids (P, n_g, n_l): (order (k,), scores (k,)), the team of
     k being ``order[:k]`` with joint robustness ``scores[k - 1]``. Stops at ``k_max``
-    agents or when the team's joint profile is the population's (no agent adds)."""
-    flat = _flat(fit)
+    agents or when the team's joint return grid is the population's (no agent adds)."""
+    flat = _flat(grids)
     k_max = flat.shape[0] if k_max is None else min(check_int("k_max", k_max), flat.shape[0])
     full = flat.max(axis=0).sum()
     best = np.full(flat.shape[1], -np.inf)
@@ -56,10 +56,10 @@ def greedy(fit, k_max: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     return np.array(order, dtype=np.int64), np.array(scores)
 
 
-def exact(fit, k: int, chunk: int = 4096) -> tuple[np.ndarray, float]:
+def exact(grids, k: int, chunk: int = 4096) -> tuple[np.ndarray, float]:
     """The best team of ``k`` <= EXACT_MAX_K agents by exhausting all C(P, k) teams ->
     (team (k,), joint robustness); ties go to the lexicographically first team."""
-    flat = _flat(fit)
+    flat = _flat(grids)
     k = check_int("k", k)
     if k > EXACT_MAX_K:
         raise ValueError(f"exact team search is exhaustive up to k = {EXACT_MAX_K}, got {k}")
@@ -78,17 +78,17 @@ def exact(fit, k: int, chunk: int = 4096) -> tuple[np.ndarray, float]:
     return np.array(best_team, dtype=np.int64), best_score
 
 
-def curve(fit, k_max: int) -> pd.DataFrame:
+def curve(grids, k_max: int) -> pd.DataFrame:
     """Rows k = 1 .. ``k_max``: greedy's score (a team that covers the population's joint
-    profile keeps its score for larger k) and, for k <= EXACT_MAX_K, the exact optimum ->
+    return grid keeps its score for larger k) and, for k <= EXACT_MAX_K, the exact optimum ->
     columns ``k, robustness_score, method, team`` (members' indices, space-separated)."""
-    order, scores = greedy(fit, k_max)
+    order, scores = greedy(grids, k_max)
     rows = []
     for k in range(1, check_int("k_max", k_max) + 1):
         i = min(k, len(order)) - 1
         rows.append((k, scores[i], "greedy", " ".join(map(str, order[:i + 1]))))
         if k <= EXACT_MAX_K:
-            team, best = exact(fit, k)
+            team, best = exact(grids, k)
             rows.append((k, best, "exact", " ".join(map(str, team))))
     return pd.DataFrame(rows, columns=["k", "robustness_score", "method", "team"])
 
@@ -101,14 +101,14 @@ def needed(scores, full: float, share: float) -> int:
     return int(reached[0]) + 1 if reached.size else len(scores)
 
 
-def rl_bootstrap(fit, labels, k_max: int, resamples: int = RL_RESAMPLES,
+def rl_bootstrap(grids, labels, k_max: int, resamples: int = RL_RESAMPLES,
                  seed: int = 0) -> np.ndarray:
     """Greedy team scores of RL pools resampled per method with replacement, as
     ``stats.rl_bootstrap`` resamples them -> (resamples, k_max); a resample's repeated
     agents count once (a team of k holds k distinct agents, fewer when it covers all)."""
-    fit = np.asarray(fit, dtype=np.float64)
+    grids = np.asarray(grids, dtype=np.float64)
     out = np.empty((resamples, check_int("k_max", k_max)))
     for b, idx in enumerate(stratified_resamples(labels, resamples, seed)):
-        _, scores = greedy(fit[np.unique(idx)], k_max)
+        _, scores = greedy(grids[np.unique(idx)], k_max)
         out[b] = np.concatenate([scores, np.full(k_max - len(scores), scores[-1])])
     return out

@@ -46,11 +46,11 @@ def deciding(floor, ceiling, env: str | Environment) -> np.ndarray:
 
 
 def gap_closed(joint, floor, ceiling, env: str | Environment) -> np.ndarray:
-    """Joint profiles (..., n_0, n_1) -> (...,) their share of the gap between floor and
+    """Joint return grids (..., n_0, n_1) -> (...,) their share of the gap between floor and
     ceiling over the deciding cells (NaN where no cell decides)."""
     joint, floor, ceiling = (np.asarray(a, dtype=np.float64) for a in (joint, floor, ceiling))
     if joint.shape[-2:] != floor.shape or floor.shape != ceiling.shape:
-        raise ValueError(f"joint profiles {joint.shape}, floor {floor.shape} and ceiling "
+        raise ValueError(f"joint return grids {joint.shape}, floor {floor.shape} and ceiling "
                          f"{ceiling.shape} must share the grid's shape")
     cells = deciding(floor, ceiling, env)
     room = float((ceiling - floor)[cells].sum())
@@ -58,11 +58,11 @@ def gap_closed(joint, floor, ceiling, env: str | Environment) -> np.ndarray:
     return closed / room if room > 0 else np.full(closed.shape, np.nan)
 
 
-def closed_cells(profiles, floor, ceiling, env: str | Environment) -> np.ndarray:
-    """Profiles (..., n_0, n_1) -> each cell's part of the gap they close (same shape): the
+def closed_cells(return_grids, floor, ceiling, env: str | Environment) -> np.ndarray:
+    """Return grids (..., n_0, n_1) -> each cell's part of the gap they close (same shape): the
     return above the floor in the deciding cells, 0 elsewhere and below the floor."""
-    profiles = np.asarray(profiles, dtype=np.float64)
-    return np.where(deciding(floor, ceiling, env), np.clip(profiles - floor, 0.0, None), 0.0)
+    return_grids = np.asarray(return_grids, dtype=np.float64)
+    return np.where(deciding(floor, ceiling, env), np.clip(return_grids - floor, 0.0, None), 0.0)
 
 
 def search_grid(env: str | Environment, shape=SEARCH_SHAPE) -> Grid:
@@ -102,7 +102,7 @@ def _box_sums(a: np.ndarray) -> np.ndarray:
 
 
 def calibrate(floor, references: dict, grid: Grid) -> dict:
-    """Ranges for the challenge from the floor's and the references' profiles on the
+    """Ranges for the challenge from the floor's and the references' return grids on the
     search ``grid`` (the module docstring's rule) -> a record: the ranges by axis name,
     the chosen rectangle of search cells, its dead, free and deciding shares, whether the
     targets were met, and the rule's constants."""

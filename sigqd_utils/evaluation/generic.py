@@ -1,7 +1,7 @@
 """The robustness challenge on any gymnasium environment, on gymnasium's own vector env.
 
-    profile = generic.profile(generic.mlp_policy(mlp, params, env_id), "LunarLander-v3",
-                              {"gravity": (-12.0, -1.0), "wind_power": (0.0, 20.0)})
+    out = generic.evaluate(generic.mlp_policy(mlp, params, env_id), "LunarLander-v3",
+                           {"gravity": (-12.0, -1.0), "wind_power": (0.0, 20.0)})
 
 A user names an environment id and two attributes of ``env.unwrapped`` with their
 ranges; every cell of the grid over them is rolled out ``rollouts`` times in a
@@ -9,7 +9,7 @@ ranges; every cell of the grid over them is rolled out ``rollouts`` times in a
 as Python floats (as a user sets them) and the episodes' reset seeds
 (``envs.base.episode_seeds``, the engine's). Slower than the engine (gymnasium steps
 every environment in Python) and exact by construction: it is gymnasium. On the engine's
-environments it gives the engine's profiles (tested). An attribute that ``reset``
+environments it gives the engine's return grids (tested). An attribute that ``reset``
 recomputes, or that the dynamics do not read, changes nothing: that is the user's to
 check (CartPole's ``length`` leaves ``polemass_length`` as it was).
 """
@@ -67,10 +67,10 @@ def cells(axes: dict, shape) -> tuple[np.ndarray, list[np.ndarray]]:
     return np.stack([a.ravel(), b.ravel()], axis=1), centres
 
 
-def profile(policy, env_id: str, axes: dict, shape=(20, 20), rollouts: int = 10,
-            seed: int = 0, max_steps: int | None = None, batch: int = 512,
-            progress: bool = False) -> dict:
-    """Mean return of ``policy`` on every cell -> dict(profile (n_0, n_1), centres,
+def evaluate(policy, env_id: str, axes: dict, shape=(20, 20), rollouts: int = 10,
+             seed: int = 0, max_steps: int | None = None, batch: int = 512,
+             progress: bool = False) -> dict:
+    """Mean return of ``policy`` on every cell -> dict(return_grid (n_0, n_1), centres,
     attribute_names, attribute_values (n_cells, 2), reset_seeds (n_cells, rollouts)).
     ``axes``: {attribute of env.unwrapped: (low, high)}, two of them; ``batch``: episodes
     per vector env."""
@@ -92,7 +92,7 @@ def profile(policy, env_id: str, axes: dict, shape=(20, 20), rollouts: int = 10,
                       unit="episode", disable=not progress) as bar:
         returns = episode_returns(policy, partial(gym.make, env_id, max_episode_steps=max_steps),
                                   attributes, seeds, batch, bar)
-    return dict(profile=returns.mean(axis=1).reshape(shape), centres=centres,
+    return dict(return_grid=returns.mean(axis=1).reshape(shape), centres=centres,
                 attribute_names=np.array(names), attribute_values=grid, reset_seeds=seeds)
 
 

@@ -12,11 +12,11 @@ that can tell populations apart"):
   the torque along the velocity it acts on: the largest power into the system), and
   Pendulum's energy-pumping swing-up with a PD catch near the top.
 
-``policy_profile`` rolls a policy out on every cell of a ``robustness.Grid`` in gymnasium's
+``policy_return_grid`` rolls a policy out on every cell of a ``robustness.Grid`` in gymnasium's
 own environments, each set up for its cell by ``Environment.cell_attributes`` as
 ``Environment.oracle`` sets them, from the engine's reset seeds (episode (e, r) of cell e
 starts from ``reset(seed=episode_seeds(seed, (cells, rollouts))[e, r])``): the agents'
-profiles and these meet the same starts. Slower than the engine (gymnasium steps in
+return grids and these meet the same starts. Slower than the engine (gymnasium steps in
 Python) and exact by construction.
 """
 
@@ -169,7 +169,7 @@ def grid_attributes(grid: Grid, protocol: Protocol | None = None) -> list[dict]:
     return [{k: float(v[e]) for k, v in attrs.items()} for e in range(len(physics))]
 
 
-def policy_profile(policy: Policy, grid: Grid, rollouts: int = 10, seed: int = 0,
+def policy_return_grid(policy: Policy, grid: Grid, rollouts: int = 10, seed: int = 0,
                    protocol: Protocol | None = None, progress: bool = False) -> np.ndarray:
     """Mean return of ``policy`` on every cell of ``grid`` in gymnasium -> (n_0, n_1).
     Episodes start from the engine's reset seeds for (cells, rollouts) and ``seed``; a
@@ -189,11 +189,11 @@ def policy_profile(policy: Policy, grid: Grid, rollouts: int = 10, seed: int = 0
     return returns.mean(axis=1).reshape(grid.shape)
 
 
-def named_profile(env_id: str, name: str, grid: Grid, rollouts: int = 10, seed: int = 0,
+def named_return_grid(env_id: str, name: str, grid: Grid, rollouts: int = 10, seed: int = 0,
                   protocol: Protocol | None = None) -> np.ndarray:
-    """``policy_profile`` of the floor or reference ``name`` of ``env_id`` -> (n_0, n_1):
+    """``policy_return_grid`` of the floor or reference ``name`` of ``env_id`` -> (n_0, n_1):
     what a worker process runs (a Policy's ``act`` is a closure, which does not pickle)."""
     for policy in (floor_policy(env_id), *reference_policies(env_id)):
         if policy.name == name:
-            return policy_profile(policy, grid, rollouts, seed, protocol)
+            return policy_return_grid(policy, grid, rollouts, seed, protocol)
     raise ValueError(f"{env_id} has no floor or reference called {name!r}")

@@ -1,8 +1,8 @@
-"""Robustness profiles and scores (paper, section 4; docs/design.md, "Robustness").
+"""Return grids and scores (paper, section 4; docs/design.md, "Robustness").
 
-An agent's robustness profile is its mean return on every cell of a grid of
+An agent's return grid is its mean return on every cell of a grid of
 modified environments, gravity x pole length (full length). A population's
-joint profile is the cell-wise best over its agents; the robustness score is
+joint return grid is the cell-wise best over its agents; the robustness score is
 its sum over cells and the average reward its mean.
 """
 
@@ -100,7 +100,7 @@ class Grid:
         return dict({k: list(v) for k, v in self.ranges.items()}, shape=list(self.shape))
 
     def arrays(self) -> dict:
-        """The grid as arrays saved beside profiles (``load_profiles`` reads them back)."""
+        """The grid as arrays saved beside return grids (``load_return_grids`` reads them back)."""
         return dict({f"grid_{k}": np.array(v) for k, v in self.ranges.items()},
                     grid_shape=np.array(self.shape))
 
@@ -161,11 +161,11 @@ class Protocol:
         return self.rl_actions if label in SAMPLING else "deterministic"
 
 
-def profiles(mlp: MLP, params, grid: Grid, rollouts: int = 10, seed: int = 0,
+def evaluate(mlp: MLP, params, grid: Grid, rollouts: int = 10, seed: int = 0,
              episode: str = "terminate", batch: int | None = None,
-             progress: bool = False, desc: str = "profiles",
+             progress: bool = False, desc: str = "return grids",
              protocol: Protocol | None = None, actions: str = "deterministic") -> np.ndarray:
-    """Mean return of every agent on every cell of ``grid`` (their robustness profiles).
+    """Mean return of every agent on every cell of ``grid`` (their return grids).
 
     Every agent meets the same seeded starts, so ``batch`` only sets how often the progress
     bar moves.
@@ -193,19 +193,19 @@ def profiles(mlp: MLP, params, grid: Grid, rollouts: int = 10, seed: int = 0,
         raise ValueError(f"grid must be a sigqd_utils.Grid, got {type(grid).__name__}")
     params = np.asarray(params)
     if params.ndim == 2 and params.shape[0] == 0:
-        raise ValueError("the population is empty: profiles need at least one agent")
+        raise ValueError("the population is empty: return grids need at least one agent")
     params = mlp.check_params(params)
     protocol = protocol or Protocol.of(grid.env)
     physics, n = grid.physics(**protocol.options(grid.env)), params.shape[0]
     step = n if batch is None else max(1, int(batch))
-    fit = np.empty((n, len(physics)))
+    grids = np.empty((n, len(physics)))
     with progress_bar(total=n, desc=desc, unit="agent", disable=not progress) as bar:
         for lo in range(0, n, step):
             out = rollout(mlp, params[lo:lo + step], physics, rollouts=rollouts, seed=seed,
                           episode=episode, max_steps=protocol.max_steps, actions=actions)
-            fit[lo:lo + step] = out.returns.mean(axis=2)
+            grids[lo:lo + step] = out.returns.mean(axis=2)
             bar.update(out.returns.shape[0])
-    return fit.reshape(n, *grid.shape)
+    return grids.reshape(n, *grid.shape)
 
 
 CARTPOLE_RANGES = {"gravity_range": (0.0, 100.0), "pole_length_range": (0.0, 10.0)}  # paper's
@@ -230,10 +230,10 @@ def challenge_grid(shape=(20, 20), env: str | Environment | None = None,
     return Grid(gravity=gravity_range, pole_length=pole_length_range, shape=shape)
 
 
-def population_profiles(pop: Population, grid: Grid, rollouts: int = 10, seed: int = 0,
+def evaluate_population(pop: Population, grid: Grid, rollouts: int = 10, seed: int = 0,
                         episode: str = "terminate", progress: bool = False,
                         protocol: Protocol | None = None) -> np.ndarray:
-    """``profiles`` of a Population that may mix activations and ways of acting.
+    """``evaluate`` of a Population that may mix activations and ways of acting.
 
     One engine call per activation and actions group (RL-All's ARS agents use ReLU and act
     greedily; the protocol says whether PPO, A2C and TRPO sample).
@@ -251,26 +251,26 @@ def population_profiles(pop: Population, grid: Grid, rollouts: int = 10, seed: i
         (P, *grid.shape) float64: each agent's mean return in every cell.
     """
     if len(pop) == 0:
-        raise ValueError("the population is empty: profiles need at least one agent")
-    fit = np.empty((len(pop), *grid.shape))
+        raise ValueError("the population is empty: return grids need at least one agent")
+    grids = np.empty((len(pop), *grid.shape))
     protocol = protocol or Protocol.of(grid.env)
     actions = np.array([protocol.actions(label) for label in pop.labels])
     for mlp, group in pop.groups():
         for act in sorted(set(actions[group].tolist())):
             idx = group[actions[group] == act]
-            fit[idx] = profiles(mlp, pop.params[idx], grid, rollouts, seed, episode,
+            grids[idx] = evaluate(mlp, pop.params[idx], grid, rollouts, seed, episode,
                                 batch=16 if progress else None, progress=progress,
-                                desc=f"{pop.meta.get('kind', 'profiles')} ({mlp.activation})",
+                                desc=f"{pop.meta.get('kind', 'return grids')} ({mlp.activation})",
                                 protocol=protocol, actions=act)
-    return fit
+    return grids
 
 
 @dataclass(frozen=True)
-class ProfileSettings:
-    """What a set of robustness profiles is made with: the grid, rollouts per cell, the
-    starts' seed, the episode mode and the protocol. ``record`` is what a profiles' JSON
+class ReturnGridSettings:
+    """What a set of return grids is made with: the grid, rollouts per cell, the
+    starts' seed, the episode mode and the protocol. ``record`` is what a return grids' JSON
     holds (with the extra keys a caller adds); ``made`` is the one check of "were the
-    profiles at this path made with these settings"."""
+    return grids at this path made with these settings"."""
 
     grid: Grid
     rollouts: int = 10
@@ -279,8 +279,8 @@ class ProfileSettings:
     protocol: Protocol = Protocol()
 
     @classmethod
-    def of(cls, record: dict, grid: Grid) -> "ProfileSettings":
-        """The settings a profiles' JSON records (missing keys: the defaults)."""
+    def of(cls, record: dict, grid: Grid) -> "ReturnGridSettings":
+        """The settings a return grids' JSON records (missing keys: the defaults)."""
         return cls(grid, int(record.get("rollouts", 10)), int(record.get("seed", 0)),
                    record.get("episode", "terminate"), Protocol(**record.get("protocol", {})))
 
@@ -289,7 +289,7 @@ class ProfileSettings:
                           protocol=self.protocol.record(), grid=self.grid.record(), **extra))
 
     def made(self, path, **extra) -> bool:
-        """Whether the profiles at ``path`` (.npz, and its .json written last) were made with
+        """Whether the return grids at ``path`` (.npz, and its .json written last) were made with
         these settings and ``extra`` (each a key of the JSON)."""
         path = Path(path)
         saved = read_json(path.with_suffix(".json"))
@@ -297,35 +297,35 @@ class ProfileSettings:
                 and all(saved.get(k) == v for k, v in self.record(**extra).items()))
 
 
-def profile_and_save(populations: dict, grid: Grid, out_path, rollouts: int = 10,
+def evaluate_and_save(populations: dict, grid: Grid, out_path, rollouts: int = 10,
                      seed: int = 0, episode: str = "terminate", progress: bool = True,
                      reuse: bool = False, protocol: Protocol | None = None) -> dict:
-    """Profiles of every population ({key: Population}) -> {key: (P, n_g, n_l)}, saved at
+    """Return grids of every population ({key: Population}) -> {key: (P, n_g, n_l)}, saved at
     ``out_path`` (.npz/.json, the protocol in its metadata) with the seconds per population
-    in its run record. ``reuse``: load the saved profiles if made with these settings."""
+    in its run record. ``reuse``: load the saved return grids if made with these settings."""
     out_path = Path(out_path)
-    settings = ProfileSettings(grid, rollouts, seed, episode, protocol or Protocol.of(grid.env))
+    settings = ReturnGridSettings(grid, rollouts, seed, episode, protocol or Protocol.of(grid.env))
     if reuse and settings.made(out_path, populations=sorted(populations)):
-        return load_profiles(out_path)[0]
-    fits, seconds = {}, {}
+        return load_return_grids(out_path)[0]
+    return_grids, seconds = {}, {}
     for key, pop in populations.items():
         t0 = time.perf_counter()
-        fits[key] = population_profiles(pop, grid, rollouts=rollouts, seed=seed,
+        return_grids[key] = evaluate_population(pop, grid, rollouts=rollouts, seed=seed,
                                         episode=episode, progress=progress,
                                         protocol=settings.protocol)
         seconds[key] = time.perf_counter() - t0
-    save_profiles(out_path, fits, grid, settings.record())
+    save_return_grids(out_path, return_grids, grid, settings.record())
     record_run(out_path.parent, out_path.name, seconds=seconds)
-    return fits
+    return return_grids
 
 
-def contributing(fit: np.ndarray) -> np.ndarray:
-    """Indices of a smallest-by-greedy set of agents whose cell-wise max is the joint profile.
+def contributing(grids: np.ndarray) -> np.ndarray:
+    """Indices of a smallest-by-greedy set of agents whose cell-wise max is the joint return grid.
 
     Repeatedly takes the agent attaining the joint maximum in most uncovered
     cells (the lowest index on ties) until every cell is covered.
     """
-    flat = fit.reshape(fit.shape[0], -1)
+    flat = grids.reshape(grids.shape[0], -1)
     best = flat == flat.max(axis=0)
     uncovered = np.ones(flat.shape[1], dtype=bool)
     chosen = []
@@ -337,50 +337,50 @@ def contributing(fit: np.ndarray) -> np.ndarray:
     return np.array(chosen, dtype=np.int64)
 
 
-def robustness_scores(fit, env: str | Environment | None = None) -> np.ndarray:
-    """fit (P, n_g, n_l) -> (P,) each profile's robustness score: its sum over cells of the
+def robustness_scores(grids, env: str | Environment | None = None) -> np.ndarray:
+    """grids (P, n_g, n_l) -> (P,) each profile's robustness score: its sum over cells of the
     returns above the environment's worst (CartPole's 0: the plain sum)."""
-    fit = np.asarray(fit, dtype=np.float64)
+    grids = np.asarray(grids, dtype=np.float64)
     worst = environment(env).return_bounds[0]
-    return (fit - worst).reshape(len(fit), -1).sum(axis=1)
+    return (grids - worst).reshape(len(grids), -1).sum(axis=1)
 
 
-def summarize(fit, env: str | Environment | None = None) -> dict:
-    """Table 1's numbers of one population from its robustness profiles.
+def summarize(grids, env: str | Environment | None = None) -> dict:
+    """Table 1's numbers of one population from its return grids.
 
-    The robustness score is the joint profile's sum of returns above the environment's
+    The robustness score is the joint return grid's sum of returns above the environment's
     worst return (``Environment.return_bounds``; CartPole's is 0: the paper's plain sum),
     so that it is positive and its ratios say "how much more" where returns are negative
     (``analysis.generalise`` normalises it to [0, 1] across environments).
 
     Args:
-        fit: (P, n_0, n_1) mean returns, one profile per agent.
+        grids: (P, n_0, n_1) mean returns, one return grid per agent.
         env: their environment (None: CartPole-v1).
 
     Returns:
         dict: ``joint`` (n_0, n_1) the cell-wise best, ``robustness_score`` (float),
-        ``average_reward`` (the joint profile's mean), ``contributing`` (the agents best
+        ``average_reward`` (the joint return grid's mean), ``contributing`` (the agents best
         in some cell, indices).
     """
-    fit = np.asarray(fit, dtype=np.float64)
-    if fit.ndim != 3 or fit.shape[0] == 0 or fit.shape[1] * fit.shape[2] == 0:
-        raise ValueError(f"fit must have shape (P >= 1, n_g >= 1, n_l >= 1), got {fit.shape}")
-    joint = fit.max(axis=0)
+    grids = np.asarray(grids, dtype=np.float64)
+    if grids.ndim != 3 or grids.shape[0] == 0 or grids.shape[1] * grids.shape[2] == 0:
+        raise ValueError(f"grids must have shape (P >= 1, n_g >= 1, n_l >= 1), got {grids.shape}")
+    joint = grids.max(axis=0)
     worst = environment(env).return_bounds[0]
     return {"joint": joint, "robustness_score": float((joint - worst).sum()),
-            "average_reward": float(joint.mean()), "contributing": contributing(fit)}
+            "average_reward": float(joint.mean()), "contributing": contributing(grids)}
 
 
-def save_profiles(path, fits: dict, grid: Grid, meta: dict) -> None:
+def save_return_grids(path, return_grids: dict, grid: Grid, meta: dict) -> None:
     """``path``.npz ({name: (P, n_g, n_l)} plus the grid) and ``path``.json (meta), atomically."""
     path = Path(path)
-    write_npz(path.with_suffix(".npz"), **fits, **grid.arrays())
-    write_json(path.with_suffix(".json"), dict(meta, populations=sorted(fits),
+    write_npz(path.with_suffix(".npz"), **return_grids, **grid.arrays())
+    write_json(path.with_suffix(".json"), dict(meta, populations=sorted(return_grids),
                                                grid=grid.record()))
 
 
-def load_profiles(path) -> tuple[dict, Grid]:
-    """Read robustness profiles written by ``save_profiles``; never runs code from the file.
+def load_return_grids(path) -> tuple[dict, Grid]:
+    """Read return grids written by ``save_return_grids``; never runs code from the file.
 
     Args:
         path: the .npz (its suffix may be left off).
@@ -390,10 +390,10 @@ def load_profiles(path) -> tuple[dict, Grid]:
     """
     path = Path(path).with_suffix(".npz")
     if not path.exists():
-        raise ValueError(f"robustness profiles {path} are missing: run 05_robustness first")
+        raise ValueError(f"return grids {path} are missing: run 05_robustness first")
     with np.load(path, allow_pickle=False) as z:
         arrays = {k: z[k] for k in z.files}
     grid = Grid.from_arrays(arrays)
-    fits = {k: v for k, v in arrays.items() if not k.startswith("grid_")}
-    return fits, grid
+    return_grids = {k: v for k, v in arrays.items() if not k.startswith("grid_")}
+    return return_grids, grid
 

@@ -27,13 +27,13 @@ PAPER = pd.DataFrame([
 ], columns=COLUMNS).set_index("population")
 
 
-def table1(populations: dict[str, Population], fits: dict[str, np.ndarray]) -> pd.DataFrame:
+def table1(populations: dict[str, Population], return_grids: dict[str, np.ndarray]) -> pd.DataFrame:
     """Table 1: one row per population.
 
     Args:
         populations: {key: Population} (keys "me_last", "cvt_sig", "rl_all" are shown by
             their labels).
-        fits: {key: (P, n_0, n_1) robustness profiles}, one per agent of that population.
+        return_grids: {key: (P, n_0, n_1) return grids}, one per agent of that population.
 
     Returns:
         DataFrame indexed by population: solutions, contributors, QD score, robustness
@@ -41,12 +41,12 @@ def table1(populations: dict[str, Population], fits: dict[str, np.ndarray]) -> p
     """
     rows = []
     for key, pop in populations.items():
-        if key not in fits:
-            raise ValueError(f"no robustness profiles for population {key!r}")
-        if fits[key].shape[0] != len(pop):
-            raise ValueError(f"profiles of {key!r} cover {fits[key].shape[0]} agents, "
+        if key not in return_grids:
+            raise ValueError(f"no return grids for population {key!r}")
+        if return_grids[key].shape[0] != len(pop):
+            raise ValueError(f"return grids of {key!r} cover {return_grids[key].shape[0]} agents, "
                              f"the population has {len(pop)}: rerun the robustness step")
-        s = summarize(fits[key], pop.env)
+        s = summarize(return_grids[key], pop.env)
         rows.append((NAMES.get(key, key), len(pop), len(s["contributing"]),
                      pop.meta.get("qd_score", np.nan), s["robustness_score"],
                      s["average_reward"]))

@@ -23,7 +23,8 @@ RETRAINED = f"{RUNS}/retrained"
 CENTROIDS = "cvt_centroids.npy"
 FIT_CENTROIDS = "cvt_fit_centroids.npz"  # CVT-Sig-fit's: centroids, warm_up_env_steps, ...
 FIG1 = "fig1_signatures.npz"
-PROFILES = "profiles"  # .npz (arrays) and .json (grid, seeds)
+RETURN_GRIDS = "return_grids"  # .npz (each agent's mean return per cell) and .json (grid, seeds)
+GRIDS_KEY = "return_grids"  # the array of (P, n_0, n_1) return grids in a job's .npz
 TABLE1_CSV = "table1.csv"
 TABLE1_MD = "table1.md"
 SEEDS = "seeds"  # the seed study's folder
@@ -36,7 +37,7 @@ RL = "rl_all"
 # step 09's folders (issue 22), one per question, and its report
 TEAMS = "teams"  # teams.csv, needed.csv, versus.csv
 SINGLE_AGENTS = "single_agents"  # agents.csv, best.csv, correlations.csv, terms.csv
-STEPPING_STONES = "stepping_stones"  # fine-tuned teams and their profiles, stepping.csv
+STEPPING_STONES = "stepping_stones"  # fine-tuned teams and their return grids, stepping.csv
 RANDOMISED = "randomised"  # robustness-aware runs, the PPO-DR pool, randomised.csv
 ROBUST_REPORT = "robust_populations.md"
 ROBUST_ANSWERS = "robust_answers.csv"  # every question of step 09: estimate, CI, verdict
@@ -50,14 +51,14 @@ CHALLENGE_CALIBRATED = f"{CHALLENGE}/calibrated.npz"  # floor, reference_<name> 
 CHALLENGE_SEARCH = f"{CHALLENGE}/search.npz"  # the same on the calibration's search grid
 CHALLENGE_REPORT = f"{CHALLENGE}/summary.md"
 CHALLENGE_CONTROLS = f"{CHALLENGE}/controls"  # step 10's own positive controls, by seed
-CHALLENGE_RL_DR = f"{CHALLENGE}/rl_dr"  # step 10's RL positive control: <method>_dr, profiles
-PPO_DR = "ppo_dr_profiles"  # step 09's RL positive control's profiles, in RANDOMISED
-PPO_DR_PROFILES = f"{RANDOMISED}/{PPO_DR}.npz"
-# the calibrated challenge's runs by seed: each plain run's joint profile on the calibrated
-# grid, the robustness-aware runs on its ranges with theirs; RL-All's agents' profiles
+CHALLENGE_RL_DR = f"{CHALLENGE}/rl_dr"  # step 10's RL positive control: <method>_dr, return grids
+PPO_DR = "ppo_dr_return_grids"  # step 09's RL positive control's return grids, in RANDOMISED
+PPO_DR_RETURN_GRIDS = f"{RANDOMISED}/{PPO_DR}.npz"
+# the calibrated challenge's runs by seed: each plain run's joint return grid on the calibrated
+# grid, the robustness-aware runs on its ranges with theirs; RL-All's agents' return grids
 CHALLENGE_CALIBRATED_RUNS = f"{CHALLENGE}/calibrated"
 # step 10's CVT-Sig-fit (issue 37): seed_<k>/ a folder per seed (its population, centroids,
-# profiles), occupancy.csv (CVT-Sig's and CVT-Sig-fit's cells per seed)
+# return grids), occupancy.csv (CVT-Sig's and CVT-Sig-fit's cells per seed)
 CVT_FIT = "cvt_sig_fit"
 CVT_FIT_OCCUPANCY = f"{CVT_FIT}/occupancy.csv"
 
@@ -68,7 +69,7 @@ def step_record(step: str) -> str:
 
 
 def pair(name: str) -> tuple[str, str]:
-    """Arrays (.npz) and their metadata (.json): a Population, or robustness profiles."""
+    """Arrays (.npz) and their metadata (.json): a Population, or return grids."""
     return f"{name}.npz", f"{name}.json"
 
 
@@ -91,17 +92,17 @@ def rl_agents(name: str = RL) -> str:
     return f"{name}_agents.csv"
 
 
-# what step 11 reads of every environment's profile: its seed study, its profiles (grid and
+# what step 11 reads of every environment's profile: its seed study, its return grids (grid and
 # returns), RL-All's training records (how many of its agents solved) and step 10's challenge
-GENERALISE_STUDY = (f"{SEEDS}/claims.csv", f"{SEEDS}/summary.csv", f"{PROFILES}.npz",
+GENERALISE_STUDY = (f"{SEEDS}/claims.csv", f"{SEEDS}/summary.csv", f"{RETURN_GRIDS}.npz",
                     rl_agents())
 GENERALISE_CHALLENGE = (CHALLENGE_CLAIMS, CHALLENGE_SCORES, CHALLENGE_RECORD)
 GENERALISE_READS = (*GENERALISE_STUDY, *GENERALISE_CHALLENGE)
 # what step 10 reads of its own profile (glob patterns), hashed as the files are: steps 05's
-# profiles, RL-All, step 07's seeds and step 09's robustness-aware runs and PPO-DR where they
+# return grids, RL-All, step 07's seeds and step 09's robustness-aware runs and PPO-DR where they
 # exist; the calibrated challenge's populations and CVT centroids of every seed
-CHALLENGE_USES = (*pair(PROFILES), *pair(RL), f"{SEEDS}/seed_*/*_profiles.npz",
-                  f"{RANDOMISED}/seed_*/*_dr_profiles.npz", PPO_DR_PROFILES, "me_last.npz",
+CHALLENGE_USES = (*pair(RETURN_GRIDS), *pair(RL), f"{SEEDS}/seed_*/*_return_grids.npz",
+                  f"{RANDOMISED}/seed_*/*_dr_return_grids.npz", PPO_DR_RETURN_GRIDS, "me_last.npz",
                   "cvt_sig.npz", CENTROIDS, f"{SEEDS}/seed_*/me_last.npz",
                   f"{SEEDS}/seed_*/cvt_sig.npz", f"{SEEDS}/seed_*/{CENTROIDS}")
 
@@ -125,9 +126,9 @@ def rl_model(method: str, seed: int, name: str = RL) -> str:
     return f"{rl_models(name)}/{method}_seed{seed}.zip"
 
 
-def job_profiles(kind: str) -> str:
-    """A seed-study job's robustness profiles (.npz and .json)."""
-    return f"{kind}_profiles"
+def job_return_grids(kind: str) -> str:
+    """A seed-study job's return grids (.npz and .json)."""
+    return f"{kind}_return_grids"
 
 
 def figure(name: str) -> tuple[str, str]:

@@ -91,7 +91,7 @@ def write_npz(path, **arrays) -> Path:
 
 
 def write_npz_compressed(path, **arrays) -> Path:
-    """As ``write_npz``, zlib-compressed (large, sparse arrays such as profiles)."""
+    """As ``write_npz``, zlib-compressed (large, sparse arrays such as return grids)."""
     def write(tmp):
         with open(tmp, "wb") as f:
             np.savez_compressed(f, allow_pickle=False, **arrays)

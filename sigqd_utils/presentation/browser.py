@@ -271,7 +271,7 @@ def exercise_explorer(page, grid, shots: Path | None = None) -> dict:
     {action: {"what", "seconds": until the page shows the answer, "before", "after": the
     watched texts}} for the actions ``click_cell`` (a heat-map cell), ``choose_agent``
     (another agent in the list), ``click_pca`` (a point of CVT-Sig's PCA), ``choose_team``
-    (a team of one in the team view) and, when profiles of another environment have
+    (a team of one in the team view) and, when return grids of another environment have
     results, ``choose_environment`` (the environment menu's second entry)."""
     from sigqd_utils.presentation.explore import cell_position
     page.wait_for_selector(".sigqd-agent", state="attached")

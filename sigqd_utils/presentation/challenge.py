@@ -1,4 +1,4 @@
-"""Your own agent through the robustness challenge: its profile, heat map, score and rank.
+"""Your own agent through the robustness challenge: its return grid, heat map, score and rank.
 
     sigqd robustness MODEL [--env CartPole-v1] [--grid 20x20] [--rollouts 10] [--seed 0]
                            [--episode terminate] [--against PROFILE] [--out DIR]
@@ -7,7 +7,7 @@ MODEL is an SB3 / sb3-contrib model zip (PPO, A2C, TRPO, ARS, DQN, QR-DQN, SAC, 
 TQC with an MLP policy of any widths, tanh or ReLU; read as plain weights, nothing in it
 runs) or a flat parameter vector in the project's MLP layout (``.npy``, or ``.npz``
 with an array ``params``; give ``--hidden`` and ``--activation``). ``--env`` is one of
-the engine's environments (``sigqd_utils.envs``). Writes ``<name>_profile.npz`` (the
+the engine's environments (``sigqd_utils.envs``). Writes ``<name>_return_grid.npz`` (the
 (n_0, n_1) mean returns, the grid, and what replays any cell in gymnasium: the
 attributes set on ``env.unwrapped`` per cell and the episodes' reset seeds),
 ``<name>_robustness.png/.pdf`` (the heat map of Figure 2) and ``<name>_score.json``,
@@ -34,10 +34,10 @@ from sigqd_utils.envs import DEFAULT, ENVIRONMENTS, environment
 from sigqd_utils.envs.base import episode_seeds
 from sigqd_utils.evaluation.robustness import (
     Grid,
-    ProfileSettings,
     Protocol,
-    load_profiles,
-    population_profiles,
+    ReturnGridSettings,
+    evaluate_population,
+    load_return_grids,
     robustness_scores,
 )
 from sigqd_utils.methods.sb3_files import read_zip
@@ -96,15 +96,16 @@ def parse_grid(text: str, env: str | None = None) -> tuple[int, int]:
 def ranks(score: float, against: Path, grid: Grid, rollouts: int, seed: int,
           episode: str) -> dict | None:
     """{population label: (rank of ``score`` among its agents' scores, agents)}, or None
-    when ``against``'s profiles were made with another grid (environment), rollouts, seed
-    or protocol."""
-    if not ProfileSettings(grid, rollouts, seed, episode, Protocol.of(grid.env)).made(
-            against / layout.PROFILES) or load_profiles(against / layout.PROFILES)[1] != grid:
+    when ``against``'s return grids were made with another grid (environment), rollouts,
+    seed or protocol."""
+    path = against / layout.RETURN_GRIDS
+    if not ReturnGridSettings(grid, rollouts, seed, episode, Protocol.of(grid.env)).made(
+            path) or load_return_grids(path)[1] != grid:
         return None
-    fits, _ = load_profiles(against / layout.PROFILES)
+    return_grids, _ = load_return_grids(path)
     out = {}
-    for key, fit in fits.items():
-        scores = robustness_scores(fit, grid.env)
+    for key, grids in return_grids.items():
+        scores = robustness_scores(grids, grid.env)
         out[NAMES.get(key, key)] = (int(np.sum(scores > score)) + 1, len(scores))
     return out
 
@@ -120,15 +121,16 @@ def replay(grid: Grid, rollouts: int, seed: int) -> dict:
                 reset_seeds=episode_seeds(seed, (len(physics), rollouts)))
 
 
-def write_outputs(files, fit, grid, pop, score: float, rank, args) -> None:
-    """The profile (.npz), heat map (.png, .pdf) and score (.json), each atomically."""
+def write_outputs(files, grids, grid, pop, score: float, rank, args) -> None:
+    """The return grid (.npz), heat map (.png, .pdf) and score (.json), each atomically."""
     from sigqd_utils.presentation import plots
-    write_npz(files[0], profile=fit, **grid.arrays(), **replay(grid, args.rollouts, args.seed))
-    fig = plots.robustness_heatmap(fit, grid, f"{pop.labels[0]}: robustness {score:,.0f} "
-                                              f"(average {fit.mean():.1f})")
+    write_npz(files[0], return_grid=grids, **grid.arrays(),
+              **replay(grid, args.rollouts, args.seed))
+    fig = plots.robustness_heatmap(grids, grid, f"{pop.labels[0]}: robustness {score:,.0f} "
+                                              f"(average {grids.mean():.1f})")
     plots.save(fig, files[1].with_suffix(""))
     write_json(files[3], dict(
-        agent=pop.labels[0], robustness_score=score, average_reward=float(fit.mean()),
+        agent=pop.labels[0], robustness_score=score, average_reward=float(grids.mean()),
         env=grid.env.id, grid=grid.record(), rollouts=args.rollouts, seed=args.seed,
         episode=args.episode,
         hidden=list(pop.hidden), activation=str(pop.activation[0]),
@@ -170,27 +172,28 @@ def generic_main(args) -> int:
             hidden = tuple(int(h) for h in args.hidden.split(",") if h)
             activation = args.activation
         mlp = MLP(hidden=hidden, activation=activation, n_inputs=n_obs, n_outputs=n_out)
-        out = generic.profile(generic.mlp_policy(mlp, params, args.gym), args.gym, axes,
+        out = generic.evaluate(generic.mlp_policy(mlp, params, args.gym), args.gym, axes,
                               parse_grid(args.grid), args.rollouts, args.seed, progress=True)
     except (ValueError, OSError, KeyError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     name, folder = path.stem, Path(args.out)
-    write_npz(folder / f"{name}_profile.npz", profile=out["profile"], env_id=np.array(args.gym),
+    write_npz(folder / f"{name}_return_grid.npz", return_grid=out["return_grid"],
+              env_id=np.array(args.gym),
               attribute_names=out["attribute_names"], attribute_values=out["attribute_values"],
               reset_seeds=out["reset_seeds"], **{f"centres_{k}": c for k, c in
                                                  zip(axes, out["centres"])})
     fig, ax = plt.subplots(figsize=(6.4, 5.2))
     (a0, (lo0, hi0)), (a1, (lo1, hi1)) = axes.items()
-    im = ax.imshow(out["profile"], extent=(lo1, hi1, hi0, lo0), aspect="auto", cmap="viridis")
+    im = ax.imshow(out["return_grid"], extent=(lo1, hi1, hi0, lo0), aspect="auto", cmap="viridis")
     fig.colorbar(im, ax=ax, label="mean return")
     ax.set_xlabel(a1)
     ax.set_ylabel(a0)
-    ax.set_title(f"{name} on {args.gym} (gymnasium): robustness {out['profile'].sum():,.0f}")
+    ax.set_title(f"{name} on {args.gym} (gymnasium): robustness {out['return_grid'].sum():,.0f}")
     plots.save(fig, folder / f"{name}_robustness")
     print(f"{name} on {args.gym} (gymnasium's vector env): robustness score "
-          f"{out['profile'].sum():,.0f} (average return {out['profile'].mean():.1f}) over "
-          f"{a0} x {a1}; wrote {folder / (name + '_profile.npz')} and _robustness.png/.pdf")
+          f"{out['return_grid'].sum():,.0f} (average return {out['return_grid'].mean():.1f}) over "
+          f"{a0} x {a1}; wrote {folder / (name + '_return_grid.npz')} and _robustness.png/.pdf")
     return 0
 
 
@@ -210,7 +213,7 @@ def parser() -> argparse.ArgumentParser:
                     "environment's own profile, paper for CartPole-v1)")
     ap.add_argument("--hidden", default="16,16", help="hidden widths of a flat vector")
     ap.add_argument("--activation", default="tanh", help="tanh or relu (flat vector)")
-    ap.add_argument("--out", default=".", help="folder for the profile, heat map and score")
+    ap.add_argument("--out", default=".", help="folder for the return grid, heat map and score")
     ap.add_argument("--gym", metavar="ID", help="any registered gymnasium environment, run by "
                     "gymnasium's own vector env (slower; exact by construction), with two --axis")
     ap.add_argument("--axis", action="append", metavar="NAME=LOW:HIGH",
@@ -227,46 +230,47 @@ def main(argv=None) -> int:
         env = environment(args.env)
         pop = load_agent(args.model, args.activation, hidden, env.id)
         grid = Grid(shape=parse_grid(args.grid, env.id), env=env)
-        fit = population_profiles(pop, grid, rollouts=args.rollouts, seed=args.seed,
+        grids = evaluate_population(pop, grid, rollouts=args.rollouts, seed=args.seed,
                                   episode=args.episode, protocol=Protocol.of(env))[0]
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     name, out = Path(args.model).stem, Path(args.out)
     args.against = args.against or ENVIRONMENT_PROFILES.get(env.id, "paper")
-    score = float(robustness_scores(fit[None], env)[0])  # returns above the worst, summed
+    score = float(robustness_scores(grids[None], env)[0])  # returns above the worst, summed
     against = ROOT / "data" / args.against
     rank = ranks(score, against, grid, args.rollouts, args.seed, args.episode)
-    files = [out / f"{name}{end}" for end in ("_profile.npz", "_robustness.png",
+    files = [out / f"{name}{end}" for end in ("_return_grid.npz", "_robustness.png",
                                               "_robustness.pdf", "_score.json")]
     def stamp(f):
         return f.stat().st_mtime_ns if f.exists() else None
     before = {f: stamp(f) for f in files}
     try:
-        write_outputs(files, fit, grid, pop, score, rank, args)
+        write_outputs(files, grids, grid, pop, score, rank, args)
     except OSError as err:  # a full disk, a folder that cannot be written: no partial set
         for f in files:
             if stamp(f) != before[f]:  # written by this run: taken back
                 f.unlink()
         print(f"error: {err}", file=sys.stderr)
         return 2
-    print_summary(pop, grid, fit, score, rank, args)
-    print(f"wrote {out / (name + '_profile.npz')}, {out / (name + '_robustness.png')} (and .pdf),"
+    print_summary(pop, grid, grids, score, rank, args)
+    print(f"wrote {out / (name + '_return_grid.npz')}, "
+          f"{out / (name + '_robustness.png')} (and .pdf),"
           f" {out / (name + '_score.json')}")
     return 0
 
 
-def print_summary(pop, grid: Grid, fit: np.ndarray, score: float, rank, args) -> None:
+def print_summary(pop, grid: Grid, grids: np.ndarray, score: float, rank, args) -> None:
     """The agent's score in words and its ranks among ``args.against``'s populations."""
     worst, best = grid.env.return_bounds
     top = grid.shape[0] * grid.shape[1] * (best - worst)
     print(f"{pop.labels[0]} on {grid.env.id}: robustness score {score:,.0f} (returns above the "
           f"worst, {worst:g}, summed: from 0 to {top:,.0f}, normalised {score / top:.2f}; "
-          f"average return {fit.mean():.1f}) on a "
+          f"average return {grids.mean():.1f}) on a "
           f"{grid.shape[0]}x{grid.shape[1]} grid of {' x '.join(grid.env.axis_names)}, "
           f"{args.rollouts} rollouts per cell, episode={args.episode}")
     if rank is None:
-        print(f"no ranking: profile {args.against!r} has no profiles with this grid, "
+        print(f"no ranking: profile {args.against!r} has no return grids with this grid, "
               f"rollouts, seed and protocol")
     else:
         for label, (r, n) in rank.items():

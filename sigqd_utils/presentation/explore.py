@@ -1,6 +1,6 @@
 """The explorer: one profile's results, interactive (``notebooks/explore.ipynb``, ``make app``).
 
-It only reads results (populations, robustness profiles, QD histories), so it
+It only reads results (populations, return grids, QD histories), so it
 opens in seconds on any profile that has them. ``analysis.results.Results`` holds them
 and the computations a reader asks for (agents at a cell, one agent's rollout, its
 expected signature and nearest CVT-Sig neighbours, the PCA of CVT-Sig's
@@ -104,7 +104,7 @@ class Explorer(ExplorerFigures):
         self._build_figures()
         self._build_controls()
         self._wire()
-        self._build_cell_profiles()
+        self._build_return_grids()
         self._build_rollout()
         self._build_signature()
 
@@ -124,7 +124,7 @@ class Explorer(ExplorerFigures):
         self.history_label = w.HTML().add_class("sigqd-history")
         self.own_path = w.Text(placeholder="path to an SB3 .zip or a parameter .npy / .npz",
                                description="agent file", layout=w.Layout(width="520px"))
-        self.own_button = w.Button(description="profile it", button_style="primary")
+        self.own_button = w.Button(description="evaluate it", button_style="primary")
         self.own_label = w.HTML().add_class("sigqd-own")
 
     def _wire(self):
@@ -218,7 +218,7 @@ class Explorer(ExplorerFigures):
         self.cell = self.agent = None
         self._episode = None
         self.cells_fig.clear()
-        self._build_cell_profiles()  # the new profile's grid
+        self._build_return_grids()  # the new profile's grid
         if self.results.grid.env is not before:  # another environment: its own drawing
             self.rollout_fig.clear()
             self._build_rollout()
@@ -274,14 +274,14 @@ class Explorer(ExplorerFigures):
         self._timed("population", t0)
 
     def select_cell(self, i: int, j: int, agent: int | None = None):
-        """List the agents reaching the joint maximum at cell (i, j), draw their own profiles,
+        """List the agents reaching the joint maximum at cell (i, j), draw their own return grids,
         and select ``agent`` (default: the best of them)."""
         t0 = time.perf_counter()
         r = self.results
         self.cell = (int(i), int(j))
         agents = r.agents_at(self.key, i, j)
         at = ", ".join(shown(a, v) for a, v in zip(r.grid.env.axes, r.physics(i, j)))
-        best = r.fits[self.key][agents[0], i, j]
+        best = r.return_grids[self.key][agents[0], i, j]
         self.cell_label.value = (f"cell {at}: <b>{len(agents)}</b> "
                                  f"agent(s) reach the best mean return {best:.1f}")
         scores, labels = r.scores(self.key), r.populations[self.key].labels
@@ -291,7 +291,7 @@ class Explorer(ExplorerFigures):
                            for k in agents],
                   value=agent if agent in agents else None)
         self._draw_cell_marker()
-        self._draw_cell_profiles(agents)
+        self._draw_return_grids(agents)
         self.select_agent(self.key, agent)
         self._timed("cell", t0)
 
@@ -319,7 +319,7 @@ class Explorer(ExplorerFigures):
         self._timed("agent", t0)
 
     def set_team(self, k: int):
-        """Draw the joint profile of population's greedy team of ``k`` agents and say how much
+        """Draw the joint return grid of population's greedy team of ``k`` agents and say how much
         of the population's joint robustness it holds."""
         t0 = time.perf_counter()
         r = self.results

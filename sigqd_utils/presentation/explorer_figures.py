@@ -2,7 +2,7 @@
 
 ``ExplorerFigures`` makes the figures once (``_build_figures`` and the artists that are
 moved rather than redrawn) and redraws a panel from the state the widgets set: the joint
-heat map and its cell box, the agents' own profiles at a cell, one agent's rollout, its
+heat map and its cell box, the agents' own return grids at a cell, one agent's rollout, its
 expected signature beside its nearest CVT-Sig neighbours, the descriptor plots and the
 QD history. The drawing itself is ``explorer_plots``' functions; ``explore.Explorer`` (its
 subclass) holds the widgets and the state (``results``, ``key``, ``cell``, ``agent``, the
@@ -53,7 +53,7 @@ class ExplorerFigures:
     def _draw_heatmap(self):
         r = self.results
         ax = self._heat_ax = explorer_plots.joint_heatmap(self.heat_fig, r.grid, r.joint(self.key),
-                                                       f"{r.label(self.key)}: joint profile")
+                                                       f"{r.label(self.key)}: joint return grid")
         self._cell_box = ax.add_patch(plt.Rectangle((0, 0), 0, 0, fill=False, ec="red", lw=2))
         self._draw_cell_marker()
 
@@ -66,22 +66,22 @@ class ExplorerFigures:
         self._cell_box.set_bounds(l0 + j * dl, g0 + i * dg, dl, dg)
         self._redraw(self.heat_fig)
 
-    def _build_cell_profiles(self):
+    def _build_return_grids(self):
         """SHOWN_PROFILES small heat maps, made once; each cell choice refills them."""
-        self._cell_images, self._cell_boxes = explorer_plots.profile_tiles(
+        self._cell_images, self._cell_boxes = explorer_plots.return_grid_tiles(
             self.cells_fig, self.results.grid, SHOWN_PROFILES)
 
-    def _draw_cell_profiles(self, agents):
+    def _draw_return_grids(self, agents):
         r, fig = self.results, self.cells_fig
         shown = agents[:SHOWN_PROFILES]
         for n, (image, box) in enumerate(zip(self._cell_images, self._cell_boxes)):
             image.axes.set_visible(n < len(shown))
             if n < len(shown):
                 k = shown[n]
-                image.set_data(r.fits[self.key][k])
+                image.set_data(r.return_grids[self.key][k])
                 box.set_xy((self.cell[1] - 0.5, self.cell[0] - 0.5))
                 image.axes.set_title(f"#{k}\n{r.scores(self.key)[k]:,.0f}", fontsize=7)
-        fig.suptitle(f"own profiles of {len(shown)} of the {len(agents)} agents at the cell, "
+        fig.suptitle(f"own return grids of {len(shown)} of the {len(agents)} agents at the cell, "
                      f"best first (title: agent, robustness score)", fontsize=9)
         self._redraw(fig)
 

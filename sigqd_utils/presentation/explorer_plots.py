@@ -20,7 +20,7 @@ HISTORY_COLUMNS = (("coverage", "coverage"), ("qd_score", "QD score"),
 
 
 def joint_heatmap(fig, grid: Grid, values, title: str):
-    """A joint profile (n_0, n_1) of mean returns on ``grid`` as a heat map filling ``fig``
+    """A joint return grid (n_0, n_1) of mean returns on ``grid`` as a heat map filling ``fig``
     (axes at HEATMAP_AXES, the first axis downwards as in Figure 2, the default physics a
     red star) -> its axes."""
     fig.clear()
@@ -39,8 +39,8 @@ def joint_heatmap(fig, grid: Grid, values, title: str):
     return ax
 
 
-def profile_tiles(fig, grid: Grid, n: int):
-    """``n`` small heat maps of single agents' profiles side by side, empty until filled
+def return_grid_tiles(fig, grid: Grid, n: int):
+    """``n`` small heat maps of single agents' return grids side by side, empty until filled
     -> (their images, a red box per image for the chosen cell)."""
     fig.subplots_adjust(left=0.02, right=0.98, bottom=0.02, top=0.72, wspace=0.25)
     lo, hi = grid.env.return_bounds

@@ -97,7 +97,7 @@ def descriptor_projection(descriptors: np.ndarray, objective: np.ndarray, title:
 
 def robustness_heatmap(profile: np.ndarray, grid, title: str, ax=None, default=None,
                        cbar: bool = True, ticks: bool = True):
-    """Figure 2: a (n_0, n_1) profile over the grid's two axes, the first down (CartPole:
+    """Figure 2: a (n_0, n_1) return grid over the grid's two axes, the first down (CartPole:
     gravity), the second across (pole length), coloured over the environment's returns;
     a star at ``default`` (the environment as gymnasium makes it)."""
     import seaborn as sns
@@ -124,8 +124,9 @@ def robustness_heatmap(profile: np.ndarray, grid, title: str, ax=None, default=N
     return fig
 
 
-def contributor_profiles(fit: np.ndarray, agents, grid, title: str, labels=None, cols: int = 8):
-    """Small multiples: the profiles fit (P, n_g, n_l) of ``agents``, same axes as Figure 2."""
+def contributor_return_grids(grids: np.ndarray, agents, grid, title: str, labels=None,
+                             cols: int = 8):
+    """Small multiples: the return grids ``grids`` (P, n_g, n_l) of ``agents``, as Figure 2."""
     agents = list(agents)
     rows = -(-len(agents) // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(1.6 * cols, 1.5 * rows + 0.6), squeeze=False)
@@ -137,7 +138,7 @@ def contributor_profiles(fit: np.ndarray, agents, grid, title: str, labels=None,
         ax.set_visible(False)
     for ax, i in zip(axes.flat, agents):
         name = f"#{i}" if labels is None else f"{labels[i]} #{i}"
-        robustness_heatmap(fit[i], grid, f"{name}: {fit[i].sum():,.0f}", ax=ax, cbar=False,
+        robustness_heatmap(grids[i], grid, f"{name}: {grids[i].sum():,.0f}", ax=ax, cbar=False,
                            ticks=False)
     for ax in axes.flat:
         ax.set_visible(True)

@@ -106,13 +106,13 @@ def claims_forest(claims, per_seed=None):
 
 
 def robustness_maps(mean_joints: dict, rl_joint, difference, grid, n_seeds: int):
-    """Mean joint profile over seeds per population ({name: (n_g, n_l)}), RL-All's joint
-    profile (n_g, n_l), and the per-cell mean difference CVT-Sig - ME-Last
+    """Mean joint return grid over seeds per population ({name: (n_g, n_l)}), RL-All's joint
+    return grid (n_g, n_l), and the per-cell mean difference CVT-Sig - ME-Last
     (``stats.cell_difference``) with a dot where its 95% CI excludes 0."""
     import seaborn as sns
-    maps = {f"{name}: mean joint profile over {n_seeds} seeds": m
+    maps = {f"{name}: mean joint return grid over {n_seeds} seeds": m
             for name, m in mean_joints.items()}
-    maps["RL-All: joint profile (trained once)"] = rl_joint
+    maps["RL-All: joint return grid (trained once)"] = rl_joint
     fig, axes = plt.subplots(1, len(maps) + 1, figsize=(5.2 * (len(maps) + 1), 4.6))
     for ax, (title, joint) in zip(axes, maps.items()):
         plots.robustness_heatmap(joint, grid, f"{title}\n(score {joint.sum():,.0f})", ax=ax,

@@ -64,7 +64,7 @@ STEPS = (
                              *figure("rl_all_training")),
          computes=("methods.baselines",), draws=("presentation.plots", "evaluation.table"),
          optional=(layout.rl_models(),)),
-    Step("05_robustness", (*pair(layout.PROFILES),
+    Step("05_robustness", (*pair(layout.RETURN_GRIDS),
                            *(f for k in CONTRIBUTORS
                              for f in (*figure(f"fig2_robustness_{k}"),
                                        *figure(f"robustness_contributors_{k}")))),

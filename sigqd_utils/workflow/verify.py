@@ -37,7 +37,7 @@ RL_NOTE = ("RL-All is trained by PyTorch, whose float32 arithmetic differs betwe
            "files made from it differ, while ME-Last and CVT-Sig (the exact engine) do not; a "
            "checkout that has not run step 04 keeps the committed pool and checks its "
            "retraining instead (docs/reproduce.md).")
-TRAINED_BY_TORCH = ("rl_all", "profiles", "table1", "stepping_stones", "randomised", "teams",
+TRAINED_BY_TORCH = ("rl_all", "return_grids", "table1", "stepping_stones", "randomised", "teams",
                     "single_agents", "robust_populations")
 
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from sigqd_utils.evaluation.robustness import load_profiles
+from sigqd_utils.evaluation.robustness import load_return_grids
 from sigqd_utils.plumbing import layout
 from sigqd_utils.plumbing.provenance import ROOT
 from sigqd_utils.presentation import browser
@@ -39,7 +39,7 @@ def page():
 
 
 def paper_grid():
-    return load_profiles(layout.profile_dir("paper") / layout.PROFILES)[1]
+    return load_return_grids(layout.profile_dir("paper") / layout.RETURN_GRIDS)[1]
 
 
 def test_05_run_by_hand_in_jupyterlab_shows_its_figures_and_writes_to_scratch(lab, page):
@@ -55,7 +55,7 @@ def test_05_run_by_hand_in_jupyterlab_shows_its_figures_and_writes_to_scratch(la
                   for o in c.get("outputs", []))
     assert figures >= 6 and len(images) >= figures and all(images)  # inline, rendered
     page.screenshot(path=str(ARTEFACTS / "lab_05_robustness.png"))
-    assert (ROOT / "data" / layout.SCRATCH / "05_robustness" / "profiles.npz").exists()
+    assert (ROOT / "data" / layout.SCRATCH / "05_robustness" / "return_grids.npz").exists()
     assert {p: p.stat().st_mtime_ns for p in quick.rglob("*") if p.is_file()} == before
 
 
@@ -64,7 +64,7 @@ def test_the_explorer_in_jupyterlab_runs_draws_and_answers_clicks(lab, page):
     browser.run_all_cells(page, *url("explore.ipynb"))
     assert browser.errors(root / "explore.ipynb") == []
     drawn = browser.drawn_canvases(page, at_least=8)
-    assert len(drawn) >= 8, drawn  # heat map, team, cell profiles, rollout, signature, PCA, grid,
+    assert len(drawn) >= 8, drawn  # heat map, team, return grids, rollout, signature, PCA, grid,
     # history
     check_answers(page, "lab")
 

@@ -1,0 +1,138 @@
+"""Where the time of one CartPole step goes: nanoseconds per step, one core.
+
+    python benchmarks/step_costs.py [--steps 20000000]
+
+Each part of a step runs alone in a numba loop of its own, with its result fed
+back into the next iteration so that nothing is hoisted out of the loop:
+
+- the 4-16-16-2 forward pass (policy.forward_16x16: two dense layers + 32 tanh)
+- its 32 tanh alone (policy.fast_tanh), and the forward pass with ReLU (no tanh)
+- the Euler update (cartpole.euler) without and with its libm sin/cos
+- libm sin + cos alone
+- the float64 -> float32 -> float64 round trip of the observation
+
+and the whole step as the engine runs it (robustness batch, terminate and
+fixed horizon). The bound is what a step would cost if only the scalar libm
+sin and cos remained.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numba
+import numpy as np
+from engine import engine
+
+from sigqd_utils.engine.policy import MLP, fast_tanh, forward_16x16
+from sigqd_utils.envs import cartpole
+from sigqd_utils.evaluation.robustness import Grid
+
+
+@numba.njit(fastmath=False, error_model="numpy")
+def forward_loop(agent, relu, n):
+    obs = np.array([0.01, -0.02, 0.03, 0.01])
+    a, b = np.empty(16), np.empty(16)
+    acc = 0.0
+    for _ in range(n):
+        y = forward_16x16(agent, relu, obs, a, b)
+        obs[0] = y[0] * 1e-3  # feed back: no iteration can be skipped
+        acc += y[1]
+    return acc
+
+
+@numba.njit(fastmath=False, error_model="numpy")
+def tanh_loop(n):
+    h = np.linspace(-2.0, 2.0, 32)
+    acc = 0.0
+    for _ in range(n):
+        for j in range(32):
+            h[j] = fast_tanh(h[j]) * 1.5
+        acc += h[0]
+    return acc
+
+
+@numba.njit(fastmath=False, error_model="numpy")
+def dynamics_loop(trig, n):
+    x, x_dot, theta, theta_dot = 0.01, 0.0, 0.02, 0.0
+    acc = 0
+    for t in range(n):
+        if trig:
+            c, s = math.cos(theta), math.sin(theta)
+        else:  # a cheap stand-in for libm's cos/sin
+            c, s = 1.0 - 0.5 * theta * theta, theta
+        x, x_dot, theta, theta_dot = cartpole.euler(x, x_dot, theta, theta_dot, c, s, t & 1,
+                                                    9.8, 0.5, 0.05)
+        out = cartpole.out_of_bounds(x, theta)
+        if out or abs(theta_dot) > 1.0:
+            x, x_dot, theta, theta_dot = 0.01, 0.0, 0.02, 0.0
+        acc += out
+    return acc
+
+
+@numba.njit(fastmath=False, error_model="numpy")
+def trig_loop(n):
+    x, acc = 0.01, 0.0
+    for _ in range(n):
+        s, c = math.sin(x), math.cos(x)
+        x = 0.2 * s + 1e-3 * c
+        acc += c
+    return acc
+
+
+@numba.njit(fastmath=False, error_model="numpy")
+def float32_loop(n):
+    state = np.array([0.01, -0.02, 0.03, 0.01])
+    obs = np.empty(4)
+    acc = 0.0
+    for _ in range(n):
+        for i in range(4):
+            obs[i] = np.float64(np.float32(state[i]))
+        state[0] = obs[0] * 1.0000001
+        acc += obs[1]
+    return acc
+
+
+def ns_per(fn, steps, *args):
+    fn(*args, 1000)  # compile
+    t0 = time.perf_counter()
+    fn(*args, steps)
+    return (time.perf_counter() - t0) / steps * 1e9
+
+
+def engine_ns(episode, seconds=3.0):
+    """ns per step of the engine on the robustness batch (48 agents x 400 cells x 10), 1 core."""
+    mlp = MLP()
+    params = np.random.default_rng(0).normal(0.0, 0.5, (48, mlp.n_params))
+    return 1e9 / engine(mlp, params, Grid().physics(), 10, False, 1, seconds, episode)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=20_000_000)
+    n = ap.parse_args().steps
+    numba.set_num_threads(1)
+    agent = np.random.default_rng(0).normal(0.0, 0.5, MLP().n_params)
+    rows = [
+        ("forward pass 4-16-16-2, tanh", ns_per(forward_loop, n, agent, False)),
+        ("forward pass 4-16-16-2, relu (no tanh)", ns_per(forward_loop, n, agent, True)),
+        ("32 fast_tanh", ns_per(tanh_loop, n)),
+        ("dynamics with libm sin/cos (cartpole.euler)", ns_per(dynamics_loop, n, True)),
+        ("dynamics without sin/cos", ns_per(dynamics_loop, n, False)),
+        ("libm sin + cos", ns_per(trig_loop, n)),
+        ("float32 round trip of the observation", ns_per(float32_loop, n)),
+    ]
+    whole = [("whole step, engine, robustness batch, terminate", engine_ns("terminate")),
+             ("whole step, engine, robustness batch, fixed horizon", engine_ns("fixed_horizon"))]
+    print(f"one core, numba {numba.__version__}; ns per step")
+    for name, ns in rows + whole:
+        print(f"{name:56s} {ns:8.1f}")
+    trig = rows[5][1]
+    print(f"{'bound: only the scalar libm sin + cos remain':56s} {trig:8.1f}"
+          f"   ({1e3 / trig:.1f}M steps/s per core)")
+
+
+if __name__ == "__main__":
+    main()
