@@ -66,6 +66,13 @@ def test_new_missing_and_ignored_files(repo):
     assert "ignored/model.zip" not in check.text() and not check.reproduced
 
 
+def test_a_file_staged_but_not_committed_is_new(repo):
+    (repo / "staged.csv").write_text("x\n")
+    subprocess.run(["git", "add", "staged.csv"], cwd=repo, check=True)
+    check = verify.check([*files(repo), repo / "staged.csv"])
+    assert check.new == ["staged.csv"] and not check.error  # reported, not a traceback
+
+
 def test_uncommitted_profile_and_no_git(repo, tmp_path_factory, monkeypatch):
     (repo / "ignored").mkdir()
     (repo / "ignored" / "x.npz").write_bytes(b"x")

@@ -104,7 +104,9 @@ def check(files) -> Check:
     files = [Path(f).resolve() for f in files]
     rel = [str(f.relative_to(ROOT)) for f in files if f.is_relative_to(ROOT)]
     try:
-        tracked = set(_git("ls-files", "-z", "--", *rel).split("\0")) - {""}
+        # committed in HEAD (a file only staged is new: there is nothing to compare it with)
+        tracked = set(_git("ls-tree", "-r", "-z", "--name-only", "HEAD", "--", *rel)
+                      .split("\0")) - {""}
         ignored = _ignored(rel)
         changed = set(_git("diff", "--name-only", "-z", "HEAD", "--", *rel).split("\0")) - {""}
     except (OSError, subprocess.SubprocessError) as err:
