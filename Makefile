@@ -69,7 +69,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/study.py --profile $(PROFILE)
 	$(PY) benchmarks/explorer.py
 
-# The peers (gymnax, QDax, pysiglib, roughpy, esig) in a virtual environment of their own:
+# The peers (gymnax, QDax, EnvPool, pysiglib, roughpy, esig) in a virtual environment of their own:
 # their pins clash with the project's (gymnax needs gymnasium < 1.4). Built like .venv, from
 # benchmarks/peers.txt; this package goes in too, so that both sides run in one process tree.
 PEERS := .venv-peers

@@ -3,7 +3,7 @@
     make peers                                    # builds .venv-peers, runs the full set
     .venv-peers/bin/python benchmarks/peers.py --quick [--tasks robustness,qd,descriptor]
 
-Four tasks, each contestant in a process of its own (JAX's x64 switch is per process),
+Five tasks, each contestant in a process of its own (JAX's x64 switch is per process),
 pinned to the same 2 cores with every thread pool set to 2 (numba, XLA, OpenMP, torch):
 
 - robustness: the committed CVT-Sig population of ``paper`` through the 20 x 20 grid, 10
@@ -14,6 +14,12 @@ pinned to the same 2 cores with every thread pool set to 2 (numba, XLA, OpenMP, 
   is not gymnasium's in the last bit; the lengths say how often that changes an episode.
   Initial states are sigqd's (gymnasium's reset states), ``length`` is half the pole
   and ``polemass_length`` follows it. Every episode length is compared with ours.
+- default_cell: the same number of episodes (each agent 4,000) at CartPole-v1's default
+  physics, the one cell EnvPool can run (its classic-control environments take no physics
+  parameters): EnvPool 1.2.5 (C++, thread-pooled, one batch of every agent x episode, the
+  policy batched in numpy between its steps) against the engine on the same episodes: env
+  k's start is what EnvPool's std::mt19937 seeded k draws (``envpool_starts``, checked
+  against EnvPool's first observations), and every episode length is compared.
 - qd: ME-Last at the paper's settings: sigqd (pyribs and the engine) against QDax's
   MAP-Elites with a gymnax scoring function (25 x 25 grid over final (x, theta), batch 30,
   Gaussian mutation sigma 0.1 of uniformly chosen elites, 3 episodes per offspring).
@@ -57,9 +63,9 @@ SIZES = {  # what --quick and the full run compute
     "test": dict(agents=2, generations=3, repeats=1),  # tests/test_peers.py
 }
 PACKAGES = ("numpy", "numba", "ribs", "iisignature", "gymnasium", "jax", "gymnax", "qdax",
-            "pysiglib", "roughpy", "esig")  # versions recorded with the results
-REFERENCE = {"robustness": "sigqd", "qd": "sigqd", "descriptor": "iisignature",
-             "cvt_sig": "sigqd"}
+            "pysiglib", "roughpy", "esig", "envpool")  # versions recorded with the results
+REFERENCE = {"robustness": "sigqd", "default_cell": "sigqd", "qd": "sigqd",
+             "descriptor": "iisignature", "cvt_sig": "sigqd"}
 CENTROIDS = ROOT / "data" / "paper" / "cvt_centroids.npy"
 
 
@@ -140,7 +146,7 @@ def robustness_sigqd(size):
     return clock, compile_clock, dict(lengths=out.lengths), dict(
         precision="float64", computed_steps=int(out.lengths.sum()),
         note="mean returns equal the committed return grids" if same else
-        "MEAN RETURNS DIFFER FROM THE COMMITTED RETURN_GRIDS")
+        "MEAN RETURNS DIFFER FROM THE COMMITTED RETURN GRIDS")
 
 
 def jax_policy(dtype):
@@ -268,6 +274,90 @@ def robustness_gymnasium(size):
         envs.close()
     return clock, None, dict(lengths=lengths.reshape(n_agents, n_cells, paper().rollouts)), dict(
         precision="float64", computed_steps=computed)
+
+
+# ---------------------------------------------------------------- default physics (EnvPool)
+
+def envpool_starts(env_seeds):
+    """The reset states (n, 4) float64 EnvPool's CartPole-v1 draws for envs seeded
+    ``env_seeds`` (its ``env_seed``): a std::mt19937 seeded with the env's seed, then four
+    draws of libstdc++'s ``uniform_real_distribution<double>(-0.05, 0.05)`` in the order x,
+    x_dot, theta, theta_dot, each ``generate_canonical<double, 53>`` of two 32-bit outputs
+    ((a + b 2^32) / 2^64, below 1) times (b - a) plus a. numpy's MT19937 with legacy seeding
+    is std::mt19937."""
+    import numpy as np
+    out = np.empty((len(env_seeds), 4))
+    below_one = np.nextafter(1.0, 0.0)
+    for i, seed in enumerate(env_seeds):
+        bits = np.random.MT19937()
+        bits._legacy_seeding(int(seed))
+        raw = bits.random_raw(8).astype(np.float64)
+        canonical = np.minimum((raw[0::2] + raw[1::2] * 2.0 ** 32) / 2.0 ** 64, below_one)
+        out[i] = canonical * (0.05 - -0.05) + -0.05
+    return out
+
+
+def default_cell_inputs(size: str):
+    """params (P, 386) of the committed CVT-Sig population, EnvPool's env seeds (E R,) (the
+    robustness task's episodes per agent) and their starts (E R, 4) float64."""
+    import numpy as np
+
+    from sigqd_utils.core.population import Population
+    pop = Population.load(POPULATION)
+    n = SIZES[size]["agents"] or len(pop)
+    seeds = np.arange(paper().rollouts * 400, dtype=np.int64)  # the 20 x 20 grid's episodes
+    return pop.params[:n], seeds, envpool_starts(seeds)
+
+
+def default_cell_sigqd(size):
+    """The engine on EnvPool's episodes: one default cell, the starts EnvPool draws."""
+    from sigqd_utils.core.rollout import Physics, rollout
+    from sigqd_utils.engine.policy import MLP
+
+    params, _, starts = default_cell_inputs(size)
+    mlp, physics = MLP(), Physics.default()
+    with Clock() as compile_clock:
+        rollout(mlp, params[:1], physics, rollouts=1, initial_states=starts[None, :1])
+    with Clock() as clock:
+        out = rollout(mlp, params, physics, rollouts=len(starts), initial_states=starts[None])
+    return clock, compile_clock, dict(lengths=out.lengths), dict(
+        precision="float64", computed_steps=int(out.lengths.sum()))
+
+
+def default_cell_envpool(size):
+    """EnvPool's CartPole-v1 (gymnasium API, its own C++ physics and thread pool): one
+    batch of every agent x episode (env (p, k) seeded k), stepped until each has ended once,
+    sigqd's numpy MLP.forward picking the actions between steps; EnvPool resets an ended env
+    on its next step, and those later episodes are not counted."""
+    import envpool
+    import numpy as np
+
+    from sigqd_utils.engine.policy import MLP
+    params, seeds, starts = default_cell_inputs(size)
+    mlp, n_agents = MLP(), params.shape[0]
+    n = n_agents * len(seeds)
+    mlp.forward(params[:1], np.zeros((1, 1, 4), np.float32))
+    with Clock() as clock:
+        envs = envpool.make("CartPole-v1", env_type="gymnasium", num_envs=n,
+                            env_seed=np.tile(seeds, n_agents).tolist(), num_threads=THREADS,
+                            max_episode_steps=paper().horizon)
+        obs, _ = envs.reset()
+        first = obs.copy()
+        done = np.zeros(n, dtype=bool)
+        lengths = np.zeros(n, dtype=np.int64)
+        computed = 0
+        while not done.all():
+            act = mlp.forward(params, obs.reshape(n_agents, -1, 4)).argmax(-1)
+            obs, _, terminated, truncated, _ = envs.step(act.reshape(-1).astype(np.int32))
+            lengths += ~done
+            done |= terminated | truncated
+            computed += n
+        envs.close()
+    same = bool((first == np.tile(starts, (n_agents, 1)).astype(np.float32)).all())
+    return clock, None, dict(lengths=lengths.reshape(n_agents, 1, -1)), dict(
+        precision="float64", computed_steps=computed,
+        note="its first observations are envpool_starts'" if same else
+        "ITS FIRST OBSERVATIONS ARE NOT envpool_starts'")
 
 
 # ---------------------------------------------------------------- QD (ME-Last)
@@ -485,6 +575,8 @@ def _register() -> dict:
             "gymnax_x64": Contestant(P(robustness_gymnax, x64=True)),
             "gymnax_x64_nofma": Contestant(P(robustness_gymnax, x64=True), no_fma=True),
             "gymnasium_vector": Contestant(robustness_gymnasium)},
+        "default_cell": {"sigqd": Contestant(default_cell_sigqd),
+                         "envpool": Contestant(default_cell_envpool)},
         "qd": {"sigqd": Contestant(qd_sigqd), "qdax_f32": Contestant(P(qd_qdax, x64=False)),
                "qdax_x64": Contestant(P(qd_qdax, x64=True))},
         "descriptor": {name: Contestant(P(descriptor, signatures=fn)) for name, fn in (
@@ -520,13 +612,14 @@ def worker(task, contestant, size, out_path):
 def agreement(task, row, mine, ours) -> str:
     """What was compared with the task's reference (REFERENCE), and the result."""
     import numpy as np
-    if task == "robustness":
+    if task in ("robustness", "default_cell"):
         a, b = mine["lengths"], ours["lengths"]
         same = int((a == b).sum())
         cells = int((a != b).any(axis=(0, 2)).sum())
         text = f"episode lengths: {same:,} of {a.size:,} equal"
-        return text + ("" if same == a.size else f" ({a.size - same:,} differ, in {cells} "
-                       f"of {a.shape[1]} cells)")
+        text += "" if same == a.size else f" ({a.size - same:,} differ, in {cells} " \
+                                          f"of {a.shape[1]} cells)"
+        return text + (f"; {row['note']}" if task == "default_cell" and "note" in row else "")
     if task == "qd":
         return f"QD score {row['qd_score']:.0f}, coverage {row['coverage']:.3f}"
     if task == "cvt_sig":
