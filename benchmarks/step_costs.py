@@ -12,8 +12,12 @@ back into the next iteration so that nothing is hoisted out of the loop:
 - the float64 -> float32 -> float64 round trip of the observation
 
 and the whole step as the engine runs it (robustness batch, terminate and
-fixed horizon). The bound is what a step would cost if only the scalar libm
-sin and cos remained.
+fixed horizon). Then what episodes side by side in vector lanes would give (issue 40): the
+forward pass of 8 agents at once, each of 8 float64 lanes its agent's scalar arithmetic in
+the same order (one vector multiply and add per weight, accumulators in registers:
+``dense_lanes``, LLVM IR written here, as numba leaves the SLP vectoriser off), checked bit for
+bit against ``forward_16x16``, and its 32 tanh alone. The bound is what a step would cost if
+only the scalar libm sin and cos remained.
 """
 
 from __future__ import annotations
@@ -25,6 +29,10 @@ import time
 import numba
 import numpy as np
 from engine import engine
+from llvmlite import ir
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 from sigqd_utils.engine.policy import MLP, fast_tanh, forward_16x16
 from sigqd_utils.envs import cartpole
@@ -95,6 +103,109 @@ def float32_loop(n):
     return acc
 
 
+LANES = 8  # float64 lanes: one AVX-512 vector, two AVX2 ones
+
+
+@intrinsic(prefer_literal=True)
+def dense_lanes(typingctx, w, off, n_in, n_out, inp, out):
+    """out[j, :] = w[b + j, :] + sum over i in order of inp[i, :] * w[off + i n_out + j, :]
+    (b = off + n_in n_out) for the (rows, LANES) C arrays: a layer of MLP's flat layout, its
+    weights lane-major (one agent per lane), n_out a literal (its sums unrolled in registers)."""
+    if not isinstance(n_out, types.IntegerLiteral):
+        return None
+    width = n_out.literal_value
+
+    def codegen(context, builder, sig, args):
+        vector = ir.VectorType(ir.DoubleType(), LANES)
+
+        def row(k, index):
+            data = context.make_array(sig.args[k])(context, builder, args[k]).data
+            start = builder.mul(index, ir.Constant(index.type, LANES))
+            return builder.bitcast(builder.gep(data, [start]), vector.as_pointer())
+        first, inputs = (context.cast(builder, args[k], sig.args[k], types.intp) for k in (1, 2))
+        const = [ir.Constant(first.type, j) for j in range(width)]
+        bias = builder.add(first, builder.mul(inputs, ir.Constant(first.type, width)))
+        sums = [cgutils.alloca_once(builder, vector) for _ in range(width)]
+        for j in range(width):
+            builder.store(builder.load(row(0, builder.add(bias, const[j])), align=8), sums[j])
+        with cgutils.for_range(builder, inputs) as loop:
+            x = builder.load(row(4, loop.index), align=8)
+            base = builder.add(first, builder.mul(loop.index, ir.Constant(first.type, width)))
+            for j in range(width):
+                weight = builder.load(row(0, builder.add(base, const[j])), align=8)
+                builder.store(builder.fadd(builder.load(sums[j]), builder.fmul(x, weight)),
+                              sums[j])
+        for j in range(width):
+            builder.store(builder.load(sums[j]), row(5, const[j]), align=8)  # numpy's alignment
+        return context.get_dummy_value()
+    return types.void(w, off, n_in, n_out, inp, out), codegen
+
+
+@numba.njit(inline="always", fastmath=False, error_model="numpy")
+def tanh_lanes(h, n):
+    for j in range(n):
+        for lane in range(LANES):
+            h[j, lane] = fast_tanh(h[j, lane])
+
+
+@numba.njit(fastmath=False, error_model="numpy")
+def forward_lanes(weights, obs, a, b):
+    """The 4-16-16-2 tanh forward pass of LANES agents: weights (386, LANES), obs (4,
+    LANES) -> a[:2] (2, LANES)."""
+    dense_lanes(weights, 0, 4, 16, obs, a)
+    tanh_lanes(a, 16)
+    dense_lanes(weights, 80, 16, 16, a, b)
+    tanh_lanes(b, 16)
+    dense_lanes(weights, 352, 16, 2, b, a)
+
+
+@numba.njit(fastmath=False, error_model="numpy")
+def forward_lanes_loop(weights, n):
+    obs = np.empty((4, LANES))
+    for i in range(4):
+        obs[i, :] = (0.01, -0.02, 0.03, 0.01)[i]
+    a, b = np.empty((16, LANES)), np.empty((16, LANES))
+    acc = 0.0
+    for _ in range(n // LANES):
+        forward_lanes(weights, obs, a, b)
+        for lane in range(LANES):
+            obs[0, lane] = a[0, lane] * 1e-3
+        acc += a[1, 0]
+    return acc
+
+
+@numba.njit(fastmath=False, error_model="numpy")
+def tanh_lanes_loop(n):
+    h = np.empty((32, LANES))
+    for j in range(32):
+        h[j, :] = -2.0 + 4.0 * j / 31
+    acc = 0.0
+    for _ in range(n // LANES):
+        tanh_lanes(h, 32)
+        for j in range(32):
+            for lane in range(LANES):
+                h[j, lane] *= 1.5
+        acc += h[0, 0]
+    return acc
+
+
+def lanes_are_scalar(agents) -> bool:
+    """Every lane of ``forward_lanes`` equals ``forward_16x16`` of its agent, bit for bit,
+    on random observations."""
+    rng = np.random.default_rng(1)
+    weights = np.ascontiguousarray(agents.T)
+    a, b = np.empty((16, LANES)), np.empty((16, LANES))
+    for _ in range(100):
+        obs = rng.normal(0.0, 1.0, (4, LANES))
+        forward_lanes(weights, obs, a, b)
+        for lane in range(LANES):
+            y = forward_16x16(agents[lane], False, obs[:, lane].copy(), np.empty(16),
+                              np.empty(16))
+            if not np.array_equal(y[:2].view(np.int64), a[:2, lane].view(np.int64)):
+                return False
+    return True
+
+
 def ns_per(fn, steps, *args):
     fn(*args, 1000)  # compile
     t0 = time.perf_counter()
@@ -124,6 +235,11 @@ def main():
         ("libm sin + cos", ns_per(trig_loop, n)),
         ("float32 round trip of the observation", ns_per(float32_loop, n)),
     ]
+    agents = np.random.default_rng(2).normal(0.0, 0.5, (LANES, MLP().n_params))
+    same = "bit for bit" if lanes_are_scalar(agents) else "NOT BIT FOR BIT"
+    rows += [(f"forward pass in {LANES} lanes, per agent ({same})",
+              ns_per(forward_lanes_loop, n, np.ascontiguousarray(agents.T))),
+             (f"32 fast_tanh in {LANES} lanes, per lane", ns_per(tanh_lanes_loop, n))]
     whole = [("whole step, engine, robustness batch, terminate", engine_ns("terminate")),
              ("whole step, engine, robustness batch, fixed horizon", engine_ns("fixed_horizon"))]
     print(f"one core, numba {numba.__version__}; ns per step")
