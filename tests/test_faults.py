@@ -2,6 +2,7 @@
 left in place, an older result kept), corrupted checkpoints, arrays and JSON (named, and
 refused or discarded, never used)."""
 
+import contextlib
 import os
 import shutil
 import subprocess
@@ -87,22 +88,44 @@ def test_a_dask_worker_killed_mid_study_reruns_its_job_with_the_same_result(tmp_
     """Two Dask workers, each running one of the seed study's two jobs; one worker is killed
     with SIGKILL as soon as a job has written its first checkpoint (so both are in flight):
     the scheduler reruns its job, and every file equals an undisturbed run's."""
-    import signal
-    import threading
-    import time
-
-    from distributed import Client, LocalCluster
+    from distributed import LocalCluster
 
     from sigqd_utils.analysis import study
-    from sigqd_utils.plumbing import parallel
     settings = study.StudySettings(seed=0, me_last={"generations": 60, "checkpoint_every": 5},
                                    cvt_sig={"generations": 40, "checkpoint_every": 5,
                                             "cvt_samples": 1000},
                                    rollouts=2, grid_shape=(3, 4))
     study.run(settings, [1], tmp_path / "calm", tmp_path, progress=False)
     killed_dir = tmp_path / "killed"
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster, Client(cluster) as client:
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                           dashboard_address=None)
+    try:
+        kill_at, done_at = kill_one_worker_mid_study(cluster, killed_dir, settings, tmp_path)
+    finally:
+        # the nanny restarts the killed worker; under load its shutdown can outlast the 5 s
+        # distributed gives a worker to exit, which is not what this test checks (below)
+        with contextlib.suppress(TimeoutError):
+            cluster.close()
+    assert kill_at and kill_at[0] < done_at  # the worker died while the study ran
+    calm = sorted((tmp_path / "calm").rglob("*.npz"))
+    assert calm and [f.relative_to(tmp_path / "calm") for f in calm] == [
+        f.relative_to(killed_dir) for f in sorted(killed_dir.rglob("*.npz"))]
+    for a in calm:
+        assert a.read_bytes() == (killed_dir / a.relative_to(tmp_path / "calm")).read_bytes()
+
+
+def kill_one_worker_mid_study(cluster, killed_dir, settings, tmp_path):
+    """The seed study on ``cluster``, one of its workers SIGKILLed once a checkpoint exists
+    -> (the kill's times, the study's end time)."""
+    import signal
+    import threading
+    import time
+
+    from distributed import Client
+
+    from sigqd_utils.analysis import study
+    from sigqd_utils.plumbing import parallel
+    with Client(cluster) as client:
         pid = list(client.run(os.getpid).values())[0]
         kill_at = []
 
@@ -120,12 +143,7 @@ def test_a_dask_worker_killed_mid_study_reruns_its_job_with_the_same_result(tmp_
             study.run(settings, [1], killed_dir, tmp_path, executor=pool, progress=False)
         done_at = time.monotonic()
         killer.join()
-    assert kill_at and kill_at[0] < done_at  # the worker died while the study ran
-    calm = sorted((tmp_path / "calm").rglob("*.npz"))
-    assert calm and [f.relative_to(tmp_path / "calm") for f in calm] == [
-        f.relative_to(killed_dir) for f in sorted(killed_dir.rglob("*.npz"))]
-    for a in calm:
-        assert a.read_bytes() == (killed_dir / a.relative_to(tmp_path / "calm")).read_bytes()
+    return kill_at, done_at
 
 
 KEEPS_A_WORKER_BUSY = """
