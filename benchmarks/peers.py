@@ -42,6 +42,7 @@ from __future__ import annotations
 import argparse
 import functools
 import json
+import math
 import os
 import platform
 import subprocess
@@ -71,17 +72,20 @@ CENTROIDS = ROOT / "data" / "paper" / "cvt_centroids.npy"
 
 @dataclass(frozen=True)
 class Paper:
-    """The paper profile's robustness settings (its profiles' JSON), read when first asked."""
+    """The paper profile's robustness settings (its return grids' JSON), read when first
+    asked: rollouts per cell, the starts' seed, the horizon and the grid's number of cells."""
 
     rollouts: int
     seed: int
     horizon: int
+    cells: int
 
 
 @functools.cache
 def paper() -> Paper:
     made = json.loads(RETURN_GRIDS.with_suffix(".json").read_text())
-    return Paper(made["rollouts"], made["seed"], made["protocol"]["max_steps"])
+    return Paper(made["rollouts"], made["seed"], made["protocol"]["max_steps"],
+                 math.prod(made["grid"]["shape"]))
 
 
 def limit_threads(no_fma: bool = False) -> None:
@@ -286,6 +290,8 @@ def envpool_starts(env_seeds):
     ((a + b 2^32) / 2^64, below 1) times (b - a) plus a. numpy's MT19937 with legacy seeding
     is std::mt19937."""
     import numpy as np
+
+    from sigqd_utils.envs.cartpole import INIT_HIGH, INIT_LOW  # EnvPool's range too
     out = np.empty((len(env_seeds), 4))
     below_one = np.nextafter(1.0, 0.0)
     for i, seed in enumerate(env_seeds):
@@ -293,7 +299,7 @@ def envpool_starts(env_seeds):
         bits._legacy_seeding(int(seed))
         raw = bits.random_raw(8).astype(np.float64)
         canonical = np.minimum((raw[0::2] + raw[1::2] * 2.0 ** 32) / 2.0 ** 64, below_one)
-        out[i] = canonical * (0.05 - -0.05) + -0.05
+        out[i] = canonical * (INIT_HIGH - INIT_LOW) + INIT_LOW
     return out
 
 
@@ -305,7 +311,7 @@ def default_cell_inputs(size: str):
     from sigqd_utils.core.population import Population
     pop = Population.load(POPULATION)
     n = SIZES[size]["agents"] or len(pop)
-    seeds = np.arange(paper().rollouts * 400, dtype=np.int64)  # the 20 x 20 grid's episodes
+    seeds = np.arange(paper().rollouts * paper().cells, dtype=np.int64)  # the grid's episodes
     return pop.params[:n], seeds, envpool_starts(seeds)
 
 
@@ -617,9 +623,11 @@ def agreement(task, row, mine, ours) -> str:
         same = int((a == b).sum())
         cells = int((a != b).any(axis=(0, 2)).sum())
         text = f"episode lengths: {same:,} of {a.size:,} equal"
-        text += "" if same == a.size else f" ({a.size - same:,} differ, in {cells} " \
-                                          f"of {a.shape[1]} cells)"
-        return text + (f"; {row['note']}" if task == "default_cell" and "note" in row else "")
+        if same < a.size:
+            text += f" ({a.size - same:,} differ, in {cells} of {a.shape[1]} cells)"
+        if task == "default_cell" and "note" in row:
+            text += f"; {row['note']}"
+        return text
     if task == "qd":
         return f"QD score {row['qd_score']:.0f}, coverage {row['coverage']:.3f}"
     if task == "cvt_sig":

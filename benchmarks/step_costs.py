@@ -110,7 +110,8 @@ LANES = 8  # float64 lanes: one AVX-512 vector, two AVX2 ones
 def dense_lanes(typingctx, w, off, n_in, n_out, inp, out):
     """out[j, :] = w[b + j, :] + sum over i in order of inp[i, :] * w[off + i n_out + j, :]
     (b = off + n_in n_out) for the (rows, LANES) C arrays: a layer of MLP's flat layout, its
-    weights lane-major (one agent per lane), n_out a literal (its sums unrolled in registers)."""
+    weights lane-major (one agent per lane), n_out a literal (its sums unrolled in registers);
+    the next layer's offset, b + n_out, as ``policy._dense``."""
     if not isinstance(n_out, types.IntegerLiteral):
         return None
     width = n_out.literal_value
@@ -137,8 +138,8 @@ def dense_lanes(typingctx, w, off, n_in, n_out, inp, out):
                               sums[j])
         for j in range(width):
             builder.store(builder.load(sums[j]), row(5, const[j]), align=8)  # numpy's alignment
-        return context.get_dummy_value()
-    return types.void(w, off, n_in, n_out, inp, out), codegen
+        return builder.add(bias, ir.Constant(first.type, width))
+    return types.intp(w, off, n_in, n_out, inp, out), codegen
 
 
 @numba.njit(inline="always", fastmath=False, error_model="numpy")
@@ -152,11 +153,11 @@ def tanh_lanes(h, n):
 def forward_lanes(weights, obs, a, b):
     """The 4-16-16-2 tanh forward pass of LANES agents: weights (386, LANES), obs (4,
     LANES) -> a[:2] (2, LANES)."""
-    dense_lanes(weights, 0, 4, 16, obs, a)
+    off = dense_lanes(weights, 0, 4, 16, obs, a)
     tanh_lanes(a, 16)
-    dense_lanes(weights, 80, 16, 16, a, b)
+    off = dense_lanes(weights, off, 16, 16, a, b)
     tanh_lanes(b, 16)
-    dense_lanes(weights, 352, 16, 2, b, a)
+    dense_lanes(weights, off, 16, 2, b, a)
 
 
 @numba.njit(fastmath=False, error_model="numpy")

@@ -263,8 +263,8 @@ def save_job(settings: StudySettings, kind: str, seed: int, study_dir, evolved: 
     path = return_grids_path(study_dir, seed, kind)
     job = settings.job_record(kind, seed)
     steps = {k: evolved[k] for k in ("env_steps",) if k in evolved}  # CVT-Sig-fit's
-    grids = {layout.GRIDS_KEY: np.concatenate(return_grids)}
-    write_npz_compressed(path.with_suffix(".npz"), **grids)
+    arrays = {layout.GRIDS_KEY: np.concatenate(return_grids)}
+    write_npz_compressed(path.with_suffix(".npz"), **arrays)
     write_json(path.with_suffix(".json"), dict(job=job, agents=evolved["agents"],
                                                versions=versions(), **steps))
     record_run(path.parent, path.name, job=job, seconds=seconds, threads=threads)  # done marker
