@@ -10,6 +10,7 @@ import pytest
 from sigqd_utils.core.rollout import rollout
 from sigqd_utils.core.signature import augment, expected_signature, labels, sig_dim, signature
 from sigqd_utils.engine.policy import MLP
+from sigqd_utils.envs import environment
 
 
 def tensor_product(a, b, depth, d):
@@ -133,14 +134,17 @@ def test_kernel_is_iisignature_bit_for_bit(depth, time, basepoint):
                                   _bits(expected))
 
 
-def test_kernel_is_iisignature_on_long_random_walks():
-    """Rough 500-step paths with large increments (every level far from zero)."""
+@pytest.mark.parametrize("env", ["CartPole-v1", "Acrobot-v1", "MountainCar-v0", "Pendulum-v1"])
+def test_kernel_is_iisignature_on_long_random_walks(env):
+    """Rough 500-step paths with large increments (every level far from zero), in every
+    environment's channels (3 to 7 with the time: the fused depth-3 levels for each width)."""
     rng = np.random.default_rng(7)
-    paths = np.cumsum(rng.normal(0, 0.3, (9, 501, 4)), axis=1)
+    n_state = environment(env).state_dim
+    paths = np.cumsum(rng.normal(0, 0.3, (9, 501, n_state)), axis=1)
     lengths = rng.integers(1, 501, 9)
     lengths[3] = 500
-    x = augment(paths, lengths)[..., :int(lengths.max()) + 1, :]
-    np.testing.assert_array_equal(_bits(signature(paths, lengths, 3)),
+    x = augment(paths, lengths, env=env)[..., :int(lengths.max()) + 1, :]
+    np.testing.assert_array_equal(_bits(signature(paths, lengths, 3, env=env)),
                                   _bits(iisignature.sig(np.ascontiguousarray(x), 3)))
 
 

@@ -12,7 +12,10 @@ augments the states on the way (``core.signature.augment``'s arithmetic) instead
 writing the path first. The eight lanes of each product and sum are one vector
 instruction (``_add_product``, ``_scaled_product``, ``_add_row``: LLVM IR written here,
 as numba leaves LLVM's SLP vectoriser off and could not prove the rows apart anyway):
-each lane is still its path's IEEE product and sum, so the bits do not change.
+each lane is still its path's IEEE product and sum, so the bits do not change. At depth 3
+(every profile's) one segment's levels are fused (``_extend_depth3``): each coefficient
+takes its products and sums in iisignature's order with the running sum in a register,
+instead of one pass over the coefficients per term.
 
 Levels 1..depth are stored flat, level k at ``offsets[k - 1]`` with channels**k words
 in lexicographic order, as iisignature returns them.
@@ -24,6 +27,7 @@ import numba
 import numpy as np
 from llvmlite import ir
 from numba import types
+from numba.core import cgutils
 from numba.extending import intrinsic
 
 from sigqd_utils.engine.libm import JIT
@@ -76,17 +80,30 @@ def moving_ends(paths, bits, lengths, n_points):
     return ends
 
 
+def _lane_row(context, builder, array_type, array, row_type, row):
+    """A pointer to row ``row`` of a C-contiguous (n, LANES) float64 array as one
+    <LANES x double>."""
+    vector = ir.VectorType(ir.DoubleType(), LANES).as_pointer()
+    data = context.make_array(array_type)(context, builder, array).data
+    row = context.cast(builder, row, row_type, types.intp)
+    start = builder.mul(row, ir.Constant(row.type, LANES))
+    return builder.bitcast(builder.gep(data, [start]), vector)
+
+
 def _lane_rows(context, builder, sig, args):
     """The (array, row) pairs of an intrinsic's arguments -> a pointer to each row as one
     <LANES x double> (the arrays C-contiguous (n, LANES) float64)."""
-    vector = ir.VectorType(ir.DoubleType(), LANES).as_pointer()
-    rows = []
-    for k in range(0, len(args) - 1, 2):
-        data = context.make_array(sig.args[k])(context, builder, args[k]).data
-        row = context.cast(builder, args[k + 1], sig.args[k + 1], types.intp)
-        start = builder.mul(row, ir.Constant(row.type, LANES))
-        rows.append(builder.bitcast(builder.gep(data, [start]), vector))
-    return rows
+    return [_lane_row(context, builder, sig.args[k], args[k], sig.args[k + 1], args[k + 1])
+            for k in range(0, len(args) - 1, 2)]
+
+
+def _splat(builder, value):
+    """<LANES x double> with every lane ``value``."""
+    vector = ir.VectorType(ir.DoubleType(), LANES)
+    one = builder.insert_element(ir.Constant(vector, ir.Undefined), value,
+                                 ir.Constant(ir.IntType(32), 0))
+    return builder.shuffle_vector(one, ir.Constant(vector, ir.Undefined), ir.Constant(
+        ir.VectorType(ir.IntType(32), LANES), [0] * LANES))
 
 
 def _check_lane_arrays(*arrays):
@@ -116,13 +133,8 @@ def _scaled_product(typingctx, dst, i, a, p, b, w, scale):
 
     def codegen(context, builder, sig, args):
         d, x, y = _lane_rows(context, builder, sig, args[:6])
-        vector = ir.VectorType(ir.DoubleType(), LANES)
-        one = builder.insert_element(ir.Constant(vector, ir.Undefined), args[6],
-                                     ir.Constant(ir.IntType(32), 0))
-        splat = builder.shuffle_vector(one, ir.Constant(vector, ir.Undefined), ir.Constant(
-            ir.VectorType(ir.IntType(32), LANES), [0] * LANES))
         product = builder.fmul(builder.load(x, align=8), builder.load(y, align=8))
-        builder.store(builder.fmul(product, splat), d, align=8)
+        builder.store(builder.fmul(product, _splat(builder, args[6])), d, align=8)
         return context.get_dummy_value()
     return types.void(dst, i, a, p, b, w, types.float64), codegen
 
@@ -138,6 +150,24 @@ def _add_row(typingctx, dst, i, src, j):
                       align=8)
         return context.get_dummy_value()
     return types.void(dst, i, src, j), codegen
+
+
+@intrinsic
+def _chen_level2(typingctx, sig, i, a, delta, b, seg):
+    """Depth 3's level 2 for the coefficient i = (a, b) over the lanes:
+    sig[i] = (sig[i] + delta[b] sig[a]) + seg[i] (``_concatenate``'s product, then the
+    segment's word), the sum in a register between them."""
+    _check_lane_arrays(sig, delta, seg)
+
+    def codegen(context, builder, signature, args):
+        t = signature.args
+        row = [_lane_row(context, builder, t[k], args[k], t[m], args[m]) for k, m in
+               ((0, 1), (0, 2), (3, 4), (5, 1))]
+        s_i, s_a, d_b, g_i = (builder.load(r, align=8) for r in row)
+        acc = builder.fadd(s_i, builder.fmul(d_b, s_a))
+        builder.store(builder.fadd(acc, g_i), row[0], align=8)
+        return context.get_dummy_value()
+    return types.void(sig, i, a, delta, b, seg), codegen
 
 
 @numba.njit(inline="always", **JIT)
@@ -172,6 +202,67 @@ def _concatenate(sig, seg, depth, offsets):
                     i += 1
         for i in range(dst, offsets[level]):
             _add_row(sig, i, seg, i)
+
+
+@intrinsic
+def _chen_level3(typingctx, sig, i0, ab, a, seg, bc0, delta, d, third):
+    """Depth 3's top level in one pass, for the d coefficients i0 + c = (ab, c) over the
+    lanes: sig[i0 + c] = ((sig[i0 + c] + delta[c] sig[ab]) + seg[bc0 + c] sig[a])
+    + (delta[c] seg[ab]) third, i.e. ``_concatenate``'s two products and the segment's own
+    word (``_segment``'s level 3), each rounded as there and added in iisignature's order,
+    the sum kept in a register between them instead of stored and loaded (the segment's
+    word is never stored). The rows sig[ab], sig[a] and seg[ab] (levels 2 and 1, which no
+    level-3 store touches) are loaded once."""
+    _check_lane_arrays(sig, seg, delta)
+
+    def codegen(context, builder, signature, args):
+        t = signature.args
+        s_ab, s_a = (builder.load(_lane_row(context, builder, t[0], args[0], t[k], args[k]),
+                                  align=8) for k in (2, 3))
+        g_ab = builder.load(_lane_row(context, builder, t[4], args[4], t[2], args[2]), align=8)
+        scale = _splat(builder, args[8])
+        count = context.cast(builder, args[7], t[7], types.intp)
+        i0 = context.cast(builder, args[1], t[1], types.intp)
+        bc0 = context.cast(builder, args[5], t[5], types.intp)
+        with cgutils.for_range(builder, count) as loop:
+            c = loop.index
+            dst = _lane_row(context, builder, t[0], args[0], types.intp, builder.add(i0, c))
+            g_bc = builder.load(_lane_row(context, builder, t[4], args[4], types.intp,
+                                          builder.add(bc0, c)), align=8)
+            d_c = builder.load(_lane_row(context, builder, t[6], args[6], types.intp, c),
+                               align=8)
+            acc = builder.fadd(builder.load(dst, align=8), builder.fmul(d_c, s_ab))
+            acc = builder.fadd(acc, builder.fmul(g_bc, s_a))
+            own = builder.fmul(builder.fmul(d_c, g_ab), scale)
+            builder.store(builder.fadd(acc, own), dst, align=8)
+        return context.get_dummy_value()
+    return types.void(sig, i0, ab, a, seg, bc0, delta, d, types.float64), codegen
+
+
+@numba.njit(inline="always", **JIT)
+def _extend_depth3(sig, seg, delta, d, offsets):
+    """sig becomes sig ⊗ (the segment delta's signature) at depth 3, as ``_segment`` then
+    ``_concatenate`` compute it, every coefficient's products and sums the same and in the
+    same order, in one pass per level: level 2 of the segment first (into seg, as
+    ``_segment``), then each coefficient of levels 3, 2, 1 updated once (``_chen_level3``,
+    ``_chen_level2``, then + delta). About twice as fast as the two (fewer loads and stores
+    per coefficient); the bits are the same (tests against iisignature)."""
+    o2, o3 = offsets[1], offsets[2]
+    i = o2
+    for a in range(d):
+        for b in range(d):
+            _scaled_product(seg, i, delta, b, delta, a, 0.5)
+            i += 1
+    for ab in range(d * d):
+        _chen_level3(sig, o3 + ab * d, o2 + ab, ab // d, seg, o2 + (ab % d) * d, delta, d,
+                     1.0 / 3.0)
+    i = o2
+    for a in range(d):
+        for b in range(d):
+            _chen_level2(sig, i, a, delta, b, seg)
+            i += 1
+    for i in range(d):
+        _add_row(sig, i, delta, i)
 
 
 @numba.njit(parallel=True, **JIT)
@@ -212,6 +303,8 @@ def signature_batch(paths, lengths, n_points, depth, time, basepoint, dt, offset
                     prev[i, lane] = point[i, lane]
             if k == 1:  # iisignature swaps the first segment's signature in
                 _segment(delta, d, depth, offsets, sig)
+            elif depth == 3:
+                _extend_depth3(sig, seg, delta, d, offsets)
             else:
                 _segment(delta, d, depth, offsets, seg)
                 _concatenate(sig, seg, depth, offsets)
