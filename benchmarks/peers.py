@@ -477,7 +477,9 @@ def descriptor_inputs():
                   keep_paths=True)
     paths, lengths = out.paths[:, 0], out.lengths[:, 0]
     x = augment(paths, lengths)[..., :int(lengths.max()) + 1, :]
-    return paths, lengths, np.ascontiguousarray(x.reshape(-1, *x.shape[-2:]))
+    # an array of its own (not a view): pysiglib copies a view inside every call, which the
+    # full table of session 24 still timed
+    return paths, lengths, np.array(x.reshape(-1, *x.shape[-2:]), order="C", copy=True)
 
 
 def _sig_sigqd(paths, lengths, x):

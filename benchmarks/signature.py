@@ -7,7 +7,11 @@ sigqd_utils.core.signature on a real training batch (30 agents x 3 rollouts, tri
 to the longest episode); (2) per environment, the same batch's signatures by the
 kernel and by iisignature (the same bits, checked), per path and as a ratio; (3) for
 ME-Last and CVT-Sig, the time per generation in rollouts, signatures and pyribs
-(ask + tell), measured on a short run.
+(ask + tell), measured on a short run; (4) where pysiglib is installed (``make peers``'
+venv: ``.venv-peers/bin/python benchmarks/signature.py``), the peers' descriptor batch
+by the kernel and by pysiglib on one and two threads, in turn in this process, round after
+round: a call takes 1-3 ms, which moves by up to 2x from one process to the next, so the
+comparison is paired here rather than across the peers' processes.
 """
 
 from __future__ import annotations
@@ -74,6 +78,34 @@ def generation_split(kind, generations):
     return {k: v / n * 1e3 for k, v in t.items()}
 
 
+def against_pysiglib(rounds: int = 5, calls: int = 101) -> dict | None:
+    """The peers' descriptor batch (``peers.descriptor_inputs``: 90 committed CVT-Sig
+    rollouts, 501 points, 5 channels) by the kernel and by pysiglib (1 and 2 threads), one
+    after another in each round: {name: [median ms of ``calls`` calls, per round]}; None
+    without pysiglib."""
+    try:
+        import pysiglib
+    except ImportError:
+        return None
+    from peers import descriptor_inputs
+    paths, lengths, x = descriptor_inputs()
+    calls_of = {"kernel": lambda: signature(paths, lengths, 3),
+                "pysiglib, 1 thread": lambda: pysiglib.sig(x, 3, n_jobs=1),
+                "pysiglib, 2 threads": lambda: pysiglib.sig(x, 3, n_jobs=2)}
+    medians = {name: [] for name in calls_of}
+    for fn in calls_of.values():
+        fn()
+    for _ in range(rounds):
+        for name, fn in calls_of.items():
+            clocks = []
+            for _ in range(calls):
+                t0 = time.perf_counter()
+                fn()
+                clocks.append(time.perf_counter() - t0)
+            medians[name].append(float(np.median(clocks)) * 1e3)
+    return medians
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--generations", type=int, default=200)
@@ -104,6 +136,19 @@ def main():
         t = generation_split(kind, args.generations)
         print(f"{kind + f' (first {args.generations} gens)':40s} {t['rollouts']:9.2f} "
               f"{t['signatures']:10.2f} {t['pyribs']:8.2f} {sum(t.values()):8.2f}")
+    print()
+    medians = against_pysiglib()
+    if medians is None:
+        print("pysiglib is not installed here: .venv-peers/bin/python benchmarks/signature.py "
+              "compares it")
+        return
+    kernel = np.array(medians["kernel"])
+    print(f"{'descriptor batch (peers), median ms per round':44s} {'rounds':>30s}  "
+          f"{'over the kernel':>16s}")
+    for name, ms in medians.items():
+        ratio = np.array(ms) / kernel
+        print(f"{name:44s} {' '.join(f'{m:5.2f}' for m in ms):>30s}  "
+              f"{ratio.min():6.2f}-{ratio.max():.2f}x")
 
 
 if __name__ == "__main__":

@@ -12,7 +12,12 @@ observation at a time (as ``predict`` on one environment sends them), under cand
 - ``f32 sequential``: float32 multiply and add, the inputs in order, then the bias;
 - ``f32 fma``: a fused multiply-add chain over the inputs from the first product (emulated
   exactly enough in float64: a float32 product is exact there), then the bias;
-- ``f32 fma 8 lanes``: eight such chains side by side, summed as a halving tree, then the bias.
+- ``f32 fma 8 lanes``: eight such chains side by side, summed as a halving tree, then the bias;
+- and a family of 120 more (``family``): the inputs split over 1, 2, 4, 8 or 16 accumulators,
+  strided (input i to accumulator i mod n) or in contiguous blocks, each a chain of float32
+  adds of rounded products or of fused multiply-adds, the accumulators summed as a halving
+  tree, adjacent pairs or in order, the bias added last or as accumulator 0's first term;
+  the table shows the family's best for each way of calling.
 
 Writes ``benchmarks/results/torch_order.json`` and ``.md``, with the CPU kind: the answer
 is the CPU's (MKL and oneDNN pick their kernels by instruction set).
@@ -21,6 +26,7 @@ is the CPU's (MKL and oneDNN pick their kernels by instruction set).
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 from pathlib import Path
 
@@ -63,6 +69,53 @@ def orders(x: np.ndarray, w: np.ndarray, b: np.ndarray) -> dict:
             "f32 fma 8 lanes": _round(lanes[0] + b)}
 
 
+def _sum(values: list, pairing: str) -> np.ndarray:
+    """float32 accumulators summed as a halving tree, adjacent pairs or in order."""
+    values = list(values)
+    while len(values) > 1:
+        if pairing == "in order":
+            values = [_round(values[0] + values[1].astype(np.float64))] + values[2:]
+        elif pairing == "halving":
+            h = len(values) // 2
+            values = [_round(values[j] + values[j + h].astype(np.float64)) for j in range(h)] \
+                + values[2 * h:]
+        else:  # adjacent
+            values = [_round(values[j] + values[j + 1].astype(np.float64))
+                      for j in range(0, len(values) - 1, 2)] + values[len(values) // 2 * 2:]
+    return values[0]
+
+
+def family(x: np.ndarray, w: np.ndarray, b: np.ndarray) -> dict:
+    """More candidate float32 orders of x (N, K) @ w.T + b -> {name: (N, M)}: accumulators x
+    split x products x pairing x bias placement (module docstring)."""
+    xd, wd, k = x.astype(np.float64), w.astype(np.float64), x.shape[1]
+    products = _round(xd[:, None, :] * wd[None])  # (N, M, K), each product rounded
+    out = {}
+    for n, split, fused, pairing, bias in itertools.product(
+            (1, 2, 4, 8, 16), ("strided", "blocks"), (False, True),
+            ("halving", "adjacent", "in order"), ("last", "first")):
+        size = -(-k // n)
+        groups = [list(range(a, k, n)) if split == "strided" else
+                  list(range(a * size, min(k, (a + 1) * size))) for a in range(min(n, k))]
+        accs = []
+        for a, group in enumerate(g for g in groups if g):
+            acc = np.broadcast_to(b, products.shape[:2]) if bias == "first" and a == 0 else None
+            for i in group:
+                if acc is None:
+                    acc = products[:, :, i]
+                elif fused:
+                    acc = _round(acc.astype(np.float64) + xd[:, None, i] * wd[None, :, i])
+                else:
+                    acc = _round(acc.astype(np.float64) + products[:, :, i])
+            accs.append(acc)
+        total = _sum(accs, pairing)
+        if bias == "last":
+            total = _round(total.astype(np.float64) + b)
+        name = f"{n} {split}, {'fma' if fused else 'mul+add'}, {pairing}, bias {bias}"
+        out[name] = total
+    return out
+
+
 def measure(rows: int) -> list[dict]:
     """Each layer's share of outputs equal to torch's, per order, batch and one at a time."""
     torch.manual_seed(0)
@@ -81,6 +134,13 @@ def measure(rows: int) -> list[dict]:
             out.append(dict(layer=layer, inputs=n_in, order=name,
                             batch=float(np.mean(ours == batch)),
                             one_at_a_time=float(np.mean(ours == single))))
+        others = {name: (float(np.mean(v == batch)), float(np.mean(v == single)))
+                  for name, v in family(x, w, b).items()}
+        for way, pick in (("batch", 0), ("one at a time", 1)):
+            name = max(others, key=lambda n: others[n][pick])
+            out.append(dict(layer=layer, inputs=n_in,
+                            order=f"family's best {way} ({len(others)}): {name}",
+                            batch=others[name][0], one_at_a_time=others[name][1]))
         x = np.maximum(batch, np.float32(0))  # the next layer's input: ReLU of torch's own
     return out
 
