@@ -17,7 +17,11 @@ forward pass of 8 agents at once, each of 8 float64 lanes its agent's scalar ari
 the same order (one vector multiply and add per weight, accumulators in registers:
 ``dense_lanes``, LLVM IR written here, as numba leaves the SLP vectoriser off), checked bit for
 bit against ``forward_16x16``, and its 32 tanh alone. The bound is what a step would cost if
-only the scalar libm sin and cos remained.
+only the scalar libm sin and cos remained. Last, Acrobot's and Pendulum's physics alone
+(``acrobot.step``: RK4 with 19 libm cos/sin; ``pendulum.observe`` + ``step``), one episode at
+a time and four interleaved in one loop: equal costs per step say the physics is bound by
+throughput (its libm calls), not by the latency of one episode's chain, so episodes side by
+side would not make it cheaper.
 """
 
 from __future__ import annotations
@@ -35,7 +39,7 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from sigqd_utils.engine.policy import MLP, fast_tanh, forward_16x16
-from sigqd_utils.envs import cartpole
+from sigqd_utils.envs import acrobot, cartpole, pendulum
 from sigqd_utils.evaluation.robustness import Grid
 
 
@@ -101,6 +105,39 @@ def float32_loop(n):
         state[0] = obs[0] * 1.0000001
         acc += obs[1]
     return acc
+
+
+@numba.njit(fastmath=False, error_model="numpy")
+def acrobot_loop(chains, n):
+    """Acrobot's step on ``chains`` episodes interleaved (default cell, cycling actions),
+    each restarted at termination or every 500 steps; n // chains steps each."""
+    cell = np.array([acrobot.LINK_LENGTH, acrobot.LINK_LENGTH, acrobot.LINK_COM_POS,
+                     acrobot.LINK_COM_POS, acrobot.LINK_MASS, acrobot.LINK_MASS])
+    state = np.zeros((chains, acrobot.WORK_DIM))
+    ended = 0
+    for t in range(n // chains):
+        for c in range(chains):
+            if acrobot.step(state[c], (t + c) % 3, cell) or t % 500 == 0:
+                state[c, :acrobot.STATE_DIM] = 0.01 * (c + 1)
+                state[c, acrobot.STEPPED] = 0.0
+                ended += 1
+    return ended
+
+
+@numba.njit(fastmath=False, error_model="numpy")
+def pendulum_loop(chains, n):
+    """Pendulum's observe + step on ``chains`` episodes interleaved (default cell, a torque
+    from the observation); n // chains steps each."""
+    cell = np.array([pendulum.GRAVITY, pendulum.MASS, pendulum.LENGTH])
+    state = np.zeros((chains, pendulum.WORK_DIM))
+    obs = np.zeros(pendulum.OBS_DIM)
+    cost = 0.0
+    for _ in range(n // chains):
+        for c in range(chains):
+            pendulum.observe(state[c], obs)
+            pendulum.step(state[c], np.float32(obs[1]), cell)
+            cost += state[c, pendulum.COST]
+    return cost
 
 
 LANES = 8  # float64 lanes: one AVX-512 vector, two AVX2 ones
@@ -243,8 +280,12 @@ def main():
              (f"32 fast_tanh in {LANES} lanes, per lane", ns_per(tanh_lanes_loop, n))]
     whole = [("whole step, engine, robustness batch, terminate", engine_ns("terminate")),
              ("whole step, engine, robustness batch, fixed horizon", engine_ns("fixed_horizon"))]
+    physics = [(f"Acrobot's physics step alone (acrobot.step), {c} episode(s) interleaved",
+                ns_per(acrobot_loop, n // 10, c)) for c in (1, 4)]
+    physics += [(f"Pendulum's observe + step alone, {c} episode(s) interleaved",
+                 ns_per(pendulum_loop, n, c)) for c in (1, 4)]
     print(f"one core, numba {numba.__version__}; ns per step")
-    for name, ns in rows + whole:
+    for name, ns in rows + whole + physics:
         print(f"{name:56s} {ns:8.1f}")
     trig = rows[5][1]
     print(f"{'bound: only the scalar libm sin + cos remain':56s} {trig:8.1f}"
