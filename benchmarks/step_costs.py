@@ -39,6 +39,7 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from sigqd_utils.engine.policy import MLP, fast_tanh, forward_16x16
+from sigqd_utils.engine.signature_kernel import LANES, _lane_row
 from sigqd_utils.envs import acrobot, cartpole, pendulum
 from sigqd_utils.evaluation.robustness import Grid
 
@@ -140,7 +141,6 @@ def pendulum_loop(chains, n):
     return cost
 
 
-LANES = 8  # float64 lanes: one AVX-512 vector, two AVX2 ones
 
 
 @intrinsic(prefer_literal=True)
@@ -156,10 +156,8 @@ def dense_lanes(typingctx, w, off, n_in, n_out, inp, out):
     def codegen(context, builder, sig, args):
         vector = ir.VectorType(ir.DoubleType(), LANES)
 
-        def row(k, index):
-            data = context.make_array(sig.args[k])(context, builder, args[k]).data
-            start = builder.mul(index, ir.Constant(index.type, LANES))
-            return builder.bitcast(builder.gep(data, [start]), vector.as_pointer())
+        def row(k, index):  # row ``index`` (intp) of argument k as one <LANES x double>
+            return _lane_row(context, builder, sig.args[k], args[k], types.intp, index)
         first, inputs = (context.cast(builder, args[k], sig.args[k], types.intp) for k in (1, 2))
         const = [ir.Constant(first.type, j) for j in range(width)]
         bias = builder.add(first, builder.mul(inputs, ir.Constant(first.type, width)))
