@@ -13,10 +13,11 @@ observation at a time (as ``predict`` on one environment sends them), under cand
 - ``f32 fma``: a fused multiply-add chain over the inputs from the first product (emulated
   exactly enough in float64: a float32 product is exact there), then the bias;
 - ``f32 fma 8 lanes``: eight such chains side by side, summed as a halving tree, then the bias;
-- and a family of 120 more (``family``): the inputs split over 1, 2, 4, 8 or 16 accumulators,
-  strided (input i to accumulator i mod n) or in contiguous blocks, each a chain of float32
-  adds of rounded products or of fused multiply-adds, the accumulators summed as a halving
-  tree, adjacent pairs or in order, the bias added last or as accumulator 0's first term;
+- and the family of 120 they belong to (``family``, ``NAMED``): the inputs split over 1, 2,
+  4, 8 or 16 accumulators, strided (input i to accumulator i mod n) or in contiguous blocks,
+  each a chain of float32 adds of rounded products or of fused multiply-adds, the
+  accumulators summed as a halving tree, adjacent pairs or in order, the bias added last or
+  as accumulator 0's first term;
   the table shows the family's best for each way of calling.
 
 Writes ``benchmarks/results/torch_order.json`` and ``.md``, with the CPU kind: the answer
@@ -43,30 +44,17 @@ def _round(a) -> np.ndarray:
     return np.asarray(a, dtype=np.float64).astype(np.float32)
 
 
-def orders(x: np.ndarray, w: np.ndarray, b: np.ndarray) -> dict:
-    """Candidate float32 results of x (N, K) @ w.T (K -> M) + b -> {name: (N, M)}."""
-    xd, wd = x.astype(np.float64), w.astype(np.float64)
-    k = x.shape[1]
-    seq = np.zeros((len(x), len(b)), np.float32)
-    for i in range(k):
-        seq = _round(seq + _round(xd[:, i:i + 1] * wd[:, i][None]))
-    fma = _round(xd[:, :1] * wd[:, 0][None])
-    for i in range(1, k):
-        fma = _round(fma.astype(np.float64) + xd[:, i:i + 1] * wd[:, i][None])
-    lanes = []
-    for lane in range(min(8, k)):
-        acc = None
-        for i in range(lane, k, 8):
-            p = xd[:, i:i + 1] * wd[:, i][None]
-            acc = _round(p) if acc is None else _round(acc.astype(np.float64) + p)
-        lanes.append(acc)
-    while len(lanes) > 1:
-        half = len(lanes) // 2
-        lanes = [_round(lanes[j] + lanes[j + half].astype(np.float64)) for j in range(half)] + \
-            lanes[2 * half:]
-    return {"float64": _round(b.astype(np.float64) + xd @ wd.T),
-            "f32 sequential": _round(seq + b), "f32 fma": _round(fma + b),
-            "f32 fma 8 lanes": _round(lanes[0] + b)}
+# the named candidates of the module docstring, as members of ``family``
+NAMED = {"f32 sequential": "1 strided, mul+add, halving, bias last",
+         "f32 fma": "1 strided, fma, halving, bias last",
+         "f32 fma 8 lanes": "8 strided, fma, halving, bias last"}
+
+
+def orders(x: np.ndarray, w: np.ndarray, b: np.ndarray, candidates: dict) -> dict:
+    """The engine's float64 result of x (N, K) @ w.T (K -> M) + b and the named float32
+    candidates picked from ``candidates`` (``family``'s) -> {name: (N, M)}."""
+    engine = _round(b.astype(np.float64) + x.astype(np.float64) @ w.astype(np.float64).T)
+    return {"float64": engine, **{name: candidates[member] for name, member in NAMED.items()}}
 
 
 def _sum(values: list, pairing: str) -> np.ndarray:
@@ -130,12 +118,13 @@ def measure(rows: int) -> list[dict]:
         with torch.no_grad():
             batch = lin(torch.as_tensor(x)).numpy()
             single = torch.cat([lin(torch.as_tensor(r[None])) for r in x]).numpy()
-        for name, ours in orders(x, w, b).items():
+        candidates = family(x, w, b)
+        for name, ours in orders(x, w, b, candidates).items():
             out.append(dict(layer=layer, inputs=n_in, order=name,
                             batch=float(np.mean(ours == batch)),
                             one_at_a_time=float(np.mean(ours == single))))
         others = {name: (float(np.mean(v == batch)), float(np.mean(v == single)))
-                  for name, v in family(x, w, b).items()}
+                  for name, v in candidates.items()}
         for way, pick in (("batch", 0), ("one at a time", 1)):
             name = max(others, key=lambda n: others[n][pick])
             out.append(dict(layer=layer, inputs=n_in,
