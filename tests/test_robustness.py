@@ -1,11 +1,14 @@
 """Return grids and Table 1 arithmetic on constructed and engine-made return grids."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from sigqd_utils.core.population import NAMES, Population
-from sigqd_utils.core.rollout import rollout
+from sigqd_utils.core.rollout import Physics, best_and_kept, best_returns, rollout
 from sigqd_utils.engine.policy import MLP
+from sigqd_utils.envs import ENVIRONMENTS, cartpole
 from sigqd_utils.evaluation import robustness, table
 from sigqd_utils.evaluation.robustness import Grid, evaluate, evaluate_population, summarize
 
@@ -190,3 +193,46 @@ def test_contributor_figure_is_drawn_as_panel_by_panel(tmp_path):
     plt.close("all")
     for ext in ("png", "pdf"):
         assert (tmp_path / f"fast.{ext}").read_bytes() == (tmp_path / f"slow.{ext}").read_bytes()
+
+
+def _population(env_id, n, seed, scale=1.0):
+    env = ENVIRONMENTS[env_id]
+    mlp = MLP(n_inputs=env.obs_dim, n_outputs=env.n_actions)
+    params = np.random.default_rng(seed).normal(0, scale, (n, mlp.n_params))
+    params[n // 2] = params[1]  # two agents alike: a tie for the best
+    act = np.where(np.arange(n) % 3 == 0, "relu", "tanh")  # two engine groups
+    return Population(params=params, activation=act, labels=["x"] * n, objective=np.zeros(n),
+                      descriptors=np.empty((n, 0)), env=env_id)
+
+
+@pytest.mark.parametrize("episode", ["terminate", "fixed_horizon"])
+@pytest.mark.parametrize("env_id", sorted(ENVIRONMENTS))
+def test_joint_return_grid_is_the_best_agent_bit_for_bit(env_id, episode):
+    pop, grid = _population(env_id, 10, seed=3), Grid((3, 4), env_id)
+    full = evaluate_population(pop, grid, rollouts=4, seed=2, episode=episode).max(axis=0)
+    joint = robustness.joint_return_grid(pop, grid, rollouts=4, seed=2, episode=episode)
+    assert joint.shape == grid.shape
+    assert np.array_equal(joint.view(np.int64), full.view(np.int64))
+
+
+def test_joint_return_grid_skips_agents_that_cannot_be_the_best():
+    # Pendulum: random agents' returns differ widely, so some stop before their last rollout
+    pop, grid = _population("Pendulum-v1", 16, seed=4), Grid((4, 4), "Pendulum-v1")
+    mlp, idx = next(iter(pop.groups()))
+    best, kept = best_and_kept(mlp, pop.params[idx], grid.physics(), rollouts=10, seed=0)
+    out = rollout(mlp, pop.params[idx], grid.physics(), rollouts=10, seed=0)
+    assert np.array_equal(best, out.returns.mean(axis=2).max(axis=0))
+    assert 0 < kept.sum() < kept.size  # some agents stopped early, the best never
+    assert kept[out.returns.mean(axis=2).argmax(axis=0), np.arange(kept.shape[1])].all()
+
+
+def test_best_returns_with_sampled_actions_and_without_a_reward_bound():
+    params = random_params(6, seed=7)
+    physics = Grid(shape=(2, 3)).physics()
+    out = rollout(MLP_TANH, params, physics, rollouts=3, seed=1, actions="sampled")
+    want = out.returns.mean(axis=2).max(axis=0)
+    assert np.array_equal(best_returns(MLP_TANH, params, physics, 3, 1, actions="sampled"), want)
+    unbounded = dataclasses.replace(cartpole.CARTPOLE, most_reward=None)  # every episode runs
+    physics = Physics(**physics.values, **physics.options, env=unbounded)
+    best, kept = best_and_kept(MLP_TANH, params, physics, 3, 1, actions="sampled")
+    assert kept.all() and np.array_equal(best, want)

@@ -25,7 +25,12 @@ from sigqd_utils.analysis.robust_populations import (
 )
 from sigqd_utils.analysis.stepping_stones import default_returns
 from sigqd_utils.core.population import NAMES, Population
-from sigqd_utils.evaluation.robustness import Grid, evaluate_population, summarize
+from sigqd_utils.evaluation.robustness import (
+    Grid,
+    evaluate_population,
+    joint_return_grid,
+    summarize,
+)
 from sigqd_utils.methods import baselines, cvt, ppo, qd
 from sigqd_utils.plumbing import layout, parallel
 from sigqd_utils.plumbing.checks import check_int
@@ -161,10 +166,12 @@ def cached_return_grids(pop: Population, path: Path, settings: study.StudySettin
         with np.load(path.with_suffix(".npz"), allow_pickle=False) as z:
             if key in z.files:
                 return z[key]
-    grids = evaluate_population(pop, grid, settings.rollouts,
-                              seed=settings.seed, episode=settings.episode)
-    if joint:
-        grids = grids.max(axis=0)
+    if joint:  # only the best agent's returns are kept: the others need not all run
+        grids = joint_return_grid(pop, grid, settings.rollouts, seed=settings.seed,
+                                  episode=settings.episode)
+    else:
+        grids = evaluate_population(pop, grid, settings.rollouts,
+                                  seed=settings.seed, episode=settings.episode)
     write_npz_compressed(path.with_suffix(".npz"), **{key: grids})
     write_json(path.with_suffix(".json"), marker)
     return grids

@@ -180,6 +180,47 @@ def rollout(mlp: MLP, params, physics: Physics | None = None, rollouts: int = 10
         Rollouts: returns and lengths (P, E, R); with ``keep_paths`` the float64 states
         s_0..s_T padded with s_T to (P, E, R, max_steps + 1, S).
     """
+    env, batch, steps, init, seeds = _batch(mlp, params, physics, rollouts, seed, keep_paths,
+                                            episode, initial_states, max_steps, actions)
+    env.kernel(*batch)
+    returns, lengths, paths = batch[3]
+    return Rollouts(returns=returns, lengths=lengths, paths=paths if keep_paths else None,
+                    seeds=seeds, initial_states=init)
+
+
+def best_returns(mlp: MLP, params, physics: Physics | None = None, rollouts: int = 10,
+                 seed: int = 0, episode: str = "terminate", max_steps: int | None = None,
+                 actions: str = "deterministic") -> np.ndarray:
+    """Every cell's best mean return over the agents, (E,) float64: bit for bit
+    ``rollout(...).returns.mean(axis=2).max(axis=0)`` (arguments as ``rollout``'s), without
+    the rollouts of agents that can no longer be a cell's best where the environment bounds
+    a step's reward (``Environment.most_reward``; ``engine.episode.best_in_cell``)."""
+    return best_and_kept(mlp, params, physics, rollouts, seed, episode, max_steps, actions)[0]
+
+
+def best_and_kept(mlp, params, physics=None, rollouts=10, seed=0, episode="terminate",
+                  max_steps=None, actions="deterministic") -> tuple[np.ndarray, np.ndarray]:
+    """``best_returns`` and which agents ran all their rollouts in each cell, (P, E) bool
+    (every one where the environment has no ``best_kernel``)."""
+    env, batch, _, _, _ = _batch(mlp, params, physics, rollouts, seed, False, episode, None,
+                                 max_steps, actions)
+    out = batch[3]
+    if env.best_kernel is None or env.most_reward is None:
+        env.kernel(*batch)
+        kept = np.ones(out.returns.shape[:2], dtype=np.bool_)
+    else:
+        kept = np.zeros(out.returns.shape[:2], dtype=np.bool_)
+        # the cells in a fixed shuffled order, so that each thread gets easy and hard ones
+        order = np.random.default_rng(0).permutation(out.returns.shape[1])
+        env.best_kernel(*batch, kept, order, float(env.most_reward))
+    means = np.where(kept, out.returns.mean(axis=2), -np.inf)
+    return means.max(axis=0), kept
+
+
+def _batch(mlp, params, physics, rollouts, seed, keep_paths, episode, initial_states,
+           max_steps, actions):
+    """``rollout``'s checks and its kernel's arguments -> (env, (Agents, Episodes, Rules,
+    Outputs), max_steps, starting states, their seeds)."""
     if not isinstance(mlp, MLP):
         raise ValueError(f"mlp must be a sigqd_utils.MLP, got {type(mlp).__name__}")
     params = mlp.check_params(params)
@@ -200,17 +241,16 @@ def rollout(mlp: MLP, params, physics: Physics | None = None, rollouts: int = 10
     seeds, init = starting_states(env, initial_states, seed, (n_agents, n_cells, rollouts))
     starts = np.ascontiguousarray(env.starts(init))
     shape = (n_agents, n_cells, rollouts)
-    returns = np.empty(shape)
-    lengths = np.empty(shape, dtype=np.int64)
+    returns = np.zeros(shape)  # zeros: best_returns reads the rows it skipped
+    lengths = np.zeros(shape, dtype=np.int64)
     n_state = env.state_dim
     paths = np.empty(shape + (steps + 1, n_state)) if keep_paths else np.empty(
         (1, 1, 1, 1, n_state))
     sampled = actions == "sampled"
     streams = action_streams(seed, (n_cells, rollouts)) if sampled else np.zeros(
         (1, 1), dtype=np.uint64)
-    env.kernel(Agents(params, np.array(mlp.sizes, dtype=np.int64), mlp.activation == "relu"),
-               Episodes(physics.cells(), starts, streams),
-               Rules(episode == "fixed_horizon", steps, keep_paths, sampled),
-               Outputs(returns, lengths, paths))
-    return Rollouts(returns=returns, lengths=lengths, paths=paths if keep_paths else None,
-                    seeds=seeds, initial_states=init)
+    batch = (Agents(params, np.array(mlp.sizes, dtype=np.int64), mlp.activation == "relu"),
+             Episodes(physics.cells(), starts, streams),
+             Rules(episode == "fixed_horizon", steps, keep_paths, sampled),
+             Outputs(returns, lengths, paths))
+    return env, batch, steps, init, seeds

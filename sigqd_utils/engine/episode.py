@@ -191,3 +191,39 @@ def run_episode(step, observe, reward, act, n_state, n_obs, n_out_env, n_work, k
         for s in range(t + 1, max_steps + 1):
             for i in range(n_state):
                 paths[p, e, r, s, i] = state[i]
+
+
+@numba.njit(inline="always", **JIT)
+def best_in_cell(step, observe, reward, act, n_state, n_obs, n_out_env, n_work, e, most,
+                 agents, episodes, rules, out, kept):
+    """Cell ``e``'s episodes of the agents that can still be its best (a joint return grid
+    needs only the best mean return): every agent's first rollout, then the agents from the
+    best first return down, each stopped once the upper bound of its mean, (its returns so
+    far + ``most`` reward a step for every step of its rollouts to come) / R, falls below
+    the best mean of an agent done (with a 1e-9 relative margin for rounding). ``kept[p, e]``
+    says agent p ran all R rollouts; their returns are those ``run_episode`` gives, so their
+    mean is bit for bit the full batch's, and an agent stopped cannot be the best (a sum of
+    rewards below the bound stays below it; ``most`` is the most one step can earn)."""
+    returns = out.returns
+    n_agents, n_cells, n_rollouts = returns.shape
+    first = np.empty(n_agents)
+    for p in range(n_agents):
+        run_episode(step, observe, reward, act, n_state, n_obs, n_out_env, n_work,
+                    (p * n_cells + e) * n_rollouts, agents, episodes, rules, out)
+        first[p] = -returns[p, e, 0]
+    best = -np.inf
+    horizon = rules.max_steps
+    for p in np.argsort(first):
+        total = returns[p, e, 0]
+        stopped = False
+        for r in range(1, n_rollouts):
+            bound = (total + (n_rollouts - r) * horizon * most) / n_rollouts
+            if bound + 1e-9 * (abs(bound) + abs(best)) < best:  # never for best = -inf, NaN
+                stopped = True
+                break
+            run_episode(step, observe, reward, act, n_state, n_obs, n_out_env, n_work,
+                        (p * n_cells + e) * n_rollouts + r, agents, episodes, rules, out)
+            total += returns[p, e, r]
+        if not stopped:
+            kept[p, e] = True
+            best = max(best, total / n_rollouts)

@@ -26,7 +26,7 @@ import math
 import numba
 import numpy as np
 
-from sigqd_utils.engine.episode import JIT, discrete_action, run_episode
+from sigqd_utils.engine.episode import JIT, best_in_cell, discrete_action, run_episode
 from sigqd_utils.engine.libm import square
 from sigqd_utils.envs.base import Axis, Descriptor, Environment, reset_uniform
 
@@ -182,6 +182,15 @@ def kernel(agents, episodes, rules, out):
                     STATE_DIM, OBS_DIM, N_ACTIONS, WORK_DIM, k, agents, episodes, rules, out)
 
 
+@numba.njit(parallel=True, **JIT)
+def best_kernel(agents, episodes, rules, out, kept, order, most):
+    """The episodes a joint return grid needs (``engine.episode.best_in_cell``), the cells
+    in ``order``, in parallel."""
+    for i in numba.prange(order.shape[0]):
+        best_in_cell(step, observe, reward, discrete_action, STATE_DIM, OBS_DIM, N_ACTIONS,
+                     WORK_DIM, order[i], most, agents, episodes, rules, out, kept)
+
+
 def initial_states(seeds: np.ndarray) -> np.ndarray:
     """The states gymnasium's ``reset(seed=s)`` produces (uniform on [-0.1, 0.1)^4, kept
     as float32) per seed, as float64: (...) -> (..., 4)."""
@@ -240,4 +249,5 @@ ACROBOT = Environment(
     probe_scale=(1.0, 1.0, 1.0, 1.0, MAX_VEL_1, MAX_VEL_2), kernel=kernel,
     initial_states=initial_states, cell_attributes=cell_attributes, sketch=sketch,
     view=((-2.2, 2.2), ()), work_dim=WORK_DIM, initial_work=initial_work, path=path,
-    path_labels=("cos θ1", "sin θ1", "cos θ2", "sin θ2", "θ̇1/4π", "θ̇2/9π"))
+    path_labels=("cos θ1", "sin θ1", "cos θ2", "sin θ2", "θ̇1/4π", "θ̇2/9π"),
+    best_kernel=best_kernel, most_reward=0.0)

@@ -128,6 +128,12 @@ class Environment:
     # labels; default: the state itself (CartPole's, the paper's)
     path: Callable | None = None
     path_labels: tuple[str, ...] | None = None
+    # joint return grids without the episodes of agents that cannot be a cell's best:
+    # ``best_kernel(Agents, Episodes, Rules, Outputs, kept, order, most_reward)``
+    # (``engine.episode.best_in_cell``) and the most reward one step can give (>= 0);
+    # None: every episode runs (``core.rollout.best_returns``)
+    best_kernel: Callable | None = None
+    most_reward: float | None = None
 
     @property
     def state_dim(self) -> int:

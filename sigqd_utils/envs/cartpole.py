@@ -18,7 +18,7 @@ import math
 import numba
 import numpy as np
 
-from sigqd_utils.engine.episode import JIT, discrete_action, float32_copy, run_episode
+from sigqd_utils.engine.episode import JIT, best_in_cell, discrete_action, float32_copy, run_episode
 from sigqd_utils.envs.base import (  # noqa: F401
     Axis,
     Descriptor,
@@ -119,6 +119,15 @@ def kernel(agents, episodes, rules, out):
                     STATE_DIM, STATE_DIM, N_ACTIONS, STATE_DIM, k, agents, episodes, rules, out)
 
 
+@numba.njit(parallel=True, **JIT)
+def best_kernel(agents, episodes, rules, out, kept, order, most):
+    """The episodes a joint return grid needs (``engine.episode.best_in_cell``), the cells
+    in ``order``, in parallel."""
+    for i in numba.prange(order.shape[0]):
+        best_in_cell(step, observe, reward, discrete_action, STATE_DIM, STATE_DIM, N_ACTIONS,
+                     STATE_DIM, order[i], most, agents, episodes, rules, out, kept)
+
+
 def initial_state(seed: int) -> np.ndarray:
     """The state (4,) float64 that gymnasium's ``env.reset(seed=seed)`` produces:
     ``Generator(PCG64(SeedSequence(seed))).uniform(-0.05, 0.05, 4)``."""
@@ -157,4 +166,5 @@ CARTPOLE = Environment(
     probe_scale=(3.0, 3.0, 0.3, 3.0), kernel=kernel, initial_states=initial_states,
     cell_attributes=cell_attributes, sketch=sketch,
     view=((-2 * X_THRESHOLD, 2 * X_THRESHOLD), (-X_THRESHOLD, X_THRESHOLD)),
-    options={"pole_length_mode": (POLE_LENGTH_MODES, "half")})
+    options={"pole_length_mode": (POLE_LENGTH_MODES, "half")},
+    best_kernel=best_kernel, most_reward=1.0)

@@ -15,7 +15,7 @@ import math
 import numba
 import numpy as np
 
-from sigqd_utils.engine.episode import JIT, discrete_action, float32_copy, run_episode
+from sigqd_utils.engine.episode import JIT, best_in_cell, discrete_action, float32_copy, run_episode
 from sigqd_utils.envs.base import Axis, Descriptor, Environment, reset_uniform
 
 MIN_POSITION, MAX_POSITION = -1.2, 0.6
@@ -68,6 +68,15 @@ def kernel(agents, episodes, rules, out):
                     STATE_DIM, STATE_DIM, N_ACTIONS, STATE_DIM, k, agents, episodes, rules, out)
 
 
+@numba.njit(parallel=True, **JIT)
+def best_kernel(agents, episodes, rules, out, kept, order, most):
+    """The episodes a joint return grid needs (``engine.episode.best_in_cell``), the cells
+    in ``order``, in parallel."""
+    for i in numba.prange(order.shape[0]):
+        best_in_cell(step, observe, reward, discrete_action, STATE_DIM, STATE_DIM, N_ACTIONS,
+                     STATE_DIM, order[i], most, agents, episodes, rules, out, kept)
+
+
 def initial_states(seeds: np.ndarray) -> np.ndarray:
     """The states gymnasium's ``reset(seed=s)`` produces: (position uniform on
     [-0.6, -0.4), velocity 0) per seed, (...) -> (..., 2) float64."""
@@ -114,4 +123,5 @@ MOUNTAIN_CAR = Environment(
     probe_scale=(1.2, 0.07), kernel=kernel, initial_states=initial_states,
     cell_attributes=cell_attributes, sketch=sketch,
     view=((MIN_POSITION, MAX_POSITION), (GOAL_POSITION,)), path=path,
-    path_labels=("x/1.2", "ẋ/0.07"))
+    path_labels=("x/1.2", "ẋ/0.07"),
+    best_kernel=best_kernel, most_reward=0.0)

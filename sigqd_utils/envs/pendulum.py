@@ -24,7 +24,7 @@ import numba
 import numpy as np
 from numba import types
 
-from sigqd_utils.engine.episode import JIT, run_episode
+from sigqd_utils.engine.episode import JIT, best_in_cell, run_episode
 from sigqd_utils.engine.libm import square
 from sigqd_utils.envs.base import Axis, Descriptor, Environment, reset_uniform
 
@@ -99,6 +99,15 @@ def kernel(agents, episodes, rules, out):
                     STATE_DIM, OBS_DIM, N_ACTIONS, WORK_DIM, k, agents, episodes, rules, out)
 
 
+@numba.njit(parallel=True, **JIT)
+def best_kernel(agents, episodes, rules, out, kept, order, most):
+    """The episodes a joint return grid needs (``engine.episode.best_in_cell``), the cells
+    in ``order``, in parallel."""
+    for i in numba.prange(order.shape[0]):
+        best_in_cell(step, observe, reward, torque, STATE_DIM, OBS_DIM, N_ACTIONS, WORK_DIM,
+                     order[i], most, agents, episodes, rules, out, kept)
+
+
 def initial_states(seeds: np.ndarray) -> np.ndarray:
     """The states gymnasium's ``reset(seed=s)`` produces, (...) -> (..., 2) float64."""
     high = np.array(INIT_HIGH)
@@ -135,4 +144,5 @@ PENDULUM = Environment(
     probe_scale=(1.0, 1.0, MAX_SPEED), kernel=kernel, initial_states=initial_states,
     cell_attributes=cell_attributes, sketch=sketch, view=((-2.0, 2.0), ()),
     work_dim=WORK_DIM, continuous=True, path=path,
-    path_labels=("cos θ", "sin θ", "θ̇/8"))
+    path_labels=("cos θ", "sin θ", "θ̇/8"),
+    best_kernel=best_kernel, most_reward=0.0)

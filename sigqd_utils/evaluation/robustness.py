@@ -15,7 +15,14 @@ from pathlib import Path
 import numpy as np
 
 from sigqd_utils.core.population import Population
-from sigqd_utils.core.rollout import ACTIONS, Physics, check_actions, check_episode, rollout
+from sigqd_utils.core.rollout import (
+    ACTIONS,
+    Physics,
+    best_returns,
+    check_actions,
+    check_episode,
+    rollout,
+)
 from sigqd_utils.engine.policy import MLP
 from sigqd_utils.envs import DEFAULT, ENVIRONMENTS, Environment, environment
 from sigqd_utils.envs.cartpole import MAX_STEPS
@@ -250,19 +257,43 @@ def evaluate_population(pop: Population, grid: Grid, rollouts: int = 10, seed: i
     Returns:
         (P, *grid.shape) float64: each agent's mean return in every cell.
     """
-    if len(pop) == 0:
-        raise ValueError("the population is empty: return grids need at least one agent")
     grids = np.empty((len(pop), *grid.shape))
     protocol = protocol or Protocol.of(grid.env)
+    for mlp, idx, act in _engine_groups(pop, protocol):
+        grids[idx] = evaluate(mlp, pop.params[idx], grid, rollouts, seed, episode,
+                            batch=16 if progress else None, progress=progress,
+                            desc=f"{pop.meta.get('kind', 'return grids')} ({mlp.activation})",
+                            protocol=protocol, actions=act)
+    return grids
+
+
+def joint_return_grid(pop: Population, grid: Grid, rollouts: int = 10, seed: int = 0,
+                      episode: str = "terminate", protocol: Protocol | None = None) -> np.ndarray:
+    """The population's joint return grid, (*grid.shape) float64: every cell's best mean
+    return over its agents, bit for bit ``evaluate_population(...).max(axis=0)`` (arguments
+    as there), without the rollouts of agents that can no longer be a cell's best
+    (``core.rollout.best_returns``): for callers that keep only the joint."""
+    check_episode(episode)
+    if not isinstance(grid, Grid):
+        raise ValueError(f"grid must be a sigqd_utils.Grid, got {type(grid).__name__}")
+    protocol = protocol or Protocol.of(grid.env)
+    physics = grid.physics(**protocol.options(grid.env))
+    best = [best_returns(mlp, pop.params[idx], physics, rollouts, seed, episode,
+                         protocol.max_steps, act)
+            for mlp, idx, act in _engine_groups(pop, protocol)]
+    return np.max(best, axis=0).reshape(grid.shape)
+
+
+def _engine_groups(pop: Population, protocol: Protocol):
+    """One engine call's agents at a time: (MLP, their indices, their actions) per activation
+    and way of acting (RL-All's ARS agents use ReLU and act greedily; the protocol says
+    whether PPO, A2C and TRPO sample)."""
+    if len(pop) == 0:
+        raise ValueError("the population is empty: return grids need at least one agent")
     actions = np.array([protocol.actions(label) for label in pop.labels])
     for mlp, group in pop.groups():
         for act in sorted(set(actions[group].tolist())):
-            idx = group[actions[group] == act]
-            grids[idx] = evaluate(mlp, pop.params[idx], grid, rollouts, seed, episode,
-                                batch=16 if progress else None, progress=progress,
-                                desc=f"{pop.meta.get('kind', 'return grids')} ({mlp.activation})",
-                                protocol=protocol, actions=act)
-    return grids
+            yield mlp, group[actions[group] == act], act
 
 
 @dataclass(frozen=True)
