@@ -207,23 +207,28 @@ def best_in_cell(step, observe, reward, act, n_state, n_obs, n_out_env, n_work, 
     returns = out.returns
     n_agents, n_cells, n_rollouts = returns.shape
     first = np.empty(n_agents)
-    for p in range(n_agents):
-        run_episode(step, observe, reward, act, n_state, n_obs, n_out_env, n_work,
-                    (p * n_cells + e) * n_rollouts, agents, episodes, rules, out)
-        first[p] = -returns[p, e, 0]
-    best = -np.inf
-    horizon = rules.max_steps
-    for p in np.argsort(first):
-        total = returns[p, e, 0]
-        stopped = False
-        for r in range(1, n_rollouts):
+    order = np.arange(n_agents)
+    best, total, horizon = -np.inf, 0.0, rules.max_steps
+    ranked = False  # every agent's first rollout done, the agents in order of its return
+    i = r = 0  # the next episode: rollout r of agent order[i]
+    while i < n_agents:  # one loop, so that run_episode is compiled once
+        p = order[i]
+        if ranked:
+            if r == 0:  # its first return is known
+                total, r = returns[p, e, 0], 1
             bound = (total + (n_rollouts - r) * horizon * most) / n_rollouts
-            if bound + 1e-9 * (abs(bound) + abs(best)) < best:  # never for best = -inf, NaN
-                stopped = True
-                break
-            run_episode(step, observe, reward, act, n_state, n_obs, n_out_env, n_work,
-                        (p * n_cells + e) * n_rollouts + r, agents, episodes, rules, out)
-            total += returns[p, e, r]
-        if not stopped:
-            kept[p, e] = True
-            best = max(best, total / n_rollouts)
+            if r == n_rollouts or bound + 1e-9 * (abs(bound) + abs(best)) < best:
+                if r == n_rollouts:  # never stopped (a NaN bound never compares below)
+                    kept[p, e] = True
+                    best = max(best, total / n_rollouts)
+                i, r = i + 1, 0
+                continue
+        run_episode(step, observe, reward, act, n_state, n_obs, n_out_env, n_work,
+                    (p * n_cells + e) * n_rollouts + r, agents, episodes, rules, out)
+        if ranked:
+            total, r = total + returns[p, e, r], r + 1
+        else:
+            first[p] = -returns[p, e, 0]
+            i += 1
+            if i == n_agents:
+                order, ranked, i = np.argsort(first), True, 0
