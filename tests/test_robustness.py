@@ -122,6 +122,12 @@ def test_the_protocol_samples_only_stochastic_rl_agents_and_sets_the_physics(tmp
     (lambda: evaluate(MLP_TANH, random_params(1), (20, 20), 10), "grid must be"),
     (lambda: evaluate(MLP_TANH, random_params(1), Grid(), 10, episode="x"), "episode"),
     (lambda: summarize(np.empty((0, 20, 20))), "grids must have shape"),
+    (lambda: robustness.joint_return_grid(_population("CartPole-v1", 3, 0), (2, 2)),
+     "grid must be"),
+    (lambda: robustness.joint_return_grid(_population("CartPole-v1", 3, 0), Grid((2, 2)),
+                                          episode="x"), "episode"),
+    (lambda: robustness.joint_return_grid(_population("CartPole-v1", 3, 0), Grid((2, 2)),
+                                          rollouts=0), "rollouts"),
 ])
 def test_bad_input_gives_one_clear_error(call, match):
     with pytest.raises(ValueError, match=match):
