@@ -43,7 +43,9 @@ def joint_against_full(files, grid, rollouts: int) -> None:
     print(f"{'population':60s} {'agents':>6s} {'full s':>7s} {'joint s':>7s} {'ratio':>6s} same")
     for file in files:
         pop = Population.load(file)
-        joint_return_grid(pop.subset(np.arange(1)), grid, rollouts=1)  # compile
+        one = pop.subset(np.arange(1))  # compile both kernels before either is timed
+        evaluate_population(one, grid, rollouts=1)
+        joint_return_grid(one, grid, rollouts=1)
         t0 = time.perf_counter()
         full = evaluate_population(pop, grid, rollouts).max(axis=0)
         t1 = time.perf_counter()

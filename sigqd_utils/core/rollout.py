@@ -180,8 +180,8 @@ def rollout(mlp: MLP, params, physics: Physics | None = None, rollouts: int = 10
         Rollouts: returns and lengths (P, E, R); with ``keep_paths`` the float64 states
         s_0..s_T padded with s_T to (P, E, R, max_steps + 1, S).
     """
-    env, batch, steps, init, seeds = _batch(mlp, params, physics, rollouts, seed, keep_paths,
-                                            episode, initial_states, max_steps, actions)
+    env, batch, init, seeds = _batch(mlp, params, physics, rollouts, seed, keep_paths, episode,
+                                     initial_states, max_steps, actions)
     env.kernel(*batch)
     returns, lengths, paths = batch[3]
     return Rollouts(returns=returns, lengths=lengths, paths=paths if keep_paths else None,
@@ -202,7 +202,7 @@ def best_and_kept(mlp, params, physics=None, rollouts=10, seed=0, episode="termi
                   max_steps=None, actions="deterministic") -> tuple[np.ndarray, np.ndarray]:
     """``best_returns`` and which agents ran all their rollouts in each cell, (P, E) bool
     (every one where the environment has no ``best_kernel``)."""
-    env, batch, _, _, _ = _batch(mlp, params, physics, rollouts, seed, False, episode, None,
+    env, batch, _, _ = _batch(mlp, params, physics, rollouts, seed, False, episode, None,
                                  max_steps, actions)
     out = batch[3]
     if env.best_kernel is None or env.most_reward is None:
@@ -220,7 +220,7 @@ def best_and_kept(mlp, params, physics=None, rollouts=10, seed=0, episode="termi
 def _batch(mlp, params, physics, rollouts, seed, keep_paths, episode, initial_states,
            max_steps, actions):
     """``rollout``'s checks and its kernel's arguments -> (env, (Agents, Episodes, Rules,
-    Outputs), max_steps, starting states, their seeds)."""
+    Outputs), starting states, their seeds)."""
     if not isinstance(mlp, MLP):
         raise ValueError(f"mlp must be a sigqd_utils.MLP, got {type(mlp).__name__}")
     params = mlp.check_params(params)
@@ -242,7 +242,7 @@ def _batch(mlp, params, physics, rollouts, seed, keep_paths, episode, initial_st
     starts = np.ascontiguousarray(env.starts(init))
     shape = (n_agents, n_cells, rollouts)
     returns = np.zeros(shape)  # zeros: best_returns reads the rows it skipped
-    lengths = np.zeros(shape, dtype=np.int64)
+    lengths = np.empty(shape, dtype=np.int64)
     n_state = env.state_dim
     paths = np.empty(shape + (steps + 1, n_state)) if keep_paths else np.empty(
         (1, 1, 1, 1, n_state))
@@ -253,4 +253,4 @@ def _batch(mlp, params, physics, rollouts, seed, keep_paths, episode, initial_st
              Episodes(physics.cells(), starts, streams),
              Rules(episode == "fixed_horizon", steps, keep_paths, sampled),
              Outputs(returns, lengths, paths))
-    return env, batch, steps, init, seeds
+    return env, batch, init, seeds

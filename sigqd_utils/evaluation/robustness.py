@@ -196,14 +196,12 @@ def evaluate(mlp: MLP, params, grid: Grid, rollouts: int = 10, seed: int = 0,
     """
     check_episode(episode)
     check_actions(actions)
-    if not isinstance(grid, Grid):
-        raise ValueError(f"grid must be a sigqd_utils.Grid, got {type(grid).__name__}")
+    protocol, physics = _grid_physics(grid, protocol)
     params = np.asarray(params)
     if params.ndim == 2 and params.shape[0] == 0:
         raise ValueError("the population is empty: return grids need at least one agent")
     params = mlp.check_params(params)
-    protocol = protocol or Protocol.of(grid.env)
-    physics, n = grid.physics(**protocol.options(grid.env)), params.shape[0]
+    n = params.shape[0]
     step = n if batch is None else max(1, int(batch))
     grids = np.empty((n, len(physics)))
     with progress_bar(total=n, desc=desc, unit="agent", disable=not progress) as bar:
@@ -274,14 +272,20 @@ def joint_return_grid(pop: Population, grid: Grid, rollouts: int = 10, seed: int
     as there), without the rollouts of agents that can no longer be a cell's best
     (``core.rollout.best_returns``): for callers that keep only the joint."""
     check_episode(episode)
-    if not isinstance(grid, Grid):
-        raise ValueError(f"grid must be a sigqd_utils.Grid, got {type(grid).__name__}")
-    protocol = protocol or Protocol.of(grid.env)
-    physics = grid.physics(**protocol.options(grid.env))
+    protocol, physics = _grid_physics(grid, protocol)
     best = [best_returns(mlp, pop.params[idx], physics, rollouts, seed, episode,
                          protocol.max_steps, act)
             for mlp, idx, act in _engine_groups(pop, protocol)]
     return np.max(best, axis=0).reshape(grid.shape)
+
+
+def _grid_physics(grid: Grid, protocol: Protocol | None) -> tuple[Protocol, Physics]:
+    """The protocol (default ``Protocol.of`` the grid's environment) and the grid's cells
+    under it, or one clear error where ``grid`` is not a Grid."""
+    if not isinstance(grid, Grid):
+        raise ValueError(f"grid must be a sigqd_utils.Grid, got {type(grid).__name__}")
+    protocol = protocol or Protocol.of(grid.env)
+    return protocol, grid.physics(**protocol.options(grid.env))
 
 
 def _engine_groups(pop: Population, protocol: Protocol):
