@@ -247,7 +247,7 @@ def test_steps_02_to_07_on_another_environment(tmp_path):
     import pandas as pd
 
     from sigqd_utils.envs import environment
-    from sigqd_utils.evaluation.robustness import load_return_grids
+    from sigqd_utils.evaluation.robustness import evaluate_population, load_return_grids
     cfg = yaml.safe_load(open(CHECKOUT.params / "smoke_envs.yaml"))
     env = environment(cfg["common"]["env"])
     steps = [s.name for s in CHECKOUT.profile_steps(cfg)]
@@ -289,10 +289,13 @@ def test_steps_02_to_07_on_another_environment(tmp_path):
     assert (claims["claim"] == "positive control: SAC-DR / RL-All's SAC robustness > 1").sum() == 2
     for kind in NAMES.keys() - {"rl_all"}:
         for s in cfg["notebooks"]["10_challenge"]["control_seeds"]:
-            dr = Population.load(tmp_path / layout.CHALLENGE_CONTROLS / f"seed_{s}"
-                                 / f"{kind}_dr")
+            folder = tmp_path / layout.CHALLENGE_CONTROLS / f"seed_{s}"
+            dr = Population.load(folder / f"{kind}_dr")
             assert dr.meta["parameters"]["randomise"] == [list(grid.ranges[a])
                                                           for a in env.axis_names]
+            with np.load(folder / f"{kind}_dr_joint.npz") as z:  # only its joint is kept
+                assert np.array_equal(z["joint"], evaluate_population(
+                    dr, grid, cfg["notebooks"]["05_robustness"]["rollouts"]).max(axis=0))
     with np.load(tmp_path / layout.CHALLENGE_ARRAYS) as z:
         assert z["floor"].shape == (4, 5) and "reference_swing_up" in z.files
     # the calibrated challenge's controls draw their physics from the calibrated grid's ranges

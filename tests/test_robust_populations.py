@@ -127,6 +127,35 @@ def test_max_env_steps_stops_the_run_after_the_generation_reaching_them(tmp_path
     assert qd.run(config, tmp_path, progress=False, reuse=True).meta == pop.meta
 
 
+def test_saved_work_is_reused_only_where_this_checkout_made_it(tmp_path):
+    """A fresh clone has the committed results but no run records (git-ignored): its QD runs
+    and return grids are computed again, so that the verdict compares them; a rerun in the
+    checkout that made them reuses them."""
+    import shutil
+
+    from sigqd_utils.analysis import study
+    from sigqd_utils.analysis.robustness_aware import cached_return_grids
+    from sigqd_utils.evaluation.robustness import evaluate_population
+    config = qd.QDConfig(generations=6, checkpoint_every=3)
+    pop = qd.run(config, tmp_path, progress=False)
+    settings = study.StudySettings.from_parameters(dict(
+        seed=0, episode="terminate", objective="mean", me_last={}, cvt_sig={},
+        robustness=dict(rollouts=2, grid_shape=[3, 4])))
+    path = tmp_path / "grids"
+    joint = cached_return_grids(pop, path, settings, joint=True)
+    assert np.array_equal(joint, evaluate_population(pop, settings.grid, 2).max(axis=0))
+    files = sorted(tmp_path.glob("*.npz"))
+    made = {f: f.stat().st_mtime_ns for f in files}
+    assert qd.run(config, tmp_path, progress=False, reuse=True).meta == pop.meta
+    assert np.array_equal(cached_return_grids(pop, path, settings, joint=True), joint)
+    assert {f: f.stat().st_mtime_ns for f in files} == made  # reused: nothing written
+    shutil.rmtree(tmp_path / layout.RUNS)  # as a fresh clone has them: no run records
+    again = qd.run(config, tmp_path, progress=False, reuse=True)
+    assert np.array_equal(cached_return_grids(again, path, settings, joint=True), joint)
+    assert all(f.stat().st_mtime_ns != made[f] for f in files)  # both computed again
+    assert np.array_equal(again.params, pop.params)
+
+
 def test_an_agent_becomes_ppos_actor_and_comes_back():
     from sigqd_utils.methods import baselines, ppo
     pop = Population.load(layout.profile_dir("paper") / "cvt_sig")

@@ -26,7 +26,6 @@ from sigqd_utils.analysis.robustness_aware import (
     load_pool_return_grids,
     randomised_name,
     randomised_population,
-    randomised_run,
 )
 from sigqd_utils.core.population import NAMES, Population
 from sigqd_utils.evaluation.robustness import Grid, load_return_grids
@@ -130,37 +129,50 @@ def control_return_grids(data_dir, controls_dir, kind: str, seeds):
     robustness-aware runs of every study seed (``data_dir/randomised/``) where they exist,
     else step 10's own (``controls_dir/challenge/controls/``, ``run_controls``) for the
     seeds it ran (``controls_dir`` None: step 09's only)."""
-    places = [(Path(data_dir) / layout.RANDOMISED, seeds)]
-    if controls_dir is not None:
-        places.append((Path(controls_dir) / layout.CHALLENGE_CONTROLS, None))
-    for folder, wanted in places:
-        paths = {s: folder / f"seed_{s}" / f"{kind}_dr_return_grids.npz" for s in seeds}
+    places = [(Path(data_dir) / layout.RANDOMISED, seeds, "_return_grids", layout.GRIDS_KEY)]
+    if controls_dir is not None:  # step 10's own keep only the joints (control_joint)
+        places.append((Path(controls_dir) / layout.CHALLENGE_CONTROLS, None, "_joint", "joint"))
+    for folder, wanted, suffix, key in places:
+        paths = {s: folder / f"seed_{s}" / f"{randomised_name(kind)}{suffix}.npz" for s in seeds}
         have = [s for s, p in paths.items() if p.exists()]
         if have and (wanted is None or have == list(wanted)):
             joints = []
             for s in have:
                 with np.load(paths[s], allow_pickle=False) as z:
-                    joints.append(z[layout.GRIDS_KEY].max(axis=0))
+                    joints.append(z[key] if key == "joint" else z[key].max(axis=0))
             return have, np.stack(joints)
     return None
+
+
+def control_joint(settings: study.StudySettings, kind: str, seed: int, data_dir, folder,
+                  grid: Grid | None = None, threads: int | None = None) -> np.ndarray:
+    """A positive control of step 10: the robustness-aware run of ``kind`` and ``seed``
+    drawing its physics from ``grid``'s ranges (default the study's), and its joint return
+    grid (n_0, n_1) on that grid (``joint_return_grid``: only the joint is read, so the
+    episodes of agents that cannot be a cell's best are skipped), both saved in ``folder``
+    and reused. ``threads``: numba's."""
+    study.set_threads(threads)
+    dr = randomised_population(settings, kind, seed, data_dir, folder, grid=grid)
+    return cached_return_grids(dr, Path(folder) / f"{randomised_name(kind)}_joint", settings,
+                               grid, joint=True)
 
 
 def run_controls(settings: study.StudySettings, seeds, data_dir, out_dir,
                  workers: int | None = None, progress: bool = True) -> None:
     """Step 10's own positive controls (where step 09 did not run): the robustness-aware
-    ME-Last-DR and CVT-Sig-DR of each of ``seeds`` (``robustness_aware.randomised_run``:
-    the study's settings with physics drawn from its grid's ranges, each seed's own CVT
-    centroids) with their return grids, in ``out_dir/challenge/controls/seed_<s>/`` on local
-    processes (finished runs reused, an interrupted one resumed)."""
+    ME-Last-DR and CVT-Sig-DR of each of ``seeds`` (``control_joint``: the study's settings
+    with physics drawn from its grid's ranges, each seed's own CVT centroids) with their
+    joint return grids, in ``out_dir/challenge/controls/seed_<s>/`` on local processes
+    (finished runs reused, an interrupted one resumed)."""
     seeds = study.check_seeds(seeds)
     threads = study.local_threads(None, workers)
     folder = Path(out_dir) / layout.CHALLENGE_CONTROLS
-    jobs = [(settings, kind, s, data_dir, folder / f"seed_{s}", 0, threads)
+    jobs = [(settings, kind, s, data_dir, folder / f"seed_{s}", None, threads)
             for s in seeds for kind in study.KINDS]
     with parallel.executor(workers=workers) as pool, \
             progress_bar(total=len(jobs), desc="positive controls", unit="run",
                          disable=not progress) as bar:
-        parallel.run_jobs(pool, randomised_run, jobs, bar)
+        parallel.run_jobs(pool, control_joint, jobs, bar)
 
 
 def calibrated_job(settings: study.StudySettings, kind: str, seed: int, data_dir, folder,
@@ -169,13 +181,10 @@ def calibrated_job(settings: study.StudySettings, kind: str, seed: int, data_dir
     ``grid`` of the plain run and of a robustness-aware run drawing its physics from
     ``grid``'s ranges (made in ``folder``; all three saved there and reused)."""
     study.set_threads(threads)
-    folder = Path(folder)
     plain_run = Population.load(study.seed_folder(settings, seed, data_dir) / kind)
-    joint = cached_return_grids(plain_run, folder / f"{kind}_joint", settings, grid, joint=True)
-    dr = randomised_population(settings, kind, seed, data_dir, folder, grid=grid)
-    dr_joint = cached_return_grids(dr, folder / f"{randomised_name(kind)}_joint", settings, grid,
-                               joint=True)
-    return joint, dr_joint
+    joint = cached_return_grids(plain_run, Path(folder) / f"{kind}_joint", settings, grid,
+                                joint=True)
+    return joint, control_joint(settings, kind, seed, data_dir, folder, grid)
 
 
 def calibrated_contestants(settings: study.StudySettings, seeds, data_dir, out_dir,

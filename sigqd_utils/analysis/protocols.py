@@ -64,6 +64,7 @@ from sigqd_utils.plumbing import layout, lock
 from sigqd_utils.plumbing.checks import check_choice, check_int
 from sigqd_utils.plumbing.progress import bar as progress_bar
 from sigqd_utils.plumbing.provenance import (
+    made_here,
     record_run,
     write_json,
     write_npz_compressed,
@@ -225,7 +226,8 @@ class Sweep:
             return Population.load(self.data_dir / (key if archive == "result"
                                                     else layout.main_archive(key)))
         folder = self.out / "training" / Variant.training_name(relevant)
-        done = Population.saved(folder / key, parameters=config.record())
+        done = Population.saved(folder / key, parameters=config.record()) \
+            if made_here(folder, key) else None
         if done is None:
             centroids = (cvt.cvt_centroids(config, folder / layout.CENTROIDS,
                                           progress=self.progress)
@@ -258,7 +260,8 @@ class Sweep:
         s = self.settings
         job = dict(source=source, agents=len(pop), parameters=pop.meta.get("parameters"),
                    populations=[key])
-        if s.return_grid_settings(protocol).made(path, **job):  # the JSON is written last
+        if made_here(path.parent, path.name) and s.return_grid_settings(protocol).made(
+                path, **job):  # the JSON is written last
             return load_return_grids(path)[0][key]
         t0 = time.perf_counter()
         grids = evaluate_population(pop, s.grid, rollouts=s.rollouts, seed=s.seed,

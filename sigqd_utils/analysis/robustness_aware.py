@@ -3,12 +3,13 @@ CVT-Sig whose objective is the mean return on physics drawn uniformly from a gri
 (``QDConfig.randomise``), at the profile's generations and again stopped at the environment
 steps of a PPO pool trained with the same randomisation (PPO-DR), and on every environment
 an RL-All method's pool trained so (``rl_dr_pool``: SAC-DR, DQN-DR, ...), each with its
-return grids, saved as it finishes and reused by a rerun (docs/design.md, "Robust
-populations").
+return grids, saved as it finishes and reused by a rerun in the same checkout (docs/design.md,
+"Robust populations"); the RL pools are kept as saved, like RL-All.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import asdict
 from pathlib import Path
 
@@ -36,6 +37,7 @@ from sigqd_utils.plumbing import layout, parallel
 from sigqd_utils.plumbing.checks import check_int
 from sigqd_utils.plumbing.progress import bar as progress_bar
 from sigqd_utils.plumbing.provenance import (
+    made_here,
     plain,
     read_json,
     record_run,
@@ -155,17 +157,20 @@ def load_pool_return_grids(out_dir) -> np.ndarray:
 def cached_return_grids(pop: Population, path: Path, settings: study.StudySettings,
                     grid: Grid | None = None, joint: bool = False) -> np.ndarray:
     """The return grids of ``pop`` on ``grid`` (default: the study's) at ``path``
-    (.npz), computed unless saved for this pop -> (P, n_0, n_1), or with ``joint`` only
-    their maximum over agents (n_0, n_1), which is all that is saved then."""
+    (.npz), computed unless this checkout saved them for this pop (``made_here``) -> (P,
+    n_0, n_1), or with ``joint`` only their maximum over agents (n_0, n_1), which is all
+    that is saved then; the seconds in its run record."""
     grid = grid or settings.grid
     marker = dict(agents=len(pop), params_sum=float(pop.params.sum()),
                   grid=grid.record(), rollouts=settings.rollouts)
     key = "joint" if joint else layout.GRIDS_KEY
     saved = read_json(path.with_suffix(".json"))
-    if saved == plain(marker) and path.with_suffix(".npz").exists():
+    if made_here(path.parent, path.name) and saved == plain(marker) and path.with_suffix(
+            ".npz").exists():
         with np.load(path.with_suffix(".npz"), allow_pickle=False) as z:
             if key in z.files:
                 return z[key]
+    t0 = time.perf_counter()
     if joint:  # only the best agent's returns are kept: the others need not all run
         grids = joint_return_grid(pop, grid, settings.rollouts, seed=settings.seed,
                                   episode=settings.episode)
@@ -174,6 +179,7 @@ def cached_return_grids(pop: Population, path: Path, settings: study.StudySettin
                                   seed=settings.seed, episode=settings.episode)
     write_npz_compressed(path.with_suffix(".npz"), **{key: grids})
     write_json(path.with_suffix(".json"), marker)
+    record_run(path.parent, path.name, seconds=time.perf_counter() - t0)
     return grids
 
 

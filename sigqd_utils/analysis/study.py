@@ -54,6 +54,7 @@ from sigqd_utils.plumbing.parallel import scheduler_address
 from sigqd_utils.plumbing.progress import bar as progress_bar
 from sigqd_utils.plumbing.progress import grow
 from sigqd_utils.plumbing.provenance import (
+    made_here,
     plain,
     read_run,
     record_run,
@@ -207,7 +208,7 @@ def evolve(settings: StudySettings, kind: str, seed: int, study_dir,
     config = settings.config(kind, seed)
     t0 = time.perf_counter()
     pop = Population.saved(out / kind, parameters=config.record()) \
-        if read_run(out, kind) is not None else None
+        if made_here(out, kind) else None
     centroids = None
     if kind == "cvt_sig" and pop is None:
         centroids = cvt.cvt_centroids(config, out / layout.CENTROIDS, progress=False)

@@ -43,6 +43,7 @@ from sigqd_utils.plumbing.checks import (
 from sigqd_utils.plumbing.progress import bar as progress_bar
 from sigqd_utils.plumbing.provenance import (
     atomic_write,
+    made_here,
     plain,
     record_run,
     versions,
@@ -366,12 +367,12 @@ def run(config: QDConfig, out_dir, name: str | None = None, centroids=None,
     ``<name>_checkpoint.pkl`` (removed at the end), and the run record
     ``runs/<name>.json`` (wall time and its split; git-ignored).
     ``stop_after`` ends early after that many generations (to test resuming) and
-    returns None. ``reuse``: load the saved result if it was made with ``config``
-    (the pipeline sets it when only figure code changed).
+    returns None. ``reuse``: load the saved result if this checkout made it with ``config``
+    (``made_here``; the pipeline sets it when only figure code changed).
     """
     out_dir = Path(out_dir)
     name = name or config.kind
-    if reuse:
+    if reuse and made_here(out_dir, name):
         pop = Population.saved(out_dir / name, parameters=config.record())
         if pop is not None:
             return pop

@@ -3,7 +3,8 @@
 Results hold only what the code computes from its inputs and seeds, so the same
 inputs give the same bytes. What differs from run to run (wall times, git
 revision, host) goes to a run record, ``<results folder>/runs/<name>.json``,
-which git ignores (``record_run``, ``read_run``).
+which git ignores (``record_run``, ``read_run``); saved work is reused only where it
+has one (``made_here``).
 """
 
 from __future__ import annotations
@@ -192,6 +193,13 @@ def record_run(folder, name: str, **facts) -> Path:
 def read_run(folder, name: str) -> dict | None:
     """The run record of result ``name`` in ``folder``, or None if this checkout never ran it."""
     return read_json(run_path(folder, name))
+
+
+def made_here(folder, name: str) -> bool:
+    """Whether this checkout made result ``name`` in ``folder`` (its run record is there).
+    Saved work is reused only then: a fresh clone has no run records, so it computes every
+    result again and the verdict compares them with the committed ones."""
+    return run_path(folder, name).exists()
 
 
 def read_json(path) -> dict | None:
