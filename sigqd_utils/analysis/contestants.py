@@ -129,17 +129,20 @@ def control_return_grids(data_dir, controls_dir, kind: str, seeds):
     robustness-aware runs of every study seed (``data_dir/randomised/``) where they exist,
     else step 10's own (``controls_dir/challenge/controls/``, ``run_controls``) for the
     seeds it ran (``controls_dir`` None: step 09's only)."""
-    places = [(Path(data_dir) / layout.RANDOMISED, seeds, "_return_grids", layout.GRIDS_KEY)]
+    name = randomised_name(kind)
+    places = [(Path(data_dir) / layout.RANDOMISED, seeds, layout.job_return_grids(name), False)]
     if controls_dir is not None:  # step 10's own keep only the joints (control_joint)
-        places.append((Path(controls_dir) / layout.CHALLENGE_CONTROLS, None, "_joint", "joint"))
-    for folder, wanted, suffix, key in places:
-        paths = {s: folder / f"seed_{s}" / f"{randomised_name(kind)}{suffix}.npz" for s in seeds}
+        places.append((Path(controls_dir) / layout.CHALLENGE_CONTROLS, None, layout.joint(name),
+                       True))
+    for folder, wanted, file, is_joint in places:
+        paths = {s: folder / f"seed_{s}" / f"{file}.npz" for s in seeds}
         have = [s for s, p in paths.items() if p.exists()]
         if have and (wanted is None or have == list(wanted)):
             joints = []
             for s in have:
                 with np.load(paths[s], allow_pickle=False) as z:
-                    joints.append(z[key] if key == "joint" else z[key].max(axis=0))
+                    joints.append(z[layout.JOINT_KEY] if is_joint
+                                  else z[layout.GRIDS_KEY].max(axis=0))
             return have, np.stack(joints)
     return None
 
@@ -153,7 +156,7 @@ def control_joint(settings: study.StudySettings, kind: str, seed: int, data_dir,
     and reused. ``threads``: numba's."""
     study.set_threads(threads)
     dr = randomised_population(settings, kind, seed, data_dir, folder, grid=grid)
-    return cached_return_grids(dr, Path(folder) / f"{randomised_name(kind)}_joint", settings,
+    return cached_return_grids(dr, Path(folder) / layout.joint(randomised_name(kind)), settings,
                                grid, joint=True)
 
 
@@ -182,7 +185,7 @@ def calibrated_job(settings: study.StudySettings, kind: str, seed: int, data_dir
     ``grid``'s ranges (made in ``folder``; all three saved there and reused)."""
     study.set_threads(threads)
     plain_run = Population.load(study.seed_folder(settings, seed, data_dir) / kind)
-    joint = cached_return_grids(plain_run, Path(folder) / f"{kind}_joint", settings, grid,
+    joint = cached_return_grids(plain_run, Path(folder) / layout.joint(kind), settings, grid,
                                 joint=True)
     return joint, control_joint(settings, kind, seed, data_dir, folder, grid)
 

@@ -86,7 +86,7 @@ def randomised_run(settings: study.StudySettings, kind: str, seed: int, data_dir
     numba's."""
     study.set_threads(threads)
     pop = randomised_population(settings, kind, seed, data_dir, folder, max_env_steps)
-    path = Path(folder) / f"{randomised_name(kind, max_env_steps)}_return_grids"
+    path = Path(folder) / layout.job_return_grids(randomised_name(kind, max_env_steps))
     return pop, cached_return_grids(pop, path, settings)
 
 
@@ -163,7 +163,7 @@ def cached_return_grids(pop: Population, path: Path, settings: study.StudySettin
     grid = grid or settings.grid
     marker = dict(agents=len(pop), params_sum=float(pop.params.sum()),
                   grid=grid.record(), rollouts=settings.rollouts)
-    key = "joint" if joint else layout.GRIDS_KEY
+    key = layout.JOINT_KEY if joint else layout.GRIDS_KEY
     saved = read_json(path.with_suffix(".json"))
     if made_here(path.parent, path.name) and saved == plain(marker) and path.with_suffix(
             ".npz").exists():

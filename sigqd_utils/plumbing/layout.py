@@ -25,6 +25,7 @@ FIT_CENTROIDS = "cvt_fit_centroids.npz"  # CVT-Sig-fit's: centroids, warm_up_env
 FIG1 = "fig1_signatures.npz"
 RETURN_GRIDS = "return_grids"  # .npz (each agent's mean return per cell) and .json (grid, seeds)
 GRIDS_KEY = "return_grids"  # the array of (P, n_0, n_1) return grids in a job's .npz
+JOINT_KEY = "joint"  # the (n_0, n_1) joint return grid in a joint's .npz (``joint``)
 TABLE1_CSV = "table1.csv"
 TABLE1_MD = "table1.md"
 SEEDS = "seeds"  # the seed study's folder
@@ -126,8 +127,14 @@ def rl_model(method: str, seed: int, name: str = RL) -> str:
     return f"{rl_models(name)}/{method}_seed{seed}.zip"
 
 
+def joint(name: str) -> str:
+    """The joint return grid alone (.npz and .json) of the population ``name``."""
+    return f"{name}_joint"
+
+
 def job_return_grids(kind: str) -> str:
-    """A seed-study job's return grids (.npz and .json)."""
+    """The return grids of every agent (.npz and .json) of a seed-study job or of a
+    robustness-aware run (``kind``: its file name)."""
     return f"{kind}_return_grids"
 
 
